@@ -1,0 +1,162 @@
+"""Kit frames (``shared/data/v2v4real_gt`` format): reading and typed parsing.
+
+A kit is gzip JSON Lines, one frame per line (``scene_index, frame, global_frame, objects,
+visible_to, poses``). ``load_kit_frames(path)`` accepts one ``.jsonl.gz`` (or plain ``.jsonl``)
+file or a directory holding several; frames come back as the dicts read, ordered by
+(scene_index, frame). ``parse_kit_frame(d)`` turns one dict into a typed ``KitFrame`` (numpy
+arrays, poses as float32 4×4 or None).
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gmark_rdf.errors import InputError, Problem
+
+_OBJECT_KEYS: tuple[str, ...] = ("x", "y", "z", "l", "w", "h", "yaw_rad")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class KitFrame:
+    """One kit frame. ``boxes`` (N, 7): x, y, z, l, w, h, yaw_rad in CAV_EGO's LiDAR frame."""
+
+    scene_index: int
+    frame: int
+    global_frame: int
+    ids: np.ndarray
+    boxes: np.ndarray
+    visible_ego: frozenset[int]
+    visible_cav1: frozenset[int]
+    pose_ego: np.ndarray | None
+    pose_cav1: np.ndarray | None
+
+    @property
+    def has_poses(self) -> bool:
+        return self.pose_ego is not None and self.pose_cav1 is not None
+
+    def visible_to(self, asker: str) -> frozenset[int]:
+        return self.visible_ego if asker == "ego" else self.visible_cav1
+
+
+def _files(path: Path) -> list[Path]:
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.name.endswith((".jsonl.gz", ".jsonl")))
+        if not files:
+            raise InputError(f"{path} holds no .jsonl.gz kit file; pass a kit file or its folder")
+        return files
+    if not path.exists():
+        raise InputError(f"{path}: no such kit file or folder")
+    return [path]
+
+
+def _read_lines(path: Path) -> Iterable[tuple[int, str]]:
+    opener = gzip.open if path.name.endswith(".gz") else open
+    try:
+        with opener(path, "rt", encoding="utf-8") as fh:
+            yield from enumerate(fh)
+    except (OSError, EOFError) as exc:
+        raise InputError(f"{path} cannot be read as a kit ({exc}); pass a gzip JSON Lines file") from exc
+
+
+def load_kit_frames(path: str | Path) -> list[dict[str, object]]:
+    """Every frame dict of a kit file or folder, ordered by (scene_index, frame)."""
+    frames: list[dict[str, object]] = []
+    for f in _files(Path(path)):
+        for i, line in _read_lines(f):
+            if not line.strip():
+                continue
+            try:
+                d = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise InputError(
+                    f"{f}: line {i + 1} is not JSON",
+                    [Problem(pointer=f"/{i}", found=line[:60], expected="one frame object per line")],
+                ) from exc
+            if not isinstance(d, dict):
+                raise InputError(f"{f}: line {i + 1} is not a frame object")
+            frames.append(d)
+    frames.sort(key=lambda d: (_int(d.get("scene_index")), _int(d.get("frame"))))
+    return frames
+
+
+def _int(v: object) -> int:
+    return v if isinstance(v, int) and not isinstance(v, bool) else -1
+
+
+def _pose(v: object, pointer: str, problems: list[Problem]) -> np.ndarray | None:
+    if v is None:
+        return None
+    ok = isinstance(v, list) and len(v) == 16 and all(
+        isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in v
+    )
+    if not ok:
+        problems.append(Problem(pointer=pointer, found=repr(v)[:60], expected="16 finite numbers"))
+        return None
+    return np.asarray(v, dtype=np.float32).reshape(4, 4)
+
+
+def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
+    """Typed frame; InputError lists every wrong field with a pointer ``/<index>/...``."""
+    problems: list[Problem] = []
+    p = f"/{index}"
+    ints = {}
+    for key in ("scene_index", "frame"):
+        v = d.get(key)
+        if isinstance(v, bool) or not isinstance(v, int):
+            problems.append(Problem(pointer=f"{p}/{key}", found=repr(v), expected="an integer"))
+        ints[key] = v
+    g = d.get("global_frame", ints.get("frame"))
+    objs = d.get("objects")
+    ids: list[int] = []
+    boxes: list[list[float]] = []
+    if not isinstance(objs, list):
+        problems.append(Problem(pointer=f"{p}/objects", found=repr(objs)[:40], expected="a list"))
+        objs = []
+    for j, o in enumerate(objs):
+        if not isinstance(o, dict) or not isinstance(o.get("id"), int):
+            problems.append(Problem(pointer=f"{p}/objects/{j}", found=repr(o)[:60],
+                                    expected="{id, x, y, z, l, w, h, yaw_rad}"))
+            continue
+        vals = [o.get(k, 0.0 if k == "z" else None) for k in _OBJECT_KEYS]
+        if not all(isinstance(x, int | float) and math.isfinite(x) for x in vals):
+            problems.append(Problem(pointer=f"{p}/objects/{j}", found=repr(o)[:60],
+                                    expected="finite numbers x, y, l, w, h, yaw_rad"))
+            continue
+        ids.append(int(o["id"]))
+        boxes.append([float(x) for x in vals])  # type: ignore[arg-type]
+    vis = d.get("visible_to") or {}
+    if not isinstance(vis, dict):
+        problems.append(Problem(pointer=f"{p}/visible_to", found=repr(vis)[:40],
+                                expected="{ego: [ids], cav1: [ids]}"))
+        vis = {}
+    poses = d.get("poses")
+    pose_e = pose_1 = None
+    if isinstance(poses, dict):
+        pose_e = _pose(poses.get("ego_lidar_to_world"), f"{p}/poses/ego_lidar_to_world", problems)
+        pose_1 = _pose(poses.get("cav1_lidar_to_world"), f"{p}/poses/cav1_lidar_to_world", problems)
+    elif poses is not None:
+        problems.append(Problem(pointer=f"{p}/poses", found=repr(poses)[:40], expected="object or null"))
+    if problems:
+        raise InputError(f"kit frame {index} is malformed", problems)
+    return KitFrame(
+        scene_index=int(ints["scene_index"]),  # type: ignore[arg-type]
+        frame=int(ints["frame"]),  # type: ignore[arg-type]
+        global_frame=int(g) if isinstance(g, int) else int(ints["frame"]),  # type: ignore[arg-type]
+        ids=np.asarray(ids, dtype=np.int64),
+        boxes=np.asarray(boxes, dtype=np.float64).reshape(-1, 7),
+        visible_ego=frozenset(int(i) for i in vis.get("ego", []) or []),
+        visible_cav1=frozenset(int(i) for i in vis.get("cav1", []) or []),
+        pose_ego=pose_e,
+        pose_cav1=pose_1,
+    )
+
+
+def parse_kit_frames(frames: Iterable[dict[str, object]]) -> list[KitFrame]:
+    return [parse_kit_frame(d, i) for i, d in enumerate(frames)]

@@ -1,0 +1,1 @@
+"""V2V-GoT-QA text: number, point and trajectory formatting and the answer templates."""

@@ -1,0 +1,317 @@
+"""Text of V2V-GoT-QA: numbers, points, trajectories, answer templates, questions, parsers.
+
+BENCHMARK.md §3-5. Everything here is pure string work; geometry lives in ``gmark_rdf.bench``.
+
+Numbers: one decimal, round-half-even of the float64 value as numpy does it
+(``np.round(np.float64(v), 1)``, which is what the official generator's ``str(round(v, 1))`` on a
+numpy scalar runs), printed like numpy's ``str(float64)`` (``8.6``, ``-75.7``; ``-0.0`` is kept).
+Points ``(x,y)`` with no space; trajectories ``[(x,y),(x,y),...]``.
+Every object sentence ends with one space; empty answers have no trailing space.
+
+Formatting functions (``answer_nq1`` … ``answer_nq9``, ``question_*``) build the exact strings;
+parsing functions (``parse_points``, ``parse_objects_with_motion``, ``parse_nq6_notable``,
+``parse_speed_steering``, ``parse_trajectory``) never raise: malformed text yields empty or
+default values, which the metrics count as the spec prescribes.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+# --- vocabularies (indices are the official ones) -----------------------------------------------
+
+ACTION_CLASSES: tuple[str, ...] = (
+    "moving forward",
+    "turning left",
+    "turning right",
+    "staying at the same location",
+)
+SPEED_CLASSES: tuple[str, ...] = ("fast", "moderate", "slow", "very slow", "stop")
+STEERING_CLASSES: tuple[str, ...] = ("left", "slightly left", "straight", "slightly right", "right")
+CAV_NAMES: dict[str, str] = {"ego": "CAV_EGO", "1": "CAV_1"}
+
+# --- numbers, points, trajectories --------------------------------------------------------------
+
+
+def format_number(value: float) -> str:
+    """One decimal, round-half-even (numpy semantics on the float64 value), numpy ``str``."""
+    rounded = np.round(np.float64(value), 1)
+    return str(np.float64(rounded))
+
+
+def format_point(x: float, y: float) -> str:
+    return f"({format_number(x)},{format_number(y)})"
+
+
+def format_trajectory(points: Iterable[Sequence[float]]) -> str:
+    return "[" + ",".join(format_point(p[0], p[1]) for p in points) + "]"
+
+
+WAYPOINT_INDICES_6: tuple[int, ...] = (4, 9, 14, 19, 24, 29)
+WAYPOINT_INDICES_1: tuple[int, ...] = (29,)
+
+
+def format_future(traj_30: Sequence[Sequence[float]], num_waypoints: int) -> str:
+    """Six waypoints (k = 5, 10, …, 30) or one (k = 30) of a 30-step future, as a trajectory."""
+    if num_waypoints == 6:
+        idx = WAYPOINT_INDICES_6
+    elif num_waypoints == 1:
+        idx = WAYPOINT_INDICES_1
+    else:
+        raise ValueError(f"num_waypoints must be 1 or 6, got {num_waypoints}")
+    return format_trajectory(traj_30[i] for i in idx)
+
+
+# --- answer templates ---------------------------------------------------------------------------
+
+
+def _object_sentences(template: str, points: Sequence[Sequence[float]], empty: str) -> str:
+    if not points:
+        return empty
+    return "".join(template.format(loc=format_point(p[0], p[1])) for p in points)
+
+
+def answer_nq1(points: Sequence[Sequence[float]]) -> str:
+    """Notable objects visible to the asker near its planned trajectory."""
+    return _object_sentences(
+        "There is a car at {loc} visible to you. ", points,
+        "There is no notable object visible to you.",
+    )
+
+
+def answer_nq2(points: Sequence[Sequence[float]]) -> str:
+    """Objects obstructing the asker's view."""
+    return _object_sentences(
+        "There is a car at {loc} obstructing your view. ", points,
+        "There is no object obstructing your view.",
+    )
+
+
+def answer_nq3(points: Sequence[Sequence[float]]) -> str:
+    """Notable objects invisible to the asker near its planned trajectory."""
+    return _object_sentences(
+        "There is a car at {loc} invisible to you. ", points,
+        "There is no notable object invisible to you.",
+    )
+
+
+def answer_nq4(points: Sequence[Sequence[float]]) -> str:
+    """Objects the asker must be aware of."""
+    return _object_sentences("There is a car at {loc}. ", points, "There is no notable object.")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MovingObject:
+    """One object of an NQ5/NQ7 answer: current BEV location, action index, 1-waypoint future."""
+
+    location: tuple[float, float]
+    action: int
+    future: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.action < len(ACTION_CLASSES):
+            raise ValueError(f"action must be an index into ACTION_CLASSES, got {self.action}")
+
+
+def sentence_moving_object(obj: MovingObject) -> str:
+    loc = format_point(*obj.location)
+    return (
+        f"There is a car at {loc} {ACTION_CLASSES[obj.action]}. "
+        f"The predicted future trajectory is {format_trajectory([obj.future])}. "
+    )
+
+
+def answer_nq5(objects: Sequence[MovingObject]) -> str:
+    """Where the notable objects move (prediction by observation)."""
+    if not objects:
+        return "There is no notable object."
+    return "".join(sentence_moving_object(o) for o in objects)
+
+
+def answer_nq7(objects: Sequence[MovingObject]) -> str:
+    """Where the notable objects move (prediction, NQ5 and NQ6 merged); same template as NQ5."""
+    return answer_nq5(objects)
+
+
+def answer_nq6(
+    *, other_cav: str, location: tuple[float, float], action: int,
+    future: tuple[float, float], is_notable: bool,
+) -> str:
+    """The other CAV's location, action and planned (1-waypoint) future, and its notability."""
+    name = CAV_NAMES[other_cav]
+    text = (
+        f"{name} is at {format_point(*location)} {ACTION_CLASSES[action]}. "
+        f"Its planned future trajectory is {format_trajectory([future])}. "
+    )
+    if is_notable:
+        text += (
+            f"{name} is a notable object. "
+            "Its planned future trajectory is its predicted future trajectory. "
+        )
+    else:
+        text += f"{name} is a not notable object. "
+    return text
+
+
+def answer_nq8(speed_idx: int, steering_idx: int) -> str:
+    return (
+        f"The suggested speed setting is: {SPEED_CLASSES[speed_idx]}. "
+        f"The suggested steering setting is: {STEERING_CLASSES[steering_idx]}."
+    )
+
+
+def answer_nq9(waypoints: Sequence[Sequence[float]]) -> str:
+    """Six waypoints (already selected) of the suggested trajectory, CAV_EGO frame."""
+    return f"The suggested future trajectory is {format_trajectory(waypoints)}."
+
+
+# --- questions ----------------------------------------------------------------------------------
+
+
+def question_prefix(asker: str, location: tuple[float, float]) -> str:
+    return f"I am {CAV_NAMES[asker]} at {format_point(*location)}. "
+
+
+QUESTION_BODY_NQ1 = "What are the notable objects visible to me near my planned future trajectory {te6}? "
+QUESTION_BODY_NQ2 = "What objects might obstruct my view?"
+QUESTION_BODY_NQ3 = "What are the notable objects invisible to me near my planned future trajectory {te6}? "
+QUESTION_BODY_NQ4 = "Is there anything I need to be aware of if my planned future trajectory is {te6}? "
+QUESTION_BODY_NQ5 = (
+    "Where might those notable objects move in the future if my planned future trajectory is {te6}? "
+)
+QUESTION_BODY_NQ6 = "Where might other CAVs move in the future given their planned future trajectories? "
+QUESTION_BODY_NQ8 = (
+    "What are the suggested speed and steering settings to avoid collision with nearby objects? "
+)
+QUESTION_BODY_NQ9 = "What is the suggested future trajectory to avoid collision with nearby objects? "
+
+QUESTION_BODIES: dict[int, str] = {
+    1: QUESTION_BODY_NQ1, 2: QUESTION_BODY_NQ2, 3: QUESTION_BODY_NQ3, 4: QUESTION_BODY_NQ4,
+    5: QUESTION_BODY_NQ5, 6: QUESTION_BODY_NQ6, 7: QUESTION_BODY_NQ5, 8: QUESTION_BODY_NQ8,
+    9: QUESTION_BODY_NQ9,
+}
+
+CONTEXT_MARKER = "Context: "
+# Parent phrases of the graph-of-thoughts context (official temp-QA generator).
+CONTEXT_PHRASE_NQ3 = "What objects might obstruct my view? "
+CONTEXT_PHRASE_NQ4 = "Is there anything I need to be aware of given my planned future trajectory? "
+CONTEXT_PHRASE_NQ5 = CONTEXT_PHRASE_NQ4
+CONTEXT_PHRASE_NQ6 = "{name} is at {loc}. Its planned future trajectory is {te6}. Notable object context: "
+CONTEXT_PHRASE_NQ7 = ""
+CONTEXT_PHRASE_NQ8 = QUESTION_BODY_NQ5
+CONTEXT_PHRASE_NQ9 = QUESTION_BODY_NQ8
+
+
+def question_text(node: int, *, asker: str, location: tuple[float, float], te6: str) -> str:
+    """Question without context: prefix plus the node's body (``te6`` = asker TE, 6 waypoints)."""
+    return question_prefix(asker, location) + QUESTION_BODIES[node].format(te6=te6)
+
+
+_NODE_SIGNATURES: tuple[tuple[int, str], ...] = (
+    (6, "Where might other CAVs move"),
+    (9, "What is the suggested future trajectory"),
+    (8, "What are the suggested speed and steering"),
+    (2, "What objects might obstruct my view?"),
+    (1, "notable objects visible to me"),
+    (3, "notable objects invisible to me"),
+    (4, "Is there anything I need to be aware of if"),
+)
+
+
+def infer_node(question: str) -> int | None:
+    """Node (1..9) of a question from its body; NQ5 and NQ7 share a body: NQ7's context has the
+    NQ6 sentence (``is a notable object`` / ``is a not notable object``), NQ5's does not."""
+    body = question.split(CONTEXT_MARKER, 1)[0]
+    for node, sig in _NODE_SIGNATURES:
+        if sig in body:
+            return node
+    if "Where might those notable objects move" in body:
+        ctx = question.split(CONTEXT_MARKER, 1)[1] if CONTEXT_MARKER in question else ""
+        return 7 if ("is a not notable object" in ctx or "is a notable object" in ctx) else 5
+    return None
+
+
+# --- parsers (never raise) ----------------------------------------------------------------------
+
+_NUM = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
+_POINT_RE = re.compile(rf"\(\s*({_NUM})\s*,\s*({_NUM})\s*\)")
+_MOVING_RE = re.compile(
+    rf"at\s*\(\s*({_NUM})\s*,\s*({_NUM})\s*\)\s*(moving forward|turning left|turning right|"
+    rf"staying at the same location)?[^\[]*?\[\s*\(\s*({_NUM})\s*,\s*({_NUM})\s*\)"
+)
+
+
+def parse_points(text: object, max_points: int | None = 3) -> list[tuple[float, float]]:
+    """Every ``(x,y)`` in reading order, at most ``max_points``; non-text gives ``[]``."""
+    if not isinstance(text, str):
+        return []
+    pts: list[tuple[float, float]] = []
+    for m in _POINT_RE.finditer(text):
+        x, y = float(m.group(1)), float(m.group(2))
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        pts.append((x, y))
+        if max_points is not None and len(pts) >= max_points:
+            break
+    return pts
+
+
+def parse_objects_with_motion(text: object, max_objects: int = 3) -> list[tuple[
+        tuple[float, float], int, tuple[float, float]]]:
+    """NQ5/NQ7 objects: (location, action index or -1, first future waypoint); at most 3."""
+    if not isinstance(text, str):
+        return []
+    out: list[tuple[tuple[float, float], int, tuple[float, float]]] = []
+    for m in _MOVING_RE.finditer(text):
+        vals = [float(m.group(i)) for i in (1, 2, 4, 5)]
+        if not all(np.isfinite(v) for v in vals):
+            continue
+        action = ACTION_CLASSES.index(m.group(3)) if m.group(3) else -1
+        out.append(((vals[0], vals[1]), action, (vals[2], vals[3])))
+        if len(out) >= max_objects:
+            break
+    return out
+
+
+def asserts_object(text: object) -> bool:
+    """Official NQ4 existence rule: an answer asserts an object iff it lacks ``There is no``."""
+    return isinstance(text, str) and "There is no" not in text
+
+
+def parse_nq6_notable(text: object) -> int:
+    """1 = ``is a notable object``, 0 = ``is a not notable object``, -1 = neither (wrong)."""
+    if not isinstance(text, str):
+        return -1
+    if "is a not notable" in text:
+        return 0
+    if "is a notable" in text:
+        return 1
+    return -1
+
+
+_SPEED_ORDER: tuple[str, ...] = ("fast", "moderate", "very slow", "slow", "stop")
+_STEER_ORDER: tuple[str, ...] = ("straight", "slightly left", "slightly right", "left", "right")
+
+
+def parse_speed_steering(text: object) -> tuple[int, int]:
+    """(speed index, steering index); first class found in the official order; defaults stop /
+    straight when none is found."""
+    s = text if isinstance(text, str) else ""
+    speed = next((SPEED_CLASSES.index(c) for c in _SPEED_ORDER if c in s), SPEED_CLASSES.index("stop"))
+    steer = next(
+        (STEERING_CLASSES.index(c) for c in _STEER_ORDER if c in s), STEERING_CLASSES.index("straight")
+    )
+    return speed, steer
+
+
+def parse_trajectory(text: object, num_waypoints: int = 6) -> tuple[np.ndarray, bool]:
+    """(num_waypoints, 2) waypoints and whether all were parsed; missing ones are (0, 0)."""
+    pts = parse_points(text, max_points=num_waypoints)
+    out = np.zeros((num_waypoints, 2), dtype=np.float64)
+    if pts:
+        out[: len(pts)] = np.asarray(pts, dtype=np.float64)
+    return out, len(pts) == num_waypoints
