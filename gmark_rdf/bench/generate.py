@@ -60,13 +60,13 @@ class QuestionSet:
 class _AskerState:
     """Everything the nine answers of one asker at one frame need."""
 
-    loc: np.ndarray            # (2,) asker location, ego frame
-    te: np.ndarray             # (30, 2) asker future, ego frame
-    ts: np.ndarray             # (30, 2) asker future, own frame
+    loc: np.ndarray  # (2,) asker location, ego frame
+    te: np.ndarray  # (30, 2) asker future, ego frame
+    ts: np.ndarray  # (30, 2) asker future, own frame
     notable: tuple[Notable, ...]
-    futures: tuple[np.ndarray, ...]   # (30, 2) per notable object
+    futures: tuple[np.ndarray, ...]  # (30, 2) per notable object
     actions: tuple[int, ...]
-    other_idx: int             # index in notable of the other CAV, or -1
+    other_idx: int  # index in notable of the other CAV, or -1
     occluders: tuple[int, ...]
 
 
@@ -113,10 +113,13 @@ def _future_boxes(frames: Sequence[KitFrame], asker_te: np.ndarray) -> tuple:
         xy = compute_transform_points(rel, fk.boxes[:, :2]).astype(np.float64)
         dyaw = float(np.arctan2(rel[1, 0], rel[0, 0]))
         keep = np.linalg.norm(xy - asker_te[k - 1], axis=1) >= SELF_BOX_RADIUS_M
-        out.append(tuple(
-            (float(x), float(y), float(b[3]), float(b[4]), float(b[6] + dyaw))
-            for (x, y), b, kp in zip(xy, fk.boxes, keep, strict=True) if kp
-        ))
+        out.append(
+            tuple(
+                (float(x), float(y), float(b[3]), float(b[4]), float(b[6] + dyaw))
+                for (x, y), b, kp in zip(xy, fk.boxes, keep, strict=True)
+                if kp
+            )
+        )
     return tuple(out)
 
 
@@ -130,31 +133,57 @@ def _frame_state(frames: Sequence[KitFrame], local_index: int, rules: Rules) -> 
     tss: dict[str, np.ndarray] = {}
     for c in ASKERS:
         p_c = _pose(f0, c)
-        locs[c] = (np.zeros(2) if c == "ego"
-                   else compute_relative_pose(p_c, p_e)[:2, 3].astype(np.float64))
-        tes[c] = np.stack([compute_relative_pose(_pose(frames[k], c), p_e)[:2, 3]
-                           for k in range(1, HORIZON_STEPS + 1)]).astype(np.float64)
-        tss[c] = np.stack([compute_relative_pose(_pose(frames[k], c), p_c)[:2, 3]
-                           for k in range(1, HORIZON_STEPS + 1)]).astype(np.float64)
+        locs[c] = (
+            np.zeros(2) if c == "ego" else compute_relative_pose(p_c, p_e)[:2, 3].astype(np.float64)
+        )
+        tes[c] = np.stack(
+            [
+                compute_relative_pose(_pose(frames[k], c), p_e)[:2, 3]
+                for k in range(1, HORIZON_STEPS + 1)
+            ]
+        ).astype(np.float64)
+        tss[c] = np.stack(
+            [
+                compute_relative_pose(_pose(frames[k], c), p_c)[:2, 3]
+                for k in range(1, HORIZON_STEPS + 1)
+            ]
+        ).astype(np.float64)
     askers: dict[str, _AskerState] = {}
     for c in ASKERS:
         rel_c = compute_relative_pose(_pose(f0, c), p_e)
         heading = rel_c[:2, 0].astype(np.float64)
-        notable = compute_notable_objects(tes[c], centers, f0.ids, locs[c], rules=rules,
-                                          asker_heading=heading)
+        notable = compute_notable_objects(
+            tes[c], centers, f0.ids, locs[c], rules=rules, asker_heading=heading
+        )
         futures = tuple(_object_future(frames, n.object_id, centers[n.index]) for n in notable)
-        actions = tuple(compute_action(centers[n.index], fut)
-                        for n, fut in zip(notable, futures, strict=True))
+        actions = tuple(
+            compute_action(centers[n.index], fut) for n, fut in zip(notable, futures, strict=True)
+        )
         other = locs[_other(c)]
-        other_idx = next((i for i, n in enumerate(notable)
-                          if np.hypot(*(other - centers[n.index])) < OTHER_CAV_MATCH_M), -1)
+        other_idx = next(
+            (
+                i
+                for i, n in enumerate(notable)
+                if np.hypot(*(other - centers[n.index])) < OTHER_CAV_MATCH_M
+            ),
+            -1,
+        )
         viewpoint = locs["1"] if rules.nq2_viewpoint_is_cav1 else locs[c]
         occ = compute_occluders(viewpoint, centers, corners, rules=rules)
-        askers[c] = _AskerState(loc=locs[c], te=tes[c], ts=tss[c], notable=tuple(notable),
-                                futures=futures, actions=actions, other_idx=other_idx,
-                                occluders=tuple(occ))
+        askers[c] = _AskerState(
+            loc=locs[c],
+            te=tes[c],
+            ts=tss[c],
+            notable=tuple(notable),
+            futures=futures,
+            actions=actions,
+            other_idx=other_idx,
+            occluders=tuple(occ),
+        )
     return _FrameState(
-        frame=f0, local_index=local_index, askers=askers,
+        frame=f0,
+        local_index=local_index,
+        askers=askers,
         pose_ego=tuple(float(v) for v in np.asarray(f0.pose_ego, np.float32).ravel()),
         pose_cav1=tuple(float(v) for v in np.asarray(f0.pose_cav1, np.float32).ravel()),
         future_boxes={c: _future_boxes(frames, tes[c]) for c in ASKERS},
@@ -199,8 +228,11 @@ def _nq6_answer(fs: _FrameState, c: str) -> str:
     o = _other(c)
     other = fs.askers[o]
     return T.answer_nq6(
-        other_cav=o, location=_xy(other.loc), action=compute_action(other.loc, other.te),
-        future=_xy(other.te[29]), is_notable=fs.askers[c].other_idx >= 0,
+        other_cav=o,
+        location=_xy(other.loc),
+        action=compute_action(other.loc, other.te),
+        future=_xy(other.te[29]),
+        is_notable=fs.askers[c].other_idx >= 0,
     )
 
 
@@ -243,13 +275,21 @@ def _texts(fs: _FrameState, c: str, rules: Rules) -> dict[int, tuple[str, str]]:
     q[5] += ctx + T.CONTEXT_PHRASE_NQ5 + _nq4_sentences(fs, c, trailing_empty=True)
     o = _other(c)
     phrase6 = T.CONTEXT_PHRASE_NQ6.format(
-        name=T.CAV_NAMES[o], loc=T.format_point(*_xy(fs.askers[o].loc)),
+        name=T.CAV_NAMES[o],
+        loc=T.format_point(*_xy(fs.askers[o].loc)),
         te6=T.format_future(fs.askers[o].te, 6),
     )
     q[6] += ctx + phrase6 + _nq4_sentences(fs, c, trailing_empty=True)
     nq5_ctx = _moving_objects(fs, c, substitute=not rules.nq7_context_without_substitution)
-    q[7] += ctx + ("".join(T.sentence_moving_object(m) for m in nq5_ctx) if nq5_ctx
-                   else "There is no notable object. ") + ans[6]
+    q[7] += (
+        ctx
+        + (
+            "".join(T.sentence_moving_object(m) for m in nq5_ctx)
+            if nq5_ctx
+            else "There is no notable object. "
+        )
+        + ans[6]
+    )
     q[8] += ctx + T.CONTEXT_PHRASE_NQ8.format(te6=te6) + ans[7]
     q[9] += ctx + T.CONTEXT_PHRASE_NQ9 + ans[8]
     return {n: (q[n], ans[n]) for n in range(1, 10)}
@@ -270,11 +310,14 @@ def _records_for(fs: _FrameState, c: str, rules: Rules, next_ids: dict[int, int]
     other = fs.askers[_other(c)]
     gap = float(np.hypot(*(other.loc - a.loc)))
     base = dict(
-        scenario_index=fs.frame.scene_index, local_timestamp_index=fs.local_index,
-        global_timestamp_index=fs.frame.global_frame, asker_cav_id=c,
+        scenario_index=fs.frame.scene_index,
+        local_timestamp_index=fs.local_index,
+        global_timestamp_index=fs.frame.global_frame,
+        asker_cav_id=c,
         future_trajectory_str_in_ego=T.format_future(a.te, 6),
         future_trajectory_str_in_self=T.format_future(a.ts, 6),
-        cav_ego_lidar_pose=fs.pose_ego, cav_1_lidar_pose=fs.pose_cav1,
+        cav_ego_lidar_pose=fs.pose_ego,
+        cav_1_lidar_pose=fs.pose_cav1,
     )
     out = []
     for node in range(1, 10):
@@ -284,19 +327,28 @@ def _records_for(fs: _FrameState, c: str, rules: Rules, next_ids: dict[int, int]
         if node == 6:
             extra["qa_sub_type"] = (compute_action(other.loc, other.te),)
         elif node in (8, 9):
-            extra.update(qa_sub_type=ss.speed_idx * 5 + ss.steering_idx,
-                         suggested_speed_idx=ss.speed_idx, suggested_steering_idx=ss.steering_idx,
-                         dist=ss.dist, angle=ss.angle_deg)
+            extra.update(
+                qa_sub_type=ss.speed_idx * 5 + ss.steering_idx,
+                suggested_speed_idx=ss.speed_idx,
+                suggested_steering_idx=ss.steering_idx,
+                dist=ss.dist,
+                angle=ss.angle_deg,
+            )
         else:
             extra["qa_sub_type"] = actions
         if node == 7:
-            extra.update(has_nearby_cav=tuple((k, gap < k) for k in NEARBY_CAV_RADII_M),
-                         another_cav_is_notable_object=a.other_idx)
+            extra.update(
+                has_nearby_cav=tuple((k, gap < k) for k in NEARBY_CAV_RADII_M),
+                another_cav_is_notable_object=a.other_idx,
+            )
         if node == 9:
             extra["future_boxes_bev"] = fs.future_boxes[c]
         question, answer = texts[node]
-        out.append(QARecord(id=next_ids[node], node=node, question=question, answer=answer,
-                            **base, **extra))  # type: ignore[arg-type]
+        out.append(
+            QARecord(
+                id=next_ids[node], node=node, question=question, answer=answer, **base, **extra
+            )
+        )  # type: ignore[arg-type]
         next_ids[node] += 1
     return out
 
@@ -327,7 +379,9 @@ def _windows(frames: list[KitFrame]) -> tuple[list[tuple[list[KitFrame], int]], 
 
 
 def generate_question_set(
-    frames: Iterable[dict[str, object] | KitFrame], *, rules: str | Rules = "official",
+    frames: Iterable[dict[str, object] | KitFrame],
+    *,
+    rules: str | Rules = "official",
 ) -> QuestionSet:
     """All NQ1–NQ9 records of a kit, with counts of used and skipped frames."""
     r = get_rules(rules)
@@ -341,12 +395,15 @@ def generate_question_set(
             for rec in _records_for(fs, c, r, next_ids):
                 per_node[rec.node].append(rec)
     records = tuple(rec for n in range(1, 10) for rec in per_node[n])
-    return QuestionSet(records=records, n_frames=len(parsed), n_frames_used=len(windows),
-                       n_frames_skipped=skipped)
+    return QuestionSet(
+        records=records, n_frames=len(parsed), n_frames_used=len(windows), n_frames_skipped=skipped
+    )
 
 
 def generate_questions(
-    frames: Iterable[dict[str, object] | KitFrame], *, rules: str | Rules = "official",
+    frames: Iterable[dict[str, object] | KitFrame],
+    *,
+    rules: str | Rules = "official",
 ) -> list[QARecord]:
     """NQ1–NQ9 question records of every usable frame (see module docstring)."""
     return list(generate_question_set(frames, rules=rules).records)
@@ -365,13 +422,51 @@ def chain_context(record: QARecord, parent_texts: Sequence[str]) -> QARecord:
         old = record.question.split(T.CONTEXT_MARKER, 1)[1]
         phrase = old.split("Notable object context: ", 1)[0] + "Notable object context: "
     elif record.node == 9:
-        parts = "".join((T.CONTEXT_PHRASE_NQ9 if "speed" in t else "") + t + " "
-                        for t in parent_texts)
+        parts = "".join(
+            (T.CONTEXT_PHRASE_NQ9 if "speed" in t else "") + t + " " for t in parent_texts
+        )
         return replace(record, question=body + T.CONTEXT_MARKER + parts)
     elif record.node == 8:
         phrase = T.CONTEXT_PHRASE_NQ8.format(te6=record.future_trajectory_str_in_ego)
     else:
-        phrase = {3: T.CONTEXT_PHRASE_NQ3, 4: T.CONTEXT_PHRASE_NQ4, 5: T.CONTEXT_PHRASE_NQ5,
-                  7: T.CONTEXT_PHRASE_NQ7}[record.node]
+        phrase = {
+            3: T.CONTEXT_PHRASE_NQ3,
+            4: T.CONTEXT_PHRASE_NQ4,
+            5: T.CONTEXT_PHRASE_NQ5,
+            7: T.CONTEXT_PHRASE_NQ7,
+        }[record.node]
     context = T.CONTEXT_MARKER + phrase + "".join(t + " " for t in parent_texts)
     return replace(record, question=body + context)
+
+
+# --- ground-truth boxes for the NQ9 collision rate ----------------------------------------------
+
+
+def future_boxes_from_kit(
+    frames: Iterable[dict[str, object] | KitFrame],
+    records: Iterable[QARecord],
+) -> dict[tuple[int, int], tuple]:
+    """For each NQ9 record whose frame window (t … t+30, with poses) is in the kit: the boxes
+    per waypoint frame in ego(t), asker's own body left out (as stored by the generator).
+    Records are located by (scenario_index, local_timestamp_index)."""
+    by_scene: dict[int, dict[int, KitFrame]] = {}
+    for f in _as_frames(frames):
+        by_scene.setdefault(f.scene_index, {})[f.frame] = f
+    out: dict[tuple[int, int], tuple] = {}
+    for rec in records:
+        table = by_scene.get(rec.scenario_index)
+        if rec.node != 9 or not table:
+            continue
+        t = min(table) + rec.local_timestamp_index
+        window = [table.get(t + k) for k in range(HORIZON_STEPS + 1)]
+        if not all(w is not None and w.has_poses for w in window):
+            continue
+        p_e = _pose(window[0], "ego")  # type: ignore[arg-type]
+        te = np.stack(
+            [
+                compute_relative_pose(_pose(window[k], rec.asker_cav_id), p_e)[:2, 3]  # type: ignore[arg-type]
+                for k in range(1, HORIZON_STEPS + 1)
+            ]
+        ).astype(np.float64)
+        out[rec.key] = _future_boxes(window, te)  # type: ignore[arg-type]
+    return out

@@ -49,9 +49,9 @@ def compute_box_corners_bev(boxes: np.ndarray) -> np.ndarray:
     b = np.asarray(boxes, dtype=np.float64)
     if b.ndim == 1:
         b = b[None]
-    x, y, l, w, yaw = b[:, 0], b[:, 1], b[:, 2], b[:, 3], b[:, 4]
+    x, y, length, w, yaw = b[:, 0], b[:, 1], b[:, 2], b[:, 3], b[:, 4]
     local = np.array([[0.5, 0.5], [0.5, -0.5], [-0.5, -0.5], [-0.5, 0.5]])
-    dx = local[None, :, 0] * l[:, None]
+    dx = local[None, :, 0] * length[:, None]
     dy = local[None, :, 1] * w[:, None]
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     return np.stack([x[:, None] + c * dx - s * dy, y[:, None] + s * dx + c * dy], axis=2)
@@ -124,8 +124,13 @@ class Notable:
 
 
 def compute_notable_objects(
-    te30: np.ndarray, centers: np.ndarray, ids: np.ndarray, asker_xy: np.ndarray, *,
-    rules: Rules, asker_heading: np.ndarray | None = None,
+    te30: np.ndarray,
+    centers: np.ndarray,
+    ids: np.ndarray,
+    asker_xy: np.ndarray,
+    *,
+    rules: Rules,
+    asker_heading: np.ndarray | None = None,
 ) -> list[Notable]:
     """Notable objects near a 30-step future ``te30`` (30, 2) among ``centers`` (N, 2).
 
@@ -170,8 +175,9 @@ def _normalize(angles: np.ndarray) -> np.ndarray:
     return out
 
 
-def _sector(viewpoint: np.ndarray, corners: np.ndarray, rules: Rules) -> tuple[float, float, float,
-                                                                            float] | None:
+def _sector(
+    viewpoint: np.ndarray, corners: np.ndarray, rules: Rules
+) -> tuple[float, float, float, float] | None:
     """(rotation, min angle, max angle, min distance) of the shadow behind one box, or None when
     the box surrounds the viewpoint (all four quadrants; the official code asserts there)."""
     ang = np.arctan2(corners[:, 1] - viewpoint[1], corners[:, 0] - viewpoint[0])
@@ -192,7 +198,11 @@ def _sector(viewpoint: np.ndarray, corners: np.ndarray, rules: Rules) -> tuple[f
 
 
 def compute_occluders(
-    viewpoint: np.ndarray, centers: np.ndarray, corners: np.ndarray, *, rules: Rules,
+    viewpoint: np.ndarray,
+    centers: np.ndarray,
+    corners: np.ndarray,
+    *,
+    rules: Rules,
 ) -> list[int]:
     """Occluder indices, nearest first, at most 3 (BEV ``centers`` (N, 2), ``corners`` (N, 4, 2)).
 

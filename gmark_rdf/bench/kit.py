@@ -62,7 +62,9 @@ def _read_lines(path: Path) -> Iterable[tuple[int, str]]:
         with opener(path, "rt", encoding="utf-8") as fh:
             yield from enumerate(fh)
     except (OSError, EOFError) as exc:
-        raise InputError(f"{path} cannot be read as a kit ({exc}); pass a gzip JSON Lines file") from exc
+        raise InputError(
+            f"{path} cannot be read as a kit ({exc}); pass a gzip JSON Lines file"
+        ) from exc
 
 
 def load_kit_frames(path: str | Path) -> list[dict[str, object]]:
@@ -77,7 +79,11 @@ def load_kit_frames(path: str | Path) -> list[dict[str, object]]:
             except json.JSONDecodeError as exc:
                 raise InputError(
                     f"{f}: line {i + 1} is not JSON",
-                    [Problem(pointer=f"/{i}", found=line[:60], expected="one frame object per line")],
+                    [
+                        Problem(
+                            pointer=f"/{i}", found=line[:60], expected="one frame object per line"
+                        )
+                    ],
                 ) from exc
             if not isinstance(d, dict):
                 raise InputError(f"{f}: line {i + 1} is not a frame object")
@@ -93,8 +99,12 @@ def _int(v: object) -> int:
 def _pose(v: object, pointer: str, problems: list[Problem]) -> np.ndarray | None:
     if v is None:
         return None
-    ok = isinstance(v, list) and len(v) == 16 and all(
-        isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in v
+    ok = (
+        isinstance(v, list)
+        and len(v) == 16
+        and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in v
+        )
     )
     if not ok:
         problems.append(Problem(pointer=pointer, found=repr(v)[:60], expected="16 finite numbers"))
@@ -121,20 +131,35 @@ def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
         objs = []
     for j, o in enumerate(objs):
         if not isinstance(o, dict) or not isinstance(o.get("id"), int):
-            problems.append(Problem(pointer=f"{p}/objects/{j}", found=repr(o)[:60],
-                                    expected="{id, x, y, z, l, w, h, yaw_rad}"))
+            problems.append(
+                Problem(
+                    pointer=f"{p}/objects/{j}",
+                    found=repr(o)[:60],
+                    expected="{id, x, y, z, l, w, h, yaw_rad}",
+                )
+            )
             continue
         vals = [o.get(k, 0.0 if k == "z" else None) for k in _OBJECT_KEYS]
         if not all(isinstance(x, int | float) and math.isfinite(x) for x in vals):
-            problems.append(Problem(pointer=f"{p}/objects/{j}", found=repr(o)[:60],
-                                    expected="finite numbers x, y, l, w, h, yaw_rad"))
+            problems.append(
+                Problem(
+                    pointer=f"{p}/objects/{j}",
+                    found=repr(o)[:60],
+                    expected="finite numbers x, y, l, w, h, yaw_rad",
+                )
+            )
             continue
         ids.append(int(o["id"]))
         boxes.append([float(x) for x in vals])  # type: ignore[arg-type]
     vis = d.get("visible_to") or {}
     if not isinstance(vis, dict):
-        problems.append(Problem(pointer=f"{p}/visible_to", found=repr(vis)[:40],
-                                expected="{ego: [ids], cav1: [ids]}"))
+        problems.append(
+            Problem(
+                pointer=f"{p}/visible_to",
+                found=repr(vis)[:40],
+                expected="{ego: [ids], cav1: [ids]}",
+            )
+        )
         vis = {}
     poses = d.get("poses")
     pose_e = pose_1 = None
@@ -142,7 +167,9 @@ def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
         pose_e = _pose(poses.get("ego_lidar_to_world"), f"{p}/poses/ego_lidar_to_world", problems)
         pose_1 = _pose(poses.get("cav1_lidar_to_world"), f"{p}/poses/cav1_lidar_to_world", problems)
     elif poses is not None:
-        problems.append(Problem(pointer=f"{p}/poses", found=repr(poses)[:40], expected="object or null"))
+        problems.append(
+            Problem(pointer=f"{p}/poses", found=repr(poses)[:40], expected="object or null")
+        )
     if problems:
         raise InputError(f"kit frame {index} is malformed", problems)
     return KitFrame(

@@ -105,7 +105,9 @@ class _Reader:
         return f"/{self.index}/{key}"
 
     def fail(self, key: str, found: object, expected: str) -> None:
-        self.problems.append(Problem(pointer=self.ptr(key), found=repr(found)[:80], expected=expected))
+        self.problems.append(
+            Problem(pointer=self.ptr(key), found=repr(found)[:80], expected=expected)
+        )
 
     def int_(self, key: str, *, required: bool = True) -> int | None:
         v = self.d.get(key)
@@ -150,17 +152,38 @@ class _Reader:
 
 
 _KNOWN = {
-    "id", "conversations", "scenario_index", "local_timestamp_index", "global_timestamp_index",
-    "qa_sub_type", "future_trajectory_str_in_ego", "future_trajectory_str_in_self", "asker_cav_id",
-    "cav_ego_lidar_pose", "cav_1_lidar_pose", "distance_to_waypoint", "future_time",
-    "has_nearby_cav", "another_cav_is_notable_object", "suggested_speed_idx",
-    "suggested_steering_idx", "dist", "angle", "qa_type_id", FUTURE_BOXES_KEY, "outputs",
+    "id",
+    "conversations",
+    "scenario_index",
+    "local_timestamp_index",
+    "global_timestamp_index",
+    "qa_sub_type",
+    "future_trajectory_str_in_ego",
+    "future_trajectory_str_in_self",
+    "asker_cav_id",
+    "cav_ego_lidar_pose",
+    "cav_1_lidar_pose",
+    "distance_to_waypoint",
+    "future_time",
+    "has_nearby_cav",
+    "another_cav_is_notable_object",
+    "suggested_speed_idx",
+    "suggested_steering_idx",
+    "dist",
+    "angle",
+    "qa_type_id",
+    FUTURE_BOXES_KEY,
+    "outputs",
 }
 
 
 def _conversation(r: _Reader) -> tuple[str, str]:
     conv = r.d.get("conversations")
-    if not isinstance(conv, list) or len(conv) < 2 or not all(isinstance(c, dict) for c in conv[:2]):
+    if (
+        not isinstance(conv, list)
+        or len(conv) < 2
+        or not all(isinstance(c, dict) for c in conv[:2])
+    ):
         r.fail("conversations", conv, "[{from: human, value: Q}, {from: gpt, value: A}]")
         return "", ""
     q, a = conv[0].get("value"), conv[1].get("value")
@@ -187,7 +210,9 @@ def _qa_sub_type(r: _Reader) -> int | tuple[int | float, ...] | None:
         return None
     if isinstance(v, int) and not isinstance(v, bool):
         return v
-    if isinstance(v, list) and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v):
+    if isinstance(v, list) and all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in v
+    ):
         return tuple(v)
     r.fail("qa_sub_type", v, "an integer or a list of numbers")
     return None
@@ -266,9 +291,16 @@ def record_from_dict(d: object, index: int) -> QARecord:
         raise InputError(f"question record {index} is malformed", r.problems)
     extras = tuple((k, v) for k, v in d.items() if k not in _KNOWN)
     return QARecord(
-        id=rid, node=node, question=question, answer=answer, scenario_index=scen,  # type: ignore[arg-type]
-        local_timestamp_index=local, global_timestamp_index=glob, asker_cav_id=asker,  # type: ignore[arg-type]
-        extras=extras, **values,  # type: ignore[arg-type]
+        id=rid,
+        node=node,
+        question=question,
+        answer=answer,
+        scenario_index=scen,  # type: ignore[arg-type]
+        local_timestamp_index=local,
+        global_timestamp_index=glob,
+        asker_cav_id=asker,  # type: ignore[arg-type]
+        extras=extras,
+        **values,  # type: ignore[arg-type]
     )
 
 
@@ -283,7 +315,9 @@ def record_to_dict(rec: QARecord) -> dict[str, object]:
         "scenario_index": rec.scenario_index,
         "local_timestamp_index": rec.local_timestamp_index,
         "global_timestamp_index": rec.global_timestamp_index,
-        "qa_sub_type": list(rec.qa_sub_type) if isinstance(rec.qa_sub_type, tuple) else rec.qa_sub_type,
+        "qa_sub_type": list(rec.qa_sub_type)
+        if isinstance(rec.qa_sub_type, tuple)
+        else rec.qa_sub_type,
     }
     if rec.node in (8, 9):
         d["suggested_speed_idx"] = rec.suggested_speed_idx
@@ -340,8 +374,14 @@ def load_questions(path: str | Path) -> list[QARecord]:
         if rec.key in seen:
             raise InputError(
                 f"{path}: duplicate id {rec.id} in NQ{rec.node}",
-                [Problem(pointer=f"/{i}/id", found=str(rec.id),
-                         expected=f"an id unique within NQ{rec.node} (first at record {seen[rec.key]})")],
+                [
+                    Problem(
+                        pointer=f"/{i}/id",
+                        found=str(rec.id),
+                        expected=f"an id unique within NQ{rec.node} "
+                        f"(first at record {seen[rec.key]})",
+                    )
+                ],
             )
         seen[rec.key] = i
     return records
@@ -355,7 +395,13 @@ def _answer_from_dict(d: object, index: int) -> AnswerRecord:
     if not isinstance(d, dict):
         raise InputError(
             f"answer line {index + 1} is not a JSON object",
-            [Problem(pointer=f"/{index}", found=type(d).__name__, expected="an object with id, outputs")],
+            [
+                Problem(
+                    pointer=f"/{index}",
+                    found=type(d).__name__,
+                    expected="an object with id, outputs",
+                )
+            ],
         )
     r = _Reader(d, index, "answer")
     rid = r.int_("id")

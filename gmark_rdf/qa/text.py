@@ -78,7 +78,8 @@ def _object_sentences(template: str, points: Sequence[Sequence[float]], empty: s
 def answer_nq1(points: Sequence[Sequence[float]]) -> str:
     """Notable objects visible to the asker near its planned trajectory."""
     return _object_sentences(
-        "There is a car at {loc} visible to you. ", points,
+        "There is a car at {loc} visible to you. ",
+        points,
         "There is no notable object visible to you.",
     )
 
@@ -86,7 +87,8 @@ def answer_nq1(points: Sequence[Sequence[float]]) -> str:
 def answer_nq2(points: Sequence[Sequence[float]]) -> str:
     """Objects obstructing the asker's view."""
     return _object_sentences(
-        "There is a car at {loc} obstructing your view. ", points,
+        "There is a car at {loc} obstructing your view. ",
+        points,
         "There is no object obstructing your view.",
     )
 
@@ -94,7 +96,8 @@ def answer_nq2(points: Sequence[Sequence[float]]) -> str:
 def answer_nq3(points: Sequence[Sequence[float]]) -> str:
     """Notable objects invisible to the asker near its planned trajectory."""
     return _object_sentences(
-        "There is a car at {loc} invisible to you. ", points,
+        "There is a car at {loc} invisible to you. ",
+        points,
         "There is no notable object invisible to you.",
     )
 
@@ -138,8 +141,12 @@ def answer_nq7(objects: Sequence[MovingObject]) -> str:
 
 
 def answer_nq6(
-    *, other_cav: str, location: tuple[float, float], action: int,
-    future: tuple[float, float], is_notable: bool,
+    *,
+    other_cav: str,
+    location: tuple[float, float],
+    action: int,
+    future: tuple[float, float],
+    is_notable: bool,
 ) -> str:
     """The other CAV's location, action and planned (1-waypoint) future, and its notability."""
     name = CAV_NAMES[other_cav]
@@ -176,22 +183,39 @@ def question_prefix(asker: str, location: tuple[float, float]) -> str:
     return f"I am {CAV_NAMES[asker]} at {format_point(*location)}. "
 
 
-QUESTION_BODY_NQ1 = "What are the notable objects visible to me near my planned future trajectory {te6}? "
-QUESTION_BODY_NQ2 = "What objects might obstruct my view?"
-QUESTION_BODY_NQ3 = "What are the notable objects invisible to me near my planned future trajectory {te6}? "
-QUESTION_BODY_NQ4 = "Is there anything I need to be aware of if my planned future trajectory is {te6}? "
-QUESTION_BODY_NQ5 = (
-    "Where might those notable objects move in the future if my planned future trajectory is {te6}? "
+QUESTION_BODY_NQ1 = (
+    "What are the notable objects visible to me near my planned future trajectory {te6}? "
 )
-QUESTION_BODY_NQ6 = "Where might other CAVs move in the future given their planned future trajectories? "
+QUESTION_BODY_NQ2 = "What objects might obstruct my view?"
+QUESTION_BODY_NQ3 = (
+    "What are the notable objects invisible to me near my planned future trajectory {te6}? "
+)
+QUESTION_BODY_NQ4 = (
+    "Is there anything I need to be aware of if my planned future trajectory is {te6}? "
+)
+QUESTION_BODY_NQ5 = (
+    "Where might those notable objects move in the future "
+    "if my planned future trajectory is {te6}? "
+)
+QUESTION_BODY_NQ6 = (
+    "Where might other CAVs move in the future given their planned future trajectories? "
+)
 QUESTION_BODY_NQ8 = (
     "What are the suggested speed and steering settings to avoid collision with nearby objects? "
 )
-QUESTION_BODY_NQ9 = "What is the suggested future trajectory to avoid collision with nearby objects? "
+QUESTION_BODY_NQ9 = (
+    "What is the suggested future trajectory to avoid collision with nearby objects? "
+)
 
 QUESTION_BODIES: dict[int, str] = {
-    1: QUESTION_BODY_NQ1, 2: QUESTION_BODY_NQ2, 3: QUESTION_BODY_NQ3, 4: QUESTION_BODY_NQ4,
-    5: QUESTION_BODY_NQ5, 6: QUESTION_BODY_NQ6, 7: QUESTION_BODY_NQ5, 8: QUESTION_BODY_NQ8,
+    1: QUESTION_BODY_NQ1,
+    2: QUESTION_BODY_NQ2,
+    3: QUESTION_BODY_NQ3,
+    4: QUESTION_BODY_NQ4,
+    5: QUESTION_BODY_NQ5,
+    6: QUESTION_BODY_NQ6,
+    7: QUESTION_BODY_NQ5,
+    8: QUESTION_BODY_NQ8,
     9: QUESTION_BODY_NQ9,
 }
 
@@ -200,7 +224,9 @@ CONTEXT_MARKER = "Context: "
 CONTEXT_PHRASE_NQ3 = "What objects might obstruct my view? "
 CONTEXT_PHRASE_NQ4 = "Is there anything I need to be aware of given my planned future trajectory? "
 CONTEXT_PHRASE_NQ5 = CONTEXT_PHRASE_NQ4
-CONTEXT_PHRASE_NQ6 = "{name} is at {loc}. Its planned future trajectory is {te6}. Notable object context: "
+CONTEXT_PHRASE_NQ6 = (
+    "{name} is at {loc}. Its planned future trajectory is {te6}. Notable object context: "
+)
 CONTEXT_PHRASE_NQ7 = ""
 CONTEXT_PHRASE_NQ8 = QUESTION_BODY_NQ5
 CONTEXT_PHRASE_NQ9 = QUESTION_BODY_NQ8
@@ -260,8 +286,9 @@ def parse_points(text: object, max_points: int | None = 3) -> list[tuple[float, 
     return pts
 
 
-def parse_objects_with_motion(text: object, max_objects: int = 3) -> list[tuple[
-        tuple[float, float], int, tuple[float, float]]]:
+def parse_objects_with_motion(
+    text: object, max_objects: int = 3
+) -> list[tuple[tuple[float, float], int, tuple[float, float]]]:
     """NQ5/NQ7 objects: (location, action index or -1, first future waypoint); at most 3."""
     if not isinstance(text, str):
         return []
@@ -301,9 +328,12 @@ def parse_speed_steering(text: object) -> tuple[int, int]:
     """(speed index, steering index); first class found in the official order; defaults stop /
     straight when none is found."""
     s = text if isinstance(text, str) else ""
-    speed = next((SPEED_CLASSES.index(c) for c in _SPEED_ORDER if c in s), SPEED_CLASSES.index("stop"))
+    speed = next(
+        (SPEED_CLASSES.index(c) for c in _SPEED_ORDER if c in s), SPEED_CLASSES.index("stop")
+    )
     steer = next(
-        (STEERING_CLASSES.index(c) for c in _STEER_ORDER if c in s), STEERING_CLASSES.index("straight")
+        (STEERING_CLASSES.index(c) for c in _STEER_ORDER if c in s),
+        STEERING_CLASSES.index("straight"),
     )
     return speed, steer
 
