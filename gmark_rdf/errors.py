@@ -1,0 +1,60 @@
+"""The error hierarchy. One root, a few meaningful kinds; messages say what to do next.
+
+The CLI maps these to exit codes and the service to HTTP statuses, each in exactly one place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Problem:
+    """One thing wrong with an input: where (JSON pointer), what was found, what is accepted."""
+
+    pointer: str
+    found: str
+    expected: str
+
+    def to_dict(self) -> dict[str, str]:
+        return {"pointer": self.pointer, "found": self.found, "expected": self.expected}
+
+
+class GmarkError(Exception):
+    """Root of every error gmark-rdf raises on purpose."""
+
+
+class InputError(GmarkError):
+    """The user's input is wrong. Carries the list of problems; nothing was stored."""
+
+    def __init__(self, message: str, problems: list[Problem] | None = None) -> None:
+        super().__init__(message)
+        self.problems: list[Problem] = list(problems or [])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"error": str(self), "problems": [p.to_dict() for p in self.problems]}
+
+
+class SceneError(InputError):
+    """A scene JSON broke the contract of SCENE_FORMAT.md (version 1)."""
+
+
+class QueryError(InputError):
+    """A SPARQL query was refused (syntax, forbidden operation) or its bindings were wrong."""
+
+
+class NotFoundError(GmarkError):
+    """A scene, hypothesis or task that was asked for does not exist."""
+
+
+class QueryLimitError(GmarkError):
+    """A query ran past its time limit or row cap and was cut off."""
+
+
+class StoreUnavailableError(GmarkError):
+    """The triple store cannot be reached now; retry later. Nothing was lost."""
+
+
+class ConfigError(GmarkError):
+    """A configuration value is out of its accepted range."""

@@ -1,0 +1,246 @@
+"""Q1–Q4 retrieval heads: by SPARQL over a scene graph (``queries/q*.rq``), and the same rules
+evaluated directly on the in-memory KG (the fast path; tests hold the two equal).
+
+Q4 "aware": hypotheses near the asker's planned path (< radius, segments), not behind it, not its
+own body, confidence >= min_confidence; the 3 nearest to the path, ordered by distance to the ego
+origin. Q1 / Q3: the visible / not-visible partition of the Q4 list. Q2: the boxes that shadow
+hypotheses hidden from the asker (vis = occluded), 3 nearest to the asker, nearest first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Final
+from urllib.parse import unquote
+
+import numpy as np
+import pyoxigraph as ox
+
+from gmark_rdf.errors import InputError, NotFoundError, Problem
+from gmark_rdf.kg.model import VISIBILITY_NAMES, EnrichedKG, Visibility
+from gmark_rdf.qa.text import answer_nq1, answer_nq2, answer_nq3, answer_nq4
+from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.sparql import double, load_query
+from gmark_rdf.rdf.store import SceneStore
+from gmark_rdf.scene.model import CLASSES
+
+TASKS: Final = ("q1", "q2", "q3", "q4")
+QUERY_FILES: Final = {"q1": "q1_visible", "q2": "q2_occluders", "q3": "q3_invisible",
+                      "q4": "q4_aware"}
+_SENTENCES: Final = {"q1": answer_nq1, "q2": answer_nq2, "q3": answer_nq3, "q4": answer_nq4}
+_TOP_K = 3
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RetrievalConfig:
+    radius_m: float = 10.0  # notable: within this of the planned path (V2V-GoT uses 10 m)
+    min_confidence: float = 0.3  # hypotheses below this are not reported
+
+    def __post_init__(self) -> None:
+        if not self.radius_m > 0:
+            raise ValueError("radius_m must be > 0")
+        if not 0.0 <= self.min_confidence <= 1.0:
+            raise ValueError("min_confidence must be in [0, 1]")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class AnswerObject:
+    """One object of an answer, traceable to its hypothesis, detections and CAVs."""
+
+    iri: str
+    kind: str  # "hypothesis" or "agent" (a CAV's own body, possible for Q2 occluders)
+    x_m: float
+    y_m: float
+    cls: str
+    visibility: str | None  # vis(h, asker) for hypotheses
+    supporting_agents: tuple[str, ...]
+    supporting_observations: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "iri": self.iri, "kind": self.kind, "x_m": self.x_m, "y_m": self.y_m,
+            "class": self.cls, "visibility": self.visibility,
+            "supporting_agents": list(self.supporting_agents),
+            "supporting_observations": list(self.supporting_observations),
+        }
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Answer:
+    task: str
+    scene_id: str
+    asker_id: str
+    objects: tuple[AnswerObject, ...]
+    sentence: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"task": self.task, "scene_id": self.scene_id, "asker": self.asker_id,
+                "answer": self.sentence, "objects": [o.to_dict() for o in self.objects]}
+
+
+def check_task(task: str) -> str:
+    t = task.lower()
+    if t not in TASKS:
+        raise InputError(f"unknown retrieval task {task!r}", [
+            Problem(pointer="/task", found=repr(task), expected="one of " + ", ".join(TASKS))])
+    return t
+
+
+def _sentence(task: str, objects: tuple[AnswerObject, ...]) -> str:
+    return _SENTENCES[task]([(o.x_m, o.y_m) for o in objects])
+
+
+# ---------------------------------------------------------------- in-memory path
+
+def answer_from_kg(kg: EnrichedKG, task: str, asker_id: str | None = None,
+                   cfg: RetrievalConfig | None = None) -> Answer:
+    """Answer ``task`` for ``asker_id`` (default: the ego) from the in-memory KG."""
+    task = check_task(task)
+    cfg = cfg or RetrievalConfig()
+    asker_id = asker_id or kg.scene.ego.agent_id
+    a = _asker_index(kg, asker_id)
+    if task == "q2":
+        idx = _occluders(kg, a, cfg)
+    else:
+        idx = _notable(kg, a, cfg)
+        if task == "q1":
+            idx = [k for k in idx if kg.visibility[k, a] == Visibility.VISIBLE]
+        elif task == "q3":
+            idx = [k for k in idx if kg.visibility[k, a] != Visibility.VISIBLE]
+    objects = tuple(_kg_object(kg, k, a) for k in idx)
+    return Answer(task=task, scene_id=kg.scene.scene_id, asker_id=asker_id, objects=objects,
+                  sentence=_sentence(task, objects))
+
+
+def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
+    try:
+        return kg.agent_index(asker_id)
+    except KeyError:
+        ids = [ag.agent_id for ag in kg.agents]
+        raise InputError(f"no agent {asker_id!r} in scene {kg.scene.scene_id!r}", [
+            Problem(pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))
+        ]) from None
+
+
+def _notable(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
+    h = kg.hypotheses
+    d = kg.path_distance_m[:, a]
+    ok = (d < cfg.radius_m) & (kg.longitudinal_m[:, a] >= 0) & ~kg.coincides[:, a] & (
+        h.confidence >= cfg.min_confidence)
+    cand = np.flatnonzero(ok)
+    keys = [iri.hypothesis_iri(kg.scene.scene_id, iri.hyp_id(int(k))) for k in cand]
+    top = sorted(range(len(cand)), key=lambda j: (d[cand[j]], keys[j]))[:_TOP_K]
+    chosen = [(int(cand[j]), keys[j]) for j in top]
+    chosen.sort(key=lambda c: (float(h.xy[c[0], 0] ** 2 + h.xy[c[0], 1] ** 2), c[1]))
+    return [c[0] for c in chosen]
+
+
+def _occluders(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
+    """Occluder labels (hypothesis index, or -2-k for agent k) nearest to the asker first."""
+    hidden = (kg.visibility[:, a] == Visibility.OCCLUDED) & (
+        kg.hypotheses.confidence >= cfg.min_confidence)
+    labels = sorted(set(kg.occluder[hidden, a].tolist()))
+    pos = np.array([kg.agents[a].pose.x_m, kg.agents[a].pose.y_m])
+    sid = kg.scene.scene_id
+
+    def key(label: int) -> tuple[float, str]:
+        xy, node = _label_xy_iri(kg, label, sid)
+        return (float((xy[0] - pos[0]) ** 2 + (xy[1] - pos[1]) ** 2), node)
+
+    return sorted(labels, key=key)[:_TOP_K]
+
+
+def _label_xy_iri(kg: EnrichedKG, label: int, sid: str) -> tuple[tuple[float, float], str]:
+    if label >= 0:
+        x, y = kg.hypotheses.xy[label].tolist()
+        return (x, y), iri.hypothesis_iri(sid, iri.hyp_id(label))
+    agent = kg.agents[-2 - label]
+    return (agent.pose.x_m, agent.pose.y_m), iri.agent_iri(sid, agent.agent_id)
+
+
+def _kg_object(kg: EnrichedKG, label: int, a: int) -> AnswerObject:
+    sid = kg.scene.scene_id
+    (x, y), node = _label_xy_iri(kg, label, sid)
+    if label < 0:
+        agent = kg.agents[-2 - label]
+        return AnswerObject(iri=node, kind="agent", x_m=x, y_m=y, cls="car", visibility=None,
+                            supporting_agents=(agent.agent_id,), supporting_observations=())
+    ev = kg.evidence
+    members = sorted(kg.hypotheses.support[label], key=lambda m: ev.observations[m].obs_id)
+    return AnswerObject(
+        iri=node, kind="hypothesis", x_m=x, y_m=y,
+        cls=CLASSES[int(kg.hypotheses.class_index[label])],
+        visibility=VISIBILITY_NAMES[int(kg.visibility[label, a])],
+        supporting_agents=tuple(sorted({ev.observations[m].agent_id for m in members})),
+        supporting_observations=tuple(ev.observations[m].obs_id for m in members),
+    )
+
+
+# ---------------------------------------------------------------- SPARQL path
+
+_VIS_NAMES: Final = {f"https://w3id.org/gmark/ns#{t}": n for t, n in
+                     zip(("Visible", "Occluded", "Uncertain"), VISIBILITY_NAMES, strict=True)}
+_CLASS_NAMES: Final = {f"https://w3id.org/gmark/ns#{c.capitalize()}": c for c in CLASSES}
+
+
+def answer_from_store(store: SceneStore, scene_id: str, task: str, asker_id: str,
+                      cfg: RetrievalConfig | None = None) -> Answer:
+    """Answer ``task`` for ``asker_id`` by the SPARQL head over the stored scene graph."""
+    task = check_task(task)
+    cfg = cfg or RetrievalConfig()
+    if not store.has_scene(scene_id):
+        raise NotFoundError(f"no scene {scene_id!r} in the store")
+    graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
+    asker = ox.NamedNode(iri.agent_iri(scene_id, asker_id))
+    known = store.select(
+        "SELECT ?a ?scene WHERE { GRAPH ?scene { ?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
+        {"scene": graph})
+    if all(r["a"] != asker for r in known):
+        ids = sorted(unquote(r["a"].value.rsplit("/", 1)[-1]) for r in known)
+        raise InputError(f"no agent {asker_id!r} in scene {scene_id!r}", [
+            Problem(pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))])
+    bindings: dict[str, Any] = {"scene": graph, "asker": asker,
+                                "minConfidence": double(cfg.min_confidence)}
+    if task != "q2":
+        bindings["radius"] = double(cfg.radius_m)
+    rows = store.select(load_query(QUERY_FILES[task]), bindings)
+    support = _support(store, graph)
+    objects = []
+    for r in rows:
+        node = r["o"] if task == "q2" else r["h"]
+        info = support.get(node.value)
+        x, y = float(r["x"].value), float(r["y"].value)
+        if info is None:  # a CAV's own body
+            objects.append(AnswerObject(
+                iri=node.value, kind="agent", x_m=x, y_m=y, cls="car", visibility=None,
+                supporting_agents=(unquote(node.value.rsplit("/", 1)[-1]),), supporting_observations=()))
+            continue
+        cls, obs = info
+        vis = _VIS_NAMES[r["vis"].value] if task != "q2" else _asker_vis(store, graph, node, asker)
+        objects.append(AnswerObject(
+            iri=node.value, kind="hypothesis", x_m=x, y_m=y, cls=cls, visibility=vis,
+            supporting_agents=tuple(sorted({agent for _, agent in obs})),
+            supporting_observations=tuple(o for o, _ in obs)))
+    objs = tuple(objects)
+    return Answer(task=task, scene_id=scene_id, asker_id=asker_id, objects=objs,
+                  sentence=_sentence(task, objs))
+
+
+def _support(store: SceneStore, graph: ox.NamedNode
+             ) -> dict[str, tuple[str, list[tuple[str, str]]]]:
+    out: dict[str, tuple[str, list[tuple[str, str]]]] = {}
+    for r in store.select(load_query("support"), {"scene": graph}):
+        cls = _CLASS_NAMES.get(r["cls"].value, "unknown")
+        out.setdefault(r["h"].value, (cls, []))[1].append((r["obsId"].value, r["agentId"].value))
+    return out
+
+
+def _asker_vis(store: SceneStore, graph: ox.NamedNode, h: ox.NamedNode, asker: ox.NamedNode
+               ) -> str | None:
+    rows = store.select(
+        "PREFIX gmark: <https://w3id.org/gmark/ns#>\n"
+        "SELECT ?vis ?scene ?h ?asker WHERE { GRAPH ?scene { ?h gmark:hasPerspective ?v . "
+        "?v gmark:forAgent ?asker ; gmark:visibility ?vis } }",
+        {"scene": graph, "h": h, "asker": asker})
+    return _VIS_NAMES[rows[0]["vis"].value] if rows else None

@@ -1,0 +1,81 @@
+"""Configuration of the KG stages: small frozen dataclasses with unit-suffixed defaults.
+
+The class gate table (ε per class, metres) is the one place association thresholds live:
+
+============  =======  ==================================================================
+class         ε (m)    why
+============  =======  ==================================================================
+car           2.0      half a car length: two cars never stand closer, centre to centre
+truck         3.0      longer body, larger centre error along it
+bus           3.5      longest body
+motorcycle    1.5
+bicycle       1.2
+pedestrian    1.0      people stand closer than a metre only in groups: stay conservative
+unknown       1.5
+============  =======  ==================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Mapping
+
+from gmark_rdf.scene.model import CLASSES
+
+DEFAULT_GATE_M: Mapping[str, float] = MappingProxyType({
+    "car": 2.0,
+    "truck": 3.0,
+    "bus": 3.5,
+    "motorcycle": 1.5,
+    "bicycle": 1.2,
+    "pedestrian": 1.0,
+    "unknown": 1.5,
+})
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class AssociationConfig:
+    """Conservative association: exact class match and distance below the class gate."""
+
+    gate_m: Mapping[str, float] = field(default_factory=lambda: DEFAULT_GATE_M)
+
+    def __post_init__(self) -> None:
+        missing = [c for c in CLASSES if c not in self.gate_m]
+        if missing:
+            raise ValueError(f"gate_m needs a gate for every class; missing: {missing}")
+        bad = {c: g for c, g in self.gate_m.items() if not g > 0}
+        if bad:
+            raise ValueError(f"gates must be > 0 metres; got {bad}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EnrichmentConfig:
+    """Thresholds of enrichment; every distance in metres."""
+
+    near_m: float = 15.0  # `near` relation: centre within this of the agent
+    near_trajectory_m: float = 10.0  # `near-trajectory`: within this of the planned path
+    path_relevant_m: float = 2.5  # `path-relevant`: inside the corridor of the planned path
+    relevance_radius_m: float = 10.0  # r_h = max(0, 1 - d_path / radius)
+    low_conflict_max: float = 0.2  # `low-conflict`: disagreement below this
+    candidate_uncertainty: float = 0.25  # extra uncertainty of single-observation candidates
+    front_half_angle_deg: float = 45.0  # front-of / behind sectors; the rest is left/right
+
+    def __post_init__(self) -> None:
+        for name in ("near_m", "near_trajectory_m", "path_relevant_m", "relevance_radius_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0 metres")
+        if not 0.0 <= self.low_conflict_max <= 1.0:
+            raise ValueError("low_conflict_max must be in [0, 1]")
+        if not 0.0 <= self.candidate_uncertainty <= 1.0:
+            raise ValueError("candidate_uncertainty must be in [0, 1]")
+        if not 0.0 < self.front_half_angle_deg < 90.0:
+            raise ValueError("front_half_angle_deg must be in (0, 90)")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class KGConfig:
+    """One pipeline configuration composing the stage configurations."""
+
+    association: AssociationConfig = field(default_factory=AssociationConfig)
+    enrichment: EnrichmentConfig = field(default_factory=EnrichmentConfig)

@@ -1,0 +1,209 @@
+"""Stage 3, enrichment: provenance, per-agent visibility, uncertainty, disagreement, relations.
+
+Definitions (all distances in metres, in the ego frame):
+
+* vis(h, a): ``visible`` if a observed h; ``occluded`` if h is inside a's sensor range, a did
+  not observe it, and a nearer box (another hypothesis or another CAV's body) shadows it along
+  the line of sight (its bearing inside the box's corner sector and farther than the box's
+  farthest corner); ``uncertain`` otherwise. Boxes that contain a's position are no occluders.
+* u_h = 1 − (1 − (1 − c_h)) (1 − min(1, spread/ε)) (1 − κ·[candidate]), κ = candidate_uncertainty.
+* γ_h = 1 − (1 − min(1, spread/ε)) (1 − class_conflict) (1 − 0.5·[free-space conflict]) where
+  class_conflict = n_other / (n_other + |S(h)|), n_other = observations of *another* class from
+  agents outside S(h) within ε of h, and a free-space conflict is a claim not supported by the
+  ego that lies in the ego's range with a clear line of sight (the ego should have seen it).
+* r_h = max(0, 1 − d_path/radius), d_path = distance to the ego's planned path, the polyline
+  from the ego's position through its waypoints (segments, not only waypoints).
+* Relations per agent a, in a's own frame: front-of |θ| ≤ θ_f, behind |θ| ≥ 180° − θ_f,
+  right-of (y > 0) / left-of otherwise; near: d < near_m; near-trajectory: d_path < near_trajectory_m;
+  path-relevant: d_path < path_relevant_m; coincides: d < 2 m (the hypothesis *is* a's body).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gmark_rdf.kg.associate import gate_array
+from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
+from gmark_rdf.kg.geometry import (
+    compute_box_corners,
+    compute_points_in_boxes,
+    compute_polyline_distance,
+    compute_shadowing,
+)
+from gmark_rdf.kg.model import EnrichedKG, Hypotheses, LocalEvidence, Sector, Status, Visibility
+from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, FloatArray
+
+COINCIDE_M = 2.0
+FREE_SPACE_WEIGHT = 0.5
+_HISTORY_FIT_POINTS = 5
+
+
+def enrich(ev: LocalEvidence, hyps: Hypotheses, cfg: EnrichmentConfig | None = None,
+           assoc: AssociationConfig | None = None) -> EnrichedKG:
+    cfg = cfg or EnrichmentConfig()
+    assoc = assoc or AssociationConfig()
+    n_h, n_a = len(hyps), len(ev.agents)
+    supported = np.zeros((n_h, n_a), dtype=bool)
+    for k, members in enumerate(hyps.support):
+        supported[k, ev.agent_index[list(members)]] = True
+    ego = next(i for i, a in enumerate(ev.agents) if a.role == "ego")
+    n_partner = supported.sum(axis=1) - supported[:, ego]
+    status = np.where(supported[:, ego],
+                      np.where(n_partner > 0, Status.COOPERATIVE, Status.EGO_ONLY),
+                      Status.PARTNER_ONLY).astype(np.int64)
+
+    pos = np.array([(a.pose.x_m, a.pose.y_m) for a in ev.agents]).reshape(n_a, 2)
+    yaw = np.array([a.pose.yaw_rad for a in ev.agents])
+    rel = hyps.xy[:, None, :] - pos[None, :, :]  # (H, A, 2)
+    distance = np.linalg.norm(rel, axis=2)
+    c, s = np.cos(yaw), np.sin(yaw)
+    lon = rel[..., 0] * c + rel[..., 1] * s
+    lat = -rel[..., 0] * s + rel[..., 1] * c
+    theta = np.degrees(np.arctan2(lat, lon))
+    front = cfg.front_half_angle_deg
+    sector = np.where(np.abs(theta) <= front, Sector.FRONT,
+                      np.where(np.abs(theta) >= 180.0 - front, Sector.BEHIND,
+                               np.where(lat > 0, Sector.RIGHT, Sector.LEFT))).astype(np.int64)
+
+    visibility, occluder = _visibility(ev, hyps, supported, pos, yaw, distance)
+
+    path_d = np.full((n_h, n_a), np.inf)
+    path_t = np.full((n_h, n_a), np.nan)
+    for i, agent in enumerate(ev.agents):
+        if len(agent.planned_trajectory) and n_h:
+            poly = np.vstack([pos[i], agent.planned_trajectory])
+            d, along = compute_polyline_distance(hyps.xy, poly)
+            path_d[:, i] = d
+            path_t[:, i] = along * agent.trajectory_dt_s
+
+    eps = gate_array(assoc)[hyps.class_index]
+    geo = np.minimum(1.0, hyps.spread_m / eps)
+    class_conflict = _class_conflict(ev, hyps, eps)
+    ego_range = ev.agents[ego].sensor_range_m
+    free_space = (~supported[:, ego]) & (visibility[:, ego] == Visibility.UNCERTAIN) & (
+        distance[:, ego] <= ego_range)
+    disagreement = 1.0 - (1.0 - geo) * (1.0 - class_conflict) * (
+        1.0 - FREE_SPACE_WEIGHT * free_space)
+    uncertainty = 1.0 - hyps.confidence * (1.0 - geo) * (
+        1.0 - cfg.candidate_uncertainty * hyps.is_candidate)
+    velocity, history = _motion(ev, hyps)
+    relevance = np.maximum(0.0, 1.0 - path_d[:, ego] / cfg.relevance_radius_m)
+
+    return EnrichedKG(
+        evidence=ev,
+        hypotheses=hyps,
+        supported_by=supported,
+        status=status,
+        visibility=visibility,
+        occluder=occluder,
+        distance_m=distance,
+        longitudinal_m=lon,
+        lateral_m=lat,
+        sector=sector,
+        near=distance < cfg.near_m,
+        coincides=distance < COINCIDE_M,
+        path_distance_m=path_d,
+        path_time_s=path_t,
+        near_trajectory=path_d < cfg.near_trajectory_m,
+        path_relevant=path_d < cfg.path_relevant_m,
+        relevance=relevance,
+        uncertainty=uncertainty,
+        disagreement=disagreement,
+        class_conflict=class_conflict,
+        free_space_conflict=free_space,
+        cooperative=supported.sum(axis=1) >= 2,
+        low_conflict=disagreement < cfg.low_conflict_max,
+        velocity_mps=velocity,
+        history_xy=history,
+    )
+
+
+def _visibility(ev: LocalEvidence, hyps: Hypotheses, supported: np.ndarray, pos: FloatArray,
+                yaw: FloatArray, distance: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+    """vis(h, a) codes and the nearest occluder (hypothesis index, or -2-k for agent k's body)."""
+    n_h, n_a = supported.shape
+    visibility = np.where(supported, Visibility.VISIBLE, Visibility.UNCERTAIN).astype(np.int64)
+    occluder = np.full((n_h, n_a), -1, dtype=np.int64)
+    if n_h == 0:
+        return visibility, occluder
+    body_l = np.full(n_a, AGENT_BODY_SIZE_M[0])
+    body_w = np.full(n_a, AGENT_BODY_SIZE_M[1])
+    centres = np.vstack([hyps.xy, pos])
+    length = np.concatenate([hyps.size_m[:, 0], body_l])
+    width = np.concatenate([hyps.size_m[:, 1], body_w])
+    heading = np.concatenate([hyps.yaw_rad, yaw])
+    corners = compute_box_corners(centres, length, width, heading)
+    contains = compute_points_in_boxes(pos, centres, length, width, heading, margin_m=0.5)  # (A, O)
+    labels = np.concatenate([np.arange(n_h), -2 - np.arange(n_a)])
+    for a, agent in enumerate(ev.agents):
+        targets = np.flatnonzero(~supported[:, a] & (distance[:, a] <= agent.sensor_range_m))
+        if len(targets) == 0:
+            continue
+        blockers = ~contains[a]
+        blockers[n_h + a] = False  # an agent's own body never hides anything from itself
+        blockers[:n_h] &= distance[:, a] >= COINCIDE_M
+        shadow = compute_shadowing(pos[a], corners, centres, hyps.xy[targets], blockers)
+        shadow[np.arange(len(targets)), targets] = np.inf  # no box shadows itself
+        best = np.argmin(shadow, axis=1)
+        hidden = np.isfinite(shadow[np.arange(len(targets)), best])
+        visibility[targets[hidden], a] = Visibility.OCCLUDED
+        occluder[targets[hidden], a] = labels[best[hidden]]
+    return visibility, occluder
+
+
+def _class_conflict(ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray) -> FloatArray:
+    out = np.zeros(len(hyps))
+    if len(hyps) == 0 or len(ev.observations) == 0:
+        return out
+    tree = cKDTree(ev.xy)
+    near = tree.query_ball_point(hyps.xy, r=eps)
+    for k, found in enumerate(near):
+        if len(found) <= len(hyps.support[k]):
+            continue
+        own_agents = set(ev.agent_index[list(hyps.support[k])].tolist())
+        cls = hyps.class_index[k]
+        others = sum(
+            1 for m in found
+            if ev.class_index[m] != cls and int(ev.agent_index[m]) not in own_agents
+            and math.dist(ev.xy[m], hyps.xy[k]) < eps[k]
+        )
+        out[k] = others / (others + len(hyps.support[k]))
+    return out
+
+
+def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[FloatArray, ...]]:
+    """Velocity per hypothesis (reported, else fitted on its track history) and the track."""
+    scene = ev.scene
+    tracks: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
+    for frame in scene.history:
+        for agent in frame.agents:
+            for o in agent.observations:
+                if o.track_id is not None:
+                    tracks.setdefault((agent.agent_id, o.track_id), []).append(
+                        (frame.timestamp_s, o.x_m, o.y_m))
+    velocity = np.full((len(hyps), 2), np.nan)
+    history: list[FloatArray] = []
+    t_now = scene.timestamp_s
+    empty = np.empty((0, 3))
+    for k, members in enumerate(hyps.support):
+        ordered = sorted(members, key=lambda m: -ev.confidence[m])
+        track = empty
+        for m in ordered:
+            o = ev.observations[m]
+            if o.track_id is not None and (o.agent_id, o.track_id) in tracks:
+                track = np.array(tracks[(o.agent_id, o.track_id)])
+                break
+        history.append(track)
+        reported = [m for m in members if not np.isnan(ev.velocity_mps[m, 0])]
+        if reported:
+            w = np.maximum(ev.confidence[reported], 1e-6)
+            velocity[k] = (w / w.sum()) @ ev.velocity_mps[reported]
+        elif len(track):
+            pts = np.vstack([track[-_HISTORY_FIT_POINTS:], [[t_now, *hyps.xy[k]]]])
+            t = pts[:, 0] - t_now
+            if np.ptp(t) > 0:
+                velocity[k] = np.polyfit(t, pts[:, 1:], 1)[0]
+    return velocity, tuple(history)

@@ -1,0 +1,38 @@
+"""Stage 1, local evidence: every agent's observations as arrays in the ego frame."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gmark_rdf.kg.model import LocalEvidence
+from gmark_rdf.scene.model import CLASSES, Scene
+
+_CLASS_INDEX = {c: i for i, c in enumerate(CLASSES)}
+
+
+def build_local_evidence(scene: Scene) -> LocalEvidence:
+    """Agent and observation arrays of the scene's current frame (source relation = agent_index)."""
+    agents = scene.agents
+    observations = scene.observations
+    n = len(observations)
+    agent_pos = {a.agent_id: i for i, a in enumerate(agents)}
+    agent_index = np.fromiter((agent_pos[o.agent_id] for o in observations), np.int64, n)
+    class_index = np.fromiter((_CLASS_INDEX[o.cls] for o in observations), np.int64, n)
+    num = np.array(
+        [(o.x_m, o.y_m, o.confidence, o.length_m, o.width_m, o.yaw_rad,
+          *(o.velocity_mps if o.velocity_mps is not None else (np.nan, np.nan)))
+         for o in observations],
+        dtype=np.float64,
+    ).reshape(n, 8)
+    return LocalEvidence(
+        scene=scene,
+        agents=agents,
+        observations=observations,
+        agent_index=agent_index,
+        class_index=class_index,
+        xy=num[:, 0:2],
+        confidence=num[:, 2],
+        size_m=num[:, 3:5],
+        yaw_rad=num[:, 5],
+        velocity_mps=num[:, 6:8],
+    )

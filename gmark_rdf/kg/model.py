@@ -1,0 +1,130 @@
+"""Containers of the KG stages: local evidence, hypotheses and the enriched KG.
+
+Per-hypothesis quantities are numpy arrays indexed by hypothesis (H rows); per
+(hypothesis, agent) quantities are (H, A) arrays with agents in scene order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Final
+
+import numpy as np
+import numpy.typing as npt
+
+from gmark_rdf.scene.model import Agent, FloatArray, Observation, Scene
+
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+class Visibility(IntEnum):
+    """vis(h, a): observed by a; shadowed in a's range without an observation; or neither."""
+
+    VISIBLE = 0
+    OCCLUDED = 1
+    UNCERTAIN = 2
+
+
+class Status(IntEnum):
+    """Who supports a hypothesis."""
+
+    EGO_ONLY = 0
+    PARTNER_ONLY = 1
+    COOPERATIVE = 2
+
+
+class Sector(IntEnum):
+    """Where a hypothesis lies in an agent's own frame."""
+
+    FRONT = 0
+    BEHIND = 1
+    LEFT = 2
+    RIGHT = 3
+
+
+VISIBILITY_NAMES: Final = ("visible", "occluded", "uncertain")
+STATUS_NAMES: Final = ("ego-only", "partner-only", "cooperative")
+SECTOR_NAMES: Final = ("front-of", "behind", "left-of", "right-of")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class LocalEvidence:
+    """Stage 1: agents and their observations as arrays (N observations, A agents)."""
+
+    scene: Scene
+    agents: tuple[Agent, ...]
+    observations: tuple[Observation, ...]
+    agent_index: IntArray  # (N,) index into agents of each observation's source
+    class_index: IntArray  # (N,) index into CLASSES
+    xy: FloatArray  # (N, 2) ego frame, metres
+    confidence: FloatArray  # (N,)
+    size_m: FloatArray  # (N, 2) length, width
+    yaw_rad: FloatArray  # (N,)
+    velocity_mps: FloatArray  # (N, 2), NaN where unknown
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Hypotheses:
+    """Stage 2: object hypotheses made by conservative association (H rows)."""
+
+    support: tuple[tuple[int, ...], ...]  # observation indices of each hypothesis
+    class_index: IntArray  # (H,)
+    xy: FloatArray  # (H, 2) confidence-weighted mean position
+    confidence: FloatArray  # (H,) noisy-or 1 - prod(1 - c)
+    size_m: FloatArray  # (H, 2) confidence-weighted mean length, width
+    yaw_rad: FloatArray  # (H,) yaw of the most confident support
+    spread_m: FloatArray  # (H,) confidence-weighted RMS distance of the support to xy
+    is_candidate: BoolArray  # (H,) exactly one supporting observation
+
+    def __len__(self) -> int:
+        return len(self.support)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EnrichedKG:
+    """Stage 3: hypotheses with provenance, visibility, uncertainty, conflict and relations."""
+
+    evidence: LocalEvidence
+    hypotheses: Hypotheses
+    supported_by: BoolArray  # (H, A) agent a contributed an observation
+    status: IntArray  # (H,) Status
+    visibility: IntArray  # (H, A) Visibility
+    occluder: IntArray  # (H, A) hypothesis index shadowing h from a, -1 if none; -2-k: agent k's body
+    distance_m: FloatArray  # (H, A) centre distance to each agent
+    longitudinal_m: FloatArray  # (H, A) offset along each agent's heading
+    lateral_m: FloatArray  # (H, A) offset to each agent's right (+)
+    sector: IntArray  # (H, A) Sector in the agent's frame
+    near: BoolArray  # (H, A)
+    coincides: BoolArray  # (H, A) the hypothesis is (within 2 m of) the agent's own body
+    path_distance_m: FloatArray  # (H, A) to agent a's planned path; inf without one
+    path_time_s: FloatArray  # (H, A) time along a's plan of the closest point; NaN without one
+    near_trajectory: BoolArray  # (H, A)
+    path_relevant: BoolArray  # (H, A)
+    relevance: FloatArray  # (H,) r_h from the ego's planned path
+    uncertainty: FloatArray  # (H,) u_h
+    disagreement: FloatArray  # (H,) gamma_h
+    class_conflict: FloatArray  # (H,) share of conflicting-class claims near h
+    free_space_conflict: BoolArray  # (H,) partner-only claim in the ego's unobstructed range
+    cooperative: BoolArray  # (H,) supported by >= 2 agents
+    low_conflict: BoolArray  # (H,)
+    velocity_mps: FloatArray  # (H, 2) NaN where no motion cue exists
+    history_xy: tuple[FloatArray, ...]  # per hypothesis (M, 3) rows (t_s, x_m, y_m), oldest first
+
+    @property
+    def scene(self) -> Scene:
+        return self.evidence.scene
+
+    @property
+    def agents(self) -> tuple[Agent, ...]:
+        return self.evidence.agents
+
+    def agent_index(self, agent_id: str) -> int:
+        for i, a in enumerate(self.evidence.agents):
+            if a.agent_id == agent_id:
+                return i
+        raise KeyError(agent_id)
+
+    def __len__(self) -> int:
+        return len(self.hypotheses)

@@ -1,0 +1,60 @@
+"""The library's front door: scene JSON → enriched KG → quads, timed; the calls the CLI and
+the service share.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import pyoxigraph as ox
+
+from gmark_rdf.kg import EnrichedKG, KGConfig, build_kg_timed
+from gmark_rdf.rdf.materialize import to_quads
+from gmark_rdf.rdf.shacl import Level, ValidationReport, validate_quads
+from gmark_rdf.scene import Scene, parse_scene
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SceneGraph:
+    """A built scene: its canonical model, enriched KG, quads and per-stage timings (ms)."""
+
+    scene: Scene
+    kg: EnrichedKG
+    quads: list[ox.Quad]
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    def counts(self) -> dict[str, int]:
+        h = self.kg.hypotheses
+        return {
+            "agents": len(self.scene.agents),
+            "observations": len(self.kg.evidence.observations),
+            "history_frames": len(self.scene.history),
+            "hypotheses": len(h),
+            "candidates": int(h.is_candidate.sum()),
+            "cooperative": int(self.kg.cooperative.sum()),
+            "triples": len(self.quads),
+        }
+
+
+def build_scene_graph(raw: Any, cfg: KGConfig | None = None) -> SceneGraph:
+    """Parse (raw JSON or a :class:`Scene`), build the KG and materialize it, timing each stage."""
+    cfg = cfg or KGConfig()
+    t0 = time.perf_counter()
+    scene = raw if isinstance(raw, Scene) else parse_scene(raw)
+    t1 = time.perf_counter()
+    kg, stages = build_kg_timed(scene, cfg)
+    t2 = time.perf_counter()
+    quads = to_quads(kg, cfg.association)
+    t3 = time.perf_counter()
+    timings = {"parse_ms": (t1 - t0) * 1e3, **stages.to_dict(),
+               "materialize_ms": (t3 - t2) * 1e3}
+    return SceneGraph(scene=scene, kg=kg, quads=quads, timings_ms=timings)
+
+
+def validate_scene_graph(sg: SceneGraph, level: Level = "core") -> tuple[ValidationReport, float]:
+    """SHACL report of a built scene and the time it took (ms)."""
+    t0 = time.perf_counter()
+    report = validate_quads(sg.quads, level)
+    return report, (time.perf_counter() - t0) * 1e3

@@ -1,0 +1,73 @@
+"""IRI minting: every IRI of a scene's graph comes from these deterministic functions."""
+
+from __future__ import annotations
+
+from typing import Final
+from urllib.parse import quote, unquote
+
+BASE: Final = "https://w3id.org/gmark/scene/"
+
+
+def _seg(text: str) -> str:
+    return quote(text, safe="")
+
+
+def scene_graph_iri(scene_id: str) -> str:
+    """The named graph (and prov:Bundle) of a scene."""
+    return BASE + _seg(scene_id)
+
+
+def scene_id_from_graph_iri(iri: str) -> str | None:
+    if not iri.startswith(BASE):
+        return None
+    rest = iri[len(BASE):]
+    return None if "/" in rest else unquote(rest)
+
+
+def agent_iri(scene_id: str, agent_id: str) -> str:
+    return f"{scene_graph_iri(scene_id)}/agent/{_seg(agent_id)}"
+
+
+def perception_iri(scene_id: str, agent_id: str) -> str:
+    return f"{agent_iri(scene_id, agent_id)}/perception"
+
+
+def sensor_iri(scene_id: str, agent_id: str) -> str:
+    return f"{agent_iri(scene_id, agent_id)}/lidar"
+
+
+def trajectory_iri(scene_id: str, agent_id: str) -> str:
+    return f"{agent_iri(scene_id, agent_id)}/plan"
+
+
+def waypoint_iri(scene_id: str, agent_id: str, k: int) -> str:
+    return f"{trajectory_iri(scene_id, agent_id)}/{k}"
+
+
+def observation_iri(scene_id: str, obs_id: str) -> str:
+    return f"{scene_graph_iri(scene_id)}/obs/{_seg(obs_id)}"
+
+
+def hypothesis_iri(scene_id: str, hyp_id: str) -> str:
+    return f"{scene_graph_iri(scene_id)}/hyp/{_seg(hyp_id)}"
+
+
+def perspective_iri(scene_id: str, hyp_id: str, agent_id: str) -> str:
+    return f"{hypothesis_iri(scene_id, hyp_id)}/view/{_seg(agent_id)}"
+
+
+def association_iri(scene_id: str) -> str:
+    return f"{scene_graph_iri(scene_id)}/association"
+
+
+def plan_iri(scene_id: str) -> str:
+    return f"{association_iri(scene_id)}/plan"
+
+
+def gate_iri(scene_id: str, cls: str) -> str:
+    return f"{plan_iri(scene_id)}/gate/{_seg(cls)}"
+
+
+def hyp_id(index: int) -> str:
+    """Hypothesis ids are their rank in first-observation order: ``h0``, ``h1``, …"""
+    return f"h{index}"

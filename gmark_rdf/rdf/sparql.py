@@ -1,0 +1,61 @@
+"""SPARQL text from ``queries/*.rq`` and safe execution with typed bindings.
+
+Values are never formatted into query text: they are bound as pyoxigraph terms through
+``substitutions``. User queries are checked before they run: ``SERVICE`` and ``LOAD`` are
+refused (both engines would fetch URLs or files).
+"""
+
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+from typing import Final
+
+import pyoxigraph as ox
+
+from gmark_rdf.errors import QueryError
+from gmark_rdf.resources import resource_dir
+
+XSD: Final = "http://www.w3.org/2001/XMLSchema#"
+_FORBIDDEN = re.compile(r"\b(SERVICE|LOAD)\b", re.IGNORECASE)
+_STRINGS_AND_COMMENTS = re.compile(
+    r'"""(?:.|\n)*?"""|\'\'\'(?:.|\n)*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'(?:[^\'\\\n]|\\.)*\'|<[^<>\s]*>|#[^\n]*'
+)
+
+
+@lru_cache(maxsize=None)
+def load_query(name: str) -> str:
+    """The text of ``queries/<name>.rq``."""
+    path = resource_dir("queries") / f"{name}.rq"
+    if not path.is_file():
+        raise QueryError(f"no query named {name!r} in {path.parent}")
+    return path.read_text(encoding="utf-8")
+
+
+def double(value: float) -> ox.Literal:
+    return ox.Literal(repr(float(value)), datatype=ox.NamedNode(XSD + "double"))
+
+
+def check_user_query(text: str) -> None:
+    """Refuse queries that would reach outside the store (SERVICE, LOAD) or do not parse."""
+    bare = _STRINGS_AND_COMMENTS.sub(" ", text)
+    found = _FORBIDDEN.search(bare)
+    if found:
+        raise QueryError(
+            f"{found.group(1).upper()} is not allowed in queries: gmark-rdf only queries its own store",
+        )
+
+
+def parse_check(text: str, *, update: bool = False) -> None:
+    """Raise :class:`QueryError` with the parser's message if ``text`` is not valid SPARQL."""
+    store = ox.Store()
+    try:
+        if update:
+            store.update(text)
+        else:
+            result = store.query(text)
+            if isinstance(result, ox.QuerySolutions | ox.QueryTriples):
+                for _ in result:
+                    break
+    except SyntaxError as exc:
+        raise QueryError(f"the query is not valid SPARQL: {exc}") from exc

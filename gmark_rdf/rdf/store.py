@@ -1,0 +1,137 @@
+"""The scene store: one interface, one named graph per scene.
+
+Backends: in-memory (``OxigraphStore()``), embedded on-disk (``OxigraphStore(path)``, RocksDB,
+locked to one read-write process). A remote SPARQL 1.1 Protocol + Graph Store Protocol backend
+implements the same methods (:mod:`gmark_rdf.rdf.remote`, where present).
+
+Writes are atomic per scene: a new scene is inserted in one transaction; re-putting an existing
+scene id drops and inserts its graph in one SPARQL update (one transaction).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Final, Protocol
+
+import pyoxigraph as ox
+
+from gmark_rdf.errors import QueryError
+from gmark_rdf.rdf import iri
+
+FORMATS: Final[dict[str, ox.RdfFormat]] = {
+    "ttl": ox.RdfFormat.TURTLE,
+    "trig": ox.RdfFormat.TRIG,
+    "nt": ox.RdfFormat.N_TRIPLES,
+    "nq": ox.RdfFormat.N_QUADS,
+    "jsonld": ox.RdfFormat.JSON_LD,
+}
+PREFIXES: Final = {
+    "gmark": "https://w3id.org/gmark/ns#",
+    "prov": "http://www.w3.org/ns/prov#",
+    "sosa": "http://www.w3.org/ns/sosa/",
+    "xsd": "http://www.w3.org/2001/XMLSchema#",
+    "rdf": "http://www.w3.org/1999/02/22-rdf-syntax-ns#",
+}
+Row = dict[str, Any]
+
+
+class SceneStore(Protocol):
+    """What every backend offers."""
+
+    def put_scene(self, scene_id: str, quads: Sequence[ox.Quad]) -> int: ...
+    def delete_scene(self, scene_id: str) -> bool: ...
+    def has_scene(self, scene_id: str) -> bool: ...
+    def scene_ids(self) -> list[str]: ...
+    def triple_count(self, scene_id: str) -> int: ...
+    def scene_quads(self, scene_id: str) -> list[ox.Quad]: ...
+    def select(self, query: str, bindings: Mapping[str, Any] | None = None) -> list[Row]: ...
+    def close(self) -> None: ...
+
+
+def serialize_quads(quads: Iterable[ox.Quad], fmt: str) -> bytes:
+    """Serialize quads (one scene graph) as ``ttl``, ``trig``, ``nt``, ``nq`` or ``jsonld``."""
+    if fmt not in FORMATS:
+        raise QueryError(f"unknown format {fmt!r}; accepted: {', '.join(FORMATS)}")
+    rdf_format = FORMATS[fmt]
+    if rdf_format.supports_datasets:
+        data = ox.serialize(quads, format=rdf_format, prefixes=PREFIXES) if fmt == "trig" else \
+            ox.serialize(quads, format=rdf_format)
+    else:
+        triples = [q.triple for q in quads]
+        data = ox.serialize(triples, format=rdf_format, prefixes=PREFIXES) if fmt == "ttl" else \
+            ox.serialize(triples, format=rdf_format)
+    return bytes(data or b"")
+
+
+def _insert_data(graph: ox.NamedNode, quads: Sequence[ox.Quad]) -> str:
+    # Terms are written by pyoxigraph itself (N-Triples syntax), never from user strings.
+    body = " .\n".join(str(q.triple) for q in quads)
+    return f"DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{body} .\n}} }}"
+
+
+class OxigraphStore:
+    """pyoxigraph store: in memory (``path=None``) or on disk at ``path``."""
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = Path(path) if path is not None else None
+        if self.path is not None:
+            self.path.mkdir(parents=True, exist_ok=True)
+        self.store = ox.Store(str(self.path)) if self.path is not None else ox.Store()
+
+    # -- writes
+    def put_scene(self, scene_id: str, quads: Sequence[ox.Quad]) -> int:
+        """Store ``quads`` as the scene's graph, replacing any previous version atomically."""
+        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
+        if any(q.graph_name != graph for q in quads):
+            raise ValueError("every quad must be in the scene's own graph")
+        if self.store.contains_named_graph(graph):
+            self.store.update(_insert_data(graph, quads))
+        else:
+            self.store.extend(quads)
+        if self.path is not None:
+            self.store.flush()
+        return len(quads)
+
+    def delete_scene(self, scene_id: str) -> bool:
+        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
+        if not self.store.contains_named_graph(graph):
+            return False
+        self.store.remove_graph(graph)
+        if self.path is not None:
+            self.store.flush()
+        return True
+
+    # -- reads
+    def has_scene(self, scene_id: str) -> bool:
+        return self.store.contains_named_graph(ox.NamedNode(iri.scene_graph_iri(scene_id)))
+
+    def scene_ids(self) -> list[str]:
+        ids = (iri.scene_id_from_graph_iri(g.value) for g in self.store.named_graphs()
+               if isinstance(g, ox.NamedNode))
+        return sorted(i for i in ids if i is not None)
+
+    def triple_count(self, scene_id: str) -> int:
+        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
+        return sum(1 for _ in self.store.quads_for_pattern(None, None, None, graph))
+
+    def scene_quads(self, scene_id: str) -> list[ox.Quad]:
+        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
+        return list(self.store.quads_for_pattern(None, None, None, graph))
+
+    def select(self, query: str, bindings: Mapping[str, Any] | None = None) -> list[Row]:
+        """Run a SELECT with typed ``bindings`` (variable name → pyoxigraph term)."""
+        subs = {ox.Variable(k): v for k, v in (bindings or {}).items()}
+        try:
+            result = self.store.query(query, substitutions=subs)
+        except SyntaxError as exc:
+            raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
+        if not isinstance(result, ox.QuerySolutions):
+            raise QueryError("select() runs SELECT queries only")
+        names = [v.value for v in result.variables]
+        return [{n: sol[n] for n in names} for sol in result]
+
+    def close(self) -> None:
+        if self.path is not None:
+            self.store.flush()
+        del self.store

@@ -1,0 +1,138 @@
+"""The canonical scene: plain typed dataclasses, every position already in the ego frame.
+
+Frames and units: metres, seconds, radians; x forward, and (as in V2V4Real) y > 0 to the right,
+with a positive yaw turning from +x toward +y. Everything inside the pipeline is in the frame
+of the ego vehicle at the scene's timestamp, whatever ``coordinates`` the input used.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Final, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+CLASSES: Final[tuple[str, ...]] = (
+    "car", "truck", "bus", "motorcycle", "bicycle", "pedestrian", "unknown",
+)
+
+# Box size (length, width, height) in metres used when an observation gives none.
+DEFAULT_SIZE_M: Final[dict[str, tuple[float, float, float]]] = {
+    "car": (4.6, 1.9, 1.6),
+    "truck": (8.0, 2.5, 3.2),
+    "bus": (12.0, 2.6, 3.2),
+    "motorcycle": (2.2, 0.8, 1.4),
+    "bicycle": (1.8, 0.6, 1.5),
+    "pedestrian": (0.6, 0.6, 1.7),
+    "unknown": (1.0, 1.0, 1.0),
+}
+
+# Footprint of a CAV's own body when it acts as an occluder for another CAV.
+AGENT_BODY_SIZE_M: Final[tuple[float, float]] = (4.6, 1.9)
+
+DEFAULT_SENSOR_RANGE_M: Final[float] = 100.0
+DEFAULT_TRAJECTORY_DT_S: Final[float] = 0.5
+
+Role = Literal["ego", "partner"]
+Coordinates = Literal["ego", "agent"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Pose2D:
+    """Pose of an agent in the ego frame: ``ego_T_agent`` maps agent-frame points into it."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+
+    def to_ego(self, xy: FloatArray) -> FloatArray:
+        """Map (N, 2) agent-frame points into the ego frame."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        rot = np.array([[c, -s], [s, c]])
+        return np.asarray(xy, dtype=np.float64) @ rot.T + np.array([self.x_m, self.y_m])
+
+    def rotate(self, vec: tuple[float, float]) -> tuple[float, float]:
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return (c * vec[0] - s * vec[1], s * vec[0] + c * vec[1])
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Observation:
+    """One detection reported by one agent, in the ego frame."""
+
+    obs_id: str
+    agent_id: str
+    cls: str
+    x_m: float
+    y_m: float
+    z_m: float
+    length_m: float
+    width_m: float
+    height_m: float
+    yaw_rad: float
+    confidence: float
+    velocity_mps: tuple[float, float] | None = None
+    track_id: str | None = None
+    flags: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Agent:
+    """A connected vehicle: its pose, motion, sensor and plan, and what it observed."""
+
+    agent_id: str
+    role: Role
+    pose: Pose2D
+    velocity_mps: tuple[float, float] | None
+    sensor_range_m: float
+    planned_trajectory: FloatArray  # (K, 2) waypoints in the ego frame, metres; K may be 0
+    trajectory_dt_s: float
+    observations: tuple[Observation, ...]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Frame:
+    """What all agents reported at one timestamp."""
+
+    timestamp_s: float
+    agents: tuple[Agent, ...]
+
+    @property
+    def ego(self) -> Agent:
+        return next(a for a in self.agents if a.role == "ego")
+
+    def agent(self, agent_id: str) -> Agent:
+        for a in self.agents:
+            if a.agent_id == agent_id:
+                return a
+        raise KeyError(agent_id)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Scene:
+    """One scene: the current frame, optional older frames (oldest first), all in its ego frame."""
+
+    scene_id: str
+    coordinates: Coordinates
+    current: Frame
+    history: tuple[Frame, ...] = field(default=())
+
+    @property
+    def timestamp_s(self) -> float:
+        return self.current.timestamp_s
+
+    @property
+    def agents(self) -> tuple[Agent, ...]:
+        return self.current.agents
+
+    @property
+    def ego(self) -> Agent:
+        return self.current.ego
+
+    @property
+    def observations(self) -> tuple[Observation, ...]:
+        return tuple(o for a in self.current.agents for o in a.observations)

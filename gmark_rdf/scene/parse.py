@@ -1,0 +1,298 @@
+"""Parse scene JSON (version 1) into the canonical :class:`~gmark_rdf.scene.model.Scene`.
+
+Everything wrong with an input is collected and raised at once as a :class:`SceneError` whose
+problems each carry a JSON pointer, what was found and what is accepted. Nothing is built
+from an invalid scene.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from jsonschema import Draft202012Validator
+from jsonschema.exceptions import ValidationError
+
+from gmark_rdf.errors import Problem, SceneError
+from gmark_rdf.scene.model import (
+    DEFAULT_SENSOR_RANGE_M,
+    DEFAULT_SIZE_M,
+    DEFAULT_TRAJECTORY_DT_S,
+    Agent,
+    Frame,
+    Observation,
+    Pose2D,
+    Scene,
+)
+from gmark_rdf.scene.schema import MAX_OBSERVATIONS, MAX_RANGE_FROM_EGO_M, SCENE_SCHEMA
+
+_MAX_FOUND_CHARS = 80
+
+
+@lru_cache(maxsize=1)
+def _validator() -> Draft202012Validator:
+    Draft202012Validator.check_schema(SCENE_SCHEMA)
+    return Draft202012Validator(SCENE_SCHEMA)
+
+
+def _pointer(parts: Iterator[Any] | list[Any] | tuple[Any, ...]) -> str:
+    out = ""
+    for p in parts:
+        out += "/" + str(p).replace("~", "~0").replace("/", "~1")
+    return out or "/"
+
+
+def _show(value: Any) -> str:
+    try:
+        text = json.dumps(value, allow_nan=True)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= _MAX_FOUND_CHARS else text[: _MAX_FOUND_CHARS - 1] + "…"
+
+
+def _schema_problem(err: ValidationError) -> Problem:
+    path = list(err.absolute_path)
+    kind = err.validator
+    if kind == "required":
+        missing = str(err.message).split("'")[1] if "'" in err.message else "?"
+        return Problem(pointer=_pointer([*path, missing]), found="missing", expected="a value (required)")
+    if kind == "additionalProperties":
+        allowed = sorted(err.schema.get("properties", {}))
+        extra = sorted(set(err.instance) - set(allowed)) if isinstance(err.instance, dict) else []
+        return Problem(
+            pointer=_pointer([*path, extra[0]]) if extra else _pointer(path),
+            found="unknown field" + (f" {extra[0]!r}" if extra else ""),
+            expected="only the fields " + ", ".join(allowed),
+        )
+    expected = {
+        "type": f"a value of type {err.validator_value}",
+        "enum": "one of " + ", ".join(map(str, err.validator_value or [])),
+        "const": f"exactly {err.validator_value!r}",
+        "minimum": f"a number >= {err.validator_value}",
+        "maximum": f"a number <= {err.validator_value}",
+        "exclusiveMinimum": f"a number > {err.validator_value}",
+        "minItems": f"at least {err.validator_value} item(s)",
+        "maxItems": f"at most {err.validator_value} item(s)",
+        "minLength": f"at least {err.validator_value} character(s)",
+        "maxLength": f"at most {err.validator_value} character(s)",
+        "pattern": f"a string matching {err.validator_value}",
+    }.get(str(kind), err.message)
+    return Problem(pointer=_pointer(path), found=_show(err.instance), expected=expected)
+
+
+def _non_finite(value: Any, path: list[Any]) -> Iterator[Problem]:
+    if isinstance(value, float) and not math.isfinite(value):
+        yield Problem(pointer=_pointer(path), found=repr(value), expected="a finite number")
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            yield from _non_finite(v, [*path, k])
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _non_finite(v, [*path, i])
+
+
+def check_scene_json(raw: Any) -> list[Problem]:
+    """Every problem of ``raw`` against the contract; an empty list means it is valid."""
+    problems = list(_non_finite(raw, []))
+    problems += [_schema_problem(e) for e in _validator().iter_errors(raw)]
+    if problems:
+        return _dedupe(problems)
+    return _semantic_problems(raw)
+
+
+def _dedupe(problems: list[Problem]) -> list[Problem]:
+    seen: set[tuple[str, str]] = set()
+    out = []
+    for p in problems:
+        if (p.pointer, p.expected) not in seen:
+            seen.add((p.pointer, p.expected))
+            out.append(p)
+    return out
+
+
+def _semantic_problems(raw: dict[str, Any]) -> list[Problem]:
+    problems: list[Problem] = []
+    frames: list[tuple[str, dict[str, Any]]] = [("", raw)]
+    frames += [(f"/history/{i}", f) for i, f in enumerate(raw.get("history", []))]
+    for base, frame in frames:
+        problems += _frame_problems(base, frame, raw["coordinates"])
+    t_now = raw["timestamp_s"]
+    previous = -math.inf
+    for i, frame in enumerate(raw.get("history", [])):
+        t = frame["timestamp_s"]
+        if not previous < t < t_now:
+            problems.append(Problem(
+                pointer=f"/history/{i}/timestamp_s", found=_show(t),
+                expected=f"strictly older than the scene ({t_now}) and than the next "
+                "history frame (history is oldest first)",
+            ))
+        previous = max(previous, t)
+        if frame.get("scene_id", raw["scene_id"]) != raw["scene_id"]:
+            problems.append(Problem(
+                pointer=f"/history/{i}/scene_id", found=_show(frame["scene_id"]),
+                expected=f"the scene's own id {raw['scene_id']!r} (or no scene_id)",
+            ))
+    return problems
+
+
+def _frame_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[Problem]:
+    problems: list[Problem] = []
+    agents = frame["agents"]
+    egos = [i for i, a in enumerate(agents) if a["role"] == "ego"]
+    if len(egos) != 1:
+        problems.append(Problem(
+            pointer=f"{base}/agents", found=f"{len(egos)} agents with role 'ego'",
+            expected="exactly one agent with role 'ego'",
+        ))
+    seen_agents: dict[str, int] = {}
+    seen_obs: dict[str, str] = {}
+    n_obs = 0
+    for i, agent in enumerate(agents):
+        ptr = f"{base}/agents/{i}"
+        if agent["agent_id"] in seen_agents:
+            problems.append(Problem(
+                pointer=f"{ptr}/agent_id", found=_show(agent["agent_id"]),
+                expected=f"an id not used before (already used by {base}/agents/"
+                f"{seen_agents[agent['agent_id']]})",
+            ))
+        seen_agents.setdefault(agent["agent_id"], i)
+        for j, obs in enumerate(agent["observations"]):
+            if obs["obs_id"] in seen_obs:
+                problems.append(Problem(
+                    pointer=f"{ptr}/observations/{j}/obs_id", found=_show(obs["obs_id"]),
+                    expected=f"an id unique in the frame (already used at {seen_obs[obs['obs_id']]})",
+                ))
+            seen_obs.setdefault(obs["obs_id"], f"{ptr}/observations/{j}")
+        n_obs += len(agent["observations"])
+    if n_obs > MAX_OBSERVATIONS:
+        problems.append(Problem(
+            pointer=f"{base}/agents", found=f"{n_obs} observations",
+            expected=f"at most {MAX_OBSERVATIONS} observations in a frame",
+        ))
+    if not problems:
+        problems += _range_problems(base, frame, coordinates)
+    return problems
+
+
+def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[Problem]:
+    problems: list[Problem] = []
+    for i, agent in enumerate(frame["agents"]):
+        pose = _pose(agent) if coordinates == "agent" else None
+        points: list[tuple[str, tuple[float, float]]] = [
+            (f"{base}/agents/{i}/pose", (agent["pose"]["x_m"], agent["pose"]["y_m"]))
+        ]
+        points += [
+            (f"{base}/agents/{i}/observations/{j}", (o["x_m"], o["y_m"]))
+            for j, o in enumerate(agent["observations"])
+        ]
+        traj = [
+            (f"{base}/agents/{i}/planned_trajectory/{k}", (p[0], p[1]))
+            for k, p in enumerate(agent.get("planned_trajectory", []))
+        ]
+        for k, (ptr, xy) in enumerate(points + traj):
+            if pose is not None and k > 0:
+                xy = tuple(pose.to_ego(np.array([xy]))[0])
+            dist = math.hypot(*xy)
+            if dist > MAX_RANGE_FROM_EGO_M:
+                problems.append(Problem(
+                    pointer=ptr, found=f"{dist:.1f} m from the ego vehicle",
+                    expected=f"a position within {MAX_RANGE_FROM_EGO_M:.0f} m of the ego",
+                ))
+    return problems
+
+
+def _pose(agent: dict[str, Any]) -> Pose2D:
+    p = agent["pose"]
+    return Pose2D(x_m=float(p["x_m"]), y_m=float(p["y_m"]), yaw_rad=float(p["yaw_rad"]))
+
+
+def parse_scene(raw: Any) -> Scene:
+    """Validate ``raw`` (decoded JSON) and build the canonical scene, in the ego frame."""
+    problems = check_scene_json(raw)
+    if problems:
+        raise SceneError(f"the scene is not valid ({len(problems)} problem(s))", problems)
+    coordinates = raw["coordinates"]
+    history = tuple(_build_frame(f, coordinates) for f in raw.get("history", []))
+    return Scene(
+        scene_id=raw["scene_id"],
+        coordinates=coordinates,
+        current=_build_frame(raw, coordinates),
+        history=history,
+    )
+
+
+def parse_scene_text(text: str | bytes) -> Scene:
+    """Decode JSON text and parse it; malformed JSON is a :class:`SceneError` too."""
+    try:
+        raw = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SceneError("the scene is not valid JSON", [
+            Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON object (UTF-8)")
+        ]) from exc
+    return parse_scene(raw)
+
+
+def _build_frame(raw: dict[str, Any], coordinates: str) -> Frame:
+    agents = tuple(_build_agent(a, coordinates) for a in raw["agents"])
+    return Frame(timestamp_s=float(raw["timestamp_s"]), agents=agents)
+
+
+def _build_agent(raw: dict[str, Any], coordinates: str) -> Agent:
+    pose = _pose(raw)
+    to_ego = coordinates == "agent"
+    observations = tuple(_build_observation(o, raw["agent_id"], pose, to_ego)
+                         for o in raw["observations"])
+    traj = np.asarray(raw.get("planned_trajectory", []), dtype=np.float64).reshape(-1, 2)
+    if to_ego and len(traj):
+        traj = pose.to_ego(traj)
+    velocity = raw.get("velocity_mps")
+    vel: tuple[float, float] | None = None
+    if velocity is not None:
+        vel = (float(velocity[0]), float(velocity[1]))
+        if to_ego:
+            vel = pose.rotate(vel)
+    return Agent(
+        agent_id=raw["agent_id"],
+        role=raw["role"],
+        pose=pose,
+        velocity_mps=vel,
+        sensor_range_m=float(raw.get("sensor_range_m", DEFAULT_SENSOR_RANGE_M)),
+        planned_trajectory=traj,
+        trajectory_dt_s=float(raw.get("trajectory_dt_s", DEFAULT_TRAJECTORY_DT_S)),
+        observations=observations,
+    )
+
+
+def _build_observation(raw: dict[str, Any], agent_id: str, pose: Pose2D, to_ego: bool) -> Observation:
+    cls = raw["class"]
+    length, width, height = DEFAULT_SIZE_M[cls]
+    x, y = float(raw["x_m"]), float(raw["y_m"])
+    yaw = float(raw.get("yaw_rad", 0.0))
+    velocity = raw.get("velocity_mps")
+    vel = (float(velocity[0]), float(velocity[1])) if velocity is not None else None
+    if to_ego:
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        x, y = c * x - s * y + pose.x_m, s * x + c * y + pose.y_m
+        yaw += pose.yaw_rad
+        if vel is not None:
+            vel = pose.rotate(vel)
+    return Observation(
+        obs_id=raw["obs_id"],
+        agent_id=agent_id,
+        cls=cls,
+        x_m=x,
+        y_m=y,
+        z_m=float(raw.get("z_m", 0.0)),
+        length_m=float(raw.get("length_m", length)),
+        width_m=float(raw.get("width_m", width)),
+        height_m=float(raw.get("height_m", height)),
+        yaw_rad=yaw,
+        confidence=float(raw["confidence"]),
+        velocity_mps=vel,
+        track_id=raw.get("track_id"),
+        flags=tuple(raw.get("flags", ())),
+    )
