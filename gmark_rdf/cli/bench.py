@@ -1,0 +1,99 @@
+"""``gmark bench``: generate V2V-GoT-QA questions, score answer files, convert official assets.
+
+    gmark bench questions --kit KIT [--rules official|corrected] --out Q.json
+    gmark bench eval --questions Q.json --answers A.jsonl [--out REPORT.json] [--kit KIT]
+    gmark bench assets-import --assets NPY_DIR --out KIT.jsonl.gz
+    gmark bench assets-export --kit KIT --out NPY_DIR
+
+``eval`` prints one table line per node and, with ``--out``, writes the JSON report. The NQ9
+collision rate needs the ground-truth boxes of future frames: questions written by
+``bench questions`` carry them (``gmark_future_gt_boxes_bev``); for other question files pass
+``--kit``; without either the collision keys are left out of the report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+
+from gmark_rdf.bench.assets import load_v2vgot_assets, save_v2vgot_assets
+from gmark_rdf.bench.evaluate import evaluate, format_report_table
+from gmark_rdf.bench.generate import generate_question_set
+from gmark_rdf.bench.kit import load_kit_frames
+from gmark_rdf.bench.records import load_answers, load_questions, save_questions
+from gmark_rdf.bench.rules import RULE_SETS
+
+
+def _questions(args: argparse.Namespace) -> int:
+    qs = generate_question_set(load_kit_frames(args.kit), rules=args.rules)
+    save_questions(qs.records, args.out)
+    summary = {
+        "out": str(args.out), "rules": args.rules, "n_records": len(qs.records),
+        "n_frames": qs.n_frames, "n_frames_used": qs.n_frames_used,
+        "n_frames_skipped": qs.n_frames_skipped,
+        "per_node": {f"nq{n}": c for n, c in sorted(Counter(r.node for r in qs.records).items())},
+    }
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    questions = load_questions(args.questions)
+    answers = load_answers(args.answers)
+    kit = load_kit_frames(args.kit) if args.kit else None
+    report = evaluate(questions, answers, kit_frames=kit)
+    if args.out:
+        Path(args.out).write_text(json.dumps(report.to_dict(), indent=2), encoding="utf-8")
+    print(format_report_table(report))
+    return 0
+
+
+def _assets_import(args: argparse.Namespace) -> int:
+    frames = load_v2vgot_assets(args.assets)
+    with gzip.open(args.out, "wt", encoding="utf-8") as fh:
+        for f in frames:
+            fh.write(json.dumps(f) + "\n")
+    print(json.dumps({"out": str(args.out), "n_frames": len(frames)}))
+    return 0
+
+
+def _assets_export(args: argparse.Namespace) -> int:
+    n = save_v2vgot_assets(load_kit_frames(args.kit), args.out)
+    print(json.dumps({"out": str(args.out), "n_frames": n}))
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    bench = subparsers.add_parser("bench", help="V2V-GoT-QA questions, evaluation and assets")
+    sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
+
+    q = sub.add_parser("questions", help="generate NQ1-NQ9 questions from a kit with poses")
+    q.add_argument("--kit", required=True, type=Path, help="kit .jsonl.gz or folder")
+    q.add_argument("--rules", choices=sorted(RULE_SETS), default="official")
+    q.add_argument("--out", required=True, type=Path, help="questions JSON to write")
+    q.set_defaults(handler=_questions)
+
+    e = sub.add_parser("eval", help="score an answers JSON Lines file against questions")
+    e.add_argument("--questions", required=True, type=Path)
+    e.add_argument("--answers", required=True, type=Path)
+    e.add_argument("--out", type=Path, help="JSON report to write")
+    e.add_argument("--kit", type=Path, help="kit for NQ9 collision boxes missing from questions")
+    e.set_defaults(handler=_eval)
+
+    i = sub.add_parser("assets-import", help="official V2V-GoT npy folder -> kit .jsonl.gz")
+    i.add_argument("--assets", required=True, type=Path)
+    i.add_argument("--out", required=True, type=Path)
+    i.set_defaults(handler=_assets_import)
+
+    x = sub.add_parser("assets-export", help="kit -> official V2V-GoT npy folder")
+    x.add_argument("--kit", required=True, type=Path)
+    x.add_argument("--out", required=True, type=Path)
+    x.set_defaults(handler=_assets_export)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit("use: gmark bench ...")
