@@ -1,0 +1,65 @@
+"""Hand-computed cases for gmark_rdf.bench.metrics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gmark_rdf.bench import metrics as M
+
+
+def test_greedy_takes_the_globally_closest_pair_first() -> None:
+    pred = np.array([[0.0, 0.0], [1.0, 0.0]])
+    gt = np.array([[0.9, 0.0], [3.0, 0.0]])
+    pairs = M.compute_greedy_matches(pred, gt)
+    # per-prediction nearest would pair both predictions with gt 0; greedy: (1, 0) first
+    assert [(i, j) for i, j, _ in pairs] == [(1, 0), (0, 1)]
+    assert [d for *_, d in pairs] == pytest.approx([0.1, 3.0])
+
+
+def test_greedy_one_to_one_with_duplicate_gt_and_empty_sides() -> None:
+    pairs = M.compute_greedy_matches(np.array([[0.0, 0.0]]), np.array([[0.2, 0.0], [0.2, 0.0]]))
+    assert len(pairs) == 1 and pairs[0][:2] == (0, 0)
+    assert M.compute_greedy_matches(np.zeros((0, 2)), np.array([[1.0, 1.0]])) == []
+    assert M.compute_greedy_matches(np.array([[1.0, 1.0]]), np.zeros((0, 2))) == []
+
+
+def test_any_match_is_non_strict_and_not_one_to_one() -> None:
+    pred = np.array([[0.5, 0.0]])
+    gt = np.array([[0.0, 0.0], [0.0, 0.0], [9.0, 0.0]])
+    assert M.compute_any_match_counts(pred, gt, 0.5) == (1, 2)       # d = 0.5 counts at τ = 0.5
+    assert M.compute_any_match_counts(pred, gt, 0.4999) == (0, 0)
+    assert M.compute_any_match_counts(np.zeros((0, 2)), gt, 4.0) == (0, 0)
+
+
+def test_prf() -> None:
+    prf = M.compute_prf(1, 2, 1, 4)
+    assert (prf.precision, prf.recall) == (0.5, 0.25)
+    assert prf.f1 == pytest.approx(2 * 0.5 * 0.25 / 0.75)
+    assert M.compute_prf(0, 0, 0, 3) == M.PRF(precision=0.0, recall=0.0, f1=0.0)
+    assert M.compute_prf(0, 0, 0, 0) == M.PRF(precision=1.0, recall=1.0, f1=1.0)
+
+
+def test_existence() -> None:
+    ex = M.compute_existence(np.array([1, 1, 0, 0]), np.array([1, 0, 1, 0]))
+    assert (ex.precision, ex.recall, ex.f1, ex.accuracy) == (0.5, 0.5, 0.5, 0.5)
+
+
+def test_l2_by_horizon() -> None:
+    gt = np.zeros((1, 6, 2))
+    pred = np.zeros((1, 6, 2))
+    pred[0, :, 0] = [1, 1, 2, 2, 6, 6]
+    got = M.compute_l2_by_horizon(pred, gt)
+    assert got == {"1s": 1.0, "2s": 1.5, "3s": 3.0}
+
+
+def test_first_collision() -> None:
+    traj = np.stack([np.arange(1, 7) * 5.0, np.zeros(6)], axis=1)
+    empty = [np.zeros((0, 5))] * 6
+    assert M.compute_first_collision(traj, np.zeros(2), empty) == -1
+    boxes = [np.zeros((0, 5)) for _ in range(6)]
+    boxes[3] = np.array([[20.0, 2.9, 4.0, 2.0, 0.0]])    # half widths 1 + 1 < 2.9: no overlap
+    assert M.compute_first_collision(traj, np.zeros(2), boxes) == -1
+    boxes[3] = np.array([[20.0, 1.9, 4.0, 2.0, 0.0]])    # widths 1 + 1 > 1.9: overlap
+    boxes[5] = np.array([[30.0, 0.0, 4.0, 2.0, 0.0]])
+    assert M.compute_first_collision(traj, np.zeros(2), boxes) == 3
