@@ -43,13 +43,13 @@ from gmark_rdf.rdf.vocab import (
 )
 from gmark_rdf.scene.model import CLASSES
 
-_DOUBLE = ox.NamedNode(XSD_NS + "double")
 _TRUE = ox.Literal("true", datatype=ox.NamedNode(XSD_NS + "boolean"))
 _FALSE = ox.Literal("false", datatype=ox.NamedNode(XSD_NS + "boolean"))
 
 
 def _d(value: float) -> ox.Literal:
-    return ox.Literal(repr(float(value)), datatype=_DOUBLE)
+    # pyoxigraph writes a float as an xsd:double in the canonical form the store keeps
+    return ox.Literal(float(value))
 
 
 def _i(value: int) -> ox.Literal:

@@ -33,7 +33,8 @@ def load_query(name: str) -> str:
 
 
 def double(value: float) -> ox.Literal:
-    return ox.Literal(repr(float(value)), datatype=ox.NamedNode(XSD + "double"))
+    """An xsd:double literal (pyoxigraph maps a Python float to xsd:double)."""
+    return ox.Literal(float(value))
 
 
 def check_user_query(text: str) -> None:

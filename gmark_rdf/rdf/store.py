@@ -34,6 +34,8 @@ PREFIXES: Final = {
     "rdf": "http://www.w3.org/1999/02/22-rdf-syntax-ns#",
 }
 Row = dict[str, Any]
+# A user query's result: solutions, a boolean, or an iterable of triples (CONSTRUCT/DESCRIBE).
+RawResult = ox.QuerySolutions | ox.QueryBoolean | Iterable[ox.Triple]
 
 
 class SceneStore(Protocol):
@@ -46,6 +48,8 @@ class SceneStore(Protocol):
     def triple_count(self, scene_id: str) -> int: ...
     def scene_quads(self, scene_id: str) -> list[ox.Quad]: ...
     def select(self, query: str, bindings: Mapping[str, Any] | None = None) -> list[Row]: ...
+    def query_raw(self, query: str) -> RawResult: ...
+    def update_raw(self, update: str) -> None: ...
     def close(self) -> None: ...
 
 
@@ -130,6 +134,22 @@ class OxigraphStore:
             raise QueryError("select() runs SELECT queries only")
         names = [v.value for v in result.variables]
         return [{n: sol[n] for n in names} for sol in result]
+
+    def query_raw(self, query: str) -> RawResult:
+        """Run any query text (lazy result; all graphs are named graphs, default graph empty)."""
+        try:
+            return self.store.query(query)
+        except SyntaxError as exc:
+            raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
+
+    def update_raw(self, update: str) -> None:
+        """Run a SPARQL Update (one transaction), flushed to disk before returning."""
+        try:
+            self.store.update(update)
+        except SyntaxError as exc:
+            raise QueryError(f"the update is not valid SPARQL: {exc}") from exc
+        if self.path is not None:
+            self.store.flush()
 
     def close(self) -> None:
         if self.path is not None:

@@ -68,19 +68,25 @@ def _schema_problem(err: ValidationError) -> Problem:
             found="unknown field" + (f" {extra[0]!r}" if extra else ""),
             expected="only the fields " + ", ".join(allowed),
         )
-    expected = {
-        "type": f"a value of type {err.validator_value}",
-        "enum": "one of " + ", ".join(map(str, err.validator_value or [])),
-        "const": f"exactly {err.validator_value!r}",
-        "minimum": f"a number >= {err.validator_value}",
-        "maximum": f"a number <= {err.validator_value}",
-        "exclusiveMinimum": f"a number > {err.validator_value}",
-        "minItems": f"at least {err.validator_value} item(s)",
-        "maxItems": f"at most {err.validator_value} item(s)",
-        "minLength": f"at least {err.validator_value} character(s)",
-        "maxLength": f"at most {err.validator_value} character(s)",
-        "pattern": f"a string matching {err.validator_value}",
-    }.get(str(kind), err.message)
+    v = err.validator_value
+    templates = {
+        "type": "a value of type {v}",
+        "const": "exactly {v!r}",
+        "minimum": "a number >= {v}",
+        "maximum": "a number <= {v}",
+        "exclusiveMinimum": "a number > {v}",
+        "minItems": "at least {v} item(s)",
+        "maxItems": "at most {v} item(s)",
+        "minLength": "at least {v} character(s)",
+        "maxLength": "at most {v} character(s)",
+        "pattern": "a string matching {v}",
+    }
+    if kind == "enum":
+        expected = "one of " + ", ".join(map(str, v))
+    elif kind in templates:
+        expected = templates[str(kind)].format(v=v)
+    else:
+        expected = err.message
     return Problem(pointer=_pointer(path), found=_show(err.instance), expected=expected)
 
 

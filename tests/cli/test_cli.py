@@ -1,0 +1,101 @@
+import json
+
+import pytest
+
+from gmark_rdf.cli.main import main
+from tests.conftest import random_scene
+
+
+def write(tmp_path, name, obj):
+    p = tmp_path / name
+    p.write_text(json.dumps(obj))
+    return p
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_build_validate_and_round_trip(tmp_path, capsys):
+    scene = write(tmp_path, "s.json", random_scene(1))
+    for fmt in ("ttl", "trig", "nt", "jsonld"):
+        out = tmp_path / f"g.{fmt}"
+        code, stdout, _ = run(capsys, "build", str(scene), "-o", str(out), "--validate")
+        assert code == 0
+        summary = json.loads(stdout)
+        assert summary["validation"]["conforms"] is True
+        assert summary["counts"]["triples"] > 0 and out.stat().st_size > 0
+        assert set(summary["timings_ms"]) >= {"parse_ms", "association_ms", "enrichment_ms",
+                                              "materialize_ms", "validate_ms"}
+        code, stdout, _ = run(capsys, "validate", str(out))
+        assert code == 0 and json.loads(stdout)["conforms"] is True
+
+
+@pytest.mark.parametrize("breakage", ["type", "nan", "dup", "no_ego", "class"])
+def test_invalid_scene_exits_nonzero_and_writes_nothing(tmp_path, capsys, breakage):
+    raw = random_scene(2)
+    o = raw["agents"][0]["observations"][0]
+    if breakage == "type":
+        o["x_m"] = "ten"
+    elif breakage == "nan":
+        o["confidence"] = float("nan")
+    elif breakage == "dup":
+        raw["agents"][1]["observations"].append(dict(o))
+    elif breakage == "no_ego":
+        raw["agents"][0]["role"] = "partner"
+    else:
+        o["class"] = "dragon"
+    scene = tmp_path / "bad.json"
+    scene.write_text(json.dumps(raw, allow_nan=True))
+    out = tmp_path / "g.ttl"
+    store = tmp_path / "store"
+    code, stdout, stderr = run(capsys, "build", str(scene), "-o", str(out), "--store", str(store))
+    assert code == 2
+    err = json.loads(stderr)
+    assert err["problems"] and all({"pointer", "found", "expected"} <= set(p) for p in err["problems"])
+    assert not out.exists() and not store.exists()
+
+
+def test_not_json_is_a_clear_error(tmp_path, capsys):
+    p = tmp_path / "x.json"
+    p.write_text("{not json")
+    code, _, stderr = run(capsys, "build", str(p))
+    assert code == 2 and "not valid JSON" in stderr
+
+
+def test_query_a_store_with_typed_bindings(tmp_path, capsys):
+    scene = write(tmp_path, "s.json", random_scene(3))
+    store = tmp_path / "store"
+    assert run(capsys, "build", str(scene), "--store", str(store))[0] == 0
+    q = tmp_path / "count.rq"
+    q.write_text("SELECT (COUNT(?h) AS ?n) ?g WHERE { GRAPH ?g { ?h a "
+                 "<https://w3id.org/gmark/ns#ObjectHypothesis> } } GROUP BY ?g")
+    code, stdout, _ = run(capsys, "query", str(q), "--store", str(store),
+                          "--bind", "g=<https://w3id.org/gmark/scene/rand-3>")
+    assert code == 0
+    rows = json.loads(stdout)["results"]["bindings"]
+    assert len(rows) == 1 and int(rows[0]["n"]["value"]) > 0
+    q.write_text("SELECT * WHERE { SERVICE <http://example.org/sparql> { ?s ?p ?o } }")
+    code, _, stderr = run(capsys, "query", str(q), "--store", str(store))
+    assert code == 2 and "SERVICE" in stderr
+
+
+def test_answer_all_tasks_both_engines_agree(tmp_path, capsys):
+    scene = write(tmp_path, "s.json", random_scene(4))
+    outs = {}
+    for engine in ("sparql", "memory"):
+        code, stdout, _ = run(capsys, "answer", str(scene), "--task", "all", "--asker", "cav1",
+                              "--engine", engine)
+        assert code == 0
+        outs[engine] = json.loads(stdout)
+    assert outs["sparql"] == outs["memory"]
+    assert [a["task"] for a in outs["sparql"]] == ["q1", "q2", "q3", "q4"]
+    code, _, stderr = run(capsys, "answer", str(scene), "--task", "q1", "--asker", "zz")
+    assert code == 2 and "no agent" in stderr
+
+
+def test_schema_command(capsys):
+    code, stdout, _ = run(capsys, "schema")
+    assert code == 0 and json.loads(stdout)["title"].startswith("gmark-rdf scene")

@@ -1,0 +1,104 @@
+"""Every shape has a conforming fixture (a built scene) and a violating one (the same graph,
+changed in one place)."""
+
+import pyoxigraph as ox
+import pytest
+
+from gmark_rdf.pipeline import build_scene_graph
+from gmark_rdf.rdf.shacl import validate_quads
+from tests.conftest import agent, obs, scene
+
+NS = "https://w3id.org/gmark/ns#"
+PROV = "http://www.w3.org/ns/prov#"
+G = ox.NamedNode
+
+
+def base_quads():
+    raw = scene([
+        agent("ego", "ego", planned_trajectory=[[10, 0], [20, 0]],
+              observations=[obs("e1", 10.0, 0.0), obs("e2", 30.0, 0.0, 0.4)]),
+        agent("p", x=40.0, y=4.0, observations=[obs("p1", 10.4, 0.0), obs("p2", 50.0, 0.0)]),
+    ], scene_id="shapes")
+    return build_scene_graph(raw).quads
+
+
+def node(kind, name):
+    return G(f"https://w3id.org/gmark/scene/shapes/{kind}/{name}")
+
+
+GRAPH = G("https://w3id.org/gmark/scene/shapes")
+H0, H1 = node("hyp", "h0"), node("hyp", "h1")
+E1 = node("obs", "e1")
+EGO, P = node("agent", "ego"), node("agent", "p")
+
+
+def drop(quads, s=None, p=None, o=None):
+    return [q for q in quads if not ((s is None or q.subject == s) and (p is None or q.predicate == p)
+                                     and (o is None or q.object == o))]
+
+
+def add(quads, s, p, o):
+    return [*quads, ox.Quad(s, p, o, GRAPH)]
+
+
+def dbl(v):
+    return ox.Literal(repr(v), datatype=G("http://www.w3.org/2001/XMLSchema#double"))
+
+
+def view(h, a):
+    return G(f"{h.value}/view/{a}")
+
+
+VIOLATIONS = {
+    "detection without source": lambda q: drop(q, E1, G(PROV + "wasAttributedTo")),
+    "detection with two sources": lambda q: add(q, E1, G(PROV + "wasAttributedTo"), P),
+    "confidence above 1": lambda q: add(drop(q, E1, G(NS + "confidence")), E1, G(NS + "confidence"),
+                                        dbl(1.5)),
+    "hypothesis without support": lambda q: drop(q, H1, G(PROV + "wasDerivedFrom")),
+    "provenance agents differ from support sources": lambda q: drop(q, H0, G(NS + "provenanceAgent"), P),
+    "candidate with two detections": lambda q: add(q, H1, G(PROV + "wasDerivedFrom"), E1),
+    "perspective without visibility": lambda q: drop(q, view(H0, "ego"), G(NS + "visibility")),
+    "two visibility states": lambda q: add(q, view(H0, "ego"), G(NS + "visibility"), G(NS + "Occluded")),
+    "occluded without occluder": lambda q: add(drop(q, view(H0, "ego"), G(NS + "visibility")),
+                                               view(H0, "ego"), G(NS + "visibility"), G(NS + "Occluded")),
+    "visible with an occluder": lambda q: add(q, view(H0, "ego"), G(NS + "occludedBy"), H1),
+    "no ego vehicle": lambda q: drop(q, EGO, None, G(NS + "EgoVehicle")),
+    "uncertainty out of range": lambda q: add(drop(q, H0, G(NS + "uncertainty")), H0,
+                                              G(NS + "uncertainty"), dbl(-0.1)),
+}
+SPARQL_VIOLATIONS = {
+    "missing perspective for one agent": lambda q: drop(drop(q, H0, G(NS + "hasPerspective"),
+                                                             view(H0, "p")), view(H0, "p")),
+    "observer does not see it": lambda q: add(drop(q, view(H0, "p"), G(NS + "visibility")),
+                                             view(H0, "p"), G(NS + "visibility"), G(NS + "Uncertain")),
+    "visible without a detection": lambda q: add(drop(q, view(H1, "p"), G(NS + "visibility")),
+                                                view(H1, "p"), G(NS + "visibility"), G(NS + "Visible")),
+}
+
+
+def test_built_scene_conforms_to_all_shapes():
+    for level in ("core", "full"):
+        report = validate_quads(base_quads(), level)
+        assert report.conforms, report.to_dict()
+
+
+@pytest.mark.parametrize("name", sorted(VIOLATIONS))
+def test_core_shape_violations_are_found(name):
+    report = validate_quads(VIOLATIONS[name](base_quads()), "core")
+    assert not report.conforms
+    assert report.violations
+
+
+@pytest.mark.parametrize("name", sorted(SPARQL_VIOLATIONS))
+def test_sparql_shape_violations_are_found(name):
+    quads = SPARQL_VIOLATIONS[name](base_quads())
+    assert validate_quads(quads, "full").violations
+    assert not validate_quads(quads, "full").conforms
+
+
+def test_report_is_typed_and_serializable():
+    report = validate_quads(VIOLATIONS["confidence above 1"](base_quads()), "core")
+    d = report.to_dict()
+    assert d["violation_count"] == len(report.violations) >= 1
+    assert any(v["focus"].endswith("/obs/e1") for v in d["violations"])
+    assert "ValidationReport" in report.to_turtle()

@@ -1,0 +1,110 @@
+import copy
+import math
+
+import pytest
+
+from gmark_rdf.errors import SceneError
+from gmark_rdf.scene import check_scene_json, parse_scene, scene_json_schema
+from tests.conftest import agent, obs, scene
+
+
+def pointers(raw):
+    return {p.pointer for p in check_scene_json(raw)}
+
+
+def test_documented_example_parses(example):
+    s = parse_scene(example)
+    assert s.scene_id == "demo-0001"
+    assert [a.agent_id for a in s.agents] == ["ego", "cav1"]
+    o = s.ego.observations[0]
+    assert (o.x_m, o.y_m, o.confidence, o.track_id) == (20.5, -0.1, 0.91, "ego-t17")
+    assert s.ego.planned_trajectory.shape == (3, 2)
+
+
+def test_default_box_size_per_class():
+    s = parse_scene(scene([agent("e", "ego", observations=[obs("p", 5, 1, cls="pedestrian")])]))
+    o = s.observations[0]
+    assert (o.length_m, o.width_m) == (0.6, 0.6)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "pointer"),
+    [
+        (lambda r: r["agents"][0]["observations"][0].__setitem__("confidence", "high"),
+         "/agents/0/observations/0/confidence"),
+        (lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", float("nan")),
+         "/agents/0/observations/0/x_m"),
+        (lambda r: r["agents"][0]["observations"][0].__setitem__("y_m", float("inf")),
+         "/agents/0/observations/0/y_m"),
+        (lambda r: r["agents"][0]["observations"][0].__setitem__("class", "tree"),
+         "/agents/0/observations/0/class"),
+        (lambda r: r["agents"][0]["observations"][0].__setitem__("confidence", 1.2),
+         "/agents/0/observations/0/confidence"),
+        (lambda r: r["agents"][0]["observations"][0].__setitem__("length_m", -1.0),
+         "/agents/0/observations/0/length_m"),
+        (lambda r: r.__setitem__("colour", "red"), "/colour"),
+        (lambda r: r.__setitem__("version", 2), "/version"),
+        (lambda r: r.__setitem__("scene_id", "has space"), "/scene_id"),
+        (lambda r: r["agents"][0]["observations"][0].pop("obs_id"),
+         "/agents/0/observations/0/obs_id"),
+        (lambda r: r["agents"][1].__setitem__("role", "ego"), "/agents"),
+        (lambda r: r["agents"][0].__setitem__("role", "partner"), "/agents"),
+        (lambda r: r["agents"][1].__setitem__("agent_id", "ego"), "/agents/1/agent_id"),
+        (lambda r: r["agents"][1]["observations"].append(
+            dict(r["agents"][0]["observations"][0])), "/agents/1/observations/0/obs_id"),
+        (lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", 1500.0),
+         "/agents/0/observations/0"),
+        (lambda r: r.__setitem__("history", [{"timestamp_s": 99.0, "agents": r["agents"]}]),
+         "/history/0/timestamp_s"),
+    ],
+)
+def test_invalid_scenes_name_the_field(example, mutate, pointer):
+    mutate(example)
+    with pytest.raises(SceneError) as err:
+        parse_scene(example)
+    found = {p.pointer for p in err.value.problems}
+    assert pointer in found, found
+    for p in err.value.problems:
+        assert p.found and p.expected
+
+
+def test_every_problem_is_listed(example):
+    example["agents"][0]["observations"][0]["confidence"] = 2
+    example["agents"][1]["pose"]["x_m"] = "far"
+    assert pointers(example) == {"/agents/0/observations/0/confidence", "/agents/1/pose/x_m"}
+
+
+def test_too_many_observations():
+    many = [obs(f"o{k}", 1.0, 1.0) for k in range(10_001)]
+    problems = check_scene_json(scene([agent("e", "ego", observations=many)]))
+    assert [p.pointer for p in problems] == ["/agents"]
+    assert "10000" in problems[0].expected
+
+
+def test_agent_coordinates_are_mapped_into_the_ego_frame():
+    partner = agent("p", x=10.0, y=5.0, yaw=math.pi / 2,
+                    observations=[obs("p/1", 2.0, 0.0, velocity_mps=[1.0, 0.0])],
+                    planned_trajectory=[[1.0, 0.0]])
+    s = parse_scene(scene([agent("e", "ego"), partner], coordinates="agent"))
+    o = s.agent("p").observations[0] if hasattr(s, "agent") else s.agents[1].observations[0]
+    assert o.x_m == pytest.approx(10.0)
+    assert o.y_m == pytest.approx(7.0)
+    assert o.yaw_rad == pytest.approx(math.pi / 2)
+    assert o.velocity_mps == pytest.approx((0.0, 1.0))
+    assert s.agents[1].planned_trajectory[0] == pytest.approx([10.0, 6.0])
+
+
+def test_history_must_be_oldest_first(example):
+    h1 = copy.deepcopy({"timestamp_s": 11.0, "agents": example["agents"]})
+    h2 = copy.deepcopy({"timestamp_s": 11.5, "agents": example["agents"]})
+    example["history"] = [h1, h2]
+    assert len(parse_scene(example).history) == 2
+    example["history"] = [h2, h1]
+    assert "/history/1/timestamp_s" in pointers(example)
+
+
+def test_schema_is_valid_json_schema():
+    from jsonschema import Draft202012Validator
+
+    Draft202012Validator.check_schema(scene_json_schema())
+    assert scene_json_schema()["properties"]["version"] == {"const": 1}
