@@ -17,17 +17,28 @@ from gmark_rdf.sim.geometry import FloatArray, box_corners, wrap_angle
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SensorConfig:
-    """Ray-casting sensor. ``range_m[k]`` is CAV k's range (the last value repeats)."""
+    """Ray-casting sensor. ``range_m[k]`` is CAV k's range (the last value repeats).
 
-    range_m: tuple[float, ...] = (62.0, 104.0)
+    Perception ("visible to CAV k"): at least ``min_hits`` rays stop on the box and its centre
+    lies within ``range_m[k]``. Annotation (the box enters the kit's union list, like a human
+    label): at least ``annotation_min_hits`` rays from some CAV within its range plus
+    ``annotation_margin_m``. Boxes that are annotated but not perceived are the kit's
+    "visible to neither" objects, as in the real kit.
+    """
+
+    range_m: tuple[float, ...] = (48.0, 82.0)
     n_rays: int = 2048
-    min_hits: int = 3
-    annotation_range_m: float = 120.0
+    min_hits: int = 1
+    annotation_margin_m: float = 3.0
+    height_aware: bool = True
+    min_visible_height_m: float = 0.4
     annotation_min_hits: int = 1
 
     def __post_init__(self) -> None:
         if not self.range_m or any(r <= 0 for r in self.range_m):
             raise ValueError("SensorConfig.range_m must hold positive ranges in metres")
+        if self.annotation_margin_m < 0:
+            raise ValueError("annotation_margin_m must be >= 0 metres")
         if self.n_rays < 8 or self.min_hits < 1 or self.annotation_min_hits < 1:
             raise ValueError("n_rays must be >= 8 and min_hits, annotation_min_hits >= 1")
 
@@ -58,6 +69,8 @@ def compute_ray_hits(
     n_rays: int,
     max_range_m: float,
     exclude: np.ndarray | None = None,
+    sensor_z_m: float | None = None,
+    min_visible_height_m: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(hits, unoccluded_hits) per box for rays from ``origin_xy``; ``exclude``: transparent boxes."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
@@ -106,11 +119,45 @@ def compute_ray_hits(
     ray, box_of, t_hit = ray[ok], box_of[ok], t_hit[ok]
     free[idx] = np.bincount(box_of, minlength=len(idx))
     order = np.lexsort((t_hit, ray))
-    ray, box_of = ray[order], box_of[order]
-    nearest = np.ones(len(ray), dtype=bool)
-    nearest[1:] = ray[1:] != ray[:-1]
-    hits[idx] = np.bincount(box_of[nearest], minlength=len(idx))
+    ray, box_of, t_hit = ray[order], box_of[order], t_hit[order]
+    first = np.ones(len(ray), dtype=bool)
+    first[1:] = ray[1:] != ray[:-1]
+    if sensor_z_m is None:  # flat BEV: the nearest box on a ray takes the return
+        seen = first
+    else:
+        top = b[:, 2] + b[:, 5] / 2.0
+        seen = _seen_over_roofs(ray, box_of, t_hit, top, sensor_z_m, min_visible_height_m, first)
+    hits[idx] = np.bincount(box_of[seen], minlength=len(idx))
     return hits, free
+
+
+def _seen_over_roofs(
+    ray: np.ndarray,
+    box_of: np.ndarray,
+    t_hit: FloatArray,
+    top_z: FloatArray,
+    sensor_z_m: float,
+    min_visible_m: float,
+    first: np.ndarray,
+) -> np.ndarray:
+    """Height-aware line of sight along each ray (pairs sorted by ray, then distance).
+
+    A nearer box j shadows, at distance t, everything below z_s - (z_s - top_j) t / t_j; box k
+    is seen over it iff at least ``min_visible_m`` of it rises above that line, i.e.
+    (z_s + min_visible_m - top_k) / t_k < every nearer a_j = (z_s - top_j) / t_j. So a LiDAR
+    mounted above a sedan's roof sees the upper part of taller or farther vehicles behind it.
+    """
+    t = np.maximum(t_hit, 0.1)
+    slope = (sensor_z_m - top_z[box_of]) / t
+    need = (sensor_z_m + min_visible_m - top_z[box_of]) / t
+    seg = np.cumsum(first) - 1
+    span = float(np.ptp(slope)) + 1.0 if len(slope) else 1.0
+    shifted = slope - seg * span  # later rays sit far below: a segmented running minimum
+    running = np.minimum.accumulate(shifted) + seg * span
+    prev_min = np.empty_like(running)
+    prev_min[1:] = running[:-1]
+    prev_min[first] = np.inf
+    return need < prev_min
 
 
 def compute_sensor_reading(
@@ -120,6 +167,8 @@ def compute_sensor_reading(
     range_m: float,
     n_rays: int,
     own_box: int | None = None,
+    height_aware: bool = True,
+    min_visible_height_m: float = 0.0,
 ) -> SensorReading:
     """Ray statistics for a sensor at 4x4 pose ``sensor_pose`` (same frame as ``boxes``)."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
@@ -128,7 +177,13 @@ def compute_sensor_reading(
         exclude[own_box] = True
     origin = sensor_pose[:2, 3]
     hits, free = compute_ray_hits(
-        origin, boxes, n_rays=n_rays, max_range_m=range_m, exclude=exclude
+        origin,
+        boxes,
+        n_rays=n_rays,
+        max_range_m=range_m,
+        exclude=exclude,
+        sensor_z_m=float(sensor_pose[2, 3]) if height_aware else None,
+        min_visible_height_m=min_visible_height_m,
     )
     dist = np.hypot(boxes[:, 0] - origin[0], boxes[:, 1] - origin[1])
     return SensorReading(hits=hits, unoccluded_hits=free, range_m=dist)

@@ -41,20 +41,20 @@ class WorldConfig:
         ("intersection", 0.4),
         ("curved", 0.25),
     )
-    vehicles_per_lane_km: float = 16.0
-    density_log_sigma: float = 0.45
+    vehicles_per_lane_km: float = 6.5
+    density_log_sigma: float = 0.55
     truck_share: float = 0.06
     bus_share: float = 0.015
     motorcycle_share: float = 0.02
-    parked_occupancy: tuple[float, float] = (0.05, 0.45)
-    pedestrians_per_100m: float = 0.6
-    cyclists_per_km: float = 6.0
+    parked_occupancy: tuple[float, float] = (0.02, 0.18)
+    pedestrians_per_100m: float = 0.3
+    cyclists_per_km: float = 3.0
     car_speed_mps: tuple[tuple[str, float], ...] = (
         ("highway", 28.0),
         ("intersection", 12.5),
         ("curved", 19.0),
     )
-    partner_gap_m: tuple[float, float] = (10.0, 85.0)
+    partner_gap_m: tuple[float, float] = (6.0, 40.0)
     partner_crossing_prob: float = 0.3
     lane_change_per_s: float = 0.06
 
@@ -282,7 +282,7 @@ def _initial_state(road: Road, n_cavs: int, cfg: WorldConfig, rng: np.random.Gen
     for i, p in enumerate(paths):
         if p.kind == "lane":
             # Intersection routes share approach lanes two by two (straight + turn).
-            share = 0.5 if road.layout == "intersection" else 1.0
+            share = 0.35 if road.layout == "intersection" else 1.0
             dens = cfg.vehicles_per_lane_km * density * share / 1000.0
             _spawn_kind(
                 i,
