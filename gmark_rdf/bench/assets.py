@@ -40,10 +40,22 @@ from gmark_rdf.errors import InputError, Problem
 
 CAVS: tuple[tuple[str, str], ...] = (("ego", "ego"), ("1", "cav1"))  # (asset name, kit name)
 LEN_RECORD_FILE = "len_record.json"
-_CORNER_TEMPLATE = np.array(
-    [[1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, -1],
-     [1, -1, 1], [1, 1, 1], [-1, 1, 1], [-1, -1, 1]], dtype=np.float64,
-) / 2.0
+_CORNER_TEMPLATE = (
+    np.array(
+        [
+            [1, -1, -1],
+            [1, 1, -1],
+            [-1, 1, -1],
+            [-1, -1, -1],
+            [1, -1, 1],
+            [1, 1, 1],
+            [-1, 1, 1],
+            [-1, -1, 1],
+        ],
+        dtype=np.float64,
+    )
+    / 2.0
+)
 _GT_RE = re.compile(r"^(\d{4,})_gt\.npy$")
 
 
@@ -70,8 +82,9 @@ def compute_boxes_from_corners(corners: np.ndarray) -> np.ndarray:
     return np.stack([center[:, 0], center[:, 1], center[:, 2], length, width, height, yaw], axis=1)
 
 
-def _box_dicts(boxes: np.ndarray, ids: Sequence[int] | None = None,
-               scores: Sequence[float] | None = None) -> list[dict[str, float | int]]:
+def _box_dicts(
+    boxes: np.ndarray, ids: Sequence[int] | None = None, scores: Sequence[float] | None = None
+) -> list[dict[str, float | int]]:
     keys = ("x", "y", "z", "l", "w", "h", "yaw_rad")
     out: list[dict[str, float | int]] = []
     for k, b in enumerate(boxes):
@@ -137,7 +150,9 @@ def load_v2vgot_assets(root: str | Path) -> list[dict[str, object]]:
             visible[kit] = [int(i) for i in _load(vf).reshape(-1)] if vf.exists() else []
             pf = r / asset / f"{g:04d}_lidar_pose.npy"
             poses[f"{kit}_lidar_to_world"] = (
-                [float(v) for v in _load(pf).astype(np.float64).reshape(16)] if pf.exists() else None
+                [float(v) for v in _load(pf).astype(np.float64).reshape(16)]
+                if pf.exists()
+                else None
             )
             df, sf = r / asset / f"{g:04d}_pred.npy", r / asset / f"{g:04d}_pred_score.npy"
             if df.exists():
@@ -147,13 +162,18 @@ def load_v2vgot_assets(root: str | Path) -> list[dict[str, object]]:
             else:
                 detections[kit] = []
         has_poses = all(v is not None for v in poses.values())
-        frames.append({
-            "scene_index": scene, "frame": g - start, "global_frame": g,
-            "num_frames_in_scene": bounds[scene] - start,
-            "objects": _box_dicts(boxes, ids=ids), "visible_to": visible,
-            "poses": ({**poses, "source": "v2vgot_npy"} if has_poses else None),
-            "detections": detections,
-        })
+        frames.append(
+            {
+                "scene_index": scene,
+                "frame": g - start,
+                "global_frame": g,
+                "num_frames_in_scene": bounds[scene] - start,
+                "objects": _box_dicts(boxes, ids=ids),
+                "visible_to": visible,
+                "poses": ({**poses, "source": "v2vgot_npy"} if has_poses else None),
+                "detections": detections,
+            }
+        )
     return frames
 
 
@@ -168,11 +188,13 @@ def save_v2vgot_assets(frames: Iterable[dict[str, object]], root: str | Path) ->
     ordered = sorted(frames, key=lambda d: (int(d["scene_index"]), int(d["frame"])))  # type: ignore[call-overload]
     bounds: list[int] = []
     for g, f in enumerate(ordered):
-        if bounds and int(ordered[g - 1]["scene_index"]) != int(f["scene_index"]):  # type: ignore[call-overload]
+        if g > 0 and int(ordered[g - 1]["scene_index"]) != int(f["scene_index"]):  # type: ignore[call-overload]
             bounds.append(g)
         objs = f.get("objects") or []
-        boxes = np.array([[o[k] for k in ("x", "y", "z", "l", "w", "h", "yaw_rad")]
-                          for o in objs], dtype=np.float64).reshape(-1, 7)  # type: ignore[union-attr]
+        boxes = np.array(
+            [[o[k] for k in ("x", "y", "z", "l", "w", "h", "yaw_rad")] for o in objs],
+            dtype=np.float64,
+        ).reshape(-1, 7)  # type: ignore[union-attr]
         ids = np.array([o["id"] for o in objs], dtype=np.int64)  # type: ignore[union-attr]
         np.save(r / f"{g:04d}_gt.npy", compute_corners_from_boxes(boxes).astype(np.float32))
         np.save(r / f"{g:04d}_gt_object_id.npy", ids)
@@ -182,19 +204,29 @@ def save_v2vgot_assets(frames: Iterable[dict[str, object]], root: str | Path) ->
         for asset, kit in CAVS:
             v = [int(i) for i in vis.get(kit, [])]  # type: ignore[union-attr]
             np.save(r / f"{g:04d}_gt_object_id_visible_to_{asset}.npy", np.array(v, dtype=np.int64))
-            np.save(r / f"{g:04d}_gt_object_id_invisible_to_{asset}.npy",
-                    np.array([i for i in ids if int(i) not in set(v)], dtype=np.int64))
+            np.save(
+                r / f"{g:04d}_gt_object_id_invisible_to_{asset}.npy",
+                np.array([i for i in ids if int(i) not in set(v)], dtype=np.int64),
+            )
             pose = poses.get(f"{kit}_lidar_to_world")  # type: ignore[union-attr]
             if pose is not None:
-                np.save(r / asset / f"{g:04d}_lidar_pose.npy",
-                        np.asarray(pose, dtype=np.float64).reshape(4, 4))
+                np.save(
+                    r / asset / f"{g:04d}_lidar_pose.npy",
+                    np.asarray(pose, dtype=np.float64).reshape(4, 4),
+                )
             det = dets.get(kit, [])  # type: ignore[union-attr]
-            dboxes = np.array([[d[k] for k in ("x", "y", "z", "l", "w", "h", "yaw_rad")]
-                               for d in det], dtype=np.float64).reshape(-1, 7)
-            np.save(r / asset / f"{g:04d}_pred.npy",
-                    compute_corners_from_boxes(dboxes).astype(np.float32))
-            np.save(r / asset / f"{g:04d}_pred_score.npy",
-                    np.array([d.get("score", 1.0) for d in det], dtype=np.float32))
+            dboxes = np.array(
+                [[d[k] for k in ("x", "y", "z", "l", "w", "h", "yaw_rad")] for d in det],
+                dtype=np.float64,
+            ).reshape(-1, 7)
+            np.save(
+                r / asset / f"{g:04d}_pred.npy",
+                compute_corners_from_boxes(dboxes).astype(np.float32),
+            )
+            np.save(
+                r / asset / f"{g:04d}_pred_score.npy",
+                np.array([d.get("score", 1.0) for d in det], dtype=np.float32),
+            )
     bounds.append(len(ordered))
     (r / LEN_RECORD_FILE).write_text(json.dumps(bounds), encoding="utf-8")
     return len(ordered)
@@ -207,18 +239,36 @@ def to_scene_dict(frame: dict[str, object]) -> dict[str, object]:
     dets = frame.get("detections") or {}
     poses = frame.get("poses")
     cav1_pose = {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0}
-    if isinstance(poses, dict) and poses.get("ego_lidar_to_world") and poses.get("cav1_lidar_to_world"):
-        rel = compute_relative_pose(np.asarray(poses["cav1_lidar_to_world"]),
-                                    np.asarray(poses["ego_lidar_to_world"]))
-        cav1_pose = {"x_m": float(rel[0, 3]), "y_m": float(rel[1, 3]),
-                     "yaw_rad": float(np.arctan2(rel[1, 0], rel[0, 0]))}
+    if (
+        isinstance(poses, dict)
+        and poses.get("ego_lidar_to_world")
+        and poses.get("cav1_lidar_to_world")
+    ):
+        rel = compute_relative_pose(
+            np.asarray(poses["cav1_lidar_to_world"]), np.asarray(poses["ego_lidar_to_world"])
+        )
+        cav1_pose = {
+            "x_m": float(rel[0, 3]),
+            "y_m": float(rel[1, 3]),
+            "yaw_rad": float(np.arctan2(rel[1, 0], rel[0, 0])),
+        }
 
     def observations(kit: str) -> list[dict[str, object]]:
-        return [{
-            "obs_id": f"{kit}/{k}", "class": "car", "x_m": d["x"], "y_m": d["y"], "z_m": d["z"],
-            "length_m": d["l"], "width_m": d["w"], "height_m": d["h"], "yaw_rad": d["yaw_rad"],
-            "confidence": float(min(1.0, max(0.0, d.get("score", 1.0)))),
-        } for k, d in enumerate(dets.get(kit, []))]  # type: ignore[union-attr]
+        return [
+            {
+                "obs_id": f"{kit}/{k}",
+                "class": "car",
+                "x_m": d["x"],
+                "y_m": d["y"],
+                "z_m": d["z"],
+                "length_m": d["l"],
+                "width_m": d["w"],
+                "height_m": d["h"],
+                "yaw_rad": d["yaw_rad"],
+                "confidence": float(min(1.0, max(0.0, d.get("score", 1.0)))),
+            }
+            for k, d in enumerate(dets.get(kit, []))
+        ]  # type: ignore[union-attr]
 
     return {
         "version": 1,
@@ -226,10 +276,18 @@ def to_scene_dict(frame: dict[str, object]) -> dict[str, object]:
         "timestamp_s": round(local * 0.1, 6),
         "coordinates": "ego",
         "agents": [
-            {"agent_id": "ego", "role": "ego", "pose": {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0},
-             "observations": observations("ego")},
-            {"agent_id": "cav1", "role": "partner", "pose": cav1_pose,
-             "observations": observations("cav1")},
+            {
+                "agent_id": "ego",
+                "role": "ego",
+                "pose": {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0},
+                "observations": observations("ego"),
+            },
+            {
+                "agent_id": "cav1",
+                "role": "partner",
+                "pose": cav1_pose,
+                "observations": observations("cav1"),
+            },
         ],
         "history": [],
     }

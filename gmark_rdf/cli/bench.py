@@ -32,8 +32,11 @@ def _questions(args: argparse.Namespace) -> int:
     qs = generate_question_set(load_kit_frames(args.kit), rules=args.rules)
     save_questions(qs.records, args.out)
     summary = {
-        "out": str(args.out), "rules": args.rules, "n_records": len(qs.records),
-        "n_frames": qs.n_frames, "n_frames_used": qs.n_frames_used,
+        "out": str(args.out),
+        "rules": args.rules,
+        "n_records": len(qs.records),
+        "n_frames": qs.n_frames,
+        "n_frames_used": qs.n_frames_used,
         "n_frames_skipped": qs.n_frames_skipped,
         "per_node": {f"nq{n}": c for n, c in sorted(Counter(r.node for r in qs.records).items())},
     }

@@ -29,37 +29,68 @@ def car(oid: int, x: float, y: float, yaw: float = 0.0) -> dict[str, float | int
     return {"id": oid, "x": x, "y": y, "z": 0.0, "l": 4.5, "w": 2.0, "h": 1.6, "yaw_rad": yaw}
 
 
-def make_frame(scene: int, t: int, g: int, objects: list[dict], visible: dict,
-               ego_pose: list[float] | None, cav1_pose: list[float] | None) -> dict[str, object]:
+def make_frame(
+    scene: int,
+    t: int,
+    g: int,
+    objects: list[dict],
+    visible: dict,
+    ego_pose: list[float] | None,
+    cav1_pose: list[float] | None,
+) -> dict[str, object]:
     poses = None
     if ego_pose is not None and cav1_pose is not None:
         poses = {"ego_lidar_to_world": ego_pose, "cav1_lidar_to_world": cav1_pose, "source": "test"}
-    return {"v": "1.0.0", "split": "test", "scene_index": scene, "frame": t, "global_frame": g,
-            "objects": objects, "visible_to": visible, "poses": poses}
+    return {
+        "v": "1.0.0",
+        "split": "test",
+        "scene_index": scene,
+        "frame": t,
+        "global_frame": g,
+        "objects": objects,
+        "visible_to": visible,
+        "poses": poses,
+    }
 
 
 def scenario_kit() -> list[dict[str, object]]:
     frames = []
     for t in range(32):
         ex = float(t)
-        world = {1: (25.6 + 0.5 * t, 3.3), 2: (12.0, 2.4), 3: (20.0, -1.5),
-                 4: (45.0 + 2.0 * t, 3.5), 5: (-5.0, -0.04)}
+        world = {
+            1: (25.6 + 0.5 * t, 3.3),
+            2: (12.0, 2.4),
+            3: (20.0, -1.5),
+            4: (45.0 + 2.0 * t, 3.5),
+            5: (-5.0, -0.04),
+        }
         objs = [car(i, wx - ex, wy) for i, (wx, wy) in world.items()]
         visible = {"ego": [1, 2, 5], "cav1": [2, 3, 4]}
         ego_pose = make_pose(ex, 0.0)
         cav1_pose = make_pose(25.0 + 0.5 * t, 3.0) if t < 31 else None
         frames.append(make_frame(0, t, t, objs, visible, ego_pose, cav1_pose))
     for t in range(5):
-        frames.append(make_frame(1, t, 32 + t, [car(9, 10.0, 0.0)], {"ego": [9], "cav1": []},
-                                 make_pose(float(t), 0.0), make_pose(5.0, 5.0)))
+        frames.append(
+            make_frame(
+                1,
+                t,
+                32 + t,
+                [car(9, 10.0, 0.0)],
+                {"ego": [9], "cav1": []},
+                make_pose(float(t), 0.0),
+                make_pose(5.0, 5.0),
+            )
+        )
     return frames
 
 
-def moving_kit(n_frames: int = 40, n_scenes: int = 1) -> list[dict[str, object]]:
-    """Busier kit (several usable frames, turning CAV_1, crossing traffic) for metric round trips."""
+def moving_kit(
+    n_frames: int = 40, n_scenes: int = 1, first_scene: int = 0, first_global: int = 0
+) -> list[dict[str, object]]:
+    """Busier kit (several usable frames, turning CAV_1, crossing traffic) for round trips."""
     frames = []
-    g = 0
-    for scene in range(n_scenes):
+    g = first_global
+    for scene in range(first_scene, first_scene + n_scenes):
         for t in range(n_frames):
             ex, ey = 2.0 * t, 0.0
             yaw1 = 0.01 * t
@@ -75,8 +106,11 @@ def moving_kit(n_frames: int = 40, n_scenes: int = 1) -> list[dict[str, object]]
             }
             objs = [car(i, wx - ex, wy - ey, 0.1 * (i % 3)) for i, (wx, wy) in world.items()]
             visible = {"ego": [10, 11, 14, 16], "cav1": [12, 13, 15, 16]}
-            frames.append(make_frame(scene, t, g, objs, visible, make_pose(ex, ey),
-                                     make_pose(c1[0], c1[1], yaw1)))
+            frames.append(
+                make_frame(
+                    scene, t, g, objs, visible, make_pose(ex, ey), make_pose(c1[0], c1[1], yaw1)
+                )
+            )
             g += 1
     return frames
 

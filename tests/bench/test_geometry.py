@@ -45,8 +45,19 @@ def test_speed_thresholds_are_strict(step: float, speed: int) -> None:
 
 @pytest.mark.parametrize(
     ("angle_deg", "steer"),
-    [(0.0, 2), (4.999, 2), (-4.999, 2), (5.001, 3), (-5.001, 1), (14.999, 3), (15.001, 4),
-     (-14.999, 1), (-15.001, 0), (40.0, 4), (-40.0, 0)],
+    [
+        (0.0, 2),
+        (4.999, 2),
+        (-4.999, 2),
+        (5.001, 3),
+        (-5.001, 1),
+        (14.999, 3),
+        (15.001, 4),
+        (-14.999, 1),
+        (-15.001, 0),
+        (40.0, 4),
+        (-40.0, 0),
+    ],
 )
 def test_steering_thresholds(angle_deg: float, steer: int) -> None:
     a = np.deg2rad(angle_deg)
@@ -63,12 +74,12 @@ def test_slow_motion_is_straight_whatever_the_angle() -> None:
 
 def test_actions() -> None:
     start = np.array([10.0, 0.0])
-    assert compute_action(start, np.tile(start, (30, 1))) == 3          # stop -> staying
-    assert compute_action(start, start + _line(1.0)) == 0              # straight
+    assert compute_action(start, np.tile(start, (30, 1))) == 3  # stop -> staying
+    assert compute_action(start, start + _line(1.0)) == 0  # straight
     k = np.arange(1, 31, dtype=float)
     # the classifier runs on per-frame velocities: m = (v_30 - v_0) / 6 must reach 0.5 m
-    gentle = start + np.stack([k, -0.02 * k**2], axis=1)              # Δv = 1.16 m/frame
-    left = start + np.stack([10 * k, -0.5 * k**2], axis=1)            # y < 0 is left
+    gentle = start + np.stack([k, -0.02 * k**2], axis=1)  # Δv = 1.16 m/frame
+    left = start + np.stack([10 * k, -0.5 * k**2], axis=1)  # y < 0 is left
     right = start + np.stack([10 * k, 0.5 * k**2], axis=1)
     assert compute_action(start, gentle) == 0
     assert compute_action(start, left) == 1
@@ -77,22 +88,23 @@ def test_actions() -> None:
 
 def test_notable_objects_order_dedupe_and_limits() -> None:
     te = np.stack([np.arange(1, 31, dtype=float), np.zeros(30)], axis=1)
-    centers = np.array([[12.0, 2.4], [20.0, -1.5], [25.6, 3.3], [-5.0, 0.0], [29.0, 9.0],
-                        [15.0, 0.5]])
+    centers = np.array(
+        [[12.0, 2.4], [20.0, -1.5], [25.6, 3.3], [-5.0, 0.0], [29.0, 9.0], [15.0, 0.5]]
+    )
     ids = np.array([2, 3, 1, 5, 6, 7])
     got = compute_notable_objects(te, centers, ids, np.zeros(2), rules=OFFICIAL)
     # smallest distances: id 7 (0.5 at step 14), id 3 (1.5, step 19), id 2 (2.4, step 11);
     # id 1 (3.32) and id 6 (9.0) drop out (3 kept); id 5 is behind the asker
-    assert [n.object_id for n in got] == [2, 7, 3]                    # ordered by x² + y²
+    assert [n.object_id for n in got] == [2, 7, 3]  # ordered by x² + y²
     assert [n.step for n in got] == [11, 14, 19]
     assert [n.distance_m for n in got] == pytest.approx([2.4, 0.5, 1.5])
 
 
 def test_notable_radius_is_strict() -> None:
-    te = np.zeros((30, 2)) + [5.0, 0.0]
+    te = np.tile([5.0, 0.0], (30, 1))
     centers = np.array([[15.0, 0.0], [14.9, 0.0]])
     got = compute_notable_objects(te, centers, np.array([1, 2]), np.zeros(2), rules=OFFICIAL)
-    assert [n.object_id for n in got] == [2]                          # d = 10.0 stops the scan
+    assert [n.object_id for n in got] == [2]  # d = 10.0 stops the scan
 
 
 def test_asker_exclusion_quirk_only_in_official_rules() -> None:
@@ -107,19 +119,22 @@ def test_asker_exclusion_quirk_only_in_official_rules() -> None:
     assert [n.object_id for n in official] == [1, 8]
     assert [n.object_id for n in corrected] == [4, 8]
     # for CAV_EGO at the origin both tests agree
-    at_origin = compute_notable_objects(te - asker, centers - asker, ids, np.zeros(2),
-                                        rules=OFFICIAL)
+    at_origin = compute_notable_objects(
+        te - asker, centers - asker, ids, np.zeros(2), rules=OFFICIAL
+    )
     assert [n.object_id for n in at_origin] == [4, 8]
 
 
 def test_behind_uses_ego_x_officially_and_asker_heading_when_corrected() -> None:
-    heading = np.array([0.0, 1.0])                   # asker drives along +y
+    heading = np.array([0.0, 1.0])  # asker drives along +y
     te = np.stack([np.zeros(30), np.arange(1, 31, dtype=float)], axis=1)
-    centers = np.array([[-1.0, 8.0]])                # ahead along +y but x < ax
-    off = compute_notable_objects(te, centers, np.array([1]), np.zeros(2), rules=OFFICIAL,
-                                  asker_heading=heading)
-    cor = compute_notable_objects(te, centers, np.array([1]), np.zeros(2), rules=CORRECTED,
-                                  asker_heading=heading)
+    centers = np.array([[-1.0, 8.0]])  # ahead along +y but x < ax
+    off = compute_notable_objects(
+        te, centers, np.array([1]), np.zeros(2), rules=OFFICIAL, asker_heading=heading
+    )
+    cor = compute_notable_objects(
+        te, centers, np.array([1]), np.zeros(2), rules=CORRECTED, asker_heading=heading
+    )
     assert off == [] and [n.object_id for n in cor] == [1]
 
 
@@ -153,8 +168,8 @@ def test_wrap_case_without_rotation_is_official_only() -> None:
 
 
 def test_centre_angle_not_normalised_is_official_only() -> None:
-    occluder = [-10.0, 0.0, 4.0, 2.0, 0.0]           # quadrants 2 and 3: rotated by π/2
-    behind_q2 = [-30.0, 0.5, 4.0, 2.0, 0.0]          # behind it, centre angle in quadrant 2
+    occluder = [-10.0, 0.0, 4.0, 2.0, 0.0]  # quadrants 2 and 3: rotated by π/2
+    behind_q2 = [-30.0, 0.5, 4.0, 2.0, 0.0]  # behind it, centre angle in quadrant 2
     behind_q3 = [-30.0, -0.5, 4.0, 2.0, 0.0]
     boxes = [occluder, behind_q2, behind_q3]
     c = np.array(boxes)[:, :2]

@@ -27,7 +27,7 @@ def test_greedy_one_to_one_with_duplicate_gt_and_empty_sides() -> None:
 def test_any_match_is_non_strict_and_not_one_to_one() -> None:
     pred = np.array([[0.5, 0.0]])
     gt = np.array([[0.0, 0.0], [0.0, 0.0], [9.0, 0.0]])
-    assert M.compute_any_match_counts(pred, gt, 0.5) == (1, 2)       # d = 0.5 counts at τ = 0.5
+    assert M.compute_any_match_counts(pred, gt, 0.5) == (1, 2)  # d = 0.5 counts at τ = 0.5
     assert M.compute_any_match_counts(pred, gt, 0.4999) == (0, 0)
     assert M.compute_any_match_counts(np.zeros((0, 2)), gt, 4.0) == (0, 0)
 
@@ -58,8 +58,8 @@ def test_first_collision() -> None:
     empty = [np.zeros((0, 5))] * 6
     assert M.compute_first_collision(traj, np.zeros(2), empty) == -1
     boxes = [np.zeros((0, 5)) for _ in range(6)]
-    boxes[3] = np.array([[20.0, 2.9, 4.0, 2.0, 0.0]])    # half widths 1 + 1 < 2.9: no overlap
+    boxes[3] = np.array([[20.0, 2.9, 4.0, 2.0, 0.0]])  # half widths 1 + 1 < 2.9: no overlap
     assert M.compute_first_collision(traj, np.zeros(2), boxes) == -1
-    boxes[3] = np.array([[20.0, 1.9, 4.0, 2.0, 0.0]])    # widths 1 + 1 > 1.9: overlap
+    boxes[3] = np.array([[20.0, 1.9, 4.0, 2.0, 0.0]])  # widths 1 + 1 > 1.9: overlap
     boxes[5] = np.array([[30.0, 0.0, 4.0, 2.0, 0.0]])
     assert M.compute_first_collision(traj, np.zeros(2), boxes) == 3

@@ -13,16 +13,16 @@ from gmark_rdf.qa import text as T
     [
         (8.64, "8.6"),
         (-75.66, "-75.7"),
-        (-0.04, "-0.0"),       # negative zero is printed as is
+        (-0.04, "-0.0"),  # negative zero is printed as is
         (-0.0, "-0.0"),
         (0.0, "0.0"),
         (-1e-9, "-0.0"),
-        (0.25, "0.2"),         # half to even
+        (0.25, "0.2"),  # half to even
         (-0.25, "-0.2"),
         (1.25, "1.2"),
         (2.5, "2.5"),
         (0.75, "0.8"),
-        (0.35, "0.4"),         # numpy rounding of the float64 value (10·x = 3.5 -> 4)
+        (0.35, "0.4"),  # numpy rounding of the float64 value (10·x = 3.5 -> 4)
         (0.45, "0.4"),
         (12.0, "12.0"),
         (100.04, "100.0"),
@@ -42,7 +42,10 @@ def test_points_and_trajectories_have_no_spaces() -> None:
     assert T.format_point(-75.66, 5.24) == "(-75.7,5.2)"
     assert T.format_trajectory([(1.0, 2.0), (-0.01, 3.15)]) == "[(1.0,2.0),(-0.0,3.2)]"
     traj = np.stack([np.arange(1, 31, dtype=float), np.zeros(30)], axis=1)
-    assert T.format_future(traj, 6) == "[(5.0,0.0),(10.0,0.0),(15.0,0.0),(20.0,0.0),(25.0,0.0),(30.0,0.0)]"
+    assert (
+        T.format_future(traj, 6)
+        == "[(5.0,0.0),(10.0,0.0),(15.0,0.0),(20.0,0.0),(25.0,0.0),(30.0,0.0)]"
+    )
     assert T.format_future(traj, 1) == "[(30.0,0.0)]"
     with pytest.raises(ValueError):
         T.format_future(traj, 3)
@@ -69,19 +72,26 @@ def test_motion_templates() -> None:
         "The predicted future trajectory is [(12.0,2.4)]. "
     )
     assert T.answer_nq7([]) == "There is no notable object."
-    assert T.answer_nq6(other_cav="ego", location=(0.0, 0.0), action=1, future=(30.0, -2.0),
-                        is_notable=False) == (
+    assert T.answer_nq6(
+        other_cav="ego", location=(0.0, 0.0), action=1, future=(30.0, -2.0), is_notable=False
+    ) == (
         "CAV_EGO is at (0.0,0.0) turning left. Its planned future trajectory is [(30.0,-2.0)]. "
         "CAV_EGO is a not notable object. "
     )
-    assert T.answer_nq6(other_cav="1", location=(25.0, 3.0), action=0, future=(40.0, 3.0),
-                        is_notable=True).endswith(
-        "CAV_1 is a notable object. Its planned future trajectory is its predicted future trajectory. "
+    assert T.answer_nq6(
+        other_cav="1", location=(25.0, 3.0), action=0, future=(40.0, 3.0), is_notable=True
+    ).endswith(
+        "CAV_1 is a notable object. "
+        "Its planned future trajectory is its predicted future trajectory. "
     )
     assert T.answer_nq8(3, 1) == (
-        "The suggested speed setting is: very slow. The suggested steering setting is: slightly left."
+        "The suggested speed setting is: very slow. "
+        "The suggested steering setting is: slightly left."
     )
-    assert T.answer_nq9([(1.0, 0.0)] * 2) == "The suggested future trajectory is [(1.0,0.0),(1.0,0.0)]."
+    assert (
+        T.answer_nq9([(1.0, 0.0)] * 2)
+        == "The suggested future trajectory is [(1.0,0.0),(1.0,0.0)]."
+    )
     with pytest.raises(ValueError):
         T.MovingObject(location=(0.0, 0.0), action=4, future=(0.0, 0.0))
 
@@ -104,14 +114,22 @@ def test_infer_node() -> None:
     for node in (1, 2, 3, 4, 6, 8, 9):
         assert T.infer_node(T.question_text(node, asker="ego", location=(0, 0), te6="[]")) == node
     q5 = T.question_text(5, asker="ego", location=(0, 0), te6="[]")
-    assert T.infer_node(q5 + "Context: " + T.CONTEXT_PHRASE_NQ5 + "There is no notable object. ") == 5
-    assert T.infer_node(q5 + "Context: There is no notable object. CAV_1 is a not notable object. ") == 7
+    assert (
+        T.infer_node(q5 + "Context: " + T.CONTEXT_PHRASE_NQ5 + "There is no notable object. ") == 5
+    )
+    assert (
+        T.infer_node(q5 + "Context: There is no notable object. CAV_1 is a not notable object. ")
+        == 7
+    )
     assert T.infer_node("hello") is None
 
 
 def test_parse_points_is_tolerant_and_capped() -> None:
-    assert T.parse_points("a (1.5,-2) b ( 3 , 4.25 ) c (5,6) (7,8)") == [(1.5, -2.0), (3.0, 4.25),
-                                                                          (5.0, 6.0)]
+    assert T.parse_points("a (1.5,-2) b ( 3 , 4.25 ) c (5,6) (7,8)") == [
+        (1.5, -2.0),
+        (3.0, 4.25),
+        (5.0, 6.0),
+    ]
     assert T.parse_points("(1,2) (x,3) (4,") == [(1.0, 2.0)]
     assert T.parse_points(None) == []
     assert T.parse_points(42) == []
@@ -121,16 +139,17 @@ def test_parse_points_is_tolerant_and_capped() -> None:
 def test_parse_objects_with_motion() -> None:
     text = T.answer_nq5([T.MovingObject(location=(1.0, 2.0), action=2, future=(3.0, 4.0))])
     assert T.parse_objects_with_motion(text) == [((1.0, 2.0), 2, (3.0, 4.0))]
-    assert T.parse_objects_with_motion("There is a car at (1,2) flying. The predicted future "
-                                       "trajectory is [(3,4)].") == [((1.0, 2.0), -1, (3.0, 4.0))]
+    assert T.parse_objects_with_motion(
+        "There is a car at (1,2) flying. The predicted future trajectory is [(3,4)]."
+    ) == [((1.0, 2.0), -1, (3.0, 4.0))]
     assert T.parse_objects_with_motion("There is a car at (1,2) moving forward.") == []
 
 
 def test_parse_speed_steering_order_and_defaults() -> None:
-    assert T.parse_speed_steering(T.answer_nq8(3, 3)) == (3, 3)   # "very slow" before "slow"
+    assert T.parse_speed_steering(T.answer_nq8(3, 3)) == (3, 3)  # "very slow" before "slow"
     assert T.parse_speed_steering(T.answer_nq8(2, 0)) == (2, 0)
     assert T.parse_speed_steering(T.answer_nq8(0, 4)) == (0, 4)
-    assert T.parse_speed_steering("gibberish") == (4, 2)           # default stop, straight
+    assert T.parse_speed_steering("gibberish") == (4, 2)  # default stop, straight
     assert T.parse_speed_steering(None) == (4, 2)
 
 
