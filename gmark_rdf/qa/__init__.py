@@ -1,1 +1,2 @@
-"""V2V-GoT-QA text: number, point and trajectory formatting and the answer templates."""
+"""V2V-GoT-QA text: number, point and trajectory formatting, answer templates, questions and
+tolerant parsers (``gmark_rdf.qa.text``)."""
