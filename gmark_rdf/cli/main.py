@@ -18,6 +18,7 @@ from gmark_rdf.errors import GmarkError, InputError, NotFoundError, StoreUnavail
 COMMAND_MODULES: tuple[str, ...] = (
     "gmark_rdf.cli.kg",
     "gmark_rdf.cli.bench",
+    "gmark_rdf.cli.serve",
 )
 
 EXIT_OK = 0

@@ -1,0 +1,38 @@
+"""``gmark serve``: run the HTTP service (uvicorn) over an embedded, in-memory or remote store."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("serve", help="run the HTTP API (POST /kg, /sparql, answers, traces)")
+    p.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=None, help="port (default 8000)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--data", metavar="DIR", help="embedded on-disk store folder (default)")
+    where.add_argument("--memory", action="store_true", help="in-memory store (lost on exit)")
+    where.add_argument("--store-url", metavar="URL",
+                       help="remote SPARQL 1.1 Protocol + Graph Store Protocol server")
+    p.add_argument("--env-file", help="read GMARK_* settings from this file too")
+    p.add_argument("--log-level", default="warning")
+    p.set_defaults(handler=cmd_serve)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from gmark_rdf.service import Settings, create_app
+
+    overrides: dict[str, Any] = {}
+    if args.data:
+        overrides["data_dir"] = args.data
+    if args.memory:
+        overrides["memory"] = True
+    if args.store_url:
+        overrides["store_url"] = args.store_url
+    settings = Settings(_env_file=args.env_file, **overrides)  # type: ignore[call-arg]
+    uvicorn.run(create_app(settings), host=args.host or "127.0.0.1", port=args.port or 8000,
+                log_level=args.log_level, access_log=False)
+    return 0

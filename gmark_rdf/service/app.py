@@ -1,0 +1,60 @@
+"""The FastAPI app factory. Thin: routes call :class:`SceneService` / :class:`QueryRunner`."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from gmark_rdf.rdf.store import OxigraphStore, SceneStore
+from gmark_rdf.service import problems, routes_kg, routes_ops, routes_sparql
+from gmark_rdf.service.metrics import Metrics, MetricsMiddleware
+from gmark_rdf.service.operations import SceneService
+from gmark_rdf.service.settings import Settings
+from gmark_rdf.service.userquery import QueryRunner
+
+
+def open_store(settings: Settings) -> SceneStore:
+    """The configured backend: remote URL, else in-memory, else the on-disk folder."""
+    if settings.store_url:
+        from gmark_rdf.rdf.remote import RemoteStore
+
+        return RemoteStore(settings.store_url, timeout_s=settings.store_timeout_s)
+    if settings.memory:
+        return OxigraphStore()
+    return OxigraphStore(settings.data_dir)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    metrics = Metrics()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = open_store(settings)
+        app.state.service = SceneService(store)
+        app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
+                                       max_rows=settings.max_result_rows,
+                                       workers=settings.query_workers)
+        try:
+            yield
+        finally:
+            app.state.runner.close()
+            store.close()
+
+    app = FastAPI(title="gmark-rdf", version="0.1.0", lifespan=lifespan,
+                  max_body_size=settings.max_body_bytes,
+                  description="Provenance-aware cooperative knowledge graphs for connected "
+                              "vehicles: scene graphs, SHACL validation, SPARQL, answers, traces.")
+    app.state.settings = settings
+    app.state.metrics = metrics
+    problems.install(app, settings.retry_after_s)
+    for module in (routes_kg, routes_sparql, routes_ops):
+        app.include_router(module.router)
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
+                           allow_methods=["GET", "POST", "DELETE"], allow_headers=["*"])
+    return app

@@ -1,0 +1,223 @@
+"""What the routes call: ingest, read, validate, answer and trace, over any ``SceneStore``.
+
+Routes stay thin (convert, call one of these, convert back); all SPARQL text the service runs
+itself lives here or in ``queries/*.rq``, with values bound as typed terms, never formatted in.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Final
+
+import pyoxigraph as ox
+
+from gmark_rdf.errors import InputError, NotFoundError, Problem
+from gmark_rdf.heads.retrieval import TASKS, answer_from_store
+from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
+from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.shacl import Level, ValidationReport, validate_quads
+from gmark_rdf.rdf.sparql import load_query
+from gmark_rdf.rdf.store import SceneStore, serialize_quads
+
+GMARK: Final = "https://w3id.org/gmark/ns#"
+RDF_TYPE: Final = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
+_EGO_QUERY: Final = (
+    "PREFIX gmark: <https://w3id.org/gmark/ns#>\n"
+    "SELECT ?id ?scene WHERE { GRAPH ?scene { ?scene gmark:hasAgent ?a . "
+    "?a a gmark:EgoVehicle ; gmark:agentId ?id } }")
+_HYP_PROPERTIES: Final = "SELECT ?p ?o ?scene ?h WHERE { GRAPH ?scene { ?h ?p ?o } }"
+_TRACE_SKIP: Final = {"http://www.w3.org/ns/prov#wasDerivedFrom", GMARK + "hasPerspective"}
+
+
+class ValidationFailedError(InputError):
+    """A scene built but broke the SHACL shapes; it was not stored."""
+
+    def __init__(self, scene_id: str, report: ValidationReport) -> None:
+        super().__init__(
+            f"scene {scene_id!r} does not conform to the {report.level} shapes "
+            f"({len(report.violations)} violations); it was not stored",
+            [Problem(pointer="/", found=v.message, expected=f"conformance to {v.shape}")
+             for v in report.violations[:50]])
+        self.report = report
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class IngestOptions:
+    validate: bool = True
+    level: Level = "core"
+    tasks: tuple[str, ...] = ()
+    asker: str | None = None
+
+
+def parse_tasks(text: str | None) -> tuple[str, ...]:
+    """``"q1,q3"`` → ``("q1", "q3")``; ``"all"`` → every task; unknown names are an input error."""
+    if not text:
+        return ()
+    names = [t.strip().lower() for t in text.split(",") if t.strip()]
+    if names == ["all"]:
+        return TASKS
+    bad = [n for n in names if n not in TASKS]
+    if bad:
+        raise InputError(f"unknown task(s) {', '.join(bad)}", [Problem(
+            pointer="/answers", found=text, expected="comma-separated " + ", ".join(TASKS))])
+    return tuple(dict.fromkeys(names))
+
+
+class SceneService:
+    """The service's operations on one store. Writes are serialized (one at a time)."""
+
+    def __init__(self, store: SceneStore) -> None:
+        self.store = store
+        self._write_lock = threading.Lock()
+        self.ingest_counts: dict[str, int] = {"stored": 0, "replaced": 0, "invalid": 0,
+                                              "rejected": 0}
+        self._counts_lock = threading.Lock()
+
+    def _count(self, key: str) -> None:
+        with self._counts_lock:
+            self.ingest_counts[key] += 1
+
+    # -- writes
+    def ingest(self, raw: Any, opts: IngestOptions) -> dict[str, Any]:
+        """Build, validate, store (durably), then answer; raises before anything is stored."""
+        t0 = time.perf_counter()
+        try:
+            sg = build_scene_graph(raw)
+        except InputError:
+            self._count("rejected")
+            raise
+        timings = dict(sg.timings_ms)
+        validation: dict[str, Any] | None = None
+        if opts.validate:
+            report, ms = validate_scene_graph(sg, opts.level)
+            timings["validate_ms"] = ms
+            if not report.conforms:
+                self._count("invalid")
+                raise ValidationFailedError(sg.scene.scene_id, report)
+            validation = {"conforms": True, "level": report.level, "violation_count": 0}
+        sid = sg.scene.scene_id
+        asker = opts.asker or sg.scene.ego.agent_id
+        if opts.asker is not None and opts.asker not in {a.agent_id for a in sg.scene.agents}:
+            raise InputError(f"no agent {opts.asker!r} in scene {sid!r}", [Problem(
+                pointer="/asker", found=repr(opts.asker),
+                expected="one of " + ", ".join(a.agent_id for a in sg.scene.agents))])
+        t1 = time.perf_counter()
+        with self._write_lock:
+            replaced = self.store.has_scene(sid)
+            triples = self.store.put_scene(sid, sg.quads)
+        timings["store_ms"] = (time.perf_counter() - t1) * 1e3
+        self._count("replaced" if replaced else "stored")
+        answers = [answer_from_store(self.store, sid, t, asker).to_dict() for t in opts.tasks]
+        timings["total_ms"] = (time.perf_counter() - t0) * 1e3
+        return {"scene_id": sid, "graph": iri.scene_graph_iri(sid), "replaced": replaced,
+                "counts": {**sg.counts(), "triples": triples}, "timings_ms": timings,
+                "validation": validation, "answers": answers}
+
+    def delete(self, scene_id: str) -> None:
+        with self._write_lock:
+            if not self.store.delete_scene(scene_id):
+                raise NotFoundError(f"no scene {scene_id!r} in the store")
+
+    # -- reads
+    def ping(self) -> None:
+        """Raise :class:`StoreUnavailableError` unless the store answers."""
+        ping = getattr(self.store, "ping", None)
+        if ping is not None:
+            ping()
+        else:
+            self.store.has_scene("healthz")
+
+    def require(self, scene_id: str) -> None:
+        if not self.store.has_scene(scene_id):
+            raise NotFoundError(f"no scene {scene_id!r} in the store (POST it to /kg first)")
+
+    def list_scenes(self, offset: int, limit: int) -> dict[str, Any]:
+        ids = self.store.scene_ids()
+        return {"total": len(ids), "offset": offset, "limit": limit,
+                "scenes": ids[offset:offset + limit]}
+
+    def graph(self, scene_id: str, fmt: str) -> bytes:
+        quads = self.store.scene_quads(scene_id)
+        if not quads:
+            raise NotFoundError(f"no scene {scene_id!r} in the store")
+        return serialize_quads(quads, fmt)
+
+    def validate(self, scene_id: str, level: Level) -> ValidationReport:
+        quads = self.store.scene_quads(scene_id)
+        if not quads:
+            raise NotFoundError(f"no scene {scene_id!r} in the store")
+        return validate_quads(quads, level)
+
+    def ego_id(self, scene_id: str) -> str:
+        rows = self.store.select(_EGO_QUERY, {"scene": ox.NamedNode(iri.scene_graph_iri(scene_id))})
+        if not rows:
+            raise NotFoundError(f"no scene {scene_id!r} in the store")
+        return str(rows[0]["id"].value)
+
+    def answer(self, scene_id: str, task: str, asker: str | None) -> dict[str, Any]:
+        if task.lower() not in TASKS:
+            raise NotFoundError(f"no task {task!r}; tasks: {', '.join(TASKS)}")
+        self.require(scene_id)
+        who = asker or self.ego_id(scene_id)
+        return answer_from_store(self.store, scene_id, task.lower(), who).to_dict()
+
+    def trace(self, scene_id: str, hyp_id: str) -> dict[str, Any]:
+        """Provenance trace of one hypothesis: support, agents, per-agent visibility, scores."""
+        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
+        h = ox.NamedNode(iri.hypothesis_iri(scene_id, hyp_id))
+        props = self.store.select(_HYP_PROPERTIES, {"scene": graph, "h": h})
+        if not props:
+            self.require(scene_id)
+            raise NotFoundError(f"no hypothesis {hyp_id!r} in scene {scene_id!r}")
+        types: list[str] = []
+        values: dict[str, Any] = {}
+        relations: list[dict[str, str]] = []
+        for r in props:
+            p, o = r["p"].value, r["o"]
+            if p == RDF_TYPE:
+                types.append(_local(o.value))
+            elif p in _TRACE_SKIP:
+                continue
+            elif isinstance(o, ox.Literal):
+                values[_local(p)] = _literal(o)
+            else:
+                relations.append({"predicate": _local(p), "object": o.value})
+        observations: dict[str, dict[str, Any]] = {}
+        visibility: dict[str, dict[str, Any]] = {}
+        for r in self.store.select(load_query("trace_hypothesis"), {"scene": graph, "h": h}):
+            observations[r["obs"].value] = {
+                "iri": r["obs"].value, "obs_id": r["obsId"].value,
+                "confidence": float(r["obsConf"].value), "agent": r["agentId"].value}
+            occ = r["occluder"]
+            visibility[r["viewAgentId"].value] = {
+                "visibility": _local(r["vis"].value).lower(),
+                "occluded_by": occ.value if occ is not None else None}
+        obs = sorted(observations.values(), key=lambda o: o["obs_id"])
+        return {
+            "scene_id": scene_id, "hypothesis": h.value, "id": hyp_id, "types": sorted(types),
+            "class": _local(str(next((x["object"] for x in relations
+                                      if x["predicate"] == "objectClass"), ""))).lower() or None,
+            "confidence": values.get("confidence"), "uncertainty": values.get("uncertainty"),
+            "disagreement": values.get("disagreement"),
+            "supporting_agents": sorted({o["agent"] for o in obs}),
+            "observations": obs, "visibility": dict(sorted(visibility.items())),
+            "properties": dict(sorted(values.items())),
+            "relations": sorted(relations, key=lambda x: (x["predicate"], x["object"])),
+        }
+
+
+def _local(value: str) -> str:
+    return value.rsplit("#", 1)[-1] if "#" in value else value.rsplit("/", 1)[-1]
+
+
+def _literal(o: ox.Literal) -> Any:
+    dt = o.datatype.value.rsplit("#", 1)[-1]
+    if dt in ("double", "float", "decimal"):
+        return float(o.value)
+    if dt in ("integer", "int", "long"):
+        return int(o.value)
+    if dt == "boolean":
+        return o.value in ("true", "1")
+    return o.value

@@ -1,0 +1,90 @@
+"""The one place that maps domain errors to HTTP statuses, as RFC 9457 problem details."""
+
+from __future__ import annotations
+
+from typing import Any, Final
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from gmark_rdf.errors import (
+    ConfigError,
+    GmarkError,
+    InputError,
+    NotFoundError,
+    QueryError,
+    QueryLimitError,
+    SceneError,
+    StoreUnavailableError,
+)
+from gmark_rdf.service.negotiation import NotAcceptableError
+from gmark_rdf.service.operations import ValidationFailedError
+
+PROBLEM_JSON: Final = "application/problem+json"
+TYPE_BASE: Final = "https://w3id.org/gmark/problems/"
+
+# (error class, status, type slug, title) — most specific first.
+_TABLE: Final[tuple[tuple[type[GmarkError], int, str, str], ...]] = (
+    (ValidationFailedError, 422, "scene-invalid", "Scene graph does not conform to the shapes"),
+    (SceneError, 422, "scene-contract", "Scene JSON breaks the scene contract"),
+    (QueryError, 400, "query-refused", "SPARQL query refused"),
+    (InputError, 400, "bad-input", "Bad input"),
+    (NotFoundError, 404, "not-found", "Not found"),
+    (NotAcceptableError, 406, "not-acceptable", "Not acceptable"),
+    (QueryLimitError, 422, "query-limit", "Query cut off by a limit"),
+    (StoreUnavailableError, 503, "store-unavailable", "Store unavailable"),
+    (ConfigError, 500, "config", "Configuration error"),
+    (GmarkError, 500, "internal", "Internal error"),
+)
+_HTTP_TITLES: Final = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden",
+                       404: "Not found", 405: "Method not allowed", 406: "Not acceptable",
+                       413: "Request body too large", 415: "Unsupported media type",
+                       422: "Unprocessable request"}
+
+
+def problem(status: int, slug: str, title: str, detail: str,
+            headers: dict[str, str] | None = None, **extra: Any) -> JSONResponse:
+    body = {"type": TYPE_BASE + slug, "title": title, "status": status, "detail": detail, **extra}
+    return JSONResponse(body, status_code=status, media_type=PROBLEM_JSON, headers=headers)
+
+
+def error_response(exc: GmarkError, retry_after_s: int) -> JSONResponse:
+    for cls, status, slug, title in _TABLE:
+        if isinstance(exc, cls):
+            break
+    extra: dict[str, Any] = {}
+    if isinstance(exc, InputError) and exc.problems:
+        extra["problems"] = [p.to_dict() for p in exc.problems]
+    if isinstance(exc, ValidationFailedError):
+        extra["validation"] = exc.report.to_dict()
+    headers = {"Retry-After": str(retry_after_s)} if status == 503 else None
+    return problem(status, slug, title, str(exc), headers, **extra)
+
+
+def install(app: FastAPI, retry_after_s: int) -> None:
+    """Register the handlers: domain errors, request validation and plain HTTP errors."""
+
+    async def on_domain(_request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, GmarkError)
+        return error_response(exc, retry_after_s)
+
+    async def on_validation(_request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, RequestValidationError)
+        problems = [{"pointer": "/" + "/".join(str(p) for p in e.get("loc", ())),
+                     "found": repr(e.get("input"))[:200], "expected": e.get("msg", "")}
+                    for e in exc.errors()]
+        return problem(422, "request-invalid", "Request does not match the API",
+                       "the request's parameters or body are not what this operation accepts",
+                       problems=problems)
+
+    async def on_http(_request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, StarletteHTTPException)
+        return problem(exc.status_code, f"http-{exc.status_code}",
+                       _HTTP_TITLES.get(exc.status_code, "HTTP error"), str(exc.detail),
+                       dict(exc.headers or {}))
+
+    app.add_exception_handler(GmarkError, on_domain)
+    app.add_exception_handler(RequestValidationError, on_validation)
+    app.add_exception_handler(StarletteHTTPException, on_http)

@@ -1,0 +1,87 @@
+"""``/kg``: ingest, list, read (content negotiation), delete, validate, answer, trace."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+from urllib.parse import quote
+
+from fastapi import APIRouter, Body, Query, Response
+from fastapi.responses import JSONResponse
+
+from gmark_rdf.service.deps import AcceptHeader, ServiceDep, SettingsDep
+from gmark_rdf.service.negotiation import GRAPH_MEDIA, require
+from gmark_rdf.service.operations import IngestOptions, parse_tasks
+from gmark_rdf.service.schemas import (
+    PROBLEM_RESPONSES,
+    AnswerOut,
+    IngestOut,
+    SceneListOut,
+    TraceOut,
+    ValidationOut,
+    scene_body_schema,
+)
+
+router = APIRouter(tags=["kg"], responses=PROBLEM_RESPONSES)
+SceneBody = Annotated[dict[str, Any], Body(description="scene JSON, version 1 (SCENE_FORMAT.md)")]
+_GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
+
+
+@router.post("/kg", status_code=201, response_model=IngestOut,
+             openapi_extra={"requestBody": scene_body_schema()})
+def post_scene(scene: SceneBody, service: ServiceDep, settings: SettingsDep,
+               validate: bool | None = None, answers: str | None = None,
+               asker: str | None = None) -> JSONResponse:
+    """Build, validate (core shapes unless ``validate=false``), store durably, answer."""
+    opts = IngestOptions(validate=settings.validate_default if validate is None else validate,
+                         level=settings.validation_level, tasks=parse_tasks(answers), asker=asker)
+    out = service.ingest(scene, opts)
+    location = "/kg/" + quote(out["scene_id"], safe="/:")
+    return JSONResponse(out, status_code=201, headers={"Location": location})
+
+
+@router.get("/kg", response_model=SceneListOut)
+def list_scenes(service: ServiceDep, settings: SettingsDep,
+                offset: Annotated[int, Query(ge=0)] = 0,
+                limit: Annotated[int, Query(ge=1, le=1000)] = 100) -> dict[str, Any]:
+    return service.list_scenes(offset, min(limit, settings.max_page))
+
+
+@router.get("/kg/{scene_id:path}/validation", response_model=ValidationOut,
+            responses={200: {"content": {"text/turtle": {"schema": {"type": "string"}}}}})
+def get_validation(scene_id: str, service: ServiceDep, settings: SettingsDep,
+                   accept: AcceptHeader = None,
+                   level: Literal["core", "full"] | None = None) -> Response:
+    """The SHACL report of a stored scene: JSON summary, or the report graph as Turtle."""
+    fmt = require(accept, {"application/json": "json", "text/turtle": "ttl"})
+    report = service.validate(scene_id, level or settings.validation_level)
+    if fmt == "ttl":
+        return Response(report.to_turtle(), media_type="text/turtle")
+    return JSONResponse(report.to_dict())
+
+
+@router.get("/kg/{scene_id:path}/answers/{task}", response_model=AnswerOut)
+def get_answer(scene_id: str, task: str, service: ServiceDep,
+               asker: str | None = None) -> dict[str, Any]:
+    """Answer Q1–Q4 for ``asker`` (default: the ego): sentence plus traceable objects."""
+    return service.answer(scene_id, task, asker)
+
+
+@router.get("/kg/{scene_id:path}/hypotheses/{hyp_id}", response_model=TraceOut)
+def get_hypothesis(scene_id: str, hyp_id: str, service: ServiceDep) -> dict[str, Any]:
+    """Provenance trace: supporting observations and agents, visibility per agent, scores."""
+    return service.trace(scene_id, hyp_id)
+
+
+@router.get("/kg/{scene_id:path}", response_class=Response,
+            responses={200: {"content": _GRAPH_CONTENT}})
+def get_scene(scene_id: str, service: ServiceDep, accept: AcceptHeader = None) -> Response:
+    """The scene's named graph as Turtle, TriG, N-Triples, N-Quads or JSON-LD (by Accept)."""
+    fmt = require(accept, GRAPH_MEDIA)
+    media = next(m for m, f in GRAPH_MEDIA.items() if f == fmt)
+    return Response(service.graph(scene_id, fmt), media_type=media)
+
+
+@router.delete("/kg/{scene_id:path}", status_code=204, response_class=Response)
+def delete_scene(scene_id: str, service: ServiceDep) -> Response:
+    service.delete(scene_id)
+    return Response(status_code=204)

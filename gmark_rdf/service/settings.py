@@ -1,0 +1,47 @@
+"""Service settings: one object, read from the environment (prefix ``GMARK_``) or an env file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Everything the service can be configured with; ``GMARK_<NAME>`` overrides each field.
+
+    Exactly one store backend is used: ``store_url`` (remote SPARQL 1.1 Protocol + Graph Store
+    Protocol server), else ``memory`` (in-process, lost on exit), else ``data_dir`` (embedded
+    on-disk pyoxigraph store, the default).
+    """
+
+    model_config = SettingsConfigDict(env_prefix="GMARK_", env_file=None, extra="ignore")
+
+    data_dir: Path = Path("gmark-data")
+    memory: bool = False
+    store_url: str | None = None
+    store_timeout_s: float = Field(10.0, gt=0)  # remote store: connect/read timeout
+    retry_after_s: int = Field(5, ge=1)  # Retry-After sent with 503
+
+    max_body_bytes: int = Field(8 * 1024 * 1024, ge=1024)  # request body cap (413 above)
+    query_timeout_s: float = Field(10.0, gt=0)  # per user SPARQL query
+    max_result_rows: int = Field(10_000, ge=1)  # user SELECT rows / CONSTRUCT triples cap
+    query_workers: int = Field(4, ge=1)  # concurrent user queries (503 when all are busy)
+    update_token: str | None = None  # enables SPARQL Update at /sparql with this bearer token
+
+    validate_default: bool = True  # POST /kg validates unless ?validate=false
+    validation_level: Literal["core", "full"] = "core"
+    max_page: int = Field(1000, ge=1)  # GET /kg page size cap
+    cors_origins: list[str] = Field(default_factory=list)  # CORS off unless listed
+
+    @model_validator(mode="after")
+    def _one_backend(self) -> Settings:
+        if self.store_url and not self.store_url.startswith(("http://", "https://")):
+            raise ValueError("store_url must be an http(s) URL, e.g. http://127.0.0.1:7878")
+        return self
+
+    @property
+    def backend(self) -> str:
+        return "remote" if self.store_url else "memory" if self.memory else "disk"
