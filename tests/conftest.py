@@ -1,16 +1,20 @@
-"""Shared fixtures: hand-made scenes and a seeded random scene maker for property tests."""
+"""Shared fixtures: hand-made scene builders; ``random_scene`` for property tests."""
 
 from __future__ import annotations
 
 import copy
 import json
-import random
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from gmark_rdf.scene.random import random_scene
+
 DATA = Path(__file__).parent / "data"
+
+
+__all__ = ["agent", "load_example", "obs", "random_scene", "scene"]
 
 
 def load_example() -> dict[str, Any]:
@@ -31,27 +35,6 @@ def agent(agent_id: str, role: str = "partner", x: float = 0.0, y: float = 0.0, 
 def scene(agents: list[dict[str, Any]], scene_id: str = "t-1", **kw: Any) -> dict[str, Any]:
     return {"version": 1, "scene_id": scene_id, "timestamp_s": 10.0, "coordinates": "ego",
             "agents": agents, **kw}
-
-
-def random_scene(seed: int, n_agents: int = 2, n_objects: int = 15) -> dict[str, Any]:
-    """A random cooperative scene in ego coordinates: objects on a road, noisy detections."""
-    rng = random.Random(seed)
-    objects = [(rng.uniform(-20, 80), rng.choice([-7.0, -3.5, 0.0, 3.5, 7.0]) + rng.gauss(0, 0.3),
-                rng.choice(["car", "car", "car", "truck", "pedestrian"])) for _ in range(n_objects)]
-    agents = []
-    for a in range(n_agents):
-        ax, ay = (0.0, 0.0) if a == 0 else (rng.uniform(-30, 60), rng.choice([-3.5, 3.5]))
-        observations = []
-        for k, (x, y, cls) in enumerate(objects):
-            if rng.random() < 0.7:
-                observations.append(obs(f"a{a}/{k}", x + rng.gauss(0, 0.3), y + rng.gauss(0, 0.3),
-                                        round(rng.uniform(0.2, 1.0), 3), cls))
-        if rng.random() < 0.5:
-            observations.append(obs(f"a{a}/fp", rng.uniform(0, 60), rng.uniform(-8, 8), 0.25))
-        traj = [[ax + 5.0 * (k + 1), ay + 0.2 * k * rng.uniform(-1, 1)] for k in range(6)]
-        agents.append(agent(f"cav{a}" if a else "ego", "ego" if a == 0 else "partner", ax, ay,
-                            0.0, observations, planned_trajectory=traj, velocity_mps=[10.0, 0.0]))
-    return scene(agents, scene_id=f"rand-{seed}")
 
 
 @pytest.fixture

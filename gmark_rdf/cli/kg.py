@@ -210,7 +210,7 @@ def cmd_query(args: argparse.Namespace) -> int:
 
 
 def cmd_answer(args: argparse.Namespace) -> int:
-    from gmark_rdf.heads.retrieval import TASKS, answer_from_kg, answer_from_store, check_task
+    from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_kg, check_task
     from gmark_rdf.pipeline import build_scene_graph
     from gmark_rdf.rdf.store import OxigraphStore
 
@@ -222,7 +222,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
     else:
         store = OxigraphStore()
         store.put_scene(sg.scene.scene_id, sg.quads)
-        answers = [answer_from_store(store, sg.scene.scene_id, t, asker) for t in tasks]
+        answers = answer_all_from_store(store, sg.scene.scene_id, asker, tuple(tasks))
     out = [a.to_dict() for a in answers]
     _print(out[0] if len(out) == 1 else out)
     return 0

@@ -187,44 +187,58 @@ _CLASS_NAMES: Final = {f"https://w3id.org/gmark/ns#{c.capitalize()}": c for c in
 def answer_from_store(store: SceneStore, scene_id: str, task: str, asker_id: str,
                       cfg: RetrievalConfig | None = None) -> Answer:
     """Answer ``task`` for ``asker_id`` by the SPARQL head over the stored scene graph."""
-    task = check_task(task)
+    return answer_all_from_store(store, scene_id, asker_id, (task,), cfg)[0]
+
+
+def answer_all_from_store(store: SceneStore, scene_id: str, asker_id: str,
+                          tasks: tuple[str, ...] = TASKS, cfg: RetrievalConfig | None = None
+                          ) -> list[Answer]:
+    """Answer several tasks for one asker; the provenance lookups are shared between them."""
+    checked = tuple(check_task(t) for t in tasks)
     cfg = cfg or RetrievalConfig()
     if not store.has_scene(scene_id):
         raise NotFoundError(f"no scene {scene_id!r} in the store")
     graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
     asker = ox.NamedNode(iri.agent_iri(scene_id, asker_id))
-    known = store.select(
-        "SELECT ?a ?scene WHERE { GRAPH ?scene { ?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
-        {"scene": graph})
-    if all(r["a"] != asker for r in known):
-        ids = sorted(unquote(r["a"].value.rsplit("/", 1)[-1]) for r in known)
-        raise InputError(f"no agent {asker_id!r} in scene {scene_id!r}", [
-            Problem(pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))])
-    bindings: dict[str, Any] = {"scene": graph, "asker": asker,
-                                "minConfidence": double(cfg.min_confidence)}
-    if task != "q2":
-        bindings["radius"] = double(cfg.radius_m)
-    rows = store.select(load_query(QUERY_FILES[task]), bindings)
+    views = store.select(load_query("asker_views"), {"scene": graph, "asker": asker})
+    if not views:
+        known = store.select(
+            "SELECT ?a ?scene WHERE { GRAPH ?scene { ?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
+            {"scene": graph})
+        if all(r["a"] != asker for r in known):
+            ids = sorted(unquote(r["a"].value.rsplit("/", 1)[-1]) for r in known)
+            raise InputError(f"no agent {asker_id!r} in scene {scene_id!r}", [Problem(
+                pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))])
+    vis = {r["h"].value: _VIS_NAMES[r["vis"].value] for r in views}
     support = _support(store, graph)
-    objects = []
-    for r in rows:
-        node = r["o"] if task == "q2" else r["h"]
-        info = support.get(node.value)
-        x, y = float(r["x"].value), float(r["y"].value)
-        if info is None:  # a CAV's own body
-            objects.append(AnswerObject(
-                iri=node.value, kind="agent", x_m=x, y_m=y, cls="car", visibility=None,
-                supporting_agents=(unquote(node.value.rsplit("/", 1)[-1]),), supporting_observations=()))
-            continue
-        cls, obs = info
-        vis = _VIS_NAMES[r["vis"].value] if task != "q2" else _asker_vis(store, graph, node, asker)
-        objects.append(AnswerObject(
-            iri=node.value, kind="hypothesis", x_m=x, y_m=y, cls=cls, visibility=vis,
-            supporting_agents=tuple(sorted({agent for _, agent in obs})),
-            supporting_observations=tuple(o for o, _ in obs)))
-    objs = tuple(objects)
-    return Answer(task=task, scene_id=scene_id, asker_id=asker_id, objects=objs,
-                  sentence=_sentence(task, objs))
+    answers = []
+    for task in checked:
+        bindings: dict[str, Any] = {"scene": graph, "asker": asker,
+                                    "minConfidence": double(cfg.min_confidence)}
+        if task != "q2":
+            bindings["radius"] = double(cfg.radius_m)
+        rows = store.select(load_query(QUERY_FILES[task]), bindings)
+        objects = tuple(_store_object(r["o"] if task == "q2" else r["h"], r, support, vis)
+                        for r in rows)
+        answers.append(Answer(task=task, scene_id=scene_id, asker_id=asker_id, objects=objects,
+                              sentence=_sentence(task, objects)))
+    return answers
+
+
+def _store_object(node: ox.NamedNode, row: dict[str, Any],
+                  support: dict[str, tuple[str, list[tuple[str, str]]]], vis: dict[str, str]
+                  ) -> AnswerObject:
+    x, y = float(row["x"].value), float(row["y"].value)
+    info = support.get(node.value)
+    if info is None:  # a CAV's own body (a Q2 occluder)
+        return AnswerObject(
+            iri=node.value, kind="agent", x_m=x, y_m=y, cls="car", visibility=None,
+            supporting_agents=(unquote(node.value.rsplit("/", 1)[-1]),), supporting_observations=())
+    cls, obs = info
+    return AnswerObject(
+        iri=node.value, kind="hypothesis", x_m=x, y_m=y, cls=cls, visibility=vis.get(node.value),
+        supporting_agents=tuple(sorted({agent for _, agent in obs})),
+        supporting_observations=tuple(o for o, _ in obs))
 
 
 def _support(store: SceneStore, graph: ox.NamedNode
@@ -234,13 +248,3 @@ def _support(store: SceneStore, graph: ox.NamedNode
         cls = _CLASS_NAMES.get(r["cls"].value, "unknown")
         out.setdefault(r["h"].value, (cls, []))[1].append((r["obsId"].value, r["agentId"].value))
     return out
-
-
-def _asker_vis(store: SceneStore, graph: ox.NamedNode, h: ox.NamedNode, asker: ox.NamedNode
-               ) -> str | None:
-    rows = store.select(
-        "PREFIX gmark: <https://w3id.org/gmark/ns#>\n"
-        "SELECT ?vis ?scene ?h ?asker WHERE { GRAPH ?scene { ?h gmark:hasPerspective ?v . "
-        "?v gmark:forAgent ?asker ; gmark:visibility ?vis } }",
-        {"scene": graph, "h": h, "asker": asker})
-    return _VIS_NAMES[rows[0]["vis"].value] if rows else None

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from functools import lru_cache
 from typing import Any
 
+import jsonschema_rs
 import numpy as np
 from jsonschema import Draft202012Validator
 from jsonschema.exceptions import ValidationError
@@ -31,6 +32,22 @@ from gmark_rdf.scene.model import (
 from gmark_rdf.scene.schema import MAX_OBSERVATIONS, MAX_RANGE_FROM_EGO_M, SCENE_SCHEMA
 
 _MAX_FOUND_CHARS = 80
+
+
+@lru_cache(maxsize=1)
+def _fast_validator() -> Any:
+    """jsonschema-rs: a fast yes/no on the same schema; the reference validator explains a no."""
+    return jsonschema_rs.validator_for(SCENE_SCHEMA)
+
+
+def _all_finite(raw: Any) -> bool:
+    try:
+        json.dumps(raw, allow_nan=False)
+    except ValueError:
+        return False
+    except TypeError:
+        return True  # not JSON-shaped at all: the schema check reports it
+    return True
 
 
 @lru_cache(maxsize=1)
@@ -103,6 +120,8 @@ def _non_finite(value: Any, path: list[Any]) -> Iterator[Problem]:
 
 def check_scene_json(raw: Any) -> list[Problem]:
     """Every problem of ``raw`` against the contract; an empty list means it is valid."""
+    if _all_finite(raw) and _fast_validator().is_valid(raw):
+        return _semantic_problems(raw)
     problems = list(_non_finite(raw, []))
     problems += [_schema_problem(e) for e in _validator().iter_errors(raw)]
     if problems:
