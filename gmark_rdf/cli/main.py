@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gmark_rdf.cli.kg",
     "gmark_rdf.cli.bench",
     "gmark_rdf.cli.serve",
+    "gmark_rdf.cli.sim",
 )
 
 EXIT_OK = 0

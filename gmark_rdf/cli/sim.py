@@ -1,0 +1,213 @@
+"""``gmark sim`` (kit generation, stats, frame -> scene JSON, plot) and ``gmark synth``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from gmark_rdf.errors import InputError
+from gmark_rdf.scene.adapters.v2v4real import (
+    default_real_dir,
+    iter_real_frames,
+    real_frame_to_scene,
+)
+from gmark_rdf.sim.detection import PROFILES, get_profile
+from gmark_rdf.sim.kit import generate_kit, iter_kit_records, load_kit_scene
+from gmark_rdf.sim.plot import render_frame_png
+from gmark_rdf.sim.stats import compute_kit_stats, format_stats_table
+from gmark_rdf.sim.synth import synth_scene
+from gmark_rdf.sim.to_scene import frame_to_scene
+
+
+def _is_real(kit: str, real_dir: Path) -> bool:
+    return kit == "real" or Path(kit).resolve() in (
+        real_dir.resolve(),
+        (real_dir / "train.jsonl.gz").resolve(),
+    )
+
+
+def _records(kit: str, real_dir: Path) -> Any:
+    if _is_real(kit, real_dir):
+        return iter_real_frames(real_dir)
+    path = Path(kit)
+    if not path.exists():
+        raise InputError(f"kit {kit!r} not found; give a directory, a .jsonl.gz or 'real'")
+    return iter_kit_records(path)
+
+
+def _write(text: str, out: str | None) -> None:
+    if out:
+        Path(out).write_text(text)
+    else:
+        sys.stdout.write(text)
+
+
+def _real_dir(args: argparse.Namespace) -> Path:
+    return Path(args.real_dir) if args.real_dir else default_real_dir()
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    if not args.out:
+        raise InputError("gmark sim needs --out DIR (or a subcommand: stats, frame, plot)")
+    from tqdm import tqdm
+
+    start = time.perf_counter()
+    with tqdm(total=args.scenes, desc="scenes", unit="scene", file=sys.stderr, disable=None) as bar:
+        manifest = generate_kit(
+            out_dir=Path(args.out),
+            n_scenes=args.scenes,
+            n_frames=args.frames,
+            seed=args.seed,
+            n_cavs=args.agents,
+            val_fraction=args.val_fraction,
+            workers=args.workers,
+            progress=bar,
+        )
+    summary = {
+        "out": args.out,
+        "seconds": round(time.perf_counter() - start, 2),
+        "files": manifest["files"],
+    }
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def run_stats(args: argparse.Namespace) -> int:
+    real_dir = _real_dir(args)
+    columns = []
+    for kit in args.kits:
+        name = "real" if _is_real(kit, real_dir) else Path(kit).name
+        columns.append((name, compute_kit_stats(_records(kit, real_dir))))
+    if args.json:
+        print(
+            json.dumps(
+                {name: st.as_dict() | {"frames": st.frames} for name, st in columns}, indent=2
+            )
+        )
+    else:
+        print(format_stats_table(columns, tolerance=args.tolerance))
+    return 0
+
+
+def _scene_records(args: argparse.Namespace) -> tuple[list[dict[str, Any]], bool]:
+    real_dir = _real_dir(args)
+    if _is_real(args.kit, real_dir):
+        recs = [r for r in iter_real_frames(real_dir) if r["scene_index"] == args.scene]
+        if not recs:
+            raise InputError(f"scene {args.scene} is not in the real kit")
+        return recs, True
+    return load_kit_scene(Path(args.kit), args.scene, args.split), False
+
+
+def _frame_index(records: list[dict[str, Any]], frame: int) -> int:
+    for i, r in enumerate(records):
+        if r["frame"] == frame:
+            return i
+    raise InputError(f"frame {frame} not in scene (frames 0..{len(records) - 1})")
+
+
+def run_frame(args: argparse.Namespace) -> int:
+    records, real = _scene_records(args)
+    t = _frame_index(records, args.frame)
+    profile = get_profile(args.profile)
+    if real:
+        scene = real_frame_to_scene(
+            records[t],
+            profile=profile,
+            seed=args.seed,
+            coordinates=args.coordinates,
+            history=args.history,
+        )
+    else:
+        scene = frame_to_scene(
+            records,
+            t,
+            profile=profile,
+            coordinates=args.coordinates,
+            history=args.history,
+            seed=args.seed,
+        )
+    _write(json.dumps(scene, indent=1) + "\n", args.output)
+    return 0
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    records, _ = _scene_records(args)
+    render_frame_png(records[_frame_index(records, args.frame)], Path(args.output))
+    print(args.output)
+    return 0
+
+
+def run_synth(args: argparse.Namespace) -> int:
+    scene = synth_scene(
+        agents=args.agents, seed=args.seed, history=args.history, profile=args.profile
+    )
+    _write(json.dumps(scene, indent=1) + "\n", args.output)
+    return 0
+
+
+def _kit_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("kit", help="kit directory, .jsonl.gz, or 'real' (the shared V2V4Real GT)")
+    p.add_argument("--scene", type=int, required=True, help="scene_index")
+    p.add_argument("--frame", type=int, required=True, help="local frame index")
+    p.add_argument("--split", default=None, help="split of a kit directory holding several")
+
+
+def register(subparsers: Any) -> None:
+    real_help = "real kit directory (default $GMARK_V2V4REAL_DIR or ../shared/data/v2v4real_gt)"
+    profiles = sorted(PROFILES)
+    sim = subparsers.add_parser(
+        "sim",
+        help="cooperative traffic simulator and kits",
+        description="Generate a simulated kit (train/val .jsonl.gz + "
+        "manifest), or use a subcommand.",
+    )
+    sim.add_argument("--scenes", type=int, default=40)
+    sim.add_argument("--frames", type=int, default=300)
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--agents", type=int, default=2, help="CAVs per scene (>= 2)")
+    sim.add_argument("--out", help="output directory")
+    sim.add_argument("--val-fraction", type=float, default=0.2)
+    sim.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    sim.add_argument(
+        "--profile",
+        choices=profiles,
+        default="realistic",
+        help="recorded in the manifest; kits hold ground truth, profiles apply "
+        "when frames become scene JSON",
+    )
+    sim.add_argument("--real-dir", default=None, help=real_help)
+    sim.set_defaults(handler=run_generate)
+    sub = sim.add_subparsers(dest="sim_command", metavar="SUBCOMMAND")
+    st = sub.add_parser("stats", help="calibration statistics of kits, side by side")
+    st.add_argument("kits", nargs="+", help="kits; the first column is the reference")
+    st.add_argument("--json", action="store_true")
+    st.add_argument("--tolerance", type=float, default=0.2)
+    st.add_argument("--real-dir", default=None, help=real_help)
+    st.set_defaults(handler=run_stats)
+    fr = sub.add_parser("frame", help="convert one kit frame into a scene JSON")
+    _kit_args(fr)
+    fr.add_argument("--profile", choices=profiles, default="realistic")
+    fr.add_argument("--coordinates", choices=("ego", "agent"), default="ego")
+    fr.add_argument("--history", type=int, default=0)
+    fr.add_argument("--seed", type=int, default=0)
+    fr.add_argument("-o", "--output", default=None)
+    fr.add_argument("--real-dir", default=None, help=real_help)
+    fr.set_defaults(handler=run_frame)
+    pl = sub.add_parser("plot", help="bird's-eye PNG of one kit frame")
+    _kit_args(pl)
+    pl.add_argument("-o", "--output", required=True)
+    pl.add_argument("--real-dir", default=None, help=real_help)
+    pl.set_defaults(handler=run_plot)
+    sy = subparsers.add_parser("synth", help="one seeded simulated cooperative scene JSON")
+    sy.add_argument("--agents", type=int, default=2)
+    sy.add_argument("--seed", type=int, default=0)
+    sy.add_argument("--history", type=int, default=0)
+    sy.add_argument("--profile", choices=profiles, default="realistic")
+    sy.add_argument("-o", "--output", default=None)
+    sy.set_defaults(handler=run_synth)

@@ -1,0 +1,191 @@
+"""Adapter for the real V2V4Real GT kit (``../shared/data/v2v4real_gt``, kit_version 1.0.0).
+
+Reads frames at run time from a directory (default ``../shared/data/v2v4real_gt`` next to the
+repository, overridable by ``GMARK_V2V4REAL_DIR``) and converts a frame into a scene JSON.
+
+What a real train frame can and cannot give:
+
+* Observations are the ground-truth boxes in each CAV's annotation list (``visible_to``), in
+  the CAV_EGO LiDAR frame, class ``car``. With the ``realistic`` profile the detection model
+  (drop-out, noise, confidence, clutter) is applied with range measured from the CAV and the
+  visible fraction taken as 1 (no partner pose, so no ray casting); ``oracle`` keeps them exact.
+* Train has **no poses**. The scene therefore uses ``coordinates: "ego"`` and the partner pose
+  is an *estimate*: the centroid of the boxes CAV_1 annotated, leaving out boxes within 3 m of
+  the ego origin (CAV_1's annotation of the ego itself), heading 0 (V2V4Real's CAVs mostly
+  drive the same way). Its observations carry the flag ``partner_pose_estimated``. Where a kit
+  has ``cav1_in_ego`` (poses known) that exact pose is used instead.
+* Refused (InputError): ``coordinates: "agent"`` or ``history`` without poses (the ego motion
+  between frames is unknown), and frames whose visibility is ``unavailable`` (scene 8).
+* No velocities or planned trajectories are produced (no poses, no ego motion).
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gmark_rdf.errors import InputError
+from gmark_rdf.sim.detection import DetectionProfile, detect_objects
+
+ENV_VAR = "GMARK_V2V4REAL_DIR"
+UNAVAILABLE = "unavailable"
+EGO_SELF_RADIUS_M = 3.0
+CAV_KEYS = ("ego", "cav1")
+
+
+def default_real_dir() -> Path:
+    """``$GMARK_V2V4REAL_DIR`` if set, else ``<repo>/../shared/data/v2v4real_gt``."""
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3].parent / "shared" / "data" / "v2v4real_gt"
+
+
+def real_kit_file(directory: Path | None = None, split: str = "train") -> Path:
+    """Path of the split's ``.jsonl.gz``; InputError saying how to point at it when absent."""
+    base = Path(directory) if directory is not None else default_real_dir()
+    path = base if base.suffix == ".gz" else base / f"{split}.jsonl.gz"
+    if not path.is_file():
+        raise InputError(f"V2V4Real GT kit not found at {path}; set {ENV_VAR} or pass --real-dir")
+    return path
+
+
+def iter_real_frames(
+    directory: Path | None = None, split: str = "train"
+) -> Iterator[dict[str, Any]]:
+    """Frame records of the real kit, in file order (scene, then frame)."""
+    with gzip.open(real_kit_file(directory, split), "rt", encoding="utf-8") as fh:
+        for line in fh:
+            if line.strip():
+                yield json.loads(line)
+
+
+def load_real_frame(
+    scene_index: int, frame: int, directory: Path | None = None, split: str = "train"
+) -> dict[str, Any]:
+    """One frame record; InputError if the scene or frame does not exist."""
+    for rec in iter_real_frames(directory, split):
+        if rec["scene_index"] == scene_index and rec["frame"] == frame:
+            return rec
+    raise InputError(f"scene {scene_index} frame {frame} is not in the real {split} kit")
+
+
+def estimate_partner_pose(record: dict[str, Any]) -> tuple[float, float, float, bool]:
+    """(x, y, yaw, estimated) of CAV_1 in the ego frame; see the module docstring."""
+    exact = record.get("cav1_in_ego")
+    if exact:
+        return float(exact["x"]), float(exact["y"]), float(exact["yaw_rad"]), False
+    ids = set(record["visible_to"].get("cav1", []))
+    pts = np.array(
+        [
+            [o["x"], o["y"]]
+            for o in record["objects"]
+            if o["id"] in ids and np.hypot(o["x"], o["y"]) > EGO_SELF_RADIUS_M
+        ]
+    ).reshape(-1, 2)
+    if len(pts) == 0:
+        raise InputError("cannot estimate CAV_1's pose: it annotated no object in this frame")
+    centre = pts.mean(axis=0)
+    return float(centre[0]), float(centre[1]), 0.0, True
+
+
+def _r(v: float) -> float:
+    x = round(float(v), 3)
+    return 0.0 if x == 0 else x
+
+
+def real_frame_to_scene(
+    record: dict[str, Any],
+    *,
+    profile: DetectionProfile,
+    seed: int = 0,
+    coordinates: str = "ego",
+    history: int = 0,
+) -> dict[str, Any]:
+    """Scene JSON (version 1, coordinates "ego") of one real kit frame."""
+    if record.get("visibility_method") == UNAVAILABLE:
+        raise InputError(
+            f"scene {record['scene_index']} frame {record['frame']} has no per-CAV "
+            "visibility (visibility_method 'unavailable'); pick another scene"
+        )
+    if not record.get("poses") and (coordinates != "ego" or history > 0):
+        raise InputError(
+            "the real train split has no poses: only coordinates 'ego' without "
+            "history can be produced"
+        )
+    if history > 0:
+        raise InputError("history for real frames is not supported (ego motion unknown)")
+    px, py, pyaw, estimated = estimate_partner_pose(record)
+    origins = {"ego": (0.0, 0.0, 0.0), "cav1": (px, py, pyaw)}
+    objs = record["objects"]
+    boxes = np.array(
+        [[o["x"], o["y"], o["z"], o["l"], o["w"], o["h"], o["yaw_rad"]] for o in objs],
+        dtype=np.float64,
+    ).reshape(-1, 7)
+    ids = np.array([o["id"] for o in objs], dtype=np.int64)
+    agents = []
+    for k, key in enumerate(CAV_KEYS):
+        ox, oy, oyaw = origins[key]
+        c, s = np.cos(oyaw), np.sin(oyaw)
+        local = boxes.copy()
+        dx, dy = boxes[:, 0] - ox, boxes[:, 1] - oy
+        local[:, 0], local[:, 1] = c * dx + s * dy, -s * dx + c * dy
+        local[:, 6] = boxes[:, 6] - oyaw
+        reachable = np.isin(ids, np.asarray(record["visible_to"].get(key, []), dtype=np.int64))
+        rng = np.random.default_rng([seed, int(record["scene_index"]), int(record["frame"]), k])
+        det = detect_objects(
+            profile=profile,
+            agent_id=key,
+            boxes=local,
+            classes=["car"] * len(objs),
+            ids=ids,
+            velocities_mps=np.zeros((len(objs), 2)),
+            reachable=reachable,
+            visible_fraction=np.ones(len(objs)),
+            range_m=100.0,
+            rng=rng,
+            seed=seed,
+            frame=int(record["frame"]),
+        )
+        flags = ["ground_truth_box"] + (["partner_pose_estimated"] if k > 0 and estimated else [])
+        obs = []
+        for j, b in enumerate(det.boxes):  # back into the ego frame
+            x, y = ox + c * b[0] - s * b[1], oy + s * b[0] + c * b[1]
+            obs.append(
+                {
+                    "obs_id": f"{key}/{j}",
+                    "class": det.classes[j],
+                    "x_m": _r(x),
+                    "y_m": _r(y),
+                    "z_m": _r(b[2]),
+                    "length_m": _r(b[3]),
+                    "width_m": _r(b[4]),
+                    "height_m": _r(b[5]),
+                    "yaw_rad": _r(b[6] + oyaw),
+                    "confidence": _r(det.confidence[j]),
+                    "track_id": det.track_ids[j],
+                    "flags": flags if det.gt_index[j] >= 0 else [*flags[1:], "clutter"],
+                }
+            )
+        agents.append(
+            {
+                "agent_id": key,
+                "role": "ego" if k == 0 else "partner",
+                "pose": {"x_m": _r(ox), "y_m": _r(oy), "yaw_rad": _r(oyaw)},
+                "observations": obs,
+            }
+        )
+    return {
+        "version": 1,
+        "scene_id": f"{record['scene_name']}:{record['frame']}",
+        "timestamp_s": _r(record["frame"] * 0.1),
+        "coordinates": "ego",
+        "agents": agents,
+        "history": [],
+    }
