@@ -128,11 +128,11 @@ def _notable(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
     d = kg.path_distance_m[:, a]
     ok = (d < cfg.radius_m) & (kg.longitudinal_m[:, a] >= 0) & ~kg.coincides[:, a] & (
         h.confidence >= cfg.min_confidence)
-    cand = np.flatnonzero(ok)
-    keys = [iri.hypothesis_iri(kg.scene.scene_id, iri.hyp_id(int(k))) for k in cand]
-    top = sorted(range(len(cand)), key=lambda j: (d[cand[j]], keys[j]))[:_TOP_K]
-    chosen = [(int(cand[j]), keys[j]) for j in top]
-    chosen.sort(key=lambda c: (float(h.xy[c[0], 0] ** 2 + h.xy[c[0], 1] ** 2), c[1]))
+    cand = np.flatnonzero(ok).tolist()
+    # ties are broken as the SPARQL head does: by IRI, i.e. by hypothesis id within one scene
+    top = sorted(cand, key=lambda k: (d[k], iri.hyp_id(k)))[:_TOP_K]
+    r2 = (h.xy[top] ** 2).sum(axis=1).tolist()
+    chosen = sorted(zip(top, r2, strict=True), key=lambda c: (c[1], iri.hyp_id(c[0])))
     return [c[0] for c in chosen]
 
 

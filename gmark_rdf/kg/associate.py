@@ -97,40 +97,31 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
 
 
 def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses:
+    """Fused state of each cluster, vectorized over clusters (segment sums in member order)."""
     h = len(support)
-    xy = np.empty((h, 2))
-    size = np.empty((h, 2))
-    conf = np.empty(h)
-    yaw = np.empty(h)
-    spread = np.empty(h)
-    cls = np.empty(h, dtype=np.int64)
-    for k, members in enumerate(support):
-        if len(members) == 1:
-            m = members[0]
-            xy[k] = ev.xy[m]
-            size[k] = ev.size_m[m]
-            conf[k] = ev.confidence[m]
-            yaw[k] = ev.yaw_rad[m]
-            spread[k] = 0.0
-            cls[k] = ev.class_index[m]
-            continue
-        idx = np.asarray(members)
-        c = ev.confidence[idx]
-        w = np.maximum(c, _WEIGHT_FLOOR)
-        w = w / w.sum()
-        xy[k] = w @ ev.xy[idx]
-        size[k] = w @ ev.size_m[idx]
-        conf[k] = 1.0 - np.prod(1.0 - c)
-        yaw[k] = ev.yaw_rad[idx[np.argmax(c)]]
-        spread[k] = float(np.sqrt(w @ np.sum((ev.xy[idx] - xy[k]) ** 2, axis=1)))
-        cls[k] = ev.class_index[idx[0]]
+    members = np.fromiter((m for s in support for m in s), np.int64, len(ev.observations))
+    sizes = np.fromiter((len(s) for s in support), np.int64, h)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if h else np.empty(0, np.int64)
+    c = ev.confidence[members]
+    w = np.maximum(c, _WEIGHT_FLOOR)
+    wsum = np.add.reduceat(w, starts) if h else np.empty(0)
+    xy = np.add.reduceat(w[:, None] * ev.xy[members], starts, axis=0) / wsum[:, None] if h else \
+        np.empty((0, 2))
+    size = np.add.reduceat(w[:, None] * ev.size_m[members], starts, axis=0) / wsum[:, None] if h \
+        else np.empty((0, 2))
+    miss = np.multiply.reduceat(1.0 - c, starts) if h else np.empty(0)
+    conf = np.where(sizes == 1, c[starts] if h else 0.0, 1.0 - miss)  # noisy-or
+    cluster = np.repeat(np.arange(h), sizes)
+    sq = np.sum((ev.xy[members] - xy[cluster]) ** 2, axis=1)
+    spread = np.sqrt(np.add.reduceat(w * sq, starts) / wsum) if h else np.empty(0)
+    best = [s[int(np.argmax(ev.confidence[list(s)]))] if len(s) > 1 else s[0] for s in support]
     return Hypotheses(
         support=support,
-        class_index=cls,
+        class_index=ev.class_index[members[starts]] if h else np.empty(0, np.int64),
         xy=xy,
         confidence=conf,
         size_m=size,
-        yaw_rad=yaw,
+        yaw_rad=ev.yaw_rad[best] if h else np.empty(0),
         spread_m=spread,
-        is_candidate=np.array([len(m) == 1 for m in support], dtype=bool),
+        is_candidate=sizes == 1,
     )
