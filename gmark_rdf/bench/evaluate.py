@@ -8,21 +8,30 @@ Answers are matched to questions by (node, id) — ids restart per node as in th
 an answer line naming no node (no ``qa_type_id``, no question text) matches by ``id`` when that
 id is unique among the questions. A missing answer, or one whose ``outputs`` is not text, is
 scored as an empty / unparsable answer (no objects, zero trajectory, default classes); nothing is
-dropped. Rules per node:
+dropped. Answers are read with the official evaluator's parsers (``gmark_rdf.qa.text``). Per node,
+as in ``LLaVA/scripts/eval_v2v4real_3d_grounding.py``:
 
-* NQ1, NQ2, NQ3, NQ5, NQ7: up to 3 parsed points per answer; greedy one-to-one matching; a pair
-  counts at τ ∈ {0.5, 1, 2, 4} m iff d < τ; micro-averaged P = pairs / predicted objects,
-  R = pairs / GT objects; existence (≥ 1 parsed object) P/R/F1. NQ5/NQ7 add, over all greedy
-  pairs (no distance cut), ``action_accuracy``, ``l2_0s`` (location), ``l2_3s`` (the 3 s
-  waypoint) and ``l2_mean``.
-* NQ4: existence (object iff the text lacks "There is no"); localisation only on samples where
-  both sides assert an object: a prediction is correct if some GT lies within d ≤ τ, a GT is
-  found if some prediction lies within d ≤ τ (not one-to-one).
-* NQ6: ``accuracy`` of "is a not notable" vs "is a notable" (neither = wrong).
-* NQ8: speed / steering / joint accuracy, mean |Δindex| and ``action_l1`` = mean(|Δs| + |Δd|) / 8.
+* NQ1, NQ2, NQ3, NQ5, NQ7 (``evaluate_notable_objects_prediction``): up to 3 objects per answer;
+  greedy one-to-one matching (globally closest pair first); a pair counts at τ ∈ {0.5, 1, 2, 4} m
+  iff d < τ; micro-averaged P = pairs / predicted objects, R = pairs / GT objects (empty sides
+  count in the denominators); existence ("There is a" or "CAV_" in the text) P/R/F1; over all
+  greedy pairs ``l2_0s`` (location error); NQ5/NQ7 also ``action_accuracy``, ``l2_3s`` (the 3 s
+  waypoint) and ``l2_mean`` = (l2_0s + l2_3s) / 2.
+* NQ4 (``evaluate_object_existance`` + ``evaluate_multiple_box_accuracy``): existence (object
+  iff the text lacks "There is no"); localisation only on samples where both sides assert an
+  object: a prediction is correct if some GT lies within d ≤ τ, a GT is found if some prediction
+  lies within d ≤ τ (not one-to-one).
+* NQ6: ``accuracy``: both "not notable", or both "is a notable".
+* NQ8: speed / steering / joint accuracy, mean |Δindex| per part, ``action_edit_dist`` =
+  mean(|Δs| + |Δd|) (official) and ``action_l1`` = that / 8 (G-MARK's "Action L1").
 * NQ9: ``l2_1s`` / ``l2_2s`` / ``l2_3s`` (mean error of the first 2 / 4 / 6 waypoints), ``l2_avg``;
   collision rates when GT boxes of the future frames are known — from the records'
-  ``gmark_future_gt_boxes_bev`` field or, for records without it, from ``kit_frames``.
+  ``gmark_future_gt_boxes_bev`` / ``gmark_future_ego_yaw_rad`` fields or, for records without
+  them, from ``kit_frames``: waypoint i against the boxes of frame t + 5(i + 1), a 4 × 2 m box
+  aligned with CAV_EGO's heading at that frame, the asker's own body skipped, first collision
+  per sample; rates at 1 s / 2 s / 3 s over all samples and ``collision_rate`` = their mean.
+  Deviation: the overlap test is BEV (positive area), the official one a 3D IoU > 0 with a
+  1.5 m-high box at z = 0.
 """
 
 from __future__ import annotations
@@ -71,10 +80,10 @@ class Report:
 # --- per-node scoring ---------------------------------------------------------------------------
 
 
-def _points(text: str | None, node: int) -> list[tuple[float, float]]:
-    if node in MOTION_NODES:
-        return [o[0] for o in T.parse_objects_with_motion(text, MAX_ANSWER_OBJECTS)]
-    return T.parse_points(text, MAX_ANSWER_OBJECTS)
+def _objects(text: str | None, node: int) -> list[T.ParsedObject]:
+    return T.parse_answer_objects(
+        text, with_future=node in MOTION_NODES, max_objects=MAX_ANSWER_OBJECTS
+    )
 
 
 def _score_grounding(node: int, pairs: Sequence[tuple[QARecord, str | None]]) -> dict[str, float]:
@@ -85,30 +94,26 @@ def _score_grounding(node: int, pairs: Sequence[tuple[QARecord, str | None]]) ->
     l2_loc: list[float] = []
     l2_fut: list[float] = []
     for q, out in pairs:
-        if node in MOTION_NODES:
-            g_obj = T.parse_objects_with_motion(q.answer, MAX_ANSWER_OBJECTS)
-            p_obj = T.parse_objects_with_motion(out, MAX_ANSWER_OBJECTS)
-            g, p = [o[0] for o in g_obj], [o[0] for o in p_obj]
-        else:
-            g, p = (
-                T.parse_points(q.answer, MAX_ANSWER_OBJECTS),
-                T.parse_points(out, MAX_ANSWER_OBJECTS),
-            )
-        n_pred, n_gt = n_pred + len(p), n_gt + len(g)
-        gt_exists.append(bool(g))
-        pred_exists.append(bool(p))
-        matches = M.compute_greedy_matches(np.asarray(p), np.asarray(g))
+        g_obj, p_obj = _objects(q.answer, node), _objects(out, node)
+        n_pred, n_gt = n_pred + len(p_obj), n_gt + len(g_obj)
+        gt_exists.append(T.mentions_object(q.answer))
+        pred_exists.append(T.mentions_object(out))
+        matches = M.compute_greedy_matches(
+            np.asarray([o.location for o in p_obj]), np.asarray([o.location for o in g_obj])
+        )
         for tau in DISTANCE_THRESHOLDS_M:
             tp[tau] += sum(1 for _, _, d in matches if d < tau)
-        if node in MOTION_NODES:
-            for i, j, d in matches:
-                act_ok.append(p_obj[i][1] == g_obj[j][1])
-                l2_loc.append(d)
-                l2_fut.append(
-                    float(
-                        np.hypot(p_obj[i][2][0] - g_obj[j][2][0], p_obj[i][2][1] - g_obj[j][2][1])
+        for i, j, d in matches:
+            act_ok.append(p_obj[i].action == g_obj[j].action)
+            l2_loc.append(d)
+            l2_fut.append(
+                float(
+                    np.hypot(
+                        p_obj[i].future[0] - g_obj[j].future[0],
+                        p_obj[i].future[1] - g_obj[j].future[1],
                     )
                 )
+            )
     out_m: dict[str, float] = {}
     for tau in DISTANCE_THRESHOLDS_M:
         prf = M.compute_prf(tp[tau], n_pred, tp[tau], n_gt)
@@ -125,16 +130,15 @@ def _score_grounding(node: int, pairs: Sequence[tuple[QARecord, str | None]]) ->
         "existence_f1": ex.f1,
         "n_predicted_objects": float(n_pred),
         "n_gt_objects": float(n_gt),
+        "l2_0s": float(np.mean(l2_loc)) if l2_loc else 0.0,
+        "n_matched": float(len(l2_loc)),
     }
     if node in MOTION_NODES:
-        l0 = float(np.mean(l2_loc)) if l2_loc else 0.0
         l3 = float(np.mean(l2_fut)) if l2_fut else 0.0
         out_m |= {
             "action_accuracy": float(np.mean(act_ok)) if act_ok else 0.0,
-            "l2_0s": l0,
             "l2_3s": l3,
-            "l2_mean": (l0 + l3) / 2,
-            "n_matched": float(len(act_ok)),
+            "l2_mean": (out_m["l2_0s"] + l3) / 2,
         }
     return out_m
 
@@ -153,8 +157,8 @@ def _score_nq4(pairs: Sequence[tuple[QARecord, str | None]]) -> dict[str, float]
     for tau in DISTANCE_THRESHOLDS_M:
         n_ok_p = n_ok_g = n_p = n_g = 0
         for q, o in both:
-            g = np.asarray(T.parse_points(q.answer, MAX_ANSWER_OBJECTS))
-            p = np.asarray(T.parse_points(o, MAX_ANSWER_OBJECTS))
+            g = np.asarray(T.parse_bracket_points(q.answer, MAX_ANSWER_OBJECTS))
+            p = np.asarray(T.parse_bracket_points(o, MAX_ANSWER_OBJECTS))
             a, b = M.compute_any_match_counts(p, g, tau)
             n_ok_p, n_ok_g, n_p, n_g = n_ok_p + a, n_ok_g + b, n_p + len(p), n_g + len(g)
         prf = M.compute_prf(n_ok_p, n_p, n_ok_g, n_g)
@@ -169,7 +173,7 @@ def _score_nq4(pairs: Sequence[tuple[QARecord, str | None]]) -> dict[str, float]
 
 
 def _score_nq6(pairs: Sequence[tuple[QARecord, str | None]]) -> dict[str, float]:
-    ok = [T.parse_nq6_notable(o) == T.parse_nq6_notable(q.answer) for q, o in pairs]
+    ok = [T.nq6_is_correct(q.answer, o) for q, o in pairs]
     return {"accuracy": float(np.mean(ok)) if ok else 0.0}
 
 
@@ -185,12 +189,13 @@ def _score_nq8(pairs: Sequence[tuple[QARecord, str | None]]) -> dict[str, float]
         "accuracy": float(np.mean((d == 0).all(axis=1))),
         "speed_l1": float(d[:, 0].mean()),
         "steering_l1": float(d[:, 1].mean()),
+        "action_edit_dist": float(d.sum(axis=1).mean()),
         "action_l1": float(d.sum(axis=1).mean() / ACTION_L1_NORMALIZER),
     }
 
 
 def _score_nq9(
-    pairs: Sequence[tuple[QARecord, str | None]], boxes: dict[tuple[int, int], tuple]
+    pairs: Sequence[tuple[QARecord, str | None]], boxes: dict[tuple[int, int], tuple[tuple, tuple]]
 ) -> dict[str, float]:
     gts, preds, unparsable = [], [], 0
     collided: list[int] = []
@@ -200,15 +205,13 @@ def _score_nq9(
         unparsable += not ok
         gts.append(g)
         preds.append(p)
-        fb = q.future_boxes_bev if q.future_boxes_bev is not None else boxes.get(q.key)
+        if q.future_boxes_bev is not None:
+            fb, yaws = q.future_boxes_bev, q.future_ego_yaw_rad
+        else:
+            fb, yaws = boxes.get(q.key, (None, None))
         if fb is not None:
-            start = T.parse_points(q.question, 1)
             collided.append(
-                M.compute_first_collision(
-                    p,
-                    np.asarray(start[0] if start else (0.0, 0.0)),
-                    [np.asarray(b, dtype=np.float64) for b in fb],
-                )
+                M.compute_first_collision(p, [np.asarray(b, dtype=np.float64) for b in fb], yaws)
             )
     if not gts:
         return {}
@@ -272,7 +275,7 @@ def evaluate(
 ) -> Report:
     """Scores per node present in ``questions`` (see module docstring)."""
     outputs = _match(questions, answers)
-    boxes: dict[tuple[int, int], tuple] = {}
+    boxes: dict[tuple[int, int], tuple[tuple, tuple]] = {}
     if kit_frames is not None:
         boxes = future_boxes_from_kit(
             kit_frames, [q for q in questions if q.future_boxes_bev is None]

@@ -77,7 +77,7 @@ class _FrameState:
     askers: dict[str, _AskerState]
     pose_ego: tuple[float, ...]
     pose_cav1: tuple[float, ...]
-    future_boxes: dict[str, tuple[tuple[tuple[float, float, float, float, float], ...], ...]]
+    future_boxes: dict[str, tuple[tuple, tuple]]  # asker -> (boxes per waypoint, ego yaws)
 
 
 def _pose(frame: KitFrame, cav: str) -> np.ndarray:
@@ -102,16 +102,19 @@ def _object_future(frames: Sequence[KitFrame], obj_id: int, start_xy: np.ndarray
     return out
 
 
-def _future_boxes(frames: Sequence[KitFrame], asker_te: np.ndarray) -> tuple:
-    """Per waypoint (frames t+5 … t+30) boxes [x, y, l, w, yaw] in ego(t), the asker's own body
-    (a box centred within 2 m of the asker's true position) left out."""
+def _future_boxes(frames: Sequence[KitFrame], asker_te: np.ndarray) -> tuple[tuple, tuple]:
+    """Per waypoint (frames t+5 … t+30): boxes [x, y, l, w, yaw] in ego(t) without the asker's own
+    body (a box centred within 2 m of the asker's true position, which the official collision
+    check skips), and CAV_EGO's heading at that frame in ego(t)."""
     p0 = _pose(frames[0], "ego")
     out = []
+    yaws = []
     for k in COLLISION_STEPS:
         fk = frames[k]
         rel = compute_relative_pose(_pose(fk, "ego"), p0)
         xy = compute_transform_points(rel, fk.boxes[:, :2]).astype(np.float64)
         dyaw = float(np.arctan2(rel[1, 0], rel[0, 0]))
+        yaws.append(dyaw)
         keep = np.linalg.norm(xy - asker_te[k - 1], axis=1) >= SELF_BOX_RADIUS_M
         out.append(
             tuple(
@@ -120,7 +123,7 @@ def _future_boxes(frames: Sequence[KitFrame], asker_te: np.ndarray) -> tuple:
                 if kp
             )
         )
-    return tuple(out)
+    return tuple(out), tuple(yaws)
 
 
 def _frame_state(frames: Sequence[KitFrame], local_index: int, rules: Rules) -> _FrameState:
@@ -342,7 +345,7 @@ def _records_for(fs: _FrameState, c: str, rules: Rules, next_ids: dict[int, int]
                 another_cav_is_notable_object=a.other_idx,
             )
         if node == 9:
-            extra["future_boxes_bev"] = fs.future_boxes[c]
+            extra["future_boxes_bev"], extra["future_ego_yaw_rad"] = fs.future_boxes[c]
         question, answer = texts[node]
         out.append(
             QARecord(
@@ -448,7 +451,8 @@ def future_boxes_from_kit(
 ) -> dict[tuple[int, int], tuple]:
     """For each NQ9 record whose frame window (t … t+30, with poses) is in the kit: the boxes
     per waypoint frame in ego(t), asker's own body left out (as stored by the generator).
-    Records are located by (scenario_index, local_timestamp_index)."""
+    Records are located by (scenario_index, local_timestamp_index); values are
+    (boxes per waypoint, CAV_EGO yaw per waypoint)."""
     by_scene: dict[int, dict[int, KitFrame]] = {}
     for f in _as_frames(frames):
         by_scene.setdefault(f.scene_index, {})[f.frame] = f

@@ -234,12 +234,13 @@ def compute_occluders(
 
 
 def compute_boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Separating-axis test of two BEV rectangles given as (4, 2) corners (touching = overlap)."""
+    """Separating-axis test of two BEV rectangles given as (4, 2) corners; overlap means a
+    positive common area (touching edges do not overlap, as an IoU > 0 test)."""
     for poly in (a, b):
         for k in range(4):
             edge = poly[(k + 1) % 4] - poly[k]
             axis = np.array([-edge[1], edge[0]])
             pa, pb = a @ axis, b @ axis
-            if pa.max() < pb.min() or pb.max() < pa.min():
+            if pa.max() <= pb.min() or pb.max() <= pa.min():
                 return False
     return True

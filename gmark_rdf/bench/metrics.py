@@ -27,22 +27,22 @@ def _ratio(num: float, den: float) -> float:
 
 
 def compute_greedy_matches(pred: np.ndarray, gt: np.ndarray) -> list[tuple[int, int, float]]:
-    """(pred index, gt index, distance) pairs; repeatedly the globally closest unmatched pair
-    (ties: lowest prediction index, then lowest ground-truth index). (P, 2) and (G, 2) inputs."""
+    """(pred index, gt index, distance) one-to-one pairs, globally closest first: the official
+    ``greedy_match`` (distances sorted ground-truth-major with a stable sort, so ties go to the
+    lowest GT index, then the lowest prediction index). (P, 2) and (G, 2) inputs."""
     p = np.asarray(pred, dtype=np.float64).reshape(-1, 2)
     g = np.asarray(gt, dtype=np.float64).reshape(-1, 2)
     if not len(p) or not len(g):
         return []
-    d = np.linalg.norm(p[:, None, :] - g[None, :, :], axis=2)
-    free = np.ones_like(d, dtype=bool)
+    d = np.linalg.norm(g[:, None, :] - p[None, :, :], axis=2)  # (G, P)
+    gt_used = np.zeros(len(g), dtype=bool)
+    pred_used = np.zeros(len(p), dtype=bool)
     pairs = []
-    for _ in range(min(len(p), len(g))):
-        masked = np.where(free, d, np.inf)
-        flat = int(np.argmin(masked))
-        i, j = divmod(flat, d.shape[1])
-        pairs.append((i, j, float(d[i, j])))
-        free[i, :] = False
-        free[:, j] = False
+    for flat in np.argsort(d.ravel(), kind="stable"):
+        j, i = divmod(int(flat), len(p))
+        if not gt_used[j] and not pred_used[i]:
+            gt_used[j] = pred_used[i] = True
+            pairs.append((i, j, float(d[j, i])))
     return pairs
 
 
@@ -107,20 +107,19 @@ def compute_l2_by_horizon(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
 
 def compute_first_collision(
     traj: np.ndarray,
-    start: np.ndarray,
     boxes_per_waypoint: Sequence[np.ndarray],
+    ego_yaw_per_waypoint: Sequence[float] | None = None,
 ) -> int:
-    """Index of the first waypoint whose 4 × 2 m ego box (heading = direction from the previous
-    waypoint; the start for the first; 0 when it does not move) overlaps a GT box of that
-    waypoint's frame, or -1. ``traj`` (6, 2); boxes (M, 5) [x, y, l, w, yaw] per waypoint."""
-    pts = np.concatenate([np.asarray(start, np.float64)[None], np.asarray(traj, np.float64)])
-    yaw = 0.0
+    """Index of the first waypoint whose 4 × 2 m asker box overlaps (positive area) a GT box of
+    that waypoint's frame, or -1. As in the official ``check_has_collision`` the box is aligned
+    with CAV_EGO's heading at that future frame (``ego_yaw_per_waypoint``, in CAV_EGO's frame at
+    t; 0 when unknown). ``traj`` (6, 2); boxes (M, 5) [x, y, l, w, yaw] per waypoint, the asker's
+    own body already left out."""
+    pts = np.asarray(traj, np.float64).reshape(-1, 2)
     for i, boxes in enumerate(boxes_per_waypoint):
-        step = pts[i + 1] - pts[i]
-        if np.hypot(*step) > 1e-6:
-            yaw = float(np.arctan2(step[1], step[0]))
+        yaw = float(ego_yaw_per_waypoint[i]) if ego_yaw_per_waypoint is not None else 0.0
         ego = compute_box_corners_bev(
-            np.array([pts[i + 1][0], pts[i + 1][1], EGO_BOX_LENGTH_M, EGO_BOX_WIDTH_M, yaw])
+            np.array([pts[i][0], pts[i][1], EGO_BOX_LENGTH_M, EGO_BOX_WIDTH_M, yaw])
         )[0]
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
         if len(b) and any(compute_boxes_overlap(ego, c) for c in compute_box_corners_bev(b)):

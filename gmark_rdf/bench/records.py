@@ -14,8 +14,9 @@ Public API:
 
 Extension fields written by gmark (ignored by the official tools): ``qa_type_id`` (11..19) and,
 on NQ9 records, ``gmark_future_gt_boxes_bev``: for each of the 6 waypoints (frames t+5 … t+30)
-the ground-truth boxes ``[x, y, l, w, yaw_rad]`` mapped into CAV_EGO's LiDAR frame at t, so the
-collision rate can be computed without the kit.
+the ground-truth boxes ``[x, y, l, w, yaw_rad]`` mapped into CAV_EGO's LiDAR frame at t (the
+asker's own body left out), and ``gmark_future_ego_yaw_rad``: CAV_EGO's heading at those frames
+in the same frame, so the collision rate can be computed without the kit.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from gmark_rdf.qa.text import infer_node
 Box5 = tuple[float, float, float, float, float]
 ASKERS: tuple[str, ...] = ("ego", "1")
 FUTURE_BOXES_KEY = "gmark_future_gt_boxes_bev"
+FUTURE_EGO_YAW_KEY = "gmark_future_ego_yaw_rad"
 QA_TYPE_OFFSET = 10
 
 
@@ -61,6 +63,7 @@ class QARecord:
     dist: float | None = None
     angle: float | None = None
     future_boxes_bev: tuple[tuple[Box5, ...], ...] | None = None
+    future_ego_yaw_rad: tuple[float, ...] | None = None
     extras: tuple[tuple[str, object], ...] = field(default=())
 
     def __post_init__(self) -> None:
@@ -173,6 +176,7 @@ _KNOWN = {
     "angle",
     "qa_type_id",
     FUTURE_BOXES_KEY,
+    FUTURE_EGO_YAW_KEY,
     "outputs",
 }
 
@@ -286,6 +290,7 @@ def record_from_dict(d: object, index: int) -> QARecord:
         dist=r.float_("dist"),
         angle=r.float_("angle"),
         future_boxes_bev=_future_boxes(r),
+        future_ego_yaw_rad=r.floats(FUTURE_EGO_YAW_KEY),
     )
     if r.problems:
         raise InputError(f"question record {index} is malformed", r.problems)
@@ -340,6 +345,8 @@ def record_to_dict(rec: QARecord) -> dict[str, object]:
     d["qa_type_id"] = rec.qa_type_id
     if rec.future_boxes_bev is not None:
         d[FUTURE_BOXES_KEY] = [[list(b) for b in boxes] for boxes in rec.future_boxes_bev]
+    if rec.future_ego_yaw_rad is not None:
+        d[FUTURE_EGO_YAW_KEY] = list(rec.future_ego_yaw_rad)
     for k, v in rec.extras:
         d.setdefault(k, v)
     return d

@@ -9,9 +9,10 @@ Points ``(x,y)`` with no space; trajectories ``[(x,y),(x,y),...]``.
 Every object sentence ends with one space; empty answers have no trailing space.
 
 Formatting functions (``answer_nq1`` … ``answer_nq9``, ``question_*``) build the exact strings;
-parsing functions (``parse_points``, ``parse_objects_with_motion``, ``parse_nq6_notable``,
-``parse_speed_steering``, ``parse_trajectory``) never raise: malformed text yields empty or
-default values, which the metrics count as the spec prescribes.
+parsing functions (``parse_answer_objects``, ``parse_bracket_points``, ``parse_trajectory``,
+``parse_speed_steering``, ``nq6_is_correct``, ``mentions_object``, ``asserts_object``) follow the
+official evaluator and never raise: malformed text yields empty or default values, which the
+metrics count as the spec prescribes.
 """
 
 from __future__ import annotations
@@ -262,46 +263,117 @@ def infer_node(question: str) -> int | None:
 
 
 # --- parsers (never raise) ----------------------------------------------------------------------
+# The answer parsers mirror the official evaluator (LLaVA/scripts/eval_v2v4real_3d_grounding.py:
+# parse_box_parameters, parse_multiple_box_parameters, parse_notable_object_prediction_answer,
+# parse_planned_future_trajectory, parse_suggested_speed_steering_idx), index arithmetic included,
+# so any system's text is read exactly as the published numbers were.
 
 _NUM = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
 _POINT_RE = re.compile(rf"\(\s*({_NUM})\s*,\s*({_NUM})\s*\)")
-_MOVING_RE = re.compile(
-    rf"at\s*\(\s*({_NUM})\s*,\s*({_NUM})\s*\)\s*(moving forward|turning left|turning right|"
-    rf"staying at the same location)?[^\[]*?\[\s*\(\s*({_NUM})\s*,\s*({_NUM})\s*\)"
-)
 
 
 def parse_points(text: object, max_points: int | None = 3) -> list[tuple[float, float]]:
-    """Every ``(x,y)`` in reading order, at most ``max_points``; non-text gives ``[]``."""
+    """Every well-formed ``(x,y)`` in reading order, at most ``max_points`` (a lenient reader used
+    for question prefixes; answers go through the official-style parsers below)."""
     if not isinstance(text, str):
         return []
     pts: list[tuple[float, float]] = []
     for m in _POINT_RE.finditer(text):
-        x, y = float(m.group(1)), float(m.group(2))
-        if not (np.isfinite(x) and np.isfinite(y)):
-            continue
-        pts.append((x, y))
+        pts.append((float(m.group(1)), float(m.group(2))))
         if max_points is not None and len(pts) >= max_points:
             break
     return pts
 
 
-def parse_objects_with_motion(
-    text: object, max_objects: int = 3
-) -> list[tuple[tuple[float, float], int, tuple[float, float]]]:
-    """NQ5/NQ7 objects: (location, action index or -1, first future waypoint); at most 3."""
+def _bracket_pair(text: str) -> tuple[float, float] | None:
+    """Official ``parse_box_parameters(text, simplified=True)``: the first ``[a, b]``."""
+    s, e = text.find("["), text.find("]")
+    if s == -1 or e == -1 or s > e:
+        return None
+    parts = text[s + 1 : e].strip().split(",")
+    if len(parts) != 2:
+        return None
+    try:
+        x, y = float(parts[0].strip()), float(parts[1].strip())
+    except ValueError:
+        return None
+    return (x, y) if np.isfinite(x) and np.isfinite(y) else None
+
+
+def parse_bracket_points(text: object, max_points: int = 3) -> list[tuple[float, float]]:
+    """Official ``parse_multiple_box_parameters`` on the text with ``()`` read as ``[]``:
+    successive bracket groups from the first one, stopping at the first malformed group."""
     if not isinstance(text, str):
         return []
-    out: list[tuple[tuple[float, float], int, tuple[float, float]]] = []
-    for m in _MOVING_RE.finditer(text):
-        vals = [float(m.group(i)) for i in (1, 2, 4, 5)]
-        if not all(np.isfinite(v) for v in vals):
-            continue
-        action = ACTION_CLASSES.index(m.group(3)) if m.group(3) else -1
-        out.append(((vals[0], vals[1]), action, (vals[2], vals[3])))
-        if len(out) >= max_objects:
+    t = text.replace("(", "[").replace(")", "]")
+    remaining = t[t.find("[") :]
+    pts: list[tuple[float, float]] = []
+    for _ in range(max_points):
+        p = _bracket_pair(remaining)
+        if p is None:
             break
+        pts.append(p)
+        remaining = remaining[remaining.find("]") + 1 :]
+    return pts
+
+
+def parse_trajectory(text: object, num_waypoints: int = 6) -> tuple[np.ndarray, bool]:
+    """Official ``parse_planned_future_trajectory``: points inside the first ``[...]``;
+    (num_waypoints, 2) with (0, 0) for every missing point, and whether all parsed."""
+    out = np.zeros((num_waypoints, 2), dtype=np.float64)
+    if not isinstance(text, str):
+        return out, False
+    inner = text[text.find("[") + 1 : text.find("]")]
+    pts = parse_bracket_points(inner, num_waypoints)
+    if pts:
+        out[: len(pts)] = np.asarray(pts, dtype=np.float64)
+    return out, len(pts) == num_waypoints
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ParsedObject:
+    """One object read from an NQ1/2/3/5/7 answer (official parser)."""
+
+    location: tuple[float, float]
+    action: int
+    future: tuple[float, float]
+
+
+def parse_answer_objects(
+    text: object, *, with_future: bool, max_objects: int = 3
+) -> list[ParsedObject]:
+    """Official ``parse_notable_object_prediction_answer``: as many objects as ``There is a``
+    occurrences (at most 3); location = the next ``(x,y)``; action = the last action phrase
+    before the next ``There`` (default 0, "moving forward"); future = the first point of the next
+    ``[...]`` (the location itself when that does not parse). Stops at the first bad location."""
+    if not isinstance(text, str):
+        return []
+    n = min(text.count("There is a"), max_objects)
+    out: list[ParsedObject] = []
+    start = 0
+    for _ in range(n):
+        o, c = text.find("(", start), text.find(")", start)
+        loc = _bracket_pair("[" + text[o + 1 : c] + "]")
+        if loc is None:
+            break
+        segment = text[c : text.find("There", c)]
+        action = 0
+        for k, name in enumerate(ACTION_CLASSES):
+            if name in segment:
+                action = k
+        future = loc
+        if with_future:
+            traj, ok = parse_trajectory(text[c + 1 :], 1)
+            if ok:
+                future = (float(traj[0, 0]), float(traj[0, 1]))
+        out.append(ParsedObject(location=loc, action=action, future=future))
+        start = text.find("There is a", start + 1)
     return out
+
+
+def mentions_object(text: object) -> bool:
+    """Official NQ1/2/3/5/7 existence rule: ``There is a`` or ``CAV_`` in the text."""
+    return isinstance(text, str) and ("There is a" in text or "CAV_" in text)
 
 
 def asserts_object(text: object) -> bool:
@@ -309,15 +381,13 @@ def asserts_object(text: object) -> bool:
     return isinstance(text, str) and "There is no" not in text
 
 
-def parse_nq6_notable(text: object) -> int:
-    """1 = ``is a notable object``, 0 = ``is a not notable object``, -1 = neither (wrong)."""
-    if not isinstance(text, str):
-        return -1
-    if "is a not notable" in text:
-        return 0
-    if "is a notable" in text:
-        return 1
-    return -1
+def nq6_is_correct(reference: str, output: object) -> bool:
+    """Official NQ6 rule: both say ``not notable``, or both say ``is a notable``."""
+    if not isinstance(output, str):
+        return False
+    return ("not notable" in reference and "not notable" in output) or (
+        "is a notable" in reference and "is a notable" in output
+    )
 
 
 _SPEED_ORDER: tuple[str, ...] = ("fast", "moderate", "very slow", "slow", "stop")
@@ -325,23 +395,9 @@ _STEER_ORDER: tuple[str, ...] = ("straight", "slightly left", "slightly right", 
 
 
 def parse_speed_steering(text: object) -> tuple[int, int]:
-    """(speed index, steering index); first class found in the official order; defaults stop /
-    straight when none is found."""
+    """(speed index, steering index): the first class found in the official order; defaults stop
+    and straight when none is found."""
     s = text if isinstance(text, str) else ""
-    speed = next(
-        (SPEED_CLASSES.index(c) for c in _SPEED_ORDER if c in s), SPEED_CLASSES.index("stop")
-    )
-    steer = next(
-        (STEERING_CLASSES.index(c) for c in _STEER_ORDER if c in s),
-        STEERING_CLASSES.index("straight"),
-    )
+    speed = next((SPEED_CLASSES.index(c) for c in _SPEED_ORDER if c in s), 4)
+    steer = next((STEERING_CLASSES.index(c) for c in _STEER_ORDER if c in s), 2)
     return speed, steer
-
-
-def parse_trajectory(text: object, num_waypoints: int = 6) -> tuple[np.ndarray, bool]:
-    """(num_waypoints, 2) waypoints and whether all were parsed; missing ones are (0, 0)."""
-    pts = parse_points(text, max_points=num_waypoints)
-    out = np.zeros((num_waypoints, 2), dtype=np.float64)
-    if pts:
-        out[: len(pts)] = np.asarray(pts, dtype=np.float64)
-    return out, len(pts) == num_waypoints

@@ -196,7 +196,10 @@ def test_future_boxes_from_kit_match_the_stored_ones(official: list[QARecord]) -
     got = future_boxes_from_kit(scenario_kit(), nq9)
     assert set(got) == {r.key for r in nq9}
     for r in nq9:
-        assert np.allclose(np.asarray(got[r.key][5]), np.asarray(r.future_boxes_bev[5]))
+        boxes, yaws = got[r.key]
+        assert np.allclose(np.asarray(boxes[5]), np.asarray(r.future_boxes_bev[5]))
+        assert yaws == pytest.approx(r.future_ego_yaw_rad)
+        assert yaws == pytest.approx([0.0] * 6)
 
 
 def test_missing_future_id_holds_the_previous_position() -> None:
@@ -230,3 +233,27 @@ def test_chain_context_uses_predicted_parents(official: list[QARecord]) -> None:
     r7 = chain_context(by(official, 7, "ego"), ["A.", "B."])
     assert r7.question.endswith(f"{TE_EGO}? Context: A. B. ")
     assert chain_context(by(official, 1, "ego"), ["x"]) == by(official, 1, "ego")
+
+
+def test_future_ego_heading_is_stored_for_the_collision_box() -> None:
+    def static_car(t: int) -> dict:  # world (30, 5) seen from CAV_EGO turning 0.01 rad per frame
+        c, s = np.cos(0.01 * t), np.sin(0.01 * t)
+        return car(1, c * 30.0 + s * 5.0, -s * 30.0 + c * 5.0, -0.01 * t)
+
+    frames = [
+        make_frame(
+            0,
+            t,
+            t,
+            [static_car(t)],
+            {"ego": [1], "cav1": []},
+            make_pose(0.0, 0.0, 0.01 * t),
+            make_pose(-20.0, 0.0),
+        )
+        for t in range(31)
+    ]
+    nq9 = by(generate_questions(frames), 9, "ego")
+    assert nq9.future_ego_yaw_rad == pytest.approx([0.05, 0.10, 0.15, 0.20, 0.25, 0.30], abs=1e-6)
+    # mapped back into ego(t) the static car is at (30, 5) with yaw 0 in every future frame
+    for boxes in nq9.future_boxes_bev:
+        assert boxes[0] == pytest.approx((30.0, 5.0, 4.5, 2.0, 0.0), abs=1e-4)

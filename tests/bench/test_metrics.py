@@ -17,6 +17,12 @@ def test_greedy_takes_the_globally_closest_pair_first() -> None:
     assert [d for *_, d in pairs] == pytest.approx([0.1, 3.0])
 
 
+def test_greedy_ties_go_to_the_lowest_gt_then_prediction_index() -> None:
+    pred = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    gt = np.array([[0.0, 0.0], [0.0, 0.0]])
+    assert [(i, j) for i, j, _ in M.compute_greedy_matches(pred, gt)] == [(0, 0), (1, 1)]
+
+
 def test_greedy_one_to_one_with_duplicate_gt_and_empty_sides() -> None:
     pairs = M.compute_greedy_matches(np.array([[0.0, 0.0]]), np.array([[0.2, 0.0], [0.2, 0.0]]))
     assert len(pairs) == 1 and pairs[0][:2] == (0, 0)
@@ -55,11 +61,16 @@ def test_l2_by_horizon() -> None:
 
 def test_first_collision() -> None:
     traj = np.stack([np.arange(1, 7) * 5.0, np.zeros(6)], axis=1)
-    empty = [np.zeros((0, 5))] * 6
-    assert M.compute_first_collision(traj, np.zeros(2), empty) == -1
+    empty = [np.zeros((0, 5)) for _ in range(6)]
+    assert M.compute_first_collision(traj, empty) == -1
     boxes = [np.zeros((0, 5)) for _ in range(6)]
-    boxes[3] = np.array([[20.0, 2.9, 4.0, 2.0, 0.0]])  # half widths 1 + 1 < 2.9: no overlap
-    assert M.compute_first_collision(traj, np.zeros(2), boxes) == -1
-    boxes[3] = np.array([[20.0, 1.9, 4.0, 2.0, 0.0]])  # widths 1 + 1 > 1.9: overlap
+    boxes[3] = np.array([[20.0, 2.0, 4.0, 2.0, 0.0]])  # touching sides (1 + 1 = 2): no area
+    assert M.compute_first_collision(traj, boxes) == -1
+    boxes[3] = np.array([[20.0, 1.9, 4.0, 2.0, 0.0]])  # 0.1 m overlap
     boxes[5] = np.array([[30.0, 0.0, 4.0, 2.0, 0.0]])
-    assert M.compute_first_collision(traj, np.zeros(2), boxes) == 3
+    assert M.compute_first_collision(traj, boxes) == 3
+    # the asker box is aligned with CAV_EGO's future heading: turned by 90° it is 4 m wide
+    boxes = [np.zeros((0, 5)) for _ in range(6)]
+    boxes[0] = np.array([[5.0, 2.5, 4.0, 2.0, 0.0]])
+    assert M.compute_first_collision(traj, boxes, [0.0] * 6) == -1
+    assert M.compute_first_collision(traj, boxes, [np.pi / 2] * 6) == 0

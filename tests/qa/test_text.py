@@ -136,13 +136,44 @@ def test_parse_points_is_tolerant_and_capped() -> None:
     assert T.parse_points("(1,2)(3,4)", max_points=None) == [(1.0, 2.0), (3.0, 4.0)]
 
 
-def test_parse_objects_with_motion() -> None:
-    text = T.answer_nq5([T.MovingObject(location=(1.0, 2.0), action=2, future=(3.0, 4.0))])
-    assert T.parse_objects_with_motion(text) == [((1.0, 2.0), 2, (3.0, 4.0))]
-    assert T.parse_objects_with_motion(
-        "There is a car at (1,2) flying. The predicted future trajectory is [(3,4)]."
-    ) == [((1.0, 2.0), -1, (3.0, 4.0))]
-    assert T.parse_objects_with_motion("There is a car at (1,2) moving forward.") == []
+def test_parse_answer_objects_follows_the_official_parser() -> None:
+    text = T.answer_nq5(
+        [
+            T.MovingObject(location=(1.0, 2.0), action=2, future=(3.0, 4.0)),
+            T.MovingObject(location=(5.0, 6.0), action=3, future=(5.0, 6.0)),
+        ]
+    )
+    got = T.parse_answer_objects(text, with_future=True)
+    assert [(o.location, o.action, o.future) for o in got] == [
+        ((1.0, 2.0), 2, (3.0, 4.0)),
+        ((5.0, 6.0), 3, (5.0, 6.0)),
+    ]
+    # unknown action -> 0 ("moving forward"); unparsable future -> the location itself
+    got = T.parse_answer_objects(
+        "There is a car at (1,2) flying. The predicted future trajectory is [(x,4)].",
+        with_future=True,
+    )
+    assert [(o.location, o.action, o.future) for o in got] == [((1.0, 2.0), 0, (1.0, 2.0))]
+    # at most as many objects as "There is a"; parsing stops at the first bad location
+    assert T.parse_answer_objects("(1,2) (3,4)", with_future=False) == []
+    bad = "There is a car at (1,y). There is a car at (3,4). "
+    assert T.parse_answer_objects(bad, with_future=False) == []
+    # official quirk: text before the first sentence makes the first object count twice
+    dup = T.parse_answer_objects(
+        "Sure. There is a car at (1,2). There is a car at (3,4).", with_future=False
+    )
+    assert [o.location for o in dup] == [(1.0, 2.0), (1.0, 2.0)]
+    assert T.parse_answer_objects(None, with_future=True) == []
+
+
+def test_parse_bracket_points_stops_at_the_first_bad_group() -> None:
+    assert T.parse_bracket_points("There is a car at (1,2). There is a car at (3,4). ") == [
+        (1.0, 2.0),
+        (3.0, 4.0),
+    ]
+    assert T.parse_bracket_points("at (1,2) then (a,b) then (5,6)") == [(1.0, 2.0)]
+    assert T.parse_bracket_points("(1,2,3) (4,5)") == []
+    assert T.parse_bracket_points(7) == []
 
 
 def test_parse_speed_steering_order_and_defaults() -> None:
@@ -153,10 +184,14 @@ def test_parse_speed_steering_order_and_defaults() -> None:
     assert T.parse_speed_steering(None) == (4, 2)
 
 
-def test_parse_nq6_and_existence() -> None:
-    assert T.parse_nq6_notable("CAV_1 is a not notable object. ") == 0
-    assert T.parse_nq6_notable("CAV_1 is a notable object. ") == 1
-    assert T.parse_nq6_notable("no idea") == -1
+def test_nq6_rule_and_existence() -> None:
+    notable, plain = "CAV_1 is a notable object. ", "CAV_1 is a not notable object. "
+    assert T.nq6_is_correct(plain, plain) and T.nq6_is_correct(notable, notable)
+    assert not T.nq6_is_correct(plain, notable) and not T.nq6_is_correct(notable, plain)
+    assert not T.nq6_is_correct(plain, None) and not T.nq6_is_correct(notable, "no idea")
+    assert T.nq6_is_correct(notable, plain + notable)  # official substring rule
+    assert T.mentions_object("There is a car at (1,1). ") and T.mentions_object("CAV_1 is at")
+    assert not T.mentions_object("There is no notable object.") and not T.mentions_object(None)
     assert T.asserts_object("There is a car at (1,1). ")
     assert not T.asserts_object("There is no notable object.")
     assert not T.asserts_object(None)
@@ -165,6 +200,7 @@ def test_parse_nq6_and_existence() -> None:
 def test_parse_trajectory_pads_with_zeros() -> None:
     traj, ok = T.parse_trajectory("The suggested future trajectory is [(1,2),(3,4)].")
     assert not ok
+    assert T.parse_trajectory("[(1,2),(x,4),(5,6),(7,8),(9,9),(1,1)]")[0][2].tolist() == [0, 0]
     np.testing.assert_array_equal(traj, [[1, 2], [3, 4], [0, 0], [0, 0], [0, 0], [0, 0]])
     traj, ok = T.parse_trajectory(T.answer_nq9([(i, -i) for i in range(6)]))
     assert ok and traj[5].tolist() == [5.0, -5.0]
