@@ -15,6 +15,7 @@ included). Unbound queries are sent to the server as they are.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -33,12 +34,15 @@ class RemoteStore:
     """A :class:`~gmark_rdf.rdf.store.SceneStore` on a SPARQL 1.1 Protocol + GSP server."""
 
     def __init__(self, base_url: str, *, timeout_s: float = 10.0,
+                 query_timeout_s: float | None = None, max_response_bytes: int = 256 << 20,
                  query_path: str = "/query", update_path: str = "/update",
                  store_path: str = "/store", client: httpx.Client | None = None) -> None:
         self.base_url = base_url.rstrip("/")
         self._query_url = self.base_url + query_path
         self._update_url = self.base_url + update_path
         self._store_url = self.base_url + store_path
+        self.query_timeout_s = query_timeout_s
+        self.max_response_bytes = max_response_bytes
         self.client = client or httpx.Client(timeout=httpx.Timeout(timeout_s), trust_env=False)
 
     # -- transport
@@ -104,6 +108,37 @@ class RemoteStore:
         self._check(resp, "run the query")
         return resp
 
+    def _post_user_query(self, query: str, accept: str) -> bytes:
+        """POST a user query and read its (streamed) answer under a deadline and a byte cap;
+        closing the connection early makes the server drop the query."""
+        deadline = None if self.query_timeout_s is None else time.monotonic() + self.query_timeout_s
+        headers = {"Content-Type": "application/sparql-query", "Accept": accept}
+        chunks: list[bytes] = []
+        size = 0
+        try:
+            with self.client.stream("POST", self._query_url, content=query.encode(),
+                                    headers=headers) as resp:
+                if resp.status_code >= 500 or resp.status_code in (408, 429):
+                    raise StoreUnavailableError(
+                        f"the store at {self.base_url} answered {resp.status_code}; retry later")
+                if not resp.is_success:
+                    resp.read()
+                    raise QueryError(f"the store refused the query: {resp.text[:500]}")
+                for chunk in resp.iter_bytes():
+                    chunks.append(chunk)
+                    size += len(chunk)
+                    if deadline is not None and time.monotonic() > deadline:
+                        raise QueryLimitError("the query ran past its time limit and was cut off")
+                    if size > self.max_response_bytes:
+                        raise QueryLimitError("the query's answer is larger than the size cap")
+        except httpx.TimeoutException as exc:
+            raise QueryLimitError("the store did not answer the query in time") from exc
+        except httpx.TransportError as exc:
+            raise StoreUnavailableError(
+                f"the store at {self.base_url} cannot be reached ({type(exc).__name__}); retry later"
+            ) from exc
+        return b"".join(chunks)
+
     @staticmethod
     def _parse_results(data: bytes) -> ox.QuerySolutions | ox.QueryBoolean:
         try:
@@ -163,12 +198,12 @@ class RemoteStore:
     def query_raw(self, query: str) -> RawResult:
         """Run a user query on the server; the response is parsed completely before returning."""
         if _is_graph_query(query):
-            resp = self._post_query(query, _NT)
+            data = self._post_user_query(query, _NT)
             try:
-                return list(ox.parse(resp.content, format=ox.RdfFormat.N_TRIPLES))
+                return list(ox.parse(data, format=ox.RdfFormat.N_TRIPLES))
             except SyntaxError as exc:
                 raise QueryLimitError(f"the store sent an incomplete result ({exc})") from exc
-        result = self._parse_results(self._post_query(query, _JSON).content)
+        result = self._parse_results(self._post_user_query(query, _JSON))
         if isinstance(result, ox.QueryBoolean):
             return result
         try:  # materialize now so a truncated document fails here, not half-way through

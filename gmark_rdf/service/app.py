@@ -21,7 +21,8 @@ def open_store(settings: Settings) -> SceneStore:
     if settings.store_url:
         from gmark_rdf.rdf.remote import RemoteStore
 
-        return RemoteStore(settings.store_url, timeout_s=settings.store_timeout_s)
+        return RemoteStore(settings.store_url, timeout_s=settings.store_timeout_s,
+                           query_timeout_s=settings.query_timeout_s)
     if settings.memory:
         return OxigraphStore()
     return OxigraphStore(settings.data_dir)

@@ -96,17 +96,26 @@ class QueryRunner:
     def _run_query(self, text: str, solution_fmt: str | None, graph_fmt: ox.RdfFormat | None,
                    *, deadline: float, cancel: threading.Event) -> QueryOutput:
         result = self.store.query_raw(text)
+        try:
+            return self._serialize(result, solution_fmt, graph_fmt, deadline, cancel)
+        except Exception as exc:  # drop the frames that hold pyoxigraph objects with it
+            raise exc.with_traceback(None) from None
+        finally:
+            result = None  # pyoxigraph results must be dropped on the thread that made them
+
+    def _serialize(self, result: Any, solution_fmt: str | None, graph_fmt: ox.RdfFormat | None,
+                   deadline: float, cancel: threading.Event) -> QueryOutput:
         if isinstance(result, ox.QueryBoolean):
             fmt = solution_fmt if solution_fmt in ("json", "xml") else "json"
             return QueryOutput(serialize_boolean(bool(result), fmt), _MEDIA[fmt])
         if isinstance(result, ox.QuerySolutions) or hasattr(result, "variables"):
             if solution_fmt is None:
-                raise NotAcceptableError(accept_problem(solution_fmt is None))
+                raise NotAcceptableError(accept_problem(is_graph=False))
             names = [v.value for v in result.variables]  # type: ignore[union-attr]
             rows = [[sol[n] for n in names] for sol in self._capped(result, deadline, cancel)]
             return QueryOutput(serialize_solutions(names, rows, solution_fmt), _MEDIA[solution_fmt])
         if graph_fmt is None:
-            raise NotAcceptableError(accept_problem(solution_fmt is None))
+            raise NotAcceptableError(accept_problem(is_graph=True))
         triples = list(self._capped(result, deadline, cancel))
         body = ox.serialize(triples, format=graph_fmt) or b""
         return QueryOutput(bytes(body), graph_fmt.media_type)

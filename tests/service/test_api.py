@@ -1,0 +1,349 @@
+"""The API contract, run against every backend (memory, disk, remote oxigraph)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import threading
+from typing import Any
+
+import pyoxigraph as ox
+import pytest
+from fastapi.testclient import TestClient
+
+from gmark_rdf.heads.retrieval import answer_from_kg
+from gmark_rdf.pipeline import build_scene_graph
+from gmark_rdf.rdf import iri
+
+from .scenes import make_scene
+
+PROBLEM = "application/problem+json"
+
+
+def post(client: TestClient, raw: dict[str, Any], query: str = "") -> dict[str, Any]:
+    r = client.post("/kg" + query, json=raw)
+    assert r.status_code == 201, r.text
+    return r.json()  # type: ignore[no-any-return]
+
+
+def nt_count(client: TestClient, scene_id: str) -> int:
+    r = client.get(f"/kg/{scene_id}", headers={"Accept": "application/n-triples"})
+    assert r.status_code == 200, r.text
+    return len(list(ox.parse(r.content, format=ox.RdfFormat.N_TRIPLES)))
+
+
+def sparql_json(client: TestClient, query: str) -> list[dict[str, Any]]:
+    r = client.get("/sparql", params={"query": query})
+    assert r.status_code == 200, r.text
+    return r.json()["results"]["bindings"]  # type: ignore[no-any-return]
+
+
+def test_post_stores_and_reports(client: TestClient) -> None:
+    raw = make_scene("town/01:a", objects=6)
+    expected = build_scene_graph(raw).counts()
+    r = client.post("/kg", json=raw)
+    assert r.status_code == 201
+    assert r.headers["location"] == "/kg/town/01:a"
+    body = r.json()
+    assert body["counts"] == expected
+    assert body["validation"] == {"conforms": True, "level": "core", "violation_count": 0}
+    assert body["replaced"] is False
+    assert "validate_ms" in body["timings_ms"]
+    assert nt_count(client, "town/01:a") == expected["triples"]
+    g = iri.scene_graph_iri("town/01:a")
+    rows = sparql_json(client, f"SELECT (COUNT(*) AS ?n) WHERE {{ GRAPH <{g}> {{ ?s ?p ?o }} }}")
+    assert int(rows[0]["n"]["value"]) == expected["triples"]
+
+
+def test_validate_false_skips_validation(client: TestClient) -> None:
+    body = post(client, make_scene("s1"), "?validate=false")
+    assert body["validation"] is None and "validate_ms" not in body["timings_ms"]
+
+
+def test_repost_replaces_atomically(client: TestClient) -> None:
+    post(client, make_scene("s1", objects=9))
+    small = make_scene("s1", objects=2)
+    body = post(client, small)
+    assert body["replaced"] is True
+    assert nt_count(client, "s1") == build_scene_graph(small).counts()["triples"]
+    assert client.get("/kg").json()["scenes"] == ["s1"]
+
+
+def test_bad_scene_is_422_with_problems_and_not_stored(client: TestClient) -> None:
+    raw = make_scene("bad")
+    raw["agents"][0]["observations"][0]["confidence"] = 1.5
+    r = client.post("/kg", json=raw)
+    assert r.status_code == 422
+    assert r.headers["content-type"].startswith(PROBLEM)
+    p = r.json()
+    assert p["status"] == 422 and p["type"].endswith("/scene-contract")
+    assert any(x["pointer"] == "/agents/0/observations/0/confidence" for x in p["problems"])
+    assert client.get("/kg/bad").status_code == 404
+    assert client.get("/kg").json()["total"] == 0
+
+
+def test_not_json_is_422_problem(client: TestClient) -> None:
+    r = client.post("/kg", content=b"{not json", headers={"Content-Type": "application/json"})
+    assert r.status_code == 422 and r.headers["content-type"].startswith(PROBLEM)
+
+
+@pytest.mark.parametrize(("accept", "fmt", "media"), [
+    ("text/turtle", ox.RdfFormat.TURTLE, "text/turtle"),
+    ("application/trig", ox.RdfFormat.TRIG, "application/trig"),
+    ("application/n-triples", ox.RdfFormat.N_TRIPLES, "application/n-triples"),
+    ("application/ld+json", ox.RdfFormat.JSON_LD, "application/ld+json"),
+    ("*/*", ox.RdfFormat.TURTLE, "text/turtle"),
+])
+def test_get_scene_negotiates(client: TestClient, accept: str, fmt: ox.RdfFormat,
+                              media: str) -> None:
+    raw = make_scene("neg", objects=3)
+    post(client, raw)
+    r = client.get("/kg/neg", headers={"Accept": accept})
+    assert r.status_code == 200 and r.headers["content-type"].startswith(media)
+    parsed = {q.triple if isinstance(q, ox.Quad) else q for q in ox.parse(r.content, format=fmt)}
+    assert parsed == {q.triple for q in build_scene_graph(raw).quads}
+
+
+def test_get_scene_406_and_404(client: TestClient) -> None:
+    post(client, make_scene("s"))
+    r = client.get("/kg/s", headers={"Accept": "application/rdf+xml"})
+    assert r.status_code == 406 and r.json()["status"] == 406
+    r = client.get("/kg/nope")
+    assert r.status_code == 404 and r.headers["content-type"].startswith(PROBLEM)
+
+
+def test_delete(client: TestClient) -> None:
+    post(client, make_scene("a/b"))
+    assert client.delete("/kg/a/b").status_code == 204
+    assert client.get("/kg/a/b").status_code == 404
+    assert client.delete("/kg/a/b").status_code == 404
+
+
+def test_list_is_paged(client: TestClient) -> None:
+    for sid in ("c", "a", "b"):
+        post(client, make_scene(sid), "?validate=false")
+    page = client.get("/kg", params={"offset": 1, "limit": 1}).json()
+    assert page == {"total": 3, "offset": 1, "limit": 1, "scenes": ["b"]}
+    assert client.get("/kg", params={"limit": 0}).status_code == 422
+
+
+def test_validation_report(client: TestClient) -> None:
+    post(client, make_scene("v"))
+    r = client.get("/kg/v/validation")
+    assert r.status_code == 200 and r.json()["conforms"] is True
+    r = client.get("/kg/v/validation", headers={"Accept": "text/turtle"})
+    assert r.status_code == 200 and "sh:conforms true" in r.text
+    assert client.get("/kg/missing/validation").status_code == 404
+
+
+def test_validation_report_sees_a_broken_graph(client: TestClient) -> None:
+    post(client, make_scene("v", objects=3))
+    obs = iri.observation_iri("v", "ego/0")
+    g = iri.scene_graph_iri("v")
+    update = (f"DELETE WHERE {{ GRAPH <{g}> {{ <{obs}> <http://www.w3.org/ns/prov#wasAttributedTo>"
+              " ?a } }")
+    r = client.post("/sparql", content=update, headers={
+        "Content-Type": "application/sparql-update", "Authorization": "Bearer s3cret"})
+    assert r.status_code == 204, r.text
+    report = client.get("/kg/v/validation").json()
+    assert report["conforms"] is False
+    assert any(v["focus"] == obs for v in report["violations"])
+
+
+@pytest.mark.parametrize("task", ["q1", "q2", "q3", "q4"])
+def test_answers_match_in_memory_head(client: TestClient, task: str) -> None:
+    raw = make_scene("ans", objects=6, seed=3)
+    post(client, raw)
+    expected = answer_from_kg(build_scene_graph(raw).kg, task, "ego").to_dict()
+    r = client.get(f"/kg/ans/answers/{task}", params={"asker": "ego"})
+    assert r.status_code == 200
+    assert r.json() == expected
+    assert client.get(f"/kg/ans/answers/{task}").json() == expected  # default asker: the ego
+
+
+def test_post_with_answers(client: TestClient) -> None:
+    raw = make_scene("pa", objects=6)
+    body = post(client, raw, "?answers=q4,q1&asker=cav1")
+    kg = build_scene_graph(raw).kg
+    assert body["answers"] == [answer_from_kg(kg, t, "cav1").to_dict() for t in ("q4", "q1")]
+    assert body["answers"][0]["objects"], "the partner should be aware of some objects"
+    assert all(o["iri"].startswith(iri.scene_graph_iri("pa")) for o in body["answers"][0]["objects"])
+
+
+def test_answer_errors(client: TestClient) -> None:
+    post(client, make_scene("e"))
+    assert client.get("/kg/e/answers/q9").status_code == 404
+    r = client.get("/kg/e/answers/q1", params={"asker": "ghost"})
+    assert r.status_code == 400 and r.json()["problems"][0]["pointer"] == "/asker"
+    assert client.get("/kg/none/answers/q1").status_code == 404
+    assert client.post("/kg?answers=q1,zz", json=make_scene("e2")).status_code == 400
+
+
+def test_hypothesis_trace(client: TestClient) -> None:
+    raw = make_scene("tr", objects=3, seed=1)
+    post(client, raw)
+    kg = build_scene_graph(raw).kg
+    coop = [k for k in range(len(kg.hypotheses)) if kg.cooperative[k]]
+    assert coop
+    k = coop[0]
+    r = client.get(f"/kg/tr/hypotheses/{iri.hyp_id(k)}")
+    assert r.status_code == 200, r.text
+    t = r.json()
+    ev = kg.evidence
+    want_obs = sorted(ev.observations[m].obs_id for m in kg.hypotheses.support[k])
+    assert [o["obs_id"] for o in t["observations"]] == want_obs
+    assert t["supporting_agents"] == ["cav1", "ego"]
+    assert t["visibility"]["ego"]["visibility"] == "visible"
+    assert t["visibility"]["cav1"]["visibility"] == "visible"
+    assert t["confidence"] == pytest.approx(float(kg.hypotheses.confidence[k]))
+    assert t["uncertainty"] == pytest.approx(float(kg.uncertainty[k]))
+    assert t["disagreement"] == pytest.approx(float(kg.disagreement[k]))
+    assert {"predicate": "objectClass", "object": "https://w3id.org/gmark/ns#Car"} in t["relations"]
+    assert client.get("/kg/tr/hypotheses/h99").status_code == 404
+
+
+# ---------------------------------------------------------------- /sparql
+
+COUNT_Q = "SELECT ?g (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } } GROUP BY ?g ORDER BY ?g"
+
+
+def test_sparql_get_post_form_and_body_agree(client: TestClient) -> None:
+    for sid in ("x", "y"):
+        post(client, make_scene(sid, objects=2 if sid == "x" else 5))
+    want = [[iri.scene_graph_iri(s), str(build_scene_graph(make_scene(s, objects=o)).counts()[
+        "triples"])] for s, o in (("x", 2), ("y", 5))]
+    get = client.get("/sparql", params={"query": COUNT_Q}).json()
+    form = client.post("/sparql", data={"query": COUNT_Q}).json()
+    body = client.post("/sparql", content=COUNT_Q,
+                       headers={"Content-Type": "application/sparql-query"}).json()
+    assert get == form == body
+    got = [[b["g"]["value"], b["n"]["value"]] for b in get["results"]["bindings"]]
+    assert got == want
+
+
+def test_sparql_result_formats(client: TestClient) -> None:
+    post(client, make_scene("f", objects=2))
+    q = ('SELECT ?id WHERE { GRAPH ?g { ?o <https://w3id.org/gmark/ns#obsId> ?id } } '
+         "ORDER BY ?id")
+    r = client.get("/sparql", params={"query": q}, headers={"Accept": "text/csv"})
+    assert r.headers["content-type"].startswith("text/csv")
+    assert list(csv.reader(io.StringIO(r.text))) == [["id"], ["cav1/1"], ["ego/0"], ["ego/1"]]
+    r = client.get("/sparql", params={"query": q}, headers={"Accept": "text/tab-separated-values"})
+    assert r.text.splitlines() == ["?id", '"cav1/1"', '"ego/0"', '"ego/1"']
+    r = client.get("/sparql", params={"query": q}, headers={"Accept": "application/sparql-results+xml"})
+    assert r.headers["content-type"].startswith("application/sparql-results+xml")
+    parsed = ox.parse_query_results(r.content, format=ox.QueryResultsFormat.XML)
+    assert [s["id"].value for s in parsed] == ["cav1/1", "ego/0", "ego/1"]
+    r = client.get("/sparql", params={"query": "ASK { GRAPH ?g { ?s ?p ?o } }"})
+    assert r.json()["boolean"] is True
+    r = client.get("/sparql", params={"query": q}, headers={"Accept": "text/turtle"})
+    assert r.status_code == 406
+
+
+@pytest.mark.parametrize(("accept", "fmt"), [("text/turtle", ox.RdfFormat.TURTLE),
+                                             ("application/n-triples", ox.RdfFormat.N_TRIPLES),
+                                             ("application/ld+json", ox.RdfFormat.JSON_LD)])
+def test_sparql_construct(client: TestClient, accept: str, fmt: ox.RdfFormat) -> None:
+    raw = make_scene("c", objects=2)
+    post(client, raw)
+    q = "CONSTRUCT { ?s ?p ?o } WHERE { GRAPH ?g { ?s ?p ?o } }"
+    r = client.get("/sparql", params={"query": q}, headers={"Accept": accept})
+    assert r.status_code == 200 and r.headers["content-type"].startswith(accept)
+    got = {x.triple if isinstance(x, ox.Quad) else x for x in ox.parse(r.content, format=fmt)}
+    assert got == {q.triple for q in build_scene_graph(raw).quads}
+
+
+@pytest.mark.parametrize("query", [
+    "SELECT * WHERE { SERVICE <http://example.org/sparql> { ?s ?p ?o } }",
+    "LOAD <file:///etc/passwd>",
+    "SELECT * WHERE { ?s ?p }",
+])
+def test_sparql_refused(client: TestClient, query: str) -> None:
+    r = client.get("/sparql", params={"query": query})
+    assert r.status_code == 400 and r.json()["type"].endswith("/query-refused")
+
+
+def test_sparql_update_needs_token(client: TestClient) -> None:
+    post(client, make_scene("u"))
+    upd = "DROP GRAPH <" + iri.scene_graph_iri("u") + ">"
+    headers = {"Content-Type": "application/sparql-update"}
+    assert client.post("/sparql", content=upd, headers=headers).status_code == 401
+    r = client.post("/sparql", content=upd, headers={**headers, "Authorization": "Bearer nope"})
+    assert r.status_code == 401 and "www-authenticate" in r.headers
+    assert client.get("/kg/u").status_code == 200
+    r = client.post("/sparql", data={"update": upd}, headers={"Authorization": "Bearer s3cret"})
+    assert r.status_code == 204
+    assert client.get("/kg/u").status_code == 404
+    r = client.post("/sparql", content="LOAD <http://example.org/>",
+                    headers={**headers, "Authorization": "Bearer s3cret"})
+    assert r.status_code == 400
+
+
+def test_sparql_update_disabled_without_token(make_client: Any) -> None:
+    c = make_client()
+    r = c.post("/sparql", content="CLEAR ALL", headers={"Content-Type": "application/sparql-update"})
+    assert r.status_code == 403
+
+
+def test_row_cap(make_client: Any) -> None:
+    c = make_client(max_result_rows=20)
+    post(c, make_scene("r", objects=2))
+    r = c.get("/sparql", params={"query": "SELECT * WHERE { GRAPH ?g { ?s ?p ?o } }"})
+    assert r.status_code == 422 and r.json()["type"].endswith("/query-limit")
+    r = c.get("/sparql", params={"query": "SELECT * WHERE { GRAPH ?g { ?s ?p ?o } } LIMIT 20"})
+    assert r.status_code == 200 and len(r.json()["results"]["bindings"]) == 20
+
+
+def test_time_limit_cuts_off_and_others_are_served(make_client: Any) -> None:
+    c = make_client(query_timeout_s=0.5, max_result_rows=10**9)
+    post(c, make_scene("slow", objects=9))
+    slow = "SELECT * WHERE { GRAPH ?g { ?a ?b ?c . ?d ?e ?f . ?h ?i ?j } }"
+    result: dict[str, Any] = {}
+
+    def run() -> None:
+        result["r"] = c.get("/sparql", params={"query": slow})
+
+    t = threading.Thread(target=run)
+    t.start()
+    ok = c.get("/kg/slow/answers/q4")  # served while the slow query runs or after its cut-off
+    t.join(timeout=60)
+    assert ok.status_code == 200
+    r = result["r"]
+    assert r.status_code == 422 and r.json()["type"].endswith("/query-limit")
+    assert "time limit" in r.json()["detail"]
+    assert c.get("/healthz").json()["status"] == "ok"
+
+
+def test_body_cap_413(make_client: Any) -> None:
+    c = make_client(max_body_bytes=4096)
+    r = c.post("/kg", json=make_scene("big", objects=60))
+    assert r.status_code == 413
+
+
+def test_health_and_metrics(client: TestClient, backend: str) -> None:
+    assert client.get("/healthz").json() == {"status": "ok", "backend": backend}
+    post(client, make_scene("m1"))
+    post(client, make_scene("m1"))
+    client.post("/kg", json={"version": 1})
+    client.get("/kg/m1/answers/q1")
+    text = client.get("/metrics").text
+    assert "gmark_scenes_stored 1\n" in text
+    assert 'gmark_ingest_total{outcome="stored"} 1' in text
+    assert 'gmark_ingest_total{outcome="replaced"} 1' in text
+    assert 'gmark_ingest_total{outcome="rejected"} 1' in text
+    assert 'gmark_http_requests_total{method="POST",route="/kg",status="201"} 2' in text
+    assert ('gmark_http_request_duration_seconds_count{method="GET",'
+            'route="/kg/{scene_id:path}/answers/{task}"} 1') in text
+
+
+def test_openapi_documents_the_endpoints(client: TestClient) -> None:
+    doc = client.get("/openapi.json").json()
+    paths = doc["paths"]
+    for p in ("/kg", "/kg/{scene_id}", "/kg/{scene_id}/validation",
+              "/kg/{scene_id}/answers/{task}", "/kg/{scene_id}/hypotheses/{hyp_id}",
+              "/sparql", "/healthz", "/metrics"):
+        assert p in paths, p
+    body = paths["/kg"]["post"]["requestBody"]["content"]["application/json"]["schema"]
+    assert "agents" in body["required"]
+    assert json.dumps(doc)  # serializable
