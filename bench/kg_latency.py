@@ -59,10 +59,15 @@ def measure(raw: dict[str, Any]) -> dict[str, float]:
 
     _, sparql_ms = _ms(store_and_answer)
     return {
-        "observations": float(len(kg.evidence.observations)), "hypotheses": float(len(kg)),
-        "triples": float(len(quads)), "parse_ms": parse_ms, **stages.to_dict(),
-        "answers_memory_ms": answer_ms, "kg_plus_answers_ms": kg_ms + answer_ms,
-        "materialize_ms": mat_ms, "store_sparql_answers_ms": sparql_ms,
+        "observations": float(len(kg.evidence.observations)),
+        "hypotheses": float(len(kg)),
+        "triples": float(len(quads)),
+        "parse_ms": parse_ms,
+        **stages.to_dict(),
+        "answers_memory_ms": answer_ms,
+        "kg_plus_answers_ms": kg_ms + answer_ms,
+        "materialize_ms": mat_ms,
+        "store_sparql_answers_ms": sparql_ms,
         "rdf_total_ms": kg_ms + mat_ms + sparql_ms,
     }
 
@@ -79,32 +84,54 @@ def query_ratio(raw: dict[str, Any]) -> tuple[float, float]:
     graph = to_rdflib_graph(quads)
     ds = rdflib.Dataset()
     ds.graph(rdflib.URIRef(iri.scene_graph_iri(sid))).__iadd__(graph)
-    ox_b = {"scene": ox.NamedNode(iri.scene_graph_iri(sid)), "asker": ox.NamedNode(iri.agent_iri(sid, ego)),
-            "radius": ox.Literal(10.0), "minConfidence": ox.Literal(0.3)}
-    rl_b = {k: rdflib.URIRef(v.value) if isinstance(v, ox.NamedNode) else rdflib.Literal(float(v.value))
-            for k, v in ox_b.items()}
+    ox_b = {
+        "scene": ox.NamedNode(iri.scene_graph_iri(sid)),
+        "asker": ox.NamedNode(iri.agent_iri(sid, ego)),
+        "radius": ox.Literal(10.0),
+        "minConfidence": ox.Literal(0.3),
+    }
+    rl_b = {
+        k: rdflib.URIRef(v.value) if isinstance(v, ox.NamedNode) else rdflib.Literal(float(v.value))
+        for k, v in ox_b.items()
+    }
     texts = [load_query(QUERY_FILES[t]) for t in TASKS]
     t0 = time.perf_counter()
-    ox_rows = [len(list(store.query(q, substitutions={ox.Variable(k): v for k, v in ox_b.items()
-                                                       if f"?{k}" in q}))) for q in texts]
+    ox_rows = [
+        len(
+            list(
+                store.query(
+                    q, substitutions={ox.Variable(k): v for k, v in ox_b.items() if f"?{k}" in q}
+                )
+            )
+        )
+        for q in texts
+    ]
     t1 = time.perf_counter()
-    rl_rows = [len(list(ds.query(q, initBindings={k: v for k, v in rl_b.items() if f"?{k}" in q})))
-               for q in texts]
+    rl_rows = [
+        len(list(ds.query(q, initBindings={k: v for k, v in rl_b.items() if f"?{k}" in q})))
+        for q in texts
+    ]
     t2 = time.perf_counter()
     if ox_rows != rl_rows:
         print(f"  note: row counts differ on {sid}: oxigraph {ox_rows} vs rdflib {rl_rows}")
     return (t1 - t0) * 1e3, (t2 - t1) * 1e3
 
 
+def _p90(vals: list[float]) -> float:
+    return sorted(vals)[int(0.9 * (len(vals) - 1))]
+
+
 def report(name: str, rows: list[dict[str, float]]) -> None:
     print(f"\n{name}: {len(rows)} scenes, median per scene")
     for key in rows[0]:
         vals = [r[key] for r in rows]
-        print(f"  {key:26s} {statistics.median(vals):10.3f}   (p90 {sorted(vals)[int(0.9 * (len(vals) - 1))]:.3f})")
+        print(f"  {key:26s} {statistics.median(vals):10.3f}   (p90 {_p90(vals):.3f})")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--scenes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rdflib-scenes", type=int, default=20)
@@ -120,15 +147,22 @@ def main() -> None:
     ratios = [query_ratio(r) for r in small[: args.rdflib_scenes]]
     ox_ms = statistics.median(r[0] for r in ratios)
     rl_ms = statistics.median(r[1] for r in ratios)
-    print(f"\nQ1-Q4 SPARQL on the same scene graphs ({len(ratios)} scenes): pyoxigraph {ox_ms:.3f} ms,"
-          f" rdflib in-memory {rl_ms:.3f} ms, ratio rdflib/pyoxigraph = {rl_ms / ox_ms:.1f}x")
+    print(
+        f"\nQ1-Q4 SPARQL on the same scene graphs ({len(ratios)} scenes): "
+        f"pyoxigraph {ox_ms:.3f} ms,"
+        f" rdflib in-memory {rl_ms:.3f} ms, ratio rdflib/pyoxigraph = {rl_ms / ox_ms:.1f}x"
+    )
     med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
     print("\ntargets (median per scene, one core):")
-    print(f"  in-memory KG + Q1-Q4   {med(small_rows, 'kg_plus_answers_ms'):.3f} ms  (target <= 0.7; "
-          "G-MARK public code 1.37)")
+    print(
+        f"  in-memory KG + Q1-Q4   {med(small_rows, 'kg_plus_answers_ms'):.3f} ms  (target <= 0.7; "
+        "G-MARK public code 1.37)"
+    )
     print(f"  + RDF + SPARQL answers {med(small_rows, 'rdf_total_ms'):.3f} ms  (target <= 3)")
-    print(f"  6-CAV scene KG + Q1-Q4 {med(big_rows, 'kg_plus_answers_ms'):.3f} ms  (target <= 30;"
-          " G-MARK 275)")
+    print(
+        f"  6-CAV scene KG + Q1-Q4 {med(big_rows, 'kg_plus_answers_ms'):.3f} ms  (target <= 30;"
+        " G-MARK 275)"
+    )
 
 
 if __name__ == "__main__":

@@ -32,8 +32,10 @@ def run_demo(*, seed: int = 7, agents: int = 2, out_dir: Path = Path("out/demo")
     try:
         store.put_scene(sg.scene.scene_id, sg.quads)
         answers = {
-            a.agent_id: {ans.task: ans.to_dict() for ans in
-                         answer_all_from_store(store, sg.scene.scene_id, a.agent_id, TASKS)}
+            a.agent_id: {
+                ans.task: ans.to_dict()
+                for ans in answer_all_from_store(store, sg.scene.scene_id, a.agent_id, TASKS)
+            }
             for a in sg.scene.agents
         }
         trace = _trace_first(store, sg.scene.scene_id, answers)
@@ -45,10 +47,15 @@ def run_demo(*, seed: int = 7, agents: int = 2, out_dir: Path = Path("out/demo")
         "counts": sg.counts(),
         "timings_ms": {**sg.timings_ms, "validate_ms": validate_ms},
         "validation": {"conforms": report.conforms, "violations": len(report.violations)},
-        "files": {"scene": str(out_dir / "scene.json"), "graph": str(out_dir / "scene.trig"),
-                  "store": str(out_dir / "store")},
-        "answers": {agent: {t: a["answer"] for t, a in by_task.items()}
-                    for agent, by_task in answers.items()},
+        "files": {
+            "scene": str(out_dir / "scene.json"),
+            "graph": str(out_dir / "scene.trig"),
+            "store": str(out_dir / "store"),
+        },
+        "answers": {
+            agent: {t: a["answer"] for t, a in by_task.items()}
+            for agent, by_task in answers.items()
+        },
         "trace": trace,
     }
 
@@ -59,10 +66,22 @@ def _trace_first(store: OxigraphStore, scene_id: str, answers: dict[str, Any]) -
             objects = [o for o in by_task[task]["objects"] if o["kind"] == "hypothesis"]
             if objects:
                 h = objects[0]["iri"]
-                rows = store.select(load_query("trace_hypothesis"), {
-                    "scene": ox.NamedNode(iri.scene_graph_iri(scene_id)), "h": ox.NamedNode(h)})
-                return {"hypothesis": h, "answer_task": task, "rows": [
-                    {"observation": r["obsId"].value, "reported_by": r["agentId"].value,
-                     "confidence": float(r["obsConf"].value), "perspective_of": r["viewAgentId"].value,
-                     "visibility": r["vis"].value.rsplit("#", 1)[-1]} for r in rows]}
+                rows = store.select(
+                    load_query("trace_hypothesis"),
+                    {"scene": ox.NamedNode(iri.scene_graph_iri(scene_id)), "h": ox.NamedNode(h)},
+                )
+                return {
+                    "hypothesis": h,
+                    "answer_task": task,
+                    "rows": [
+                        {
+                            "observation": r["obsId"].value,
+                            "reported_by": r["agentId"].value,
+                            "confidence": float(r["obsConf"].value),
+                            "perspective_of": r["viewAgentId"].value,
+                            "visibility": r["vis"].value.rsplit("#", 1)[-1],
+                        }
+                        for r in rows
+                    ],
+                }
     return {}

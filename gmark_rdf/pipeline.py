@@ -48,8 +48,7 @@ def build_scene_graph(raw: Any, cfg: KGConfig | None = None) -> SceneGraph:
     t2 = time.perf_counter()
     quads = to_quads(kg, cfg.association)
     t3 = time.perf_counter()
-    timings = {"parse_ms": (t1 - t0) * 1e3, **stages.to_dict(),
-               "materialize_ms": (t3 - t2) * 1e3}
+    timings = {"parse_ms": (t1 - t0) * 1e3, **stages.to_dict(), "materialize_ms": (t3 - t2) * 1e3}
     return SceneGraph(scene=scene, kg=kg, quads=quads, timings_ms=timings)
 
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parent
 
 
-@lru_cache(maxsize=None)
+@cache
 def resource_dir(kind: str) -> Path:
     """The folder of ``kind`` (``ontology``, ``shapes`` or ``queries``)."""
     if kind not in ("ontology", "shapes", "queries"):

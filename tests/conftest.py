@@ -21,20 +21,39 @@ def load_example() -> dict[str, Any]:
     return json.loads((DATA / "scene_doc_example.json").read_text())
 
 
-def obs(obs_id: str, x: float, y: float, conf: float = 0.9, cls: str = "car", **kw: Any
-        ) -> dict[str, Any]:
+def obs(
+    obs_id: str, x: float, y: float, conf: float = 0.9, cls: str = "car", **kw: Any
+) -> dict[str, Any]:
     return {"obs_id": obs_id, "class": cls, "x_m": x, "y_m": y, "confidence": conf, **kw}
 
 
-def agent(agent_id: str, role: str = "partner", x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
-          observations: list[dict[str, Any]] | None = None, **kw: Any) -> dict[str, Any]:
-    return {"agent_id": agent_id, "role": role, "pose": {"x_m": x, "y_m": y, "yaw_rad": yaw},
-            "observations": observations or [], **kw}
+def agent(
+    agent_id: str,
+    role: str = "partner",
+    x: float = 0.0,
+    y: float = 0.0,
+    yaw: float = 0.0,
+    observations: list[dict[str, Any]] | None = None,
+    **kw: Any,
+) -> dict[str, Any]:
+    return {
+        "agent_id": agent_id,
+        "role": role,
+        "pose": {"x_m": x, "y_m": y, "yaw_rad": yaw},
+        "observations": observations or [],
+        **kw,
+    }
 
 
 def scene(agents: list[dict[str, Any]], scene_id: str = "t-1", **kw: Any) -> dict[str, Any]:
-    return {"version": 1, "scene_id": scene_id, "timestamp_s": 10.0, "coordinates": "ego",
-            "agents": agents, **kw}
+    return {
+        "version": 1,
+        "scene_id": scene_id,
+        "timestamp_s": 10.0,
+        "coordinates": "ego",
+        "agents": agents,
+        **kw,
+    }
 
 
 @pytest.fixture

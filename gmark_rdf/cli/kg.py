@@ -18,9 +18,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("build", help="scene JSON → KG → RDF (prints a JSON summary)")
     p.add_argument("scene", help="scene JSON file (SCENE_FORMAT.md v1), or - for stdin")
     p.add_argument("-o", "--output", help="write the scene graph to this file")
-    p.add_argument("--format", choices=GRAPH_FORMATS, help="graph format (default: from -o suffix, else ttl)")
+    p.add_argument(
+        "--format", choices=GRAPH_FORMATS, help="graph format (default: from -o suffix, else ttl)"
+    )
     p.add_argument("--validate", action="store_true", help="validate with the SHACL shapes")
-    p.add_argument("--level", choices=("core", "full"), default="full", help="shapes for --validate")
+    p.add_argument(
+        "--level", choices=("core", "full"), default="full", help="shapes for --validate"
+    )
     p.add_argument("--store", help="also put the scene graph into the on-disk store at this folder")
     p.set_defaults(handler=cmd_build)
 
@@ -33,8 +37,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("query", help="run a SPARQL query file against an on-disk store")
     p.add_argument("query", help="SPARQL query file (.rq)")
     p.add_argument("--store", required=True, help="store folder (made by `gmark build --store`)")
-    p.add_argument("--bind", action="append", default=[], metavar="NAME=VALUE",
-                   help="typed binding: <iri>, a number, true/false, or a string")
+    p.add_argument(
+        "--bind",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="typed binding: <iri>, a number, true/false, or a string",
+    )
     p.add_argument("--results", choices=("json", "csv", "tsv", "xml"), default="json")
     p.set_defaults(handler=cmd_query)
 
@@ -57,17 +66,22 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 # ---------------------------------------------------------------- helpers
 
+
 def read_json(path: str) -> Any:
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
     except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror}", [
-            Problem(pointer="/", found=path, expected="a readable file")]) from exc
+        raise InputError(
+            f"cannot read {path}: {exc.strerror}",
+            [Problem(pointer="/", found=path, expected="a readable file")],
+        ) from exc
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError(f"{path} is not valid JSON", [
-            Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON document")]) from exc
+        raise InputError(
+            f"{path} is not valid JSON",
+            [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON document")],
+        ) from exc
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -91,13 +105,17 @@ def _graph_format(output: str | None, fmt: str | None) -> str:
 
 # ---------------------------------------------------------------- commands
 
+
 def cmd_build(args: argparse.Namespace) -> int:
     from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
     from gmark_rdf.rdf.store import OxigraphStore, serialize_quads
 
     sg = build_scene_graph(read_json(args.scene))
-    summary: dict[str, Any] = {"scene_id": sg.scene.scene_id, "counts": sg.counts(),
-                               "timings_ms": sg.timings_ms}
+    summary: dict[str, Any] = {
+        "scene_id": sg.scene.scene_id,
+        "counts": sg.counts(),
+        "timings_ms": sg.timings_ms,
+    }
     status = 0
     if args.validate:
         report, ms = validate_scene_graph(sg, args.level)
@@ -127,9 +145,18 @@ def _load_graph_file(path: Path) -> list[Any]:
 
     fmt = _SUFFIX_FORMATS.get(path.suffix.lower())
     if fmt is None:
-        raise InputError(f"cannot tell the RDF format of {path.name}", [Problem(
-            pointer="/", found=path.suffix or "no suffix",
-            expected="one of " + ", ".join(_SUFFIX_FORMATS) + " (RDF/XML is not accepted), or .json")])
+        raise InputError(
+            f"cannot tell the RDF format of {path.name}",
+            [
+                Problem(
+                    pointer="/",
+                    found=path.suffix or "no suffix",
+                    expected="one of "
+                    + ", ".join(_SUFFIX_FORMATS)
+                    + " (RDF/XML is not accepted), or .json",
+                )
+            ],
+        )
     from gmark_rdf.rdf.store import FORMATS
 
     try:
@@ -138,8 +165,10 @@ def _load_graph_file(path: Path) -> list[Any]:
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror}") from exc
     except SyntaxError as exc:
-        raise InputError(f"{path.name} is not valid {fmt}", [
-            Problem(pointer="/", found=str(exc), expected=f"a {fmt} document")]) from exc
+        raise InputError(
+            f"{path.name} is not valid {fmt}",
+            [Problem(pointer="/", found=str(exc), expected=f"a {fmt} document")],
+        ) from exc
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -166,13 +195,22 @@ def parse_binding(text: str) -> tuple[str, Any]:
 
     name, sep, value = text.partition("=")
     if not sep or not name.isidentifier():
-        raise InputError(f"bad binding {text!r}", [Problem(
-            pointer="/bind", found=repr(text), expected="NAME=VALUE with NAME a variable name")])
+        raise InputError(
+            f"bad binding {text!r}",
+            [
+                Problem(
+                    pointer="/bind",
+                    found=repr(text),
+                    expected="NAME=VALUE with NAME a variable name",
+                )
+            ],
+        )
     if value.startswith("<") and value.endswith(">"):
         return name, ox.NamedNode(value[1:-1])
     if value in ("true", "false"):
-        return name, ox.Literal(value, datatype=ox.NamedNode(
-            "http://www.w3.org/2001/XMLSchema#boolean"))
+        return name, ox.Literal(
+            value, datatype=ox.NamedNode("http://www.w3.org/2001/XMLSchema#boolean")
+        )
     try:
         return name, ox.Literal(int(value))
     except ValueError:
@@ -202,8 +240,12 @@ def cmd_query(args: argparse.Namespace) -> int:
     if isinstance(result, ox.QueryTriples):
         sys.stdout.write(ox.serialize(result, format=ox.RdfFormat.TURTLE).decode())
         return 0
-    fmt = {"json": ox.QueryResultsFormat.JSON, "csv": ox.QueryResultsFormat.CSV,
-           "tsv": ox.QueryResultsFormat.TSV, "xml": ox.QueryResultsFormat.XML}[args.results]
+    fmt = {
+        "json": ox.QueryResultsFormat.JSON,
+        "csv": ox.QueryResultsFormat.CSV,
+        "tsv": ox.QueryResultsFormat.TSV,
+        "xml": ox.QueryResultsFormat.XML,
+    }[args.results]
     sys.stdout.write(result.serialize(format=fmt).decode())
     sys.stdout.write("\n")
     return 0

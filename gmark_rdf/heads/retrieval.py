@@ -25,8 +25,12 @@ from gmark_rdf.rdf.store import SceneStore
 from gmark_rdf.scene.model import CLASSES
 
 TASKS: Final = ("q1", "q2", "q3", "q4")
-QUERY_FILES: Final = {"q1": "q1_visible", "q2": "q2_occluders", "q3": "q3_invisible",
-                      "q4": "q4_aware"}
+QUERY_FILES: Final = {
+    "q1": "q1_visible",
+    "q2": "q2_occluders",
+    "q3": "q3_invisible",
+    "q4": "q4_aware",
+}
 _SENTENCES: Final = {"q1": answer_nq1, "q2": answer_nq2, "q3": answer_nq3, "q4": answer_nq4}
 _TOP_K = 3
 
@@ -58,8 +62,12 @@ class AnswerObject:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "iri": self.iri, "kind": self.kind, "x_m": self.x_m, "y_m": self.y_m,
-            "class": self.cls, "visibility": self.visibility,
+            "iri": self.iri,
+            "kind": self.kind,
+            "x_m": self.x_m,
+            "y_m": self.y_m,
+            "class": self.cls,
+            "visibility": self.visibility,
             "supporting_agents": list(self.supporting_agents),
             "supporting_observations": list(self.supporting_observations),
         }
@@ -75,15 +83,22 @@ class Answer:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"task": self.task, "scene_id": self.scene_id, "asker": self.asker_id,
-                "answer": self.sentence, "objects": [o.to_dict() for o in self.objects]}
+        return {
+            "task": self.task,
+            "scene_id": self.scene_id,
+            "asker": self.asker_id,
+            "answer": self.sentence,
+            "objects": [o.to_dict() for o in self.objects],
+        }
 
 
 def check_task(task: str) -> str:
     t = task.lower()
     if t not in TASKS:
-        raise InputError(f"unknown retrieval task {task!r}", [
-            Problem(pointer="/task", found=repr(task), expected="one of " + ", ".join(TASKS))])
+        raise InputError(
+            f"unknown retrieval task {task!r}",
+            [Problem(pointer="/task", found=repr(task), expected="one of " + ", ".join(TASKS))],
+        )
     return t
 
 
@@ -93,8 +108,10 @@ def _sentence(task: str, objects: tuple[AnswerObject, ...]) -> str:
 
 # ---------------------------------------------------------------- in-memory path
 
-def answer_from_kg(kg: EnrichedKG, task: str, asker_id: str | None = None,
-                   cfg: RetrievalConfig | None = None) -> Answer:
+
+def answer_from_kg(
+    kg: EnrichedKG, task: str, asker_id: str | None = None, cfg: RetrievalConfig | None = None
+) -> Answer:
     """Answer ``task`` for ``asker_id`` (default: the ego) from the in-memory KG."""
     task = check_task(task)
     cfg = cfg or RetrievalConfig()
@@ -109,8 +126,13 @@ def answer_from_kg(kg: EnrichedKG, task: str, asker_id: str | None = None,
         elif task == "q3":
             idx = [k for k in idx if kg.visibility[k, a] != Visibility.VISIBLE]
     objects = tuple(_kg_object(kg, k, a) for k in idx)
-    return Answer(task=task, scene_id=kg.scene.scene_id, asker_id=asker_id, objects=objects,
-                  sentence=_sentence(task, objects))
+    return Answer(
+        task=task,
+        scene_id=kg.scene.scene_id,
+        asker_id=asker_id,
+        objects=objects,
+        sentence=_sentence(task, objects),
+    )
 
 
 def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
@@ -118,16 +140,21 @@ def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
         return kg.agent_index(asker_id)
     except KeyError:
         ids = [ag.agent_id for ag in kg.agents]
-        raise InputError(f"no agent {asker_id!r} in scene {kg.scene.scene_id!r}", [
-            Problem(pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))
-        ]) from None
+        raise InputError(
+            f"no agent {asker_id!r} in scene {kg.scene.scene_id!r}",
+            [Problem(pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))],
+        ) from None
 
 
 def _notable(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
     h = kg.hypotheses
     d = kg.path_distance_m[:, a]
-    ok = (d < cfg.radius_m) & (kg.longitudinal_m[:, a] >= 0) & ~kg.coincides[:, a] & (
-        h.confidence >= cfg.min_confidence)
+    ok = (
+        (d < cfg.radius_m)
+        & (kg.longitudinal_m[:, a] >= 0)
+        & ~kg.coincides[:, a]
+        & (h.confidence >= cfg.min_confidence)
+    )
     cand = np.flatnonzero(ok).tolist()
     # ties are broken as the SPARQL head does: by IRI, i.e. by hypothesis id within one scene
     top = sorted(cand, key=lambda k: (d[k], iri.hyp_id(k)))[:_TOP_K]
@@ -139,7 +166,8 @@ def _notable(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
 def _occluders(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
     """Occluder labels (hypothesis index, or -2-k for agent k) nearest to the asker first."""
     hidden = (kg.visibility[:, a] == Visibility.OCCLUDED) & (
-        kg.hypotheses.confidence >= cfg.min_confidence)
+        kg.hypotheses.confidence >= cfg.min_confidence
+    )
     labels = sorted(set(kg.occluder[hidden, a].tolist()))
     pos = np.array([kg.agents[a].pose.x_m, kg.agents[a].pose.y_m])
     sid = kg.scene.scene_id
@@ -164,12 +192,23 @@ def _kg_object(kg: EnrichedKG, label: int, a: int) -> AnswerObject:
     (x, y), node = _label_xy_iri(kg, label, sid)
     if label < 0:
         agent = kg.agents[-2 - label]
-        return AnswerObject(iri=node, kind="agent", x_m=x, y_m=y, cls="car", visibility=None,
-                            supporting_agents=(agent.agent_id,), supporting_observations=())
+        return AnswerObject(
+            iri=node,
+            kind="agent",
+            x_m=x,
+            y_m=y,
+            cls="car",
+            visibility=None,
+            supporting_agents=(agent.agent_id,),
+            supporting_observations=(),
+        )
     ev = kg.evidence
     members = sorted(kg.hypotheses.support[label], key=lambda m: ev.observations[m].obs_id)
     return AnswerObject(
-        iri=node, kind="hypothesis", x_m=x, y_m=y,
+        iri=node,
+        kind="hypothesis",
+        x_m=x,
+        y_m=y,
         cls=CLASSES[int(kg.hypotheses.class_index[label])],
         visibility=VISIBILITY_NAMES[int(kg.visibility[label, a])],
         supporting_agents=tuple(sorted({ev.observations[m].agent_id for m in members})),
@@ -179,20 +218,27 @@ def _kg_object(kg: EnrichedKG, label: int, a: int) -> AnswerObject:
 
 # ---------------------------------------------------------------- SPARQL path
 
-_VIS_NAMES: Final = {f"https://w3id.org/gmark/ns#{t}": n for t, n in
-                     zip(("Visible", "Occluded", "Uncertain"), VISIBILITY_NAMES, strict=True)}
+_VIS_NAMES: Final = {
+    f"https://w3id.org/gmark/ns#{t}": n
+    for t, n in zip(("Visible", "Occluded", "Uncertain"), VISIBILITY_NAMES, strict=True)
+}
 _CLASS_NAMES: Final = {f"https://w3id.org/gmark/ns#{c.capitalize()}": c for c in CLASSES}
 
 
-def answer_from_store(store: SceneStore, scene_id: str, task: str, asker_id: str,
-                      cfg: RetrievalConfig | None = None) -> Answer:
+def answer_from_store(
+    store: SceneStore, scene_id: str, task: str, asker_id: str, cfg: RetrievalConfig | None = None
+) -> Answer:
     """Answer ``task`` for ``asker_id`` by the SPARQL head over the stored scene graph."""
     return answer_all_from_store(store, scene_id, asker_id, (task,), cfg)[0]
 
 
-def answer_all_from_store(store: SceneStore, scene_id: str, asker_id: str,
-                          tasks: tuple[str, ...] = TASKS, cfg: RetrievalConfig | None = None
-                          ) -> list[Answer]:
+def answer_all_from_store(
+    store: SceneStore,
+    scene_id: str,
+    asker_id: str,
+    tasks: tuple[str, ...] = TASKS,
+    cfg: RetrievalConfig | None = None,
+) -> list[Answer]:
     """Answer several tasks for one asker; the provenance lookups are shared between them."""
     checked = tuple(check_task(t) for t in tasks)
     cfg = cfg or RetrievalConfig()
@@ -203,46 +249,82 @@ def answer_all_from_store(store: SceneStore, scene_id: str, asker_id: str,
     views = store.select(load_query("asker_views"), {"scene": graph, "asker": asker})
     if not views:
         known = store.select(
-            "SELECT ?a ?scene WHERE { GRAPH ?scene { ?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
-            {"scene": graph})
+            "SELECT ?a ?scene WHERE { GRAPH ?scene { "
+            "?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
+            {"scene": graph},
+        )
         if all(r["a"] != asker for r in known):
             ids = sorted(unquote(r["a"].value.rsplit("/", 1)[-1]) for r in known)
-            raise InputError(f"no agent {asker_id!r} in scene {scene_id!r}", [Problem(
-                pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))])
+            raise InputError(
+                f"no agent {asker_id!r} in scene {scene_id!r}",
+                [
+                    Problem(
+                        pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids)
+                    )
+                ],
+            )
     vis = {r["h"].value: _VIS_NAMES[r["vis"].value] for r in views}
     support = _support(store, graph)
     answers = []
     for task in checked:
-        bindings: dict[str, Any] = {"scene": graph, "asker": asker,
-                                    "minConfidence": double(cfg.min_confidence)}
+        bindings: dict[str, Any] = {
+            "scene": graph,
+            "asker": asker,
+            "minConfidence": double(cfg.min_confidence),
+        }
         if task != "q2":
             bindings["radius"] = double(cfg.radius_m)
         rows = store.select(load_query(QUERY_FILES[task]), bindings)
-        objects = tuple(_store_object(r["o"] if task == "q2" else r["h"], r, support, vis)
-                        for r in rows)
-        answers.append(Answer(task=task, scene_id=scene_id, asker_id=asker_id, objects=objects,
-                              sentence=_sentence(task, objects)))
+        objects = tuple(
+            _store_object(r["o"] if task == "q2" else r["h"], r, support, vis) for r in rows
+        )
+        answers.append(
+            Answer(
+                task=task,
+                scene_id=scene_id,
+                asker_id=asker_id,
+                objects=objects,
+                sentence=_sentence(task, objects),
+            )
+        )
     return answers
 
 
-def _store_object(node: ox.NamedNode, row: dict[str, Any],
-                  support: dict[str, tuple[str, list[tuple[str, str]]]], vis: dict[str, str]
-                  ) -> AnswerObject:
+def _store_object(
+    node: ox.NamedNode,
+    row: dict[str, Any],
+    support: dict[str, tuple[str, list[tuple[str, str]]]],
+    vis: dict[str, str],
+) -> AnswerObject:
     x, y = float(row["x"].value), float(row["y"].value)
     info = support.get(node.value)
     if info is None:  # a CAV's own body (a Q2 occluder)
         return AnswerObject(
-            iri=node.value, kind="agent", x_m=x, y_m=y, cls="car", visibility=None,
-            supporting_agents=(unquote(node.value.rsplit("/", 1)[-1]),), supporting_observations=())
+            iri=node.value,
+            kind="agent",
+            x_m=x,
+            y_m=y,
+            cls="car",
+            visibility=None,
+            supporting_agents=(unquote(node.value.rsplit("/", 1)[-1]),),
+            supporting_observations=(),
+        )
     cls, obs = info
     return AnswerObject(
-        iri=node.value, kind="hypothesis", x_m=x, y_m=y, cls=cls, visibility=vis.get(node.value),
+        iri=node.value,
+        kind="hypothesis",
+        x_m=x,
+        y_m=y,
+        cls=cls,
+        visibility=vis.get(node.value),
         supporting_agents=tuple(sorted({agent for _, agent in obs})),
-        supporting_observations=tuple(o for o, _ in obs))
+        supporting_observations=tuple(o for o, _ in obs),
+    )
 
 
-def _support(store: SceneStore, graph: ox.NamedNode
-             ) -> dict[str, tuple[str, list[tuple[str, str]]]]:
+def _support(
+    store: SceneStore, graph: ox.NamedNode
+) -> dict[str, tuple[str, list[tuple[str, str]]]]:
     out: dict[str, tuple[str, list[tuple[str, str]]]] = {}
     for r in store.select(load_query("support"), {"scene": graph}):
         cls = _CLASS_NAMES.get(r["cls"].value, "unknown")

@@ -33,8 +33,7 @@ def gate_array(cfg: AssociationConfig) -> np.ndarray:
     return np.array([cfg.gate_m[c] for c in CLASSES], dtype=np.float64)
 
 
-def compute_gated_pairs(ev: LocalEvidence, cfg: AssociationConfig
-                        ) -> tuple[np.ndarray, np.ndarray]:
+def compute_gated_pairs(ev: LocalEvidence, cfg: AssociationConfig) -> tuple[np.ndarray, np.ndarray]:
     """Observation pairs (P, 2) that pass the gate (same class, other agent, d < ε), and α (P,)."""
     n = len(ev.observations)
     if n < 2:
@@ -105,10 +104,16 @@ def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses
     c = ev.confidence[members]
     w = np.maximum(c, _WEIGHT_FLOOR)
     wsum = np.add.reduceat(w, starts) if h else np.empty(0)
-    xy = np.add.reduceat(w[:, None] * ev.xy[members], starts, axis=0) / wsum[:, None] if h else \
-        np.empty((0, 2))
-    size = np.add.reduceat(w[:, None] * ev.size_m[members], starts, axis=0) / wsum[:, None] if h \
+    xy = (
+        np.add.reduceat(w[:, None] * ev.xy[members], starts, axis=0) / wsum[:, None]
+        if h
         else np.empty((0, 2))
+    )
+    size = (
+        np.add.reduceat(w[:, None] * ev.size_m[members], starts, axis=0) / wsum[:, None]
+        if h
+        else np.empty((0, 2))
+    )
     miss = np.multiply.reduceat(1.0 - c, starts) if h else np.empty(0)
     conf = np.where(sizes == 1, c[starts] if h else 0.0, 1.0 - miss)  # noisy-or
     cluster = np.repeat(np.arange(h), sizes)

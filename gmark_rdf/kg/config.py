@@ -17,21 +17,23 @@ unknown       1.5
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Mapping
 
 from gmark_rdf.scene.model import CLASSES
 
-DEFAULT_GATE_M: Mapping[str, float] = MappingProxyType({
-    "car": 2.0,
-    "truck": 3.0,
-    "bus": 3.5,
-    "motorcycle": 1.5,
-    "bicycle": 1.2,
-    "pedestrian": 1.0,
-    "unknown": 1.5,
-})
+DEFAULT_GATE_M: Mapping[str, float] = MappingProxyType(
+    {
+        "car": 2.0,
+        "truck": 3.0,
+        "bus": 3.5,
+        "motorcycle": 1.5,
+        "bicycle": 1.2,
+        "pedestrian": 1.0,
+        "unknown": 1.5,
+    }
+)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

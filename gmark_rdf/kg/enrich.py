@@ -14,7 +14,8 @@ Definitions (all distances in metres, in the ego frame):
 * r_h = max(0, 1 − d_path/radius), d_path = distance to the ego's planned path, the polyline
   from the ego's position through its waypoints (segments, not only waypoints).
 * Relations per agent a, in a's own frame: front-of |θ| ≤ θ_f, behind |θ| ≥ 180° − θ_f,
-  right-of (y > 0) / left-of otherwise; near: d < near_m; near-trajectory: d_path < near_trajectory_m;
+  right-of (y > 0) / left-of otherwise; near: d < near_m;
+  near-trajectory: d_path < near_trajectory_m;
   path-relevant: d_path < path_relevant_m; coincides: d < 2 m (the hypothesis *is* a's body).
 """
 
@@ -41,8 +42,12 @@ FREE_SPACE_WEIGHT = 0.5
 _HISTORY_FIT_POINTS = 5
 
 
-def enrich(ev: LocalEvidence, hyps: Hypotheses, cfg: EnrichmentConfig | None = None,
-           assoc: AssociationConfig | None = None) -> EnrichedKG:
+def enrich(
+    ev: LocalEvidence,
+    hyps: Hypotheses,
+    cfg: EnrichmentConfig | None = None,
+    assoc: AssociationConfig | None = None,
+) -> EnrichedKG:
     cfg = cfg or EnrichmentConfig()
     assoc = assoc or AssociationConfig()
     n_h, n_a = len(hyps), len(ev.agents)
@@ -51,9 +56,11 @@ def enrich(ev: LocalEvidence, hyps: Hypotheses, cfg: EnrichmentConfig | None = N
         supported[k, ev.agent_index[list(members)]] = True
     ego = next(i for i, a in enumerate(ev.agents) if a.role == "ego")
     n_partner = supported.sum(axis=1) - supported[:, ego]
-    status = np.where(supported[:, ego],
-                      np.where(n_partner > 0, Status.COOPERATIVE, Status.EGO_ONLY),
-                      Status.PARTNER_ONLY).astype(np.int64)
+    status = np.where(
+        supported[:, ego],
+        np.where(n_partner > 0, Status.COOPERATIVE, Status.EGO_ONLY),
+        Status.PARTNER_ONLY,
+    ).astype(np.int64)
 
     pos = np.array([(a.pose.x_m, a.pose.y_m) for a in ev.agents]).reshape(n_a, 2)
     yaw = np.array([a.pose.yaw_rad for a in ev.agents])
@@ -64,9 +71,15 @@ def enrich(ev: LocalEvidence, hyps: Hypotheses, cfg: EnrichmentConfig | None = N
     lat = -rel[..., 0] * s + rel[..., 1] * c
     theta = np.degrees(np.arctan2(lat, lon))
     front = cfg.front_half_angle_deg
-    sector = np.where(np.abs(theta) <= front, Sector.FRONT,
-                      np.where(np.abs(theta) >= 180.0 - front, Sector.BEHIND,
-                               np.where(lat > 0, Sector.RIGHT, Sector.LEFT))).astype(np.int64)
+    sector = np.where(
+        np.abs(theta) <= front,
+        Sector.FRONT,
+        np.where(
+            np.abs(theta) >= 180.0 - front,
+            Sector.BEHIND,
+            np.where(lat > 0, Sector.RIGHT, Sector.LEFT),
+        ),
+    ).astype(np.int64)
 
     visibility, occluder = _visibility(ev, hyps, supported, pos, yaw, distance)
 
@@ -83,12 +96,17 @@ def enrich(ev: LocalEvidence, hyps: Hypotheses, cfg: EnrichmentConfig | None = N
     geo = np.minimum(1.0, hyps.spread_m / eps)
     class_conflict = _class_conflict(ev, hyps, eps)
     ego_range = ev.agents[ego].sensor_range_m
-    free_space = (~supported[:, ego]) & (visibility[:, ego] == Visibility.UNCERTAIN) & (
-        distance[:, ego] <= ego_range)
+    free_space = (
+        (~supported[:, ego])
+        & (visibility[:, ego] == Visibility.UNCERTAIN)
+        & (distance[:, ego] <= ego_range)
+    )
     disagreement = 1.0 - (1.0 - geo) * (1.0 - class_conflict) * (
-        1.0 - FREE_SPACE_WEIGHT * free_space)
+        1.0 - FREE_SPACE_WEIGHT * free_space
+    )
     uncertainty = 1.0 - hyps.confidence * (1.0 - geo) * (
-        1.0 - cfg.candidate_uncertainty * hyps.is_candidate)
+        1.0 - cfg.candidate_uncertainty * hyps.is_candidate
+    )
     velocity, history = _motion(ev, hyps)
     relevance = np.maximum(0.0, 1.0 - path_d[:, ego] / cfg.relevance_radius_m)
 
@@ -121,8 +139,14 @@ def enrich(ev: LocalEvidence, hyps: Hypotheses, cfg: EnrichmentConfig | None = N
     )
 
 
-def _visibility(ev: LocalEvidence, hyps: Hypotheses, supported: np.ndarray, pos: FloatArray,
-                yaw: FloatArray, distance: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+def _visibility(
+    ev: LocalEvidence,
+    hyps: Hypotheses,
+    supported: np.ndarray,
+    pos: FloatArray,
+    yaw: FloatArray,
+    distance: FloatArray,
+) -> tuple[np.ndarray, np.ndarray]:
     """vis(h, a) codes and the nearest occluder (hypothesis index, or -2-k for agent k's body)."""
     n_h, n_a = supported.shape
     visibility = np.where(supported, Visibility.VISIBLE, Visibility.UNCERTAIN).astype(np.int64)
@@ -166,8 +190,10 @@ def _class_conflict(ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray) -> Flo
         own_agents = set(ev.agent_index[list(hyps.support[k])].tolist())
         cls = hyps.class_index[k]
         others = sum(
-            1 for m in found
-            if ev.class_index[m] != cls and int(ev.agent_index[m]) not in own_agents
+            1
+            for m in found
+            if ev.class_index[m] != cls
+            and int(ev.agent_index[m]) not in own_agents
             and math.dist(ev.xy[m], hyps.xy[k]) < eps[k]
         )
         out[k] = others / (others + len(hyps.support[k]))
@@ -183,7 +209,8 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
             for o in agent.observations:
                 if o.track_id is not None:
                     tracks.setdefault((agent.agent_id, o.track_id), []).append(
-                        (frame.timestamp_s, o.x_m, o.y_m))
+                        (frame.timestamp_s, o.x_m, o.y_m)
+                    )
     velocity = np.full((len(hyps), 2), np.nan)
     history: list[FloatArray] = []
     t_now = scene.timestamp_s

@@ -19,9 +19,18 @@ def build_local_evidence(scene: Scene) -> LocalEvidence:
     agent_index = np.fromiter((agent_pos[o.agent_id] for o in observations), np.int64, n)
     class_index = np.fromiter((_CLASS_INDEX[o.cls] for o in observations), np.int64, n)
     num = np.array(
-        [(o.x_m, o.y_m, o.confidence, o.length_m, o.width_m, o.yaw_rad,
-          *(o.velocity_mps if o.velocity_mps is not None else (np.nan, np.nan)))
-         for o in observations],
+        [
+            (
+                o.x_m,
+                o.y_m,
+                o.confidence,
+                o.length_m,
+                o.width_m,
+                o.yaw_rad,
+                *(o.velocity_mps if o.velocity_mps is not None else (np.nan, np.nan)),
+            )
+            for o in observations
+        ],
         dtype=np.float64,
     ).reshape(n, 8)
     return LocalEvidence(

@@ -18,27 +18,64 @@ import numpy as np
 from gmark_rdf.kg.model import EnrichedKG, Status, Visibility
 from gmark_rdf.scene.model import CLASSES, FloatArray
 
-STATE: Final = ("x_m", "y_m", "range_from_ego_m", "length_m", "width_m", "cos_yaw", "sin_yaw",
-                *(f"class_{c}" for c in CLASSES))
+STATE: Final = (
+    "x_m",
+    "y_m",
+    "range_from_ego_m",
+    "length_m",
+    "width_m",
+    "cos_yaw",
+    "sin_yaw",
+    *(f"class_{c}" for c in CLASSES),
+)
 MOTION: Final = ("vx_mps", "vy_mps", "speed_mps", "has_velocity", "history_len")
-PROV: Final = ("n_support", "n_agents", "ego_supported", "partner_only", "cooperative",
-               "is_candidate", "confidence", "max_obs_confidence")
-VIS: Final = ("asker_visible", "asker_occluded", "asker_uncertain", "n_agents_visible",
-              "n_agents_occluded")
+PROV: Final = (
+    "n_support",
+    "n_agents",
+    "ego_supported",
+    "partner_only",
+    "cooperative",
+    "is_candidate",
+    "confidence",
+    "max_obs_confidence",
+)
+VIS: Final = (
+    "asker_visible",
+    "asker_occluded",
+    "asker_uncertain",
+    "n_agents_visible",
+    "n_agents_occluded",
+)
 UNC: Final = ("uncertainty", "spread_m")
 DIS: Final = ("disagreement", "class_conflict", "free_space_conflict")
-PLAN: Final = ("asker_distance_m", "asker_longitudinal_m", "asker_lateral_m",
-               "path_distance_m", "path_time_s", "near_trajectory", "path_relevant", "relevance",
-               "asker_coincides")
+PLAN: Final = (
+    "asker_distance_m",
+    "asker_longitudinal_m",
+    "asker_lateral_m",
+    "path_distance_m",
+    "path_time_s",
+    "near_trajectory",
+    "path_relevant",
+    "relevance",
+    "asker_coincides",
+)
 COLUMNS: Final = STATE + MOTION + PROV + VIS + UNC + DIS + PLAN
 VIEWS: Final[dict[str, tuple[str, ...]]] = {
     "retrieval": COLUMNS,
     "motion": STATE + MOTION + UNC + PLAN,
 }
 SCENE_ACTION: Final = (
-    "n_hypotheses", "n_near_trajectory", "n_path_relevant", "n_hidden_near_trajectory",
-    "min_path_distance_m", "min_ahead_distance_m", "closest_ahead_speed_mps",
-    "asker_speed_mps", "plan_length_m", "plan_heading_change_rad", "plan_lateral_m",
+    "n_hypotheses",
+    "n_near_trajectory",
+    "n_path_relevant",
+    "n_hidden_near_trajectory",
+    "min_path_distance_m",
+    "min_ahead_distance_m",
+    "closest_ahead_speed_mps",
+    "asker_speed_mps",
+    "plan_length_m",
+    "plan_heading_change_rad",
+    "plan_lateral_m",
 )
 _NO_PATH_M = 1e3
 
@@ -72,25 +109,52 @@ def compute_features(kg: EnrichedKG, asker_id: str) -> FeatureTable:
     max_conf = np.array([ev.confidence[list(m)].max() for m in h.support]) if n else np.empty(0)
     path_d = np.where(np.isfinite(kg.path_distance_m[:, a]), kg.path_distance_m[:, a], _NO_PATH_M)
     cols = [
-        h.xy[:, 0], h.xy[:, 1], np.linalg.norm(h.xy, axis=1), h.size_m[:, 0], h.size_m[:, 1],
-        np.cos(h.yaw_rad), np.sin(h.yaw_rad), *onehot.T,
-        vel[:, 0], vel[:, 1], np.linalg.norm(vel, axis=1), has_vel,
+        h.xy[:, 0],
+        h.xy[:, 1],
+        np.linalg.norm(h.xy, axis=1),
+        h.size_m[:, 0],
+        h.size_m[:, 1],
+        np.cos(h.yaw_rad),
+        np.sin(h.yaw_rad),
+        *onehot.T,
+        vel[:, 0],
+        vel[:, 1],
+        np.linalg.norm(vel, axis=1),
+        has_vel,
         np.array([len(t) for t in kg.history_xy], dtype=float),
-        np.array([len(m) for m in h.support], dtype=float), kg.supported_by.sum(axis=1),
-        kg.status != Status.PARTNER_ONLY, kg.status == Status.PARTNER_ONLY, kg.cooperative,
-        h.is_candidate, h.confidence, max_conf,
-        kg.visibility[:, a] == Visibility.VISIBLE, kg.visibility[:, a] == Visibility.OCCLUDED,
+        np.array([len(m) for m in h.support], dtype=float),
+        kg.supported_by.sum(axis=1),
+        kg.status != Status.PARTNER_ONLY,
+        kg.status == Status.PARTNER_ONLY,
+        kg.cooperative,
+        h.is_candidate,
+        h.confidence,
+        max_conf,
+        kg.visibility[:, a] == Visibility.VISIBLE,
+        kg.visibility[:, a] == Visibility.OCCLUDED,
         kg.visibility[:, a] == Visibility.UNCERTAIN,
         (kg.visibility == Visibility.VISIBLE).sum(axis=1),
         (kg.visibility == Visibility.OCCLUDED).sum(axis=1),
-        kg.uncertainty, h.spread_m,
-        kg.disagreement, kg.class_conflict, kg.free_space_conflict,
-        kg.distance_m[:, a], kg.longitudinal_m[:, a], kg.lateral_m[:, a], path_d,
-        np.nan_to_num(kg.path_time_s[:, a], nan=-1.0), kg.near_trajectory[:, a],
-        kg.path_relevant[:, a], np.maximum(0.0, 1.0 - path_d / 10.0), kg.coincides[:, a],
+        kg.uncertainty,
+        h.spread_m,
+        kg.disagreement,
+        kg.class_conflict,
+        kg.free_space_conflict,
+        kg.distance_m[:, a],
+        kg.longitudinal_m[:, a],
+        kg.lateral_m[:, a],
+        path_d,
+        np.nan_to_num(kg.path_time_s[:, a], nan=-1.0),
+        kg.near_trajectory[:, a],
+        kg.path_relevant[:, a],
+        np.maximum(0.0, 1.0 - path_d / 10.0),
+        kg.coincides[:, a],
     ]
-    values = np.column_stack([np.asarray(c, dtype=np.float64) for c in cols]) if n else np.empty(
-        (0, len(COLUMNS)))
+    values = (
+        np.column_stack([np.asarray(c, dtype=np.float64) for c in cols])
+        if n
+        else np.empty((0, len(COLUMNS)))
+    )
     return FeatureTable(columns=COLUMNS, values=values)
 
 
@@ -121,10 +185,18 @@ def compute_scene_action_features(kg: EnrichedKG, asker_id: str) -> FloatArray:
         plan_len, turn, lateral = 0.0, 0.0, 0.0
     finite = kg.path_distance_m[mask, a]
     finite = finite[np.isfinite(finite)]
-    return np.array([
-        float(mask.sum()), float(near.sum()), float((kg.path_relevant[:, a] & mask).sum()),
-        float((near & (kg.visibility[:, a] != Visibility.VISIBLE)).sum()),
-        float(finite.min()) if len(finite) else _NO_PATH_M, float(min_ahead), float(ahead_speed),
-        float(np.hypot(*agent.velocity_mps)) if agent.velocity_mps else 0.0,
-        plan_len, turn, lateral,
-    ])
+    return np.array(
+        [
+            float(mask.sum()),
+            float(near.sum()),
+            float((kg.path_relevant[:, a] & mask).sum()),
+            float((near & (kg.visibility[:, a] != Visibility.VISIBLE)).sum()),
+            float(finite.min()) if len(finite) else _NO_PATH_M,
+            float(min_ahead),
+            float(ahead_speed),
+            float(np.hypot(*agent.velocity_mps)) if agent.velocity_mps else 0.0,
+            plan_len,
+            turn,
+            lateral,
+        ]
+    )

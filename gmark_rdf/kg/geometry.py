@@ -13,8 +13,9 @@ BoolArray = np.ndarray
 IntArray = np.ndarray
 
 
-def compute_box_corners(xy: FloatArray, length_m: FloatArray, width_m: FloatArray,
-                        yaw_rad: FloatArray) -> FloatArray:
+def compute_box_corners(
+    xy: FloatArray, length_m: FloatArray, width_m: FloatArray, yaw_rad: FloatArray
+) -> FloatArray:
     """(N, 4, 2) corners of oriented boxes, counter-clockwise from front-left."""
     half = np.stack([length_m / 2.0, width_m / 2.0], axis=-1)  # (N, 2)
     signs = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
@@ -30,9 +31,14 @@ def wrap_angle(a: FloatArray) -> FloatArray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def compute_points_in_boxes(points: FloatArray, xy: FloatArray, length_m: FloatArray,
-                            width_m: FloatArray, yaw_rad: FloatArray, margin_m: float = 0.0
-                            ) -> BoolArray:
+def compute_points_in_boxes(
+    points: FloatArray,
+    xy: FloatArray,
+    length_m: FloatArray,
+    width_m: FloatArray,
+    yaw_rad: FloatArray,
+    margin_m: float = 0.0,
+) -> BoolArray:
     """(P, N) whether point p lies inside box n grown by ``margin_m`` on every side."""
     d = points[:, None, :] - xy[None, :, :]
     c, s = np.cos(yaw_rad), np.sin(yaw_rad)
@@ -41,8 +47,9 @@ def compute_points_in_boxes(points: FloatArray, xy: FloatArray, length_m: FloatA
     return (np.abs(lon) <= length_m / 2 + margin_m) & (np.abs(lat) <= width_m / 2 + margin_m)
 
 
-def compute_polyline_distance(points: FloatArray, polyline: FloatArray
-                              ) -> tuple[FloatArray, FloatArray]:
+def compute_polyline_distance(
+    points: FloatArray, polyline: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """Distance of (P, 2) points to a (K, 2) polyline's segments, and where along it.
 
     Returns ``(distance_m (P,), along (P,))`` where ``along`` is the fractional vertex index of
@@ -63,8 +70,13 @@ def compute_polyline_distance(points: FloatArray, polyline: FloatArray
     return dist[rows, seg], seg + t[rows, seg]
 
 
-def compute_shadowing(viewpoint: FloatArray, corners: FloatArray, centres: FloatArray,
-                      targets: FloatArray, blockers: BoolArray) -> FloatArray:
+def compute_shadowing(
+    viewpoint: FloatArray,
+    corners: FloatArray,
+    centres: FloatArray,
+    targets: FloatArray,
+    blockers: BoolArray,
+) -> FloatArray:
     """Which boxes shadow which target points as seen from ``viewpoint``.
 
     ``corners`` (O, 4, 2) and ``centres`` (O, 2) are the candidate occluders, ``targets`` (T, 2)

@@ -91,7 +91,9 @@ class EnrichedKG:
     supported_by: BoolArray  # (H, A) agent a contributed an observation
     status: IntArray  # (H,) Status
     visibility: IntArray  # (H, A) Visibility
-    occluder: IntArray  # (H, A) hypothesis index shadowing h from a, -1 if none; -2-k: agent k's body
+    occluder: (
+        IntArray  # (H, A) hypothesis index shadowing h from a, -1 if none; -2-k: agent k's body
+    )
     distance_m: FloatArray  # (H, A) centre distance to each agent
     longitudinal_m: FloatArray  # (H, A) offset along each agent's heading
     lateral_m: FloatArray  # (H, A) offset to each agent's right (+)

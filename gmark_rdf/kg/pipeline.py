@@ -22,8 +22,11 @@ class StageTimings:
     enrichment_ms: float
 
     def to_dict(self) -> dict[str, float]:
-        return {"evidence_ms": self.evidence_ms, "association_ms": self.association_ms,
-                "enrichment_ms": self.enrichment_ms}
+        return {
+            "evidence_ms": self.evidence_ms,
+            "association_ms": self.association_ms,
+            "enrichment_ms": self.enrichment_ms,
+        }
 
 
 def build_kg(scene: Scene, cfg: KGConfig | None = None) -> EnrichedKG:
@@ -40,5 +43,6 @@ def build_kg_timed(scene: Scene, cfg: KGConfig | None = None) -> tuple[EnrichedK
     t2 = time.perf_counter()
     kg = enrich(ev, hyps, cfg.enrichment, cfg.association)
     t3 = time.perf_counter()
-    return kg, StageTimings(evidence_ms=(t1 - t0) * 1e3, association_ms=(t2 - t1) * 1e3,
-                            enrichment_ms=(t3 - t2) * 1e3)
+    return kg, StageTimings(
+        evidence_ms=(t1 - t0) * 1e3, association_ms=(t2 - t1) * 1e3, enrichment_ms=(t3 - t2) * 1e3
+    )

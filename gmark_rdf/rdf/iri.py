@@ -20,7 +20,7 @@ def scene_graph_iri(scene_id: str) -> str:
 def scene_id_from_graph_iri(iri: str) -> str | None:
     if not iri.startswith(BASE):
         return None
-    rest = iri[len(BASE):]
+    rest = iri[len(BASE) :]
     return None if "/" in rest else unquote(rest)
 
 

@@ -32,12 +32,12 @@ from gmark_rdf.kg.model import EnrichedKG, Visibility
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.vocab import (
     CLASS_TERMS,
-    G,
     RDF_TYPE_NODE,
     SECTOR_TERMS,
     STATUS_TERMS,
     VISIBILITY_TERMS,
     XSD_NS,
+    G,
     prov,
     sosa,
 )
@@ -65,7 +65,7 @@ def to_quads(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> list[ox.
     return list(_iter_quads(kg, assoc or AssociationConfig()))
 
 
-def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:  # noqa: C901
+def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
     scene = kg.scene
     sid = scene.scene_id
     g = ox.NamedNode(iri.scene_graph_iri(sid))
@@ -156,8 +156,12 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]: 
     yield Q(act, prov("qualifiedAssociation"), qa, g)
     yield Q(qa, a_, prov("Association"), g)
     yield Q(qa, prov("hadPlan"), plan, g)
-    yield Q(qa, prov("agent"), agent_nodes[next(i for i, a in enumerate(kg.agents)
-                                                 if a.role == "ego")], g)
+    yield Q(
+        qa,
+        prov("agent"),
+        agent_nodes[next(i for i, a in enumerate(kg.agents) if a.role == "ego")],
+        g,
+    )
     for c in CLASSES:
         gate = ox.NamedNode(iri.gate_iri(sid, c))
         yield Q(plan, G.usedGate, gate, g)

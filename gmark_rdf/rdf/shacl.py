@@ -34,8 +34,14 @@ class Violation:
     value: str | None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"focus": self.focus, "path": self.path, "message": self.message,
-                "severity": self.severity, "shape": self.shape, "value": self.value}
+        return {
+            "focus": self.focus,
+            "path": self.path,
+            "message": self.message,
+            "severity": self.severity,
+            "shape": self.shape,
+            "value": self.value,
+        }
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -46,9 +52,12 @@ class ValidationReport:
     report_graph: rdflib.Graph
 
     def to_dict(self) -> dict[str, Any]:
-        return {"conforms": self.conforms, "level": self.level,
-                "violation_count": len(self.violations),
-                "violations": [v.to_dict() for v in self.violations]}
+        return {
+            "conforms": self.conforms,
+            "level": self.level,
+            "violation_count": len(self.violations),
+            "violations": [v.to_dict() for v in self.violations],
+        }
 
     def to_turtle(self) -> str:
         return self.report_graph.serialize(format="turtle")
@@ -57,8 +66,10 @@ class ValidationReport:
 @lru_cache(maxsize=2)
 def shapes_graph(level: Level = "core") -> rdflib.Graph:
     if level not in LEVELS:
-        raise InputError(f"unknown validation level {level!r}", [
-            Problem(pointer="/level", found=repr(level), expected="core or full")])
+        raise InputError(
+            f"unknown validation level {level!r}",
+            [Problem(pointer="/level", found=repr(level), expected="core or full")],
+        )
     g = rdflib.Graph()
     for name in _SHAPE_FILES[level]:
         g.parse(resource_dir("shapes") / name, format="turtle")
@@ -89,22 +100,34 @@ def to_rdflib_graph(quads: Iterable[ox.Quad]) -> rdflib.Graph:
 def validate_graph(data: rdflib.Graph, level: Level = "core") -> ValidationReport:
     """Validate an rdflib graph against the shapes of ``level``."""
     conforms, report, _ = pyshacl_validate(
-        data, shacl_graph=shapes_graph(level), inference="none", advanced=True,
+        data,
+        shacl_graph=shapes_graph(level),
+        inference="none",
+        advanced=True,
         allow_warnings=True,
     )
     assert isinstance(report, rdflib.Graph)
     violations = []
     for r in report.subjects(rdflib.RDF.type, SH.ValidationResult):
+
         def one(p: rdflib.URIRef, r: rdflib.term.Node = r) -> str | None:
             v = report.value(r, p)
             return None if v is None else str(v)
-        violations.append(Violation(
-            focus=one(SH.focusNode) or "", path=one(SH.resultPath),
-            message=one(SH.resultMessage) or "", severity=(one(SH.resultSeverity) or "").rsplit(
-                "#", 1)[-1], shape=one(SH.sourceShape) or "", value=one(SH.value)))
+
+        violations.append(
+            Violation(
+                focus=one(SH.focusNode) or "",
+                path=one(SH.resultPath),
+                message=one(SH.resultMessage) or "",
+                severity=(one(SH.resultSeverity) or "").rsplit("#", 1)[-1],
+                shape=one(SH.sourceShape) or "",
+                value=one(SH.value),
+            )
+        )
     violations.sort(key=lambda v: (v.focus, v.path or "", v.message))
-    return ValidationReport(conforms=bool(conforms), level=level, violations=tuple(violations),
-                            report_graph=report)
+    return ValidationReport(
+        conforms=bool(conforms), level=level, violations=tuple(violations), report_graph=report
+    )
 
 
 def validate_quads(quads: Iterable[ox.Quad], level: Level = "core") -> ValidationReport:

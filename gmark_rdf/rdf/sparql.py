@@ -8,7 +8,7 @@ refused (both engines would fetch URLs or files).
 from __future__ import annotations
 
 import re
-from functools import lru_cache
+from functools import cache
 from typing import Final
 
 import pyoxigraph as ox
@@ -23,7 +23,7 @@ _STRINGS_AND_COMMENTS = re.compile(
 )
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_query(name: str) -> str:
     """The text of ``queries/<name>.rq``."""
     path = resource_dir("queries") / f"{name}.rq"
@@ -43,7 +43,8 @@ def check_user_query(text: str) -> None:
     found = _FORBIDDEN.search(bare)
     if found:
         raise QueryError(
-            f"{found.group(1).upper()} is not allowed in queries: gmark-rdf only queries its own store",
+            f"{found.group(1).upper()} is not allowed in queries: "
+            "gmark-rdf only queries its own store",
         )
 
 

@@ -118,8 +118,13 @@ class GMARK(DefinedNamespace):
 
 
 CLASS_TERMS: Final = {
-    "car": "Car", "truck": "Truck", "bus": "Bus", "motorcycle": "Motorcycle",
-    "bicycle": "Bicycle", "pedestrian": "Pedestrian", "unknown": "Unknown",
+    "car": "Car",
+    "truck": "Truck",
+    "bus": "Bus",
+    "motorcycle": "Motorcycle",
+    "bicycle": "Bicycle",
+    "pedestrian": "Pedestrian",
+    "unknown": "Unknown",
 }
 VISIBILITY_TERMS: Final = ("Visible", "Occluded", "Uncertain")  # indexed by Visibility
 STATUS_TERMS: Final = ("EgoOnly", "PartnerOnly", "Cooperative")  # indexed by Status

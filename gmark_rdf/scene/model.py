@@ -17,7 +17,13 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 CLASSES: Final[tuple[str, ...]] = (
-    "car", "truck", "bus", "motorcycle", "bicycle", "pedestrian", "unknown",
+    "car",
+    "truck",
+    "bus",
+    "motorcycle",
+    "bicycle",
+    "pedestrian",
+    "unknown",
 )
 
 # Box size (length, width, height) in metres used when an observation gives none.
@@ -53,7 +59,8 @@ class Pose2D:
         """Map (N, 2) agent-frame points into the ego frame."""
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         rot = np.array([[c, -s], [s, c]])
-        return np.asarray(xy, dtype=np.float64) @ rot.T + np.array([self.x_m, self.y_m])
+        out: FloatArray = np.asarray(xy, dtype=np.float64) @ rot.T + np.array([self.x_m, self.y_m])
+        return out
 
     def rotate(self, vec: tuple[float, float]) -> tuple[float, float]:
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)

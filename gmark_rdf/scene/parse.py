@@ -76,7 +76,9 @@ def _schema_problem(err: ValidationError) -> Problem:
     kind = err.validator
     if kind == "required":
         missing = str(err.message).split("'")[1] if "'" in err.message else "?"
-        return Problem(pointer=_pointer([*path, missing]), found="missing", expected="a value (required)")
+        return Problem(
+            pointer=_pointer([*path, missing]), found="missing", expected="a value (required)"
+        )
     if kind == "additionalProperties":
         allowed = sorted(err.schema.get("properties", {}))
         extra = sorted(set(err.instance) - set(allowed)) if isinstance(err.instance, dict) else []
@@ -150,17 +152,23 @@ def _semantic_problems(raw: dict[str, Any]) -> list[Problem]:
     for i, frame in enumerate(raw.get("history", [])):
         t = frame["timestamp_s"]
         if not previous < t < t_now:
-            problems.append(Problem(
-                pointer=f"/history/{i}/timestamp_s", found=_show(t),
-                expected=f"strictly older than the scene ({t_now}) and than the next "
-                "history frame (history is oldest first)",
-            ))
+            problems.append(
+                Problem(
+                    pointer=f"/history/{i}/timestamp_s",
+                    found=_show(t),
+                    expected=f"strictly older than the scene ({t_now}) and than the next "
+                    "history frame (history is oldest first)",
+                )
+            )
         previous = max(previous, t)
         if frame.get("scene_id", raw["scene_id"]) != raw["scene_id"]:
-            problems.append(Problem(
-                pointer=f"/history/{i}/scene_id", found=_show(frame["scene_id"]),
-                expected=f"the scene's own id {raw['scene_id']!r} (or no scene_id)",
-            ))
+            problems.append(
+                Problem(
+                    pointer=f"/history/{i}/scene_id",
+                    found=_show(frame["scene_id"]),
+                    expected=f"the scene's own id {raw['scene_id']!r} (or no scene_id)",
+                )
+            )
     return problems
 
 
@@ -169,35 +177,48 @@ def _frame_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
     agents = frame["agents"]
     egos = [i for i, a in enumerate(agents) if a["role"] == "ego"]
     if len(egos) != 1:
-        problems.append(Problem(
-            pointer=f"{base}/agents", found=f"{len(egos)} agents with role 'ego'",
-            expected="exactly one agent with role 'ego'",
-        ))
+        problems.append(
+            Problem(
+                pointer=f"{base}/agents",
+                found=f"{len(egos)} agents with role 'ego'",
+                expected="exactly one agent with role 'ego'",
+            )
+        )
     seen_agents: dict[str, int] = {}
     seen_obs: dict[str, str] = {}
     n_obs = 0
     for i, agent in enumerate(agents):
         ptr = f"{base}/agents/{i}"
         if agent["agent_id"] in seen_agents:
-            problems.append(Problem(
-                pointer=f"{ptr}/agent_id", found=_show(agent["agent_id"]),
-                expected=f"an id not used before (already used by {base}/agents/"
-                f"{seen_agents[agent['agent_id']]})",
-            ))
+            problems.append(
+                Problem(
+                    pointer=f"{ptr}/agent_id",
+                    found=_show(agent["agent_id"]),
+                    expected=f"an id not used before (already used by {base}/agents/"
+                    f"{seen_agents[agent['agent_id']]})",
+                )
+            )
         seen_agents.setdefault(agent["agent_id"], i)
         for j, obs in enumerate(agent["observations"]):
             if obs["obs_id"] in seen_obs:
-                problems.append(Problem(
-                    pointer=f"{ptr}/observations/{j}/obs_id", found=_show(obs["obs_id"]),
-                    expected=f"an id unique in the frame (already used at {seen_obs[obs['obs_id']]})",
-                ))
+                problems.append(
+                    Problem(
+                        pointer=f"{ptr}/observations/{j}/obs_id",
+                        found=_show(obs["obs_id"]),
+                        expected="an id unique in the frame (already used at "
+                        f"{seen_obs[obs['obs_id']]})",
+                    )
+                )
             seen_obs.setdefault(obs["obs_id"], f"{ptr}/observations/{j}")
         n_obs += len(agent["observations"])
     if n_obs > MAX_OBSERVATIONS:
-        problems.append(Problem(
-            pointer=f"{base}/agents", found=f"{n_obs} observations",
-            expected=f"at most {MAX_OBSERVATIONS} observations in a frame",
-        ))
+        problems.append(
+            Problem(
+                pointer=f"{base}/agents",
+                found=f"{n_obs} observations",
+                expected=f"at most {MAX_OBSERVATIONS} observations in a frame",
+            )
+        )
     if not problems:
         problems += _range_problems(base, frame, coordinates)
     return problems
@@ -223,10 +244,13 @@ def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
                 xy = tuple(pose.to_ego(np.array([xy]))[0])
             dist = math.hypot(*xy)
             if dist > MAX_RANGE_FROM_EGO_M:
-                problems.append(Problem(
-                    pointer=ptr, found=f"{dist:.1f} m from the ego vehicle",
-                    expected=f"a position within {MAX_RANGE_FROM_EGO_M:.0f} m of the ego",
-                ))
+                problems.append(
+                    Problem(
+                        pointer=ptr,
+                        found=f"{dist:.1f} m from the ego vehicle",
+                        expected=f"a position within {MAX_RANGE_FROM_EGO_M:.0f} m of the ego",
+                    )
+                )
     return problems
 
 
@@ -255,9 +279,10 @@ def parse_scene_text(text: str | bytes) -> Scene:
     try:
         raw = json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SceneError("the scene is not valid JSON", [
-            Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON object (UTF-8)")
-        ]) from exc
+        raise SceneError(
+            "the scene is not valid JSON",
+            [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON object (UTF-8)")],
+        ) from exc
     return parse_scene(raw)
 
 
@@ -269,8 +294,9 @@ def _build_frame(raw: dict[str, Any], coordinates: str) -> Frame:
 def _build_agent(raw: dict[str, Any], coordinates: str) -> Agent:
     pose = _pose(raw)
     to_ego = coordinates == "agent"
-    observations = tuple(_build_observation(o, raw["agent_id"], pose, to_ego)
-                         for o in raw["observations"])
+    observations = tuple(
+        _build_observation(o, raw["agent_id"], pose, to_ego) for o in raw["observations"]
+    )
     traj = np.asarray(raw.get("planned_trajectory", []), dtype=np.float64).reshape(-1, 2)
     if to_ego and len(traj):
         traj = pose.to_ego(traj)
@@ -292,7 +318,9 @@ def _build_agent(raw: dict[str, Any], coordinates: str) -> Agent:
     )
 
 
-def _build_observation(raw: dict[str, Any], agent_id: str, pose: Pose2D, to_ego: bool) -> Observation:
+def _build_observation(
+    raw: dict[str, Any], agent_id: str, pose: Pose2D, to_ego: bool
+) -> Observation:
     cls = raw["class"]
     length, width, height = DEFAULT_SIZE_M[cls]
     x, y = float(raw["x_m"]), float(raw["y_m"])

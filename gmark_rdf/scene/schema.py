@@ -78,7 +78,7 @@ _FRAME_PROPERTIES: Final = {
 _HISTORY_FRAME: Final = {
     "type": "object",
     "description": "An earlier frame, same shape as a scene without its own history; "
-    "positions in the current ego frame (coordinates \"ego\") or mapped into it by the poses.",
+    'positions in the current ego frame (coordinates "ego") or mapped into it by the poses.',
     "required": ["timestamp_s", "agents"],
     "additionalProperties": False,
     "properties": _FRAME_PROPERTIES,

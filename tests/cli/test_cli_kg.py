@@ -27,8 +27,13 @@ def test_build_validate_and_round_trip(tmp_path, capsys):
         summary = json.loads(stdout)
         assert summary["validation"]["conforms"] is True
         assert summary["counts"]["triples"] > 0 and out.stat().st_size > 0
-        assert set(summary["timings_ms"]) >= {"parse_ms", "association_ms", "enrichment_ms",
-                                              "materialize_ms", "validate_ms"}
+        assert set(summary["timings_ms"]) >= {
+            "parse_ms",
+            "association_ms",
+            "enrichment_ms",
+            "materialize_ms",
+            "validate_ms",
+        }
         code, stdout, _ = run(capsys, "validate", str(out))
         assert code == 0 and json.loads(stdout)["conforms"] is True
 
@@ -51,10 +56,12 @@ def test_invalid_scene_exits_nonzero_and_writes_nothing(tmp_path, capsys, breaka
     scene.write_text(json.dumps(raw, allow_nan=True))
     out = tmp_path / "g.ttl"
     store = tmp_path / "store"
-    code, stdout, stderr = run(capsys, "build", str(scene), "-o", str(out), "--store", str(store))
+    code, _stdout, stderr = run(capsys, "build", str(scene), "-o", str(out), "--store", str(store))
     assert code == 2
     err = json.loads(stderr)
-    assert err["problems"] and all({"pointer", "found", "expected"} <= set(p) for p in err["problems"])
+    assert err["problems"] and all(
+        {"pointer", "found", "expected"} <= set(p) for p in err["problems"]
+    )
     assert not out.exists() and not store.exists()
 
 
@@ -70,10 +77,19 @@ def test_query_a_store_with_typed_bindings(tmp_path, capsys):
     store = tmp_path / "store"
     assert run(capsys, "build", str(scene), "--store", str(store))[0] == 0
     q = tmp_path / "count.rq"
-    q.write_text("SELECT (COUNT(?h) AS ?n) ?g WHERE { GRAPH ?g { ?h a "
-                 "<https://w3id.org/gmark/ns#ObjectHypothesis> } } GROUP BY ?g")
-    code, stdout, _ = run(capsys, "query", str(q), "--store", str(store),
-                          "--bind", "g=<https://w3id.org/gmark/scene/rand-3>")
+    q.write_text(
+        "SELECT (COUNT(?h) AS ?n) ?g WHERE { GRAPH ?g { ?h a "
+        "<https://w3id.org/gmark/ns#ObjectHypothesis> } } GROUP BY ?g"
+    )
+    code, stdout, _ = run(
+        capsys,
+        "query",
+        str(q),
+        "--store",
+        str(store),
+        "--bind",
+        "g=<https://w3id.org/gmark/scene/rand-3>",
+    )
     assert code == 0
     rows = json.loads(stdout)["results"]["bindings"]
     assert len(rows) == 1 and int(rows[0]["n"]["value"]) > 0
@@ -86,8 +102,9 @@ def test_answer_all_tasks_both_engines_agree(tmp_path, capsys):
     scene = write(tmp_path, "s.json", random_scene(4))
     outs = {}
     for engine in ("sparql", "memory"):
-        code, stdout, _ = run(capsys, "answer", str(scene), "--task", "all", "--asker", "cav1",
-                              "--engine", engine)
+        code, stdout, _ = run(
+            capsys, "answer", str(scene), "--task", "all", "--asker", "cav1", "--engine", engine
+        )
         assert code == 0
         outs[engine] = json.loads(stdout)
     assert outs["sparql"] == outs["memory"]

@@ -18,22 +18,39 @@ def stored(raw):
 def road():
     # ego drives along +x; a car ahead it sees, a car hidden behind it that the partner reports,
     # one far off the path, one behind the ego
-    return scene([
-        agent("ego", "ego", planned_trajectory=[[10, 0], [20, 0], [30, 0], [40, 0]],
-              observations=[obs("e1", 15.0, 0.3), obs("e2", -8.0, 0.0), obs("e3", 20.0, 25.0)]),
-        agent("cav1", x=60.0, y=3.5, yaw=3.14159, planned_trajectory=[[50, 3.5], [40, 3.5]],
-              observations=[obs("c1", 15.2, 0.1), obs("c2", 30.0, -0.4), obs("c3", 45.0, 3.0)]),
-    ], scene_id="road")
+    return scene(
+        [
+            agent(
+                "ego",
+                "ego",
+                planned_trajectory=[[10, 0], [20, 0], [30, 0], [40, 0]],
+                observations=[obs("e1", 15.0, 0.3), obs("e2", -8.0, 0.0), obs("e3", 20.0, 25.0)],
+            ),
+            agent(
+                "cav1",
+                x=60.0,
+                y=3.5,
+                yaw=3.14159,
+                planned_trajectory=[[50, 3.5], [40, 3.5]],
+                observations=[obs("c1", 15.2, 0.1), obs("c2", 30.0, -0.4), obs("c3", 45.0, 3.0)],
+            ),
+        ],
+        scene_id="road",
+    )
 
 
 def test_q1_to_q4_on_a_hand_made_scene(road):
-    sg, store = stored(road)
+    _sg, store = stored(road)
     ans = {t: answer_from_store(store, "road", t, "ego") for t in TASKS}
-    assert ans["q4"].sentence == "There is a car at (15.1,0.2). There is a car at (30.0,-0.4). " \
+    assert (
+        ans["q4"].sentence == "There is a car at (15.1,0.2). There is a car at (30.0,-0.4). "
         "There is a car at (45.0,3.0). "
+    )
     assert ans["q1"].sentence == "There is a car at (15.1,0.2) visible to you. "
-    assert ans["q3"].sentence == ("There is a car at (30.0,-0.4) invisible to you. "
-                                  "There is a car at (45.0,3.0) invisible to you. ")
+    assert ans["q3"].sentence == (
+        "There is a car at (30.0,-0.4) invisible to you. "
+        "There is a car at (45.0,3.0) invisible to you. "
+    )
     assert ans["q2"].sentence == "There is a car at (15.1,0.2) obstructing your view. "
     first = ans["q1"].objects[0]
     assert first.supporting_agents == ("cav1", "ego")
@@ -51,10 +68,14 @@ def test_partner_asker(road):
 
 def test_empty_answers_use_the_empty_templates():
     sg, store = stored(scene([agent("ego", "ego", planned_trajectory=[[10, 0]])], scene_id="e"))
-    assert answer_from_store(store, "e", "q1", "ego").sentence == \
-        "There is no notable object visible to you."
-    assert answer_from_store(store, "e", "q2", "ego").sentence == \
-        "There is no object obstructing your view."
+    assert (
+        answer_from_store(store, "e", "q1", "ego").sentence
+        == "There is no notable object visible to you."
+    )
+    assert (
+        answer_from_store(store, "e", "q2", "ego").sentence
+        == "There is no object obstructing your view."
+    )
     assert answer_from_kg(sg.kg, "q3").sentence == "There is no notable object invisible to you."
     assert answer_from_kg(sg.kg, "q4").sentence == "There is no notable object."
 
@@ -65,8 +86,9 @@ def test_sparql_heads_equal_the_in_memory_heads(seed):
     sg, store = stored(raw)
     for asker in [a["agent_id"] for a in raw["agents"]]:
         for task in TASKS:
-            assert answer_from_store(store, raw["scene_id"], task, asker) == \
-                answer_from_kg(sg.kg, task, asker), (task, asker)
+            assert answer_from_store(store, raw["scene_id"], task, asker) == answer_from_kg(
+                sg.kg, task, asker
+            ), (task, asker)
 
 
 def test_bad_asker_task_and_scene(road):

@@ -40,12 +40,16 @@ def test_noisy_or_and_confidence_weighted_mean():
     h = hyps_of(two_agents([obs("e", 10.0, 0.0, 0.9)], [obs("p", 11.0, 1.0, 0.6)]))
     assert h.confidence[0] == pytest.approx(1 - 0.1 * 0.4)
     assert h.xy[0] == pytest.approx([(0.9 * 10 + 0.6 * 11) / 1.5, 0.6 / 1.5])
-    three = scene([agent("ego", "ego", observations=[obs("e", 0, 0, 0.5)]),
-                   agent("p", observations=[obs("p", 0.5, 0, 0.5)]),
-                   agent("q", observations=[obs("q", 0.2, 0.3, 0.5)])])
+    three = scene(
+        [
+            agent("ego", "ego", observations=[obs("e", 0, 0, 0.5)]),
+            agent("p", observations=[obs("p", 0.5, 0, 0.5)]),
+            agent("q", observations=[obs("q", 0.2, 0.3, 0.5)]),
+        ]
+    )
     h3 = hyps_of(three)
     assert len(h3) == 1
-    assert h3.confidence[0] == pytest.approx(1 - 0.5 ** 3)
+    assert h3.confidence[0] == pytest.approx(1 - 0.5**3)
     assert h3.support[0] == (0, 1, 2)
 
 
@@ -68,8 +72,13 @@ def test_one_to_one_between_agents():
 
 def test_candidate_merging_uses_the_same_rule():
     # two partner-only candidates that agree merge; the ego saw neither
-    raw = scene([agent("ego", "ego"), agent("p", observations=[obs("p", 40, 0)]),
-                 agent("q", observations=[obs("q", 41.5, 0)])])
+    raw = scene(
+        [
+            agent("ego", "ego"),
+            agent("p", observations=[obs("p", 40, 0)]),
+            agent("q", observations=[obs("q", 41.5, 0)]),
+        ]
+    )
     h = hyps_of(raw)
     assert len(h) == 1 and h.support[0] == (0, 1)
 
@@ -80,7 +89,8 @@ def test_association_is_independent_of_agent_order():
     raw["agents"] = [raw["agents"][0], raw["agents"][2], raw["agents"][1]]
     b = build_kg(parse_scene(raw))
     key = lambda kg: sorted(  # noqa: E731
-        tuple(sorted(kg.evidence.observations[m].obs_id for m in s)) for s in kg.hypotheses.support)
+        tuple(sorted(kg.evidence.observations[m].obs_id for m in s)) for s in kg.hypotheses.support
+    )
     assert key(a) == key(b)
 
 

@@ -14,11 +14,18 @@ G = ox.NamedNode
 
 
 def base_quads():
-    raw = scene([
-        agent("ego", "ego", planned_trajectory=[[10, 0], [20, 0]],
-              observations=[obs("e1", 10.0, 0.0), obs("e2", 30.0, 0.0, 0.4)]),
-        agent("p", x=40.0, y=4.0, observations=[obs("p1", 10.4, 0.0), obs("p2", 50.0, 0.0)]),
-    ], scene_id="shapes")
+    raw = scene(
+        [
+            agent(
+                "ego",
+                "ego",
+                planned_trajectory=[[10, 0], [20, 0]],
+                observations=[obs("e1", 10.0, 0.0), obs("e2", 30.0, 0.0, 0.4)],
+            ),
+            agent("p", x=40.0, y=4.0, observations=[obs("p1", 10.4, 0.0), obs("p2", 50.0, 0.0)]),
+        ],
+        scene_id="shapes",
+    )
     return build_scene_graph(raw).quads
 
 
@@ -33,8 +40,15 @@ EGO, P = node("agent", "ego"), node("agent", "p")
 
 
 def drop(quads, s=None, p=None, o=None):
-    return [q for q in quads if not ((s is None or q.subject == s) and (p is None or q.predicate == p)
-                                     and (o is None or q.object == o))]
+    return [
+        q
+        for q in quads
+        if not (
+            (s is None or q.subject == s)
+            and (p is None or q.predicate == p)
+            and (o is None or q.object == o)
+        )
+    ]
 
 
 def add(quads, s, p, o):
@@ -52,27 +66,46 @@ def view(h, a):
 VIOLATIONS = {
     "detection without source": lambda q: drop(q, E1, G(PROV + "wasAttributedTo")),
     "detection with two sources": lambda q: add(q, E1, G(PROV + "wasAttributedTo"), P),
-    "confidence above 1": lambda q: add(drop(q, E1, G(NS + "confidence")), E1, G(NS + "confidence"),
-                                        dbl(1.5)),
+    "confidence above 1": lambda q: add(
+        drop(q, E1, G(NS + "confidence")), E1, G(NS + "confidence"), dbl(1.5)
+    ),
     "hypothesis without support": lambda q: drop(q, H1, G(PROV + "wasDerivedFrom")),
-    "provenance agents differ from support sources": lambda q: drop(q, H0, G(NS + "provenanceAgent"), P),
+    "provenance agents differ from support sources": lambda q: drop(
+        q, H0, G(NS + "provenanceAgent"), P
+    ),
     "candidate with two detections": lambda q: add(q, H1, G(PROV + "wasDerivedFrom"), E1),
     "perspective without visibility": lambda q: drop(q, view(H0, "ego"), G(NS + "visibility")),
-    "two visibility states": lambda q: add(q, view(H0, "ego"), G(NS + "visibility"), G(NS + "Occluded")),
-    "occluded without occluder": lambda q: add(drop(q, view(H0, "ego"), G(NS + "visibility")),
-                                               view(H0, "ego"), G(NS + "visibility"), G(NS + "Occluded")),
+    "two visibility states": lambda q: add(
+        q, view(H0, "ego"), G(NS + "visibility"), G(NS + "Occluded")
+    ),
+    "occluded without occluder": lambda q: add(
+        drop(q, view(H0, "ego"), G(NS + "visibility")),
+        view(H0, "ego"),
+        G(NS + "visibility"),
+        G(NS + "Occluded"),
+    ),
     "visible with an occluder": lambda q: add(q, view(H0, "ego"), G(NS + "occludedBy"), H1),
     "no ego vehicle": lambda q: drop(q, EGO, None, G(NS + "EgoVehicle")),
-    "uncertainty out of range": lambda q: add(drop(q, H0, G(NS + "uncertainty")), H0,
-                                              G(NS + "uncertainty"), dbl(-0.1)),
+    "uncertainty out of range": lambda q: add(
+        drop(q, H0, G(NS + "uncertainty")), H0, G(NS + "uncertainty"), dbl(-0.1)
+    ),
 }
 SPARQL_VIOLATIONS = {
-    "missing perspective for one agent": lambda q: drop(drop(q, H0, G(NS + "hasPerspective"),
-                                                             view(H0, "p")), view(H0, "p")),
-    "observer does not see it": lambda q: add(drop(q, view(H0, "p"), G(NS + "visibility")),
-                                             view(H0, "p"), G(NS + "visibility"), G(NS + "Uncertain")),
-    "visible without a detection": lambda q: add(drop(q, view(H1, "p"), G(NS + "visibility")),
-                                                view(H1, "p"), G(NS + "visibility"), G(NS + "Visible")),
+    "missing perspective for one agent": lambda q: drop(
+        drop(q, H0, G(NS + "hasPerspective"), view(H0, "p")), view(H0, "p")
+    ),
+    "observer does not see it": lambda q: add(
+        drop(q, view(H0, "p"), G(NS + "visibility")),
+        view(H0, "p"),
+        G(NS + "visibility"),
+        G(NS + "Uncertain"),
+    ),
+    "visible without a detection": lambda q: add(
+        drop(q, view(H1, "p"), G(NS + "visibility")),
+        view(H1, "p"),
+        G(NS + "visibility"),
+        G(NS + "Visible"),
+    ),
 }
 
 

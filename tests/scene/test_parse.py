@@ -30,32 +30,54 @@ def test_default_box_size_per_class():
 @pytest.mark.parametrize(
     ("mutate", "pointer"),
     [
-        (lambda r: r["agents"][0]["observations"][0].__setitem__("confidence", "high"),
-         "/agents/0/observations/0/confidence"),
-        (lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", float("nan")),
-         "/agents/0/observations/0/x_m"),
-        (lambda r: r["agents"][0]["observations"][0].__setitem__("y_m", float("inf")),
-         "/agents/0/observations/0/y_m"),
-        (lambda r: r["agents"][0]["observations"][0].__setitem__("class", "tree"),
-         "/agents/0/observations/0/class"),
-        (lambda r: r["agents"][0]["observations"][0].__setitem__("confidence", 1.2),
-         "/agents/0/observations/0/confidence"),
-        (lambda r: r["agents"][0]["observations"][0].__setitem__("length_m", -1.0),
-         "/agents/0/observations/0/length_m"),
+        (
+            lambda r: r["agents"][0]["observations"][0].__setitem__("confidence", "high"),
+            "/agents/0/observations/0/confidence",
+        ),
+        (
+            lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", float("nan")),
+            "/agents/0/observations/0/x_m",
+        ),
+        (
+            lambda r: r["agents"][0]["observations"][0].__setitem__("y_m", float("inf")),
+            "/agents/0/observations/0/y_m",
+        ),
+        (
+            lambda r: r["agents"][0]["observations"][0].__setitem__("class", "tree"),
+            "/agents/0/observations/0/class",
+        ),
+        (
+            lambda r: r["agents"][0]["observations"][0].__setitem__("confidence", 1.2),
+            "/agents/0/observations/0/confidence",
+        ),
+        (
+            lambda r: r["agents"][0]["observations"][0].__setitem__("length_m", -1.0),
+            "/agents/0/observations/0/length_m",
+        ),
         (lambda r: r.__setitem__("colour", "red"), "/colour"),
         (lambda r: r.__setitem__("version", 2), "/version"),
         (lambda r: r.__setitem__("scene_id", "has space"), "/scene_id"),
-        (lambda r: r["agents"][0]["observations"][0].pop("obs_id"),
-         "/agents/0/observations/0/obs_id"),
+        (
+            lambda r: r["agents"][0]["observations"][0].pop("obs_id"),
+            "/agents/0/observations/0/obs_id",
+        ),
         (lambda r: r["agents"][1].__setitem__("role", "ego"), "/agents"),
         (lambda r: r["agents"][0].__setitem__("role", "partner"), "/agents"),
         (lambda r: r["agents"][1].__setitem__("agent_id", "ego"), "/agents/1/agent_id"),
-        (lambda r: r["agents"][1]["observations"].append(
-            dict(r["agents"][0]["observations"][0])), "/agents/1/observations/0/obs_id"),
-        (lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", 1500.0),
-         "/agents/0/observations/0"),
-        (lambda r: r.__setitem__("history", [{"timestamp_s": 99.0, "agents": r["agents"]}]),
-         "/history/0/timestamp_s"),
+        (
+            lambda r: r["agents"][1]["observations"].append(
+                dict(r["agents"][0]["observations"][0])
+            ),
+            "/agents/1/observations/0/obs_id",
+        ),
+        (
+            lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", 1500.0),
+            "/agents/0/observations/0",
+        ),
+        (
+            lambda r: r.__setitem__("history", [{"timestamp_s": 99.0, "agents": r["agents"]}]),
+            "/history/0/timestamp_s",
+        ),
     ],
 )
 def test_invalid_scenes_name_the_field(example, mutate, pointer):
@@ -82,9 +104,14 @@ def test_too_many_observations():
 
 
 def test_agent_coordinates_are_mapped_into_the_ego_frame():
-    partner = agent("p", x=10.0, y=5.0, yaw=math.pi / 2,
-                    observations=[obs("p/1", 2.0, 0.0, velocity_mps=[1.0, 0.0])],
-                    planned_trajectory=[[1.0, 0.0]])
+    partner = agent(
+        "p",
+        x=10.0,
+        y=5.0,
+        yaw=math.pi / 2,
+        observations=[obs("p/1", 2.0, 0.0, velocity_mps=[1.0, 0.0])],
+        planned_trajectory=[[1.0, 0.0]],
+    )
     s = parse_scene(scene([agent("e", "ego"), partner], coordinates="agent"))
     o = s.agent("p").observations[0] if hasattr(s, "agent") else s.agents[1].observations[0]
     assert o.x_m == pytest.approx(10.0)
