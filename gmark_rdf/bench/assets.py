@@ -30,12 +30,13 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from gmark_rdf.bench.geometry import compute_relative_pose
+from gmark_rdf.bench.kit import JsonDict
 from gmark_rdf.errors import InputError, Problem
 
 CAVS: tuple[tuple[str, str], ...] = (("ego", "ego"), ("1", "cav1"))  # (asset name, kit name)
@@ -83,7 +84,7 @@ def compute_boxes_from_corners(corners: np.ndarray) -> np.ndarray:
 
 
 def _box_dicts(
-    boxes: np.ndarray, ids: Sequence[int] | None = None, scores: Sequence[float] | None = None
+    boxes: np.ndarray, ids: np.ndarray | None = None, scores: np.ndarray | None = None
 ) -> list[dict[str, float | int]]:
     keys = ("x", "y", "z", "l", "w", "h", "yaw_rad")
     out: list[dict[str, float | int]] = []
@@ -100,7 +101,8 @@ def _box_dicts(
 
 def _load(path: Path) -> np.ndarray:
     try:
-        return np.load(path, allow_pickle=False)
+        arr: np.ndarray = np.load(path, allow_pickle=False)
+        return arr
     except (OSError, ValueError) as exc:
         raise InputError(f"{path} is not a readable .npy array ({exc})") from exc
 
@@ -120,10 +122,10 @@ def _scenes(root: Path, n_frames: int) -> list[int]:
             f"{f} must be increasing cumulative frame counts",
             [Problem(pointer="", found=repr(rec)[:60], expected="[147, 261, ...]")],
         )
-    return rec
+    return [int(x) for x in rec]
 
 
-def load_v2vgot_assets(root: str | Path) -> list[dict[str, object]]:
+def load_v2vgot_assets(root: str | Path) -> list[JsonDict]:
     """Kit frame dicts from an official ``npy`` folder; per-CAV detections go to the extra key
     ``detections: {ego: [...], cav1: [...]}`` (boxes with ``score``); missing per-CAV files give
     empty lists / null poses."""
@@ -134,7 +136,7 @@ def load_v2vgot_assets(root: str | Path) -> list[dict[str, object]]:
     if not globals_:
         raise InputError(f"{r} holds no NNNN_gt.npy file; is it the official npy folder?")
     bounds = _scenes(r, max(globals_) + 1)
-    frames: list[dict[str, object]] = []
+    frames: list[JsonDict] = []
     for g in globals_:
         scene = next((i for i, end in enumerate(bounds) if g < end), len(bounds) - 1)
         start = bounds[scene - 1] if scene > 0 else 0
@@ -143,8 +145,8 @@ def load_v2vgot_assets(root: str | Path) -> list[dict[str, object]]:
         if len(ids) != len(boxes):
             raise InputError(f"{g:04d}_gt_object_id.npy has {len(ids)} ids for {len(boxes)} boxes")
         visible: dict[str, list[int]] = {}
-        poses: dict[str, object] = {}
-        detections: dict[str, object] = {}
+        poses: JsonDict = {}
+        detections: JsonDict = {}
         for asset, kit in CAVS:
             vf = r / f"{g:04d}_gt_object_id_visible_to_{asset}.npy"
             visible[kit] = [int(i) for i in _load(vf).reshape(-1)] if vf.exists() else []
@@ -177,7 +179,7 @@ def load_v2vgot_assets(root: str | Path) -> list[dict[str, object]]:
     return frames
 
 
-def save_v2vgot_assets(frames: Iterable[dict[str, object]], root: str | Path) -> int:
+def save_v2vgot_assets(frames: Iterable[JsonDict], root: str | Path) -> int:
     """Write kit frames (ordered by scene, frame) as an official ``npy`` folder; returns the
     number of frames. Global indices are renumbered 0.. in that order; ``len_record.json`` keeps
     the scene boundaries. Detections come from an optional ``detections`` key (else empty)."""
@@ -185,36 +187,36 @@ def save_v2vgot_assets(frames: Iterable[dict[str, object]], root: str | Path) ->
     r.mkdir(parents=True, exist_ok=True)
     for asset, _ in CAVS:
         (r / asset).mkdir(exist_ok=True)
-    ordered = sorted(frames, key=lambda d: (int(d["scene_index"]), int(d["frame"])))  # type: ignore[call-overload]
+    ordered = sorted(frames, key=lambda d: (int(d["scene_index"]), int(d["frame"])))
     bounds: list[int] = []
     for g, f in enumerate(ordered):
-        if g > 0 and int(ordered[g - 1]["scene_index"]) != int(f["scene_index"]):  # type: ignore[call-overload]
+        if g > 0 and int(ordered[g - 1]["scene_index"]) != int(f["scene_index"]):
             bounds.append(g)
         objs = f.get("objects") or []
         boxes = np.array(
             [[o[k] for k in ("x", "y", "z", "l", "w", "h", "yaw_rad")] for o in objs],
             dtype=np.float64,
-        ).reshape(-1, 7)  # type: ignore[union-attr]
-        ids = np.array([o["id"] for o in objs], dtype=np.int64)  # type: ignore[union-attr]
+        ).reshape(-1, 7)
+        ids = np.array([o["id"] for o in objs], dtype=np.int64)
         np.save(r / f"{g:04d}_gt.npy", compute_corners_from_boxes(boxes).astype(np.float32))
         np.save(r / f"{g:04d}_gt_object_id.npy", ids)
         vis = f.get("visible_to") or {}
         poses = f.get("poses") or {}
         dets = f.get("detections") or {}
         for asset, kit in CAVS:
-            v = [int(i) for i in vis.get(kit, [])]  # type: ignore[union-attr]
+            v = [int(i) for i in vis.get(kit, [])]
             np.save(r / f"{g:04d}_gt_object_id_visible_to_{asset}.npy", np.array(v, dtype=np.int64))
             np.save(
                 r / f"{g:04d}_gt_object_id_invisible_to_{asset}.npy",
                 np.array([i for i in ids if int(i) not in set(v)], dtype=np.int64),
             )
-            pose = poses.get(f"{kit}_lidar_to_world")  # type: ignore[union-attr]
+            pose = poses.get(f"{kit}_lidar_to_world")
             if pose is not None:
                 np.save(
                     r / asset / f"{g:04d}_lidar_pose.npy",
                     np.asarray(pose, dtype=np.float64).reshape(4, 4),
                 )
-            det = dets.get(kit, [])  # type: ignore[union-attr]
+            det = dets.get(kit, [])
             dboxes = np.array(
                 [[d[k] for k in ("x", "y", "z", "l", "w", "h", "yaw_rad")] for d in det],
                 dtype=np.float64,
@@ -232,10 +234,10 @@ def save_v2vgot_assets(frames: Iterable[dict[str, object]], root: str | Path) ->
     return len(ordered)
 
 
-def to_scene_dict(frame: dict[str, object]) -> dict[str, object]:
+def to_scene_dict(frame: JsonDict) -> JsonDict:
     """A SCENE_FORMAT.md v1 scene (coordinates "ego") from a kit frame dict: each CAV's detections
     (``detections`` key) are its observations; CAV_1's pose comes from the LiDAR poses."""
-    scene, local = int(frame["scene_index"]), int(frame["frame"])  # type: ignore[call-overload]
+    scene, local = int(frame["scene_index"]), int(frame["frame"])
     dets = frame.get("detections") or {}
     poses = frame.get("poses")
     cav1_pose = {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0}
@@ -253,7 +255,7 @@ def to_scene_dict(frame: dict[str, object]) -> dict[str, object]:
             "yaw_rad": float(np.arctan2(rel[1, 0], rel[0, 0])),
         }
 
-    def observations(kit: str) -> list[dict[str, object]]:
+    def observations(kit: str) -> list[JsonDict]:
         return [
             {
                 "obs_id": f"{kit}/{k}",
@@ -268,7 +270,7 @@ def to_scene_dict(frame: dict[str, object]) -> dict[str, object]:
                 "confidence": float(min(1.0, max(0.0, d.get("score", 1.0)))),
             }
             for k, d in enumerate(dets.get(kit, []))
-        ]  # type: ignore[union-attr]
+        ]
 
     return {
         "version": 1,

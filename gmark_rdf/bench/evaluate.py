@@ -52,8 +52,8 @@ from gmark_rdf.bench.constants import (
     tau_label,
 )
 from gmark_rdf.bench.generate import future_boxes_from_kit
-from gmark_rdf.bench.kit import KitFrame
-from gmark_rdf.bench.records import AnswerRecord, QARecord
+from gmark_rdf.bench.kit import JsonDict, KitFrame
+from gmark_rdf.bench.records import AnswerRecord, FutureBoxes, FutureGroundTruth, QARecord
 from gmark_rdf.qa import text as T
 
 
@@ -195,7 +195,7 @@ def _score_nq8(pairs: Sequence[tuple[QARecord, str | None]]) -> dict[str, float]
 
 
 def _score_nq9(
-    pairs: Sequence[tuple[QARecord, str | None]], boxes: dict[tuple[int, int], tuple[tuple, tuple]]
+    pairs: Sequence[tuple[QARecord, str | None]], boxes: dict[tuple[int, int], FutureGroundTruth]
 ) -> dict[str, float]:
     gts, preds, unparsable = [], [], 0
     collided: list[int] = []
@@ -205,10 +205,10 @@ def _score_nq9(
         unparsable += not ok
         gts.append(g)
         preds.append(p)
-        if q.future_boxes_bev is not None:
-            fb, yaws = q.future_boxes_bev, q.future_ego_yaw_rad
-        else:
-            fb, yaws = boxes.get(q.key, (None, None))
+        fb: FutureBoxes | None = q.future_boxes_bev
+        yaws: tuple[float, ...] | None = q.future_ego_yaw_rad
+        if fb is None and q.key in boxes:
+            fb, yaws = boxes[q.key]
         if fb is not None:
             collided.append(
                 M.compute_first_collision(p, [np.asarray(b, dtype=np.float64) for b in fb], yaws)
@@ -271,11 +271,11 @@ def evaluate(
     questions: Sequence[QARecord],
     answers: Iterable[AnswerRecord],
     *,
-    kit_frames: Iterable[dict[str, object] | KitFrame] | None = None,
+    kit_frames: Iterable[JsonDict | KitFrame] | None = None,
 ) -> Report:
     """Scores per node present in ``questions`` (see module docstring)."""
     outputs = _match(questions, answers)
-    boxes: dict[tuple[int, int], tuple[tuple, tuple]] = {}
+    boxes: dict[tuple[int, int], FutureGroundTruth] = {}
     if kit_frames is not None:
         boxes = future_boxes_from_kit(
             kit_frames, [q for q in questions if q.future_boxes_bev is None]

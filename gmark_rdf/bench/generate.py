@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -33,8 +34,8 @@ from gmark_rdf.bench.geometry import (
     compute_speed_steering,
     compute_transform_points,
 )
-from gmark_rdf.bench.kit import KitFrame, parse_kit_frame
-from gmark_rdf.bench.records import ASKERS, QARecord
+from gmark_rdf.bench.kit import JsonDict, KitFrame, parse_kit_frame
+from gmark_rdf.bench.records import ASKERS, FutureGroundTruth, QARecord
 from gmark_rdf.bench.rules import Rules, get_rules
 from gmark_rdf.qa import text as T
 
@@ -77,7 +78,7 @@ class _FrameState:
     askers: dict[str, _AskerState]
     pose_ego: tuple[float, ...]
     pose_cav1: tuple[float, ...]
-    future_boxes: dict[str, tuple[tuple, tuple]]  # asker -> (boxes per waypoint, ego yaws)
+    future_boxes: dict[str, FutureGroundTruth]  # asker -> (boxes per waypoint, ego yaws)
 
 
 def _pose(frame: KitFrame, cav: str) -> np.ndarray:
@@ -102,13 +103,13 @@ def _object_future(frames: Sequence[KitFrame], obj_id: int, start_xy: np.ndarray
     return out
 
 
-def _future_boxes(frames: Sequence[KitFrame], asker_te: np.ndarray) -> tuple[tuple, tuple]:
+def _future_boxes(frames: Sequence[KitFrame], asker_te: np.ndarray) -> FutureGroundTruth:
     """Per waypoint (frames t+5 … t+30): boxes [x, y, l, w, yaw] in ego(t) without the asker's own
     body (a box centred within 2 m of the asker's true position, which the official collision
     check skips), and CAV_EGO's heading at that frame in ego(t)."""
     p0 = _pose(frames[0], "ego")
-    out = []
-    yaws = []
+    out: list[tuple[tuple[float, float, float, float, float], ...]] = []
+    yaws: list[float] = []
     for k in COLLISION_STEPS:
         fk = frames[k]
         rel = compute_relative_pose(_pose(fk, "ego"), p0)
@@ -312,7 +313,7 @@ def _records_for(fs: _FrameState, c: str, rules: Rules, next_ids: dict[int, int]
     steps = tuple(float(n.step) for n in a.notable) or None
     other = fs.askers[_other(c)]
     gap = float(np.hypot(*(other.loc - a.loc)))
-    base = dict(
+    base: dict[str, Any] = dict(
         scenario_index=fs.frame.scene_index,
         local_timestamp_index=fs.local_index,
         global_timestamp_index=fs.frame.global_frame,
@@ -324,7 +325,7 @@ def _records_for(fs: _FrameState, c: str, rules: Rules, next_ids: dict[int, int]
     )
     out = []
     for node in range(1, 10):
-        extra: dict[str, object] = {}
+        extra: dict[str, Any] = {}
         if node in (1, 3, 4, 5, 7):
             extra.update(distance_to_waypoint=dists, future_time=steps)
         if node == 6:
@@ -351,7 +352,7 @@ def _records_for(fs: _FrameState, c: str, rules: Rules, next_ids: dict[int, int]
             QARecord(
                 id=next_ids[node], node=node, question=question, answer=answer, **base, **extra
             )
-        )  # type: ignore[arg-type]
+        )
         next_ids[node] += 1
     return out
 
@@ -359,7 +360,7 @@ def _records_for(fs: _FrameState, c: str, rules: Rules, next_ids: dict[int, int]
 # --- driver -------------------------------------------------------------------------------------
 
 
-def _as_frames(frames: Iterable[dict[str, object] | KitFrame]) -> list[KitFrame]:
+def _as_frames(frames: Iterable[JsonDict | KitFrame]) -> list[KitFrame]:
     return [f if isinstance(f, KitFrame) else parse_kit_frame(f, i) for i, f in enumerate(frames)]
 
 
@@ -375,14 +376,14 @@ def _windows(frames: list[KitFrame]) -> tuple[list[tuple[list[KitFrame], int]], 
         for t in sorted(table):
             window = [table.get(t + k) for k in range(HORIZON_STEPS + 1)]
             if all(w is not None and w.has_poses for w in window):
-                usable.append((window, t - first))  # type: ignore[arg-type]
+                usable.append(([w for w in window if w is not None], t - first))
             else:
                 skipped += 1
     return usable, skipped
 
 
 def generate_question_set(
-    frames: Iterable[dict[str, object] | KitFrame],
+    frames: Iterable[JsonDict | KitFrame],
     *,
     rules: str | Rules = "official",
 ) -> QuestionSet:
@@ -404,7 +405,7 @@ def generate_question_set(
 
 
 def generate_questions(
-    frames: Iterable[dict[str, object] | KitFrame],
+    frames: Iterable[JsonDict | KitFrame],
     *,
     rules: str | Rules = "official",
 ) -> list[QARecord]:
@@ -446,9 +447,9 @@ def chain_context(record: QARecord, parent_texts: Sequence[str]) -> QARecord:
 
 
 def future_boxes_from_kit(
-    frames: Iterable[dict[str, object] | KitFrame],
+    frames: Iterable[JsonDict | KitFrame],
     records: Iterable[QARecord],
-) -> dict[tuple[int, int], tuple]:
+) -> dict[tuple[int, int], FutureGroundTruth]:
     """For each NQ9 record whose frame window (t … t+30, with poses) is in the kit: the boxes
     per waypoint frame in ego(t), asker's own body left out (as stored by the generator).
     Records are located by (scenario_index, local_timestamp_index); values are
@@ -456,7 +457,7 @@ def future_boxes_from_kit(
     by_scene: dict[int, dict[int, KitFrame]] = {}
     for f in _as_frames(frames):
         by_scene.setdefault(f.scene_index, {})[f.frame] = f
-    out: dict[tuple[int, int], tuple] = {}
+    out: dict[tuple[int, int], FutureGroundTruth] = {}
     for rec in records:
         table = by_scene.get(rec.scenario_index)
         if rec.node != 9 or not table:

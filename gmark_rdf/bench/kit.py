@@ -15,10 +15,14 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from gmark_rdf.errors import InputError, Problem
+
+#: A kit frame as read from JSON (raw boundary data; ``parse_kit_frame`` types it).
+JsonDict = dict[str, Any]
 
 _OBJECT_KEYS: tuple[str, ...] = ("x", "y", "z", "l", "w", "h", "yaw_rad")
 
@@ -67,9 +71,9 @@ def _read_lines(path: Path) -> Iterable[tuple[int, str]]:
         ) from exc
 
 
-def load_kit_frames(path: str | Path) -> list[dict[str, object]]:
+def load_kit_frames(path: str | Path) -> list[JsonDict]:
     """Every frame dict of a kit file or folder, ordered by (scene_index, frame)."""
-    frames: list[dict[str, object]] = []
+    frames: list[JsonDict] = []
     for f in _files(Path(path)):
         for i, line in _read_lines(f):
             if not line.strip():
@@ -112,11 +116,11 @@ def _pose(v: object, pointer: str, problems: list[Problem]) -> np.ndarray | None
     return np.asarray(v, dtype=np.float32).reshape(4, 4)
 
 
-def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
+def parse_kit_frame(d: JsonDict, index: int = 0) -> KitFrame:
     """Typed frame; InputError lists every wrong field with a pointer ``/<index>/...``."""
     problems: list[Problem] = []
     p = f"/{index}"
-    ints = {}
+    ints: dict[str, Any] = {}
     for key in ("scene_index", "frame"):
         v = d.get(key)
         if isinstance(v, bool) or not isinstance(v, int):
@@ -139,7 +143,7 @@ def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
                 )
             )
             continue
-        vals = [o.get(k, 0.0 if k == "z" else None) for k in _OBJECT_KEYS]
+        vals: list[Any] = [o.get(k, 0.0 if k == "z" else None) for k in _OBJECT_KEYS]
         if not all(isinstance(x, int | float) and math.isfinite(x) for x in vals):
             problems.append(
                 Problem(
@@ -150,7 +154,7 @@ def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
             )
             continue
         ids.append(int(o["id"]))
-        boxes.append([float(x) for x in vals])  # type: ignore[arg-type]
+        boxes.append([float(x) for x in vals])
     vis = d.get("visible_to") or {}
     if not isinstance(vis, dict):
         problems.append(
@@ -173,9 +177,9 @@ def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
     if problems:
         raise InputError(f"kit frame {index} is malformed", problems)
     return KitFrame(
-        scene_index=int(ints["scene_index"]),  # type: ignore[arg-type]
-        frame=int(ints["frame"]),  # type: ignore[arg-type]
-        global_frame=int(g) if isinstance(g, int) else int(ints["frame"]),  # type: ignore[arg-type]
+        scene_index=int(ints["scene_index"]),
+        frame=int(ints["frame"]),
+        global_frame=g if isinstance(g, int) else int(ints["frame"]),
         ids=np.asarray(ids, dtype=np.int64),
         boxes=np.asarray(boxes, dtype=np.float64).reshape(-1, 7),
         visible_ego=frozenset(int(i) for i in vis.get("ego", []) or []),
@@ -185,5 +189,5 @@ def parse_kit_frame(d: dict[str, object], index: int = 0) -> KitFrame:
     )
 
 
-def parse_kit_frames(frames: Iterable[dict[str, object]]) -> list[KitFrame]:
+def parse_kit_frames(frames: Iterable[JsonDict]) -> list[KitFrame]:
     return [parse_kit_frame(d, i) for i, d in enumerate(frames)]

@@ -26,11 +26,14 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from gmark_rdf.errors import InputError, Problem
 from gmark_rdf.qa.text import infer_node
 
 Box5 = tuple[float, float, float, float, float]
+FutureBoxes = tuple[tuple[Box5, ...], ...]  # per waypoint frame: boxes [x, y, l, w, yaw]
+FutureGroundTruth = tuple[FutureBoxes, tuple[float, ...]]  # (boxes, CAV_EGO yaw per waypoint)
 ASKERS: tuple[str, ...] = ("ego", "1")
 FUTURE_BOXES_KEY = "gmark_future_gt_boxes_bev"
 FUTURE_EGO_YAW_KEY = "gmark_future_ego_yaw_rad"
@@ -62,7 +65,7 @@ class QARecord:
     suggested_steering_idx: int | None = None
     dist: float | None = None
     angle: float | None = None
-    future_boxes_bev: tuple[tuple[Box5, ...], ...] | None = None
+    future_boxes_bev: FutureBoxes | None = None
     future_ego_yaw_rad: tuple[float, ...] | None = None
     extras: tuple[tuple[str, object], ...] = field(default=())
 
@@ -101,8 +104,9 @@ class AnswerRecord:
 class _Reader:
     """Collects problems while reading one record dict."""
 
-    def __init__(self, d: dict[str, object], index: int, what: str) -> None:
-        self.d, self.index, self.what, self.problems = d, index, what, []
+    def __init__(self, d: dict[str, Any], index: int, what: str) -> None:
+        self.d, self.index, self.what = d, index, what
+        self.problems: list[Problem] = []
 
     def ptr(self, key: str) -> str:
         return f"/{self.index}/{key}"
@@ -251,7 +255,7 @@ def _future_boxes(r: _Reader) -> tuple[tuple[Box5, ...], ...] | None:
     if isinstance(v, list) and all(isinstance(fb, list) for fb in v):
         frames = [[_box5(b) for b in fb] for fb in v]
         if all(b is not None for fb in frames for b in fb):
-            return tuple(tuple(fb) for fb in frames)  # type: ignore[misc]
+            return tuple(tuple(b for b in fb if b is not None) for fb in frames)
     r.fail(FUTURE_BOXES_KEY, v, "a list per waypoint of [x, y, l, w, yaw_rad] boxes")
     return None
 
@@ -275,7 +279,7 @@ def record_from_dict(d: object, index: int) -> QARecord:
     asker = r.str_("asker_cav_id")
     if asker and asker not in ASKERS:
         r.fail("asker_cav_id", asker, "'ego' or '1'")
-    values = dict(
+    values: dict[str, Any] = dict(
         qa_sub_type=_qa_sub_type(r),
         future_trajectory_str_in_ego=r.str_("future_trajectory_str_in_ego", required=False),
         future_trajectory_str_in_self=r.str_("future_trajectory_str_in_self", required=False),
@@ -295,17 +299,19 @@ def record_from_dict(d: object, index: int) -> QARecord:
     if r.problems:
         raise InputError(f"question record {index} is malformed", r.problems)
     extras = tuple((k, v) for k, v in d.items() if k not in _KNOWN)
+    if rid is None or node is None or scen is None or local is None or glob is None:
+        raise InputError(f"question record {index} is malformed")  # unreachable: problems set
     return QARecord(
         id=rid,
         node=node,
         question=question,
         answer=answer,
-        scenario_index=scen,  # type: ignore[arg-type]
+        scenario_index=scen,
         local_timestamp_index=local,
         global_timestamp_index=glob,
-        asker_cav_id=asker,  # type: ignore[arg-type]
+        asker_cav_id=asker,
         extras=extras,
-        **values,  # type: ignore[arg-type]
+        **values,
     )
 
 

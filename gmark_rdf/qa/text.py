@@ -56,7 +56,7 @@ WAYPOINT_INDICES_6: tuple[int, ...] = (4, 9, 14, 19, 24, 29)
 WAYPOINT_INDICES_1: tuple[int, ...] = (29,)
 
 
-def format_future(traj_30: Sequence[Sequence[float]], num_waypoints: int) -> str:
+def format_future(traj_30: Sequence[Sequence[float]] | np.ndarray, num_waypoints: int) -> str:
     """Six waypoints (k = 5, 10, …, 30) or one (k = 30) of a 30-step future, as a trajectory."""
     if num_waypoints == 6:
         idx = WAYPOINT_INDICES_6
