@@ -132,3 +132,33 @@ def make_client(backend: str, request: pytest.FixtureRequest, tmp_path: Path
 @pytest.fixture
 def client(make_client: object) -> TestClient:
     return make_client(update_token="s3cret")  # type: ignore[operator, no-any-return]
+
+
+class ThreadServer:
+    """The app under uvicorn in a thread on 127.0.0.1 (a real socket, for real clients)."""
+
+    def __init__(self, settings: Settings) -> None:
+        import threading
+
+        import uvicorn
+
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1",
+                                                    port=self.port, log_level="warning"))
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    def __enter__(self) -> ThreadServer:
+        self.thread.start()
+        wait_http(self.url + "/healthz")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def live_server() -> Iterator[ThreadServer]:
+    with ThreadServer(Settings(memory=True, update_token="s3cret")) as server:
+        yield server
