@@ -2,7 +2,7 @@
 
     gmark bench questions --kit KIT [--rules official|corrected] --out Q.json
     gmark bench eval --questions Q.json --answers A.jsonl [--out REPORT.json] [--kit KIT]
-    gmark bench assets-import --assets NPY_DIR --out KIT.jsonl.gz
+    gmark bench assets-import --assets NPY_DIR --out KIT.jsonl.gz [--scenes-dir DIR]
     gmark bench assets-export --kit KIT --out NPY_DIR
 
 ``eval`` prints one table line per node and, with ``--out``, writes the JSON report. The NQ9
@@ -20,7 +20,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from gmark_rdf.bench.assets import load_v2vgot_assets, save_v2vgot_assets
+from gmark_rdf.bench.assets import load_v2vgot_assets, save_v2vgot_assets, to_scene_dict
 from gmark_rdf.bench.evaluate import evaluate, format_report_table
 from gmark_rdf.bench.generate import generate_question_set
 from gmark_rdf.bench.kit import load_kit_frames
@@ -60,6 +60,11 @@ def _assets_import(args: argparse.Namespace) -> int:
     with gzip.open(args.out, "wt", encoding="utf-8") as fh:
         for f in frames:
             fh.write(json.dumps(f) + "\n")
+    if args.scenes_dir:
+        args.scenes_dir.mkdir(parents=True, exist_ok=True)
+        for f in frames:
+            scene = to_scene_dict(f)
+            (args.scenes_dir / f"{scene['scene_id']}.json").write_text(json.dumps(scene))
     print(json.dumps({"out": str(args.out), "n_frames": len(frames)}))
     return 0
 
@@ -90,6 +95,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     i = sub.add_parser("assets-import", help="official V2V-GoT npy folder -> kit .jsonl.gz")
     i.add_argument("--assets", required=True, type=Path)
     i.add_argument("--out", required=True, type=Path)
+    i.add_argument("--scenes-dir", type=Path, help="also write one scene JSON (v1) per frame")
     i.set_defaults(handler=_assets_import)
 
     x = sub.add_parser("assets-export", help="kit -> official V2V-GoT npy folder")

@@ -17,6 +17,7 @@ from gmark_rdf.bench.assets import (
 )
 from gmark_rdf.bench.generate import generate_questions
 from gmark_rdf.errors import InputError
+from gmark_rdf.scene.parse import parse_scene
 
 
 def test_corners_round_trip_and_template_order() -> None:
@@ -119,3 +120,5 @@ def test_scene_dict() -> None:
     )
     assert cav1["observations"][0]["obs_id"] == "cav1/0"
     assert cav1["observations"][0]["confidence"] == 1.0
+    # the scene passes the SCENE_FORMAT v1 contract of the core
+    assert [a.agent_id for a in parse_scene(scene).agents] == ["ego", "cav1"]

@@ -129,10 +129,25 @@ def test_assets_export_import(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         cli.main(["bench", "assets-export", "--kit", str(kit), "--out", str(tmp_path / "npy")]) == 0
     )
     out = tmp_path / "back.jsonl.gz"
+    scenes = tmp_path / "scenes"
     assert (
-        cli.main(["bench", "assets-import", "--assets", str(tmp_path / "npy"), "--out", str(out)])
+        cli.main(
+            [
+                "bench",
+                "assets-import",
+                "--assets",
+                str(tmp_path / "npy"),
+                "--out",
+                str(out),
+                "--scenes-dir",
+                str(scenes),
+            ]
+        )
         == 0
     )
+    assert len(list(scenes.glob("*.json"))) == 37
+    scene = json.loads((scenes / "v2vgot-00-0000.json").read_text())
+    assert scene["agents"][1]["pose"]["x_m"] == pytest.approx(25.0, abs=1e-4)
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["n_frames"] == 37
     assert (
         cli.main(["bench", "questions", "--kit", str(out), "--out", str(tmp_path / "q.json")]) == 0

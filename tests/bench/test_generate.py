@@ -40,6 +40,12 @@ def test_frames_without_a_3s_future_with_poses_are_skipped_and_counted() -> None
     assert len(qs.records) == 18
 
 
+def test_a_kit_without_poses_yields_no_questions() -> None:
+    frames = [dict(f, poses=None) for f in scenario_kit()]
+    qs = generate_question_set(frames)
+    assert qs.records == () and qs.n_frames_skipped == qs.n_frames == 37
+
+
 def test_order_ids_and_common_fields(official: list[QARecord]) -> None:
     assert [(r.node, r.asker_cav_id, r.id) for r in official[:4]] == [
         (1, "ego", 0),
