@@ -1,4 +1,4 @@
-"""Simulated kits in the V2V4Real GT kit format (one frame per gzip JSON line); see KIT_FORMAT.md."""
+"""Simulated kits in the V2V4Real GT kit format (a frame per gzip JSON line); see KIT_FORMAT.md."""
 
 from __future__ import annotations
 
@@ -205,7 +205,7 @@ def generate_kit(
     cfg = cfg or SimConfig()
     if n_scenes < 1 or n_frames < 1 or n_cavs < 2:
         raise InputError("need scenes >= 1, frames >= 1 and agents >= 2")
-    n_val = int(round(n_scenes * val_fraction)) if n_scenes > 1 else 0
+    n_val = round(n_scenes * val_fraction) if n_scenes > 1 else 0
     splits = {"train": n_scenes - n_val, "val": n_val}
     out_dir.mkdir(parents=True, exist_ok=True)
     manifest: dict[str, Any] = {

@@ -26,12 +26,12 @@ class SensorConfig:
     "visible to neither" objects, as in the real kit.
     """
 
-    range_m: tuple[float, ...] = (48.0, 82.0)
+    range_m: tuple[float, ...] = (48.0, 76.0)
     n_rays: int = 2048
     min_hits: int = 1
     annotation_margin_m: float = 3.0
     height_aware: bool = True
-    min_visible_height_m: float = 0.4
+    min_visible_height_m: float = 0.2
     annotation_min_hits: int = 1
 
     def __post_init__(self) -> None:
@@ -72,7 +72,7 @@ def compute_ray_hits(
     sensor_z_m: float | None = None,
     min_visible_height_m: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(hits, unoccluded_hits) per box for rays from ``origin_xy``; ``exclude``: transparent boxes."""
+    """(hits, unoccluded_hits) per box for rays from ``origin_xy``; ``exclude``: see-through."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
     n = len(boxes)
     hits = np.zeros(n, dtype=np.int64)

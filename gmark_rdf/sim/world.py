@@ -41,8 +41,8 @@ class WorldConfig:
         ("intersection", 0.4),
         ("curved", 0.25),
     )
-    vehicles_per_lane_km: float = 6.5
-    density_log_sigma: float = 0.55
+    vehicles_per_lane_km: float = 5.8
+    density_log_sigma: float = 0.8
     truck_share: float = 0.06
     bus_share: float = 0.015
     motorcycle_share: float = 0.02
@@ -54,8 +54,8 @@ class WorldConfig:
         ("intersection", 12.5),
         ("curved", 19.0),
     )
-    partner_gap_m: tuple[float, float] = (6.0, 40.0)
-    partner_crossing_prob: float = 0.3
+    partner_gap_m: tuple[float, float] = (5.0, 35.0)
+    partner_crossing_prob: float = 0.15
     lane_change_per_s: float = 0.06
 
     def __post_init__(self) -> None:
@@ -115,6 +115,7 @@ class _State:
                 "active",
                 "static",
                 "id",
+                "keep_gap",
             )
         }
 
@@ -163,6 +164,7 @@ def _place_cavs(
     offs = paths[ego_path].lane_offsets_m
     ego_off = float(rng.choice(offs))
     placed = [(ego_path, ego_s, ego_off)]
+    gaps = [0.0]
     for _ in range(1, n_cavs):
         for _attempt in range(50):
             if road.layout == "intersection" and rng.random() < cfg.partner_crossing_prob:
@@ -171,9 +173,9 @@ def _place_cavs(
                 cands = [i for i in lane_paths if paths[i].name[1] == str(cross_arm)]
                 pi = int(rng.choice(cands))
                 s = paths[pi].stop_s_m - rng.uniform(20.0, 90.0)
+                gap = 0.0
             else:
-                same = [i for i in lane_paths if paths[i].name[:2] == paths[ego_path].name[:2]]
-                pi = int(rng.choice(same)) if road.layout == "intersection" else ego_path
+                pi = ego_path  # a convoy partner takes the ego's route (same turn)
                 gap = rng.uniform(*cfg.partner_gap_m) * (1 if rng.random() < 0.5 else -1)
                 s = ego_s + gap
             off = float(rng.choice(paths[pi].lane_offsets_m))
@@ -184,6 +186,7 @@ def _place_cavs(
             )
             if clear and s > 0:
                 placed.append((pi, s, off))
+                gaps.append(gap)
                 break
         else:
             raise ValueError(
@@ -207,7 +210,11 @@ def _place_cavs(
             active=1,
             static=0,
             id=k,
+            keep_gap=gaps[k],
         )
+    for k in range(1, len(placed)):  # convoy partners drive at the ego's desired speed
+        if gaps[k] != 0.0:
+            st.cols["v0"][-len(placed) + k] = st.cols["v0"][-len(placed)]
 
 
 def _spawn_kind(
@@ -441,6 +448,7 @@ def _step(
         use = red & (to_line > 0.0) & (to_line < 90.0) & (to_line > a["v"][movers] ** 2 / 8.0)
         use &= to_line < gaps
         gaps[use], lead_v[use] = to_line[use], 0.0
+    _keep_convoy_gaps(paths, a, xy)
     cls = [CLASSES[int(c)] for c in a["cls"][movers]]
     par = [IDM_BY_CLASS[c] for c in cls]
     acc = compute_idm_accel(
@@ -461,6 +469,17 @@ def _step(
     a["off"][ch] = a["off_from"][ch] + (a["off_to"][ch] - a["off_from"][ch]) * a["lc"][ch]
     _maybe_change_lanes(paths, a, xy, movers, gaps, cfg, rng)
     _retire_and_respawn(paths, a, xy, cfg, rng, next_id, n_cavs)
+
+
+def _keep_convoy_gaps(paths: list[Path], a: dict[str, np.ndarray], xy: FloatArray) -> None:
+    """Partners that follow or lead the ego (``keep_gap`` != 0) steer their desired speed to
+    hold the initial along-track gap, as V2V4Real's two test vehicles were driven together."""
+    _, ego_yaw = paths[int(a["path"][0])].sample(np.array([a["s"][0]]), 0.0)
+    ego_dir = np.array([np.cos(ego_yaw[0]), np.sin(ego_yaw[0])])
+    for k in np.flatnonzero(a["keep_gap"] != 0.0):
+        along = float((xy[k] - xy[0]) @ ego_dir)
+        error = along - a["keep_gap"][k]  # > 0: too far ahead
+        a["v0"][k] = float(np.clip(a["v"][0] - 0.15 * error + 0.5, 0.5, 1.3 * a["v0"][0] + 0.5))
 
 
 def _maybe_change_lanes(

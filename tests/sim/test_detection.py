@@ -3,8 +3,13 @@ import pytest
 
 from gmark_rdf.errors import ConfigError
 from gmark_rdf.sim.detection import (
-    ORACLE, REALISTIC, compute_detection_probability, compute_position_sigma, detect_objects,
-    get_profile, with_overrides,
+    ORACLE,
+    REALISTIC,
+    compute_detection_probability,
+    compute_position_sigma,
+    detect_objects,
+    get_profile,
+    with_overrides,
 )
 
 N = 20000
@@ -12,10 +17,20 @@ N = 20000
 
 def _run(profile, x_m=30.0, vf=1.0, seed=1, agent="ego", cls="car", frame=0):
     boxes = np.tile([x_m, 0.0, -1.0, 4.5, 1.9, 1.5, 0.0], (N, 1))
-    return detect_objects(profile=profile, agent_id=agent, boxes=boxes, classes=[cls] * N,
-                          ids=np.arange(N), velocities_mps=np.tile([10.0, 0.0], (N, 1)),
-                          reachable=np.ones(N, bool), visible_fraction=np.full(N, vf),
-                          range_m=80.0, rng=np.random.default_rng(seed), seed=7, frame=frame)
+    return detect_objects(
+        profile=profile,
+        agent_id=agent,
+        boxes=boxes,
+        classes=[cls] * N,
+        ids=np.arange(N),
+        velocities_mps=np.tile([10.0, 0.0], (N, 1)),
+        reachable=np.ones(N, bool),
+        visible_fraction=np.full(N, vf),
+        range_m=80.0,
+        rng=np.random.default_rng(seed),
+        seed=7,
+        frame=frame,
+    )
 
 
 def test_oracle_is_exact():
@@ -25,8 +40,9 @@ def test_oracle_is_exact():
     assert np.allclose(d.velocities_mps, [10.0, 0.0])
 
 
-@pytest.mark.parametrize(("x_m", "vf", "cls"), [(20.0, 1.0, "car"), (70.0, 1.0, "car"),
-                                                (30.0, 0.3, "pedestrian")])
+@pytest.mark.parametrize(
+    ("x_m", "vf", "cls"), [(20.0, 1.0, "car"), (70.0, 1.0, "car"), (30.0, 0.3, "pedestrian")]
+)
 def test_detection_rate_matches_profile(x_m, vf, cls):
     prof = with_overrides(REALISTIC, fp_per_frame=0.0)
     d = _run(prof, x_m=x_m, vf=vf, cls=cls)
@@ -36,11 +52,13 @@ def test_detection_rate_matches_profile(x_m, vf, cls):
 
 
 def test_detection_probability_falls_with_range_and_occlusion():
-    p = compute_detection_probability(REALISTIC, ["car"] * 3, np.array([10.0, 60.0, 90.0]),
-                                      np.ones(3))
+    p = compute_detection_probability(
+        REALISTIC, ["car"] * 3, np.array([10.0, 60.0, 90.0]), np.ones(3)
+    )
     assert p[0] > p[1] > p[2]
-    q = compute_detection_probability(REALISTIC, ["car"] * 2, np.array([20.0, 20.0]),
-                                      np.array([1.0, 0.2]))
+    q = compute_detection_probability(
+        REALISTIC, ["car"] * 2, np.array([20.0, 20.0]), np.array([1.0, 0.2])
+    )
     assert q[0] > q[1]
 
 
@@ -60,9 +78,20 @@ def test_false_positive_rate_and_confidences():
     counts, fp_conf = [], []
     rng = np.random.default_rng(3)
     for f in range(4000):
-        d = detect_objects(profile=prof, agent_id="cav1", boxes=boxes, classes=[], ids=np.zeros(0, int),
-                           velocities_mps=np.zeros((0, 2)), reachable=np.zeros(0, bool),
-                           visible_fraction=np.zeros(0), range_m=80.0, rng=rng, seed=0, frame=f)
+        d = detect_objects(
+            profile=prof,
+            agent_id="cav1",
+            boxes=boxes,
+            classes=[],
+            ids=np.zeros(0, int),
+            velocities_mps=np.zeros((0, 2)),
+            reachable=np.zeros(0, bool),
+            visible_fraction=np.zeros(0),
+            range_m=80.0,
+            rng=rng,
+            seed=0,
+            frame=f,
+        )
         counts.append(len(d.boxes))
         fp_conf.extend(d.confidence)
         assert (d.gt_index == -1).all()

@@ -8,8 +8,8 @@ CAR = (4.5, 1.9, 1.5)
 
 
 def car(x, y, yaw=0.0, size=CAR):
-    l, w, h = size
-    return [x, y, h / 2, l, w, h, yaw]
+    length, width, height = size
+    return [x, y, height / 2, length, width, height, yaw]
 
 
 def test_box_behind_box_is_hidden_and_beside_is_not():
@@ -22,8 +22,9 @@ def test_box_behind_box_is_hidden_and_beside_is_not():
 
 def test_partial_occlusion_fraction():
     boxes = np.array([car(10, 0), car(25, 3.0)])
-    reading = compute_sensor_reading(pose_matrix(0, 0, 0), boxes, range_m=100, n_rays=4096,
-                                     height_aware=False)
+    reading = compute_sensor_reading(
+        pose_matrix(0, 0, 0), boxes, range_m=100, n_rays=4096, height_aware=False
+    )
     assert 0.0 < reading.visible_fraction[1] < 1.0
     assert reading.visible_fraction[0] == 1.0
 
@@ -52,12 +53,14 @@ def test_height_aware_truck_visible_over_low_car_but_car_hidden_behind_truck():
     pose = pose_matrix(0, 0, 0, 1.8)
     truck = (10.0, 2.5, 3.5)
     low_then_truck = np.array([car(10, 0), car(30, 0, size=truck)])
-    r = compute_sensor_reading(pose, low_then_truck, range_m=100, n_rays=2048,
-                               min_visible_height_m=0.4)
+    r = compute_sensor_reading(
+        pose, low_then_truck, range_m=100, n_rays=2048, min_visible_height_m=0.4
+    )
     assert r.hits[1] > 0
     truck_then_car = np.array([car(12, 0, size=truck), car(30, 0)])
-    r = compute_sensor_reading(pose, truck_then_car, range_m=100, n_rays=2048,
-                               min_visible_height_m=0.4)
+    r = compute_sensor_reading(
+        pose, truck_then_car, range_m=100, n_rays=2048, min_visible_height_m=0.4
+    )
     assert r.hits[1] == 0
     # A car right behind a car shows less than 0.4 m of roof: hidden.
     close = np.array([car(8, 0), car(14, 0)])

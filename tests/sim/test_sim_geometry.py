@@ -1,7 +1,12 @@
 import numpy as np
 
 from gmark_rdf.sim.geometry import (
-    box_corners, compute_relative_pose, pose_matrix, pose_to_xy_yaw, to_local_boxes, to_local_xy,
+    box_corners,
+    compute_relative_pose,
+    pose_matrix,
+    pose_to_xy_yaw,
+    to_local_boxes,
+    to_local_xy,
 )
 
 

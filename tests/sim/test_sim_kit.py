@@ -6,14 +6,27 @@ import numpy as np
 from gmark_rdf.sim.geometry import compute_relative_pose, pose_to_xy_yaw
 from gmark_rdf.sim.kit import generate_kit, iter_kit_records, load_kit_scene
 
-FIELDS = {"v", "split", "scene_index", "scene_name", "frame", "global_frame", "num_frames_in_scene",
-          "objects", "visibility_method", "visible_to", "visibility_unknown", "poses", "cav1_in_ego"}
+FIELDS = {
+    "v",
+    "split",
+    "scene_index",
+    "scene_name",
+    "frame",
+    "global_frame",
+    "num_frames_in_scene",
+    "objects",
+    "visibility_method",
+    "visible_to",
+    "visibility_unknown",
+    "poses",
+    "cav1_in_ego",
+}
 
 
 def test_kit_is_byte_identical_for_the_same_seed(tmp_path):
     a = generate_kit(out_dir=tmp_path / "a", n_scenes=3, n_frames=8, seed=4)
     b = generate_kit(out_dir=tmp_path / "b", n_scenes=3, n_frames=8, seed=4, workers=2)
-    c = generate_kit(out_dir=tmp_path / "c", n_scenes=3, n_frames=8, seed=5)
+    generate_kit(out_dir=tmp_path / "c", n_scenes=3, n_frames=8, seed=5)
     for split in ("train", "val"):
         fa = (tmp_path / "a" / f"{split}.jsonl.gz").read_bytes()
         assert fa == (tmp_path / "b" / f"{split}.jsonl.gz").read_bytes()
@@ -25,7 +38,7 @@ def test_kit_is_byte_identical_for_the_same_seed(tmp_path):
 
 def test_records_follow_the_real_kit_format(small_scene_records):
     for r in small_scene_records:
-        assert FIELDS <= set(r)
+        assert set(r) >= FIELDS
         ids = [o["id"] for o in r["objects"]]
         assert len(ids) == len(set(ids))
         assert set(r["visible_to"]) == {"ego", "cav1"}
@@ -43,7 +56,9 @@ def test_pose_round_trip_through_the_kit(small_scene_records):
         ego = np.array(r["poses"]["ego_lidar_to_world"]).reshape(4, 4)
         cav1 = np.array(r["poses"]["cav1_lidar_to_world"]).reshape(4, 4)
         x, y, yaw = pose_to_xy_yaw(compute_relative_pose(cav1, ego))
-        assert np.allclose([x, y, yaw], [r["cav1_in_ego"][k] for k in ("x", "y", "yaw_rad")], atol=2e-4)
+        assert np.allclose(
+            [x, y, yaw], [r["cav1_in_ego"][k] for k in ("x", "y", "yaw_rad")], atol=2e-4
+        )
         body = {o["id"]: o for o in r["objects"]}.get(r["cav_object_ids"]["cav1"])
         if body is not None:  # the partner's box sits at its LiDAR pose
             assert np.hypot(body["x"] - x, body["y"] - y) < 1e-3

@@ -5,13 +5,20 @@ from gmark_rdf.sim.stats import compute_kit_stats, compute_relative_error, forma
 
 
 def _rec(objs, ego, cav1, method="sim_raycast"):
-    return {"objects": [{"id": i, "x": x, "y": y, "l": l, "class": c} for i, x, y, l, c in objs],
-            "visible_to": {"ego": ego, "cav1": cav1}, "visibility_method": method}
+    return {
+        "objects": [{"id": i, "x": x, "y": y, "l": ln, "class": c} for i, x, y, ln, c in objs],
+        "visible_to": {"ego": ego, "cav1": cav1},
+        "visibility_method": method,
+    }
 
 
 def test_hand_computed_stats():
     recs = [
-        _rec([(1, 3, 4, 4.0, "car"), (2, 6, 8, 5.0, "car"), (3, 0, 1, 0.6, "pedestrian")], [1, 2], [2]),
+        _rec(
+            [(1, 3, 4, 4.0, "car"), (2, 6, 8, 5.0, "car"), (3, 0, 1, 0.6, "pedestrian")],
+            [1, 2],
+            [2],
+        ),
         _rec([(1, 30, 40, 4.0, "car")], [], [], method="unavailable"),
     ]
     st = compute_kit_stats(recs).as_dict()

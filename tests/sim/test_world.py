@@ -45,18 +45,34 @@ def test_velocities_match_motion():
     for j, i in enumerate(f1.ids[:10]):
         k = np.flatnonzero(f0.ids == i)
         if len(k):
-            assert np.allclose((f1.boxes[j, :2] - f0.boxes[k[0], :2]) / 0.1, f1.velocities_mps[j], atol=1e-6)
+            assert np.allclose(
+                (f1.boxes[j, :2] - f0.boxes[k[0], :2]) / 0.1, f1.velocities_mps[j], atol=1e-6
+            )
 
 
 def test_idm_free_road_and_standing_obstacle():
     p = IDM_BY_CLASS["car"]
-    kw = dict(accel_mps2=np.array([p.accel_mps2]), decel_mps2=np.array([p.decel_mps2]),
-              headway_s=np.array([p.headway_s]), min_gap_m=np.array([p.min_gap_m]))
-    free = compute_idm_accel(speed_mps=np.array([10.0]), desired_mps=np.array([20.0]),
-                             gap_m=np.array([np.inf]), lead_speed_mps=np.array([0.0]), **kw)
+    kw = dict(
+        accel_mps2=np.array([p.accel_mps2]),
+        decel_mps2=np.array([p.decel_mps2]),
+        headway_s=np.array([p.headway_s]),
+        min_gap_m=np.array([p.min_gap_m]),
+    )
+    free = compute_idm_accel(
+        speed_mps=np.array([10.0]),
+        desired_mps=np.array([20.0]),
+        gap_m=np.array([np.inf]),
+        lead_speed_mps=np.array([0.0]),
+        **kw,
+    )
     assert np.isclose(free[0], p.accel_mps2 * (1 - 0.5**4))
-    brake = compute_idm_accel(speed_mps=np.array([15.0]), desired_mps=np.array([20.0]),
-                              gap_m=np.array([20.0]), lead_speed_mps=np.array([0.0]), **kw)
+    brake = compute_idm_accel(
+        speed_mps=np.array([15.0]),
+        desired_mps=np.array([20.0]),
+        gap_m=np.array([20.0]),
+        lead_speed_mps=np.array([0.0]),
+        **kw,
+    )
     assert brake[0] < -2.0
 
 

@@ -1,0 +1,112 @@
+import json
+
+import pytest
+
+from gmark_rdf.cli.main import main
+from gmark_rdf.scene.adapters.v2v4real import default_real_dir
+
+
+@pytest.fixture(scope="module")
+def kit(tmp_path_factory):
+    out = tmp_path_factory.mktemp("kit")
+    assert (
+        main(
+            [
+                "sim",
+                "--scenes",
+                "3",
+                "--frames",
+                "36",
+                "--seed",
+                "3",
+                "--out",
+                str(out),
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
+    return out
+
+
+def test_generate_and_stats(kit, capsys):
+    manifest = json.loads((kit / "manifest.json").read_text())
+    assert manifest["files"]["train"]["frames"] == 72 and manifest["files"]["val"]["frames"] == 36
+    capsys.readouterr()
+    assert main(["sim", "stats", str(kit / "train.jsonl.gz"), "--json"]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["train.jsonl.gz"]["frames"] == 72
+    assert 0 < stats["train.jsonl.gz"]["objects_per_frame_mean"] < 100
+
+
+def test_frame_to_scene_and_plot(kit, tmp_path, assert_valid_scene):
+    out = tmp_path / "scene.json"
+    assert (
+        main(
+            [
+                "sim",
+                "frame",
+                str(kit),
+                "--split",
+                "train",
+                "--scene",
+                "0",
+                "--frame",
+                "3",
+                "--profile",
+                "realistic",
+                "--history",
+                "2",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    scene = json.loads(out.read_text())
+    assert_valid_scene(scene)
+    assert len(scene["history"]) == 2
+    png = tmp_path / "f.png"
+    assert (
+        main(
+            [
+                "sim",
+                "plot",
+                str(kit),
+                "--split",
+                "train",
+                "--scene",
+                "0",
+                "--frame",
+                "3",
+                "-o",
+                str(png),
+            ]
+        )
+        == 0
+    )
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_synth_command(tmp_path, assert_valid_scene):
+    out = tmp_path / "s.json"
+    assert main(["synth", "--agents", "3", "--seed", "4", "--history", "1", "-o", str(out)]) == 0
+    scene = json.loads(out.read_text())
+    assert_valid_scene(scene)
+    assert len(scene["agents"]) == 3
+
+
+def test_errors_map_to_exit_codes(tmp_path, capsys):
+    assert main(["sim", "stats", str(tmp_path / "missing")]) == 2
+    assert main(["sim"]) == 2
+    assert main(["sim", "frame", str(tmp_path / "missing"), "--scene", "0", "--frame", "0"]) == 2
+
+
+@pytest.mark.shared_data
+def test_stats_against_real(kit, capsys):
+    if not (default_real_dir() / "train.jsonl.gz").is_file():
+        pytest.skip("real V2V4Real GT kit absent (set GMARK_V2V4REAL_DIR)")
+    assert main(["sim", "stats", "real", str(kit / "train.jsonl.gz")]) == 0
+    table = capsys.readouterr().out
+    assert "| objects_per_frame_mean | 12.98 |" in table

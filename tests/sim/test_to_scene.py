@@ -1,0 +1,80 @@
+import math
+
+import numpy as np
+import pytest
+
+from gmark_rdf.errors import InputError
+from gmark_rdf.sim.detection import ORACLE, REALISTIC
+from gmark_rdf.sim.to_scene import frame_to_scene
+
+
+@pytest.mark.parametrize("coordinates", ["ego", "agent"])
+@pytest.mark.parametrize("profile", [ORACLE, REALISTIC])
+def test_conversion_is_valid(small_scene_records, profile, coordinates, assert_valid_scene):
+    scene = frame_to_scene(
+        small_scene_records, 10, profile=profile, coordinates=coordinates, history=3, seed=1
+    )
+    assert_valid_scene(scene)
+    assert len(scene["history"]) == 3
+    assert [h["timestamp_s"] for h in scene["history"]] == [0.7, 0.8, 0.9]
+    for a in scene["agents"]:
+        assert len(a["planned_trajectory"]) == 6 and a["trajectory_dt_s"] == 0.5
+        assert a["sensor_range_m"] > 0
+
+
+def test_oracle_observations_are_the_visible_ground_truth(small_scene_records):
+    t = 12
+    rec = small_scene_records[t]
+    scene = frame_to_scene(small_scene_records, t, profile=ORACLE, coordinates="ego")
+    gt = {o["id"]: o for o in rec["objects"]}
+    for k, key in enumerate(("ego", "cav1")):
+        obs = scene["agents"][k]["observations"]
+        assert len(obs) == len(rec["visible_to"][key])
+        pts = sorted((round(o["x_m"], 2), round(o["y_m"], 2)) for o in obs)
+        want = sorted((round(gt[i]["x"], 2), round(gt[i]["y"], 2)) for i in rec["visible_to"][key])
+        assert np.allclose(pts, want, atol=0.02)
+        assert all(o["confidence"] == 1.0 for o in obs)
+    cav1 = scene["agents"][1]["pose"]
+    assert np.allclose(
+        [cav1["x_m"], cav1["y_m"]], [rec["cav1_in_ego"]["x"], rec["cav1_in_ego"]["y"]], atol=1e-3
+    )
+
+
+def test_agent_coordinates_map_to_ego_coordinates(small_scene_records):
+    ego = frame_to_scene(small_scene_records, 20, profile=ORACLE, coordinates="ego")
+    agent = frame_to_scene(small_scene_records, 20, profile=ORACLE, coordinates="agent")
+    partner = agent["agents"][1]
+    p = partner["pose"]
+    c, s = math.cos(p["yaw_rad"]), math.sin(p["yaw_rad"])
+    for oa, oe in zip(partner["observations"], ego["agents"][1]["observations"], strict=True):
+        x = p["x_m"] + c * oa["x_m"] - s * oa["y_m"]
+        y = p["y_m"] + s * oa["x_m"] + c * oa["y_m"]
+        # 3-decimal rounding of pose yaw and coordinates: < 0.05 m at 100 m
+        assert abs(x - oe["x_m"]) < 0.05 and abs(y - oe["y_m"]) < 0.05
+    # Planned trajectory in the partner's own frame starts ahead of it (x > 0, small |y|).
+    first = partner["planned_trajectory"][0]
+    assert first[0] > 0 and abs(first[1]) < abs(first[0])
+
+
+def test_conversion_is_deterministic_and_seeded(small_scene_records):
+    a = frame_to_scene(small_scene_records, 5, profile=REALISTIC, seed=3)
+    b = frame_to_scene(small_scene_records, 5, profile=REALISTIC, seed=3)
+    c = frame_to_scene(small_scene_records, 5, profile=REALISTIC, seed=4)
+    assert a == b and a != c
+
+
+def test_realistic_profile_adds_noise_and_partner_latency(small_scene_records):
+    o = frame_to_scene(small_scene_records, 10, profile=ORACLE)
+    r = frame_to_scene(small_scene_records, 10, profile=REALISTIC)
+    assert r["agents"][1]["timestamp_s"] == pytest.approx(0.9)  # one frame old
+    assert o["agents"][1]["pose"] != r["agents"][1]["pose"]
+
+
+def test_refusals(small_scene_records):
+    with pytest.raises(InputError):
+        frame_to_scene(small_scene_records, 999, profile=ORACLE)
+    with pytest.raises(InputError):
+        frame_to_scene(small_scene_records, 0, profile=ORACLE, coordinates="world")
+    no_pose = [dict(r, poses=None) for r in small_scene_records]
+    with pytest.raises(InputError):
+        frame_to_scene(no_pose, 0, profile=ORACLE)
