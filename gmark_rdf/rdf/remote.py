@@ -52,10 +52,12 @@ class RemoteStore:
         except httpx.TimeoutException as exc:
             if query:
                 raise QueryLimitError("the store did not answer the query in time") from exc
-            raise StoreUnavailableError(f"the store at {self.base_url} timed out; retry later") from exc
+            raise StoreUnavailableError(
+                f"the store at {self.base_url} timed out; retry later") from exc
         except httpx.TransportError as exc:
             raise StoreUnavailableError(
-                f"the store at {self.base_url} cannot be reached ({type(exc).__name__}); retry later"
+                f"the store at {self.base_url} cannot be reached ({type(exc).__name__}); "
+                "retry later"
             ) from exc
         if resp.status_code >= 500 or resp.status_code in (408, 429):
             raise StoreUnavailableError(
@@ -135,7 +137,8 @@ class RemoteStore:
             raise QueryLimitError("the store did not answer the query in time") from exc
         except httpx.TransportError as exc:
             raise StoreUnavailableError(
-                f"the store at {self.base_url} cannot be reached ({type(exc).__name__}); retry later"
+                f"the store at {self.base_url} cannot be reached ({type(exc).__name__}); "
+                "retry later"
             ) from exc
         return b"".join(chunks)
 

@@ -77,8 +77,12 @@ def _insert_data(graph: ox.NamedNode, quads: Sequence[ox.Quad]) -> str:
 class OxigraphStore:
     """pyoxigraph store: in memory (``path=None``) or on disk at ``path``."""
 
-    def __init__(self, path: str | Path | None = None) -> None:
+    def __init__(self, path: str | Path | None = None, *, flush_each_write: bool = True) -> None:
+        """``flush_each_write=False`` leaves flushing to the caller (:meth:`flush`), e.g. to
+        flush once for a group of concurrent writes; each write is still in RocksDB's
+        write-ahead log when it returns (survives a killed process)."""
         self.path = Path(path) if path is not None else None
+        self.flush_each_write = flush_each_write
         if self.path is not None:
             self.path.mkdir(parents=True, exist_ok=True)
         self.store = ox.Store(str(self.path)) if self.path is not None else ox.Store()
@@ -93,7 +97,7 @@ class OxigraphStore:
             self.store.update(_insert_data(graph, quads))
         else:
             self.store.extend(quads)
-        if self.path is not None:
+        if self.path is not None and self.flush_each_write:
             self.store.flush()
         return len(quads)
 
@@ -102,9 +106,14 @@ class OxigraphStore:
         if not self.store.contains_named_graph(graph):
             return False
         self.store.remove_graph(graph)
-        if self.path is not None:
+        if self.path is not None and self.flush_each_write:
             self.store.flush()
         return True
+
+    def flush(self) -> None:
+        """Write every buffered change to disk (memtables to SST files)."""
+        if self.path is not None:
+            self.store.flush()
 
     # -- reads
     def has_scene(self, scene_id: str) -> bool:
@@ -148,7 +157,7 @@ class OxigraphStore:
             self.store.update(update)
         except SyntaxError as exc:
             raise QueryError(f"the update is not valid SPARQL: {exc}") from exc
-        if self.path is not None:
+        if self.path is not None and self.flush_each_write:
             self.store.flush()
 
     def close(self) -> None:

@@ -25,7 +25,9 @@ def open_store(settings: Settings) -> SceneStore:
                            query_timeout_s=settings.query_timeout_s)
     if settings.memory:
         return OxigraphStore()
-    return OxigraphStore(settings.data_dir)
+    # "flush": writes are flushed by the service's group commit before they are acknowledged;
+    # "wal": acknowledged once in RocksDB's write-ahead log (survives a killed process).
+    return OxigraphStore(settings.data_dir, flush_each_write=False)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -35,10 +37,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = open_store(settings)
-        app.state.service = SceneService(store)
+        flush = store.flush if isinstance(store, OxigraphStore) and store.path is not None \
+            and settings.durability == "flush" else None
+        service = SceneService(store, flush)
+        app.state.service = service
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,
-                                       workers=settings.query_workers)
+                                       workers=settings.query_workers,
+                                       after_update=service.wait_durable)
         try:
             yield
         finally:

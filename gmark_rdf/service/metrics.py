@@ -9,6 +9,7 @@ from typing import Final
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+_HIST: Final = "gmark_http_request_duration_seconds"
 BUCKETS_S: Final = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0)
 
 
@@ -34,14 +35,15 @@ class Metrics:
                  "# TYPE gmark_http_requests_total counter"]
         with self._lock:
             for (m, r, s), n in sorted(self.requests.items()):
-                lines.append(f'gmark_http_requests_total{{method="{m}",route="{r}",status="{s}"}} {n}')
+                labels = f'method="{m}",route="{r}",status="{s}"'
+                lines.append(f"gmark_http_requests_total{{{labels}}} {n}")
             lines += ["# HELP gmark_http_request_duration_seconds Request latency by route.",
                       "# TYPE gmark_http_request_duration_seconds histogram"]
             for (m, r), h in sorted(self.latency.items()):
                 lab = f'method="{m}",route="{r}"'
                 for b, c in zip(BUCKETS_S, h, strict=False):
-                    lines.append(f'gmark_http_request_duration_seconds_bucket{{{lab},le="{b}"}} {int(c)}')
-                lines.append(f'gmark_http_request_duration_seconds_bucket{{{lab},le="+Inf"}} {int(h[-1])}')
+                    lines.append(f'{_HIST}_bucket{{{lab},le="{b}"}} {int(c)}')
+                lines.append(f'{_HIST}_bucket{{{lab},le="+Inf"}} {int(h[-1])}')
                 lines.append(f"gmark_http_request_duration_seconds_sum{{{lab}}} {h[-2]:.6f}")
                 lines.append(f"gmark_http_request_duration_seconds_count{{{lab}}} {int(h[-1])}")
         for name, (help_, value) in gauges.items():

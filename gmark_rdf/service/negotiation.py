@@ -52,7 +52,7 @@ def negotiate(accept: str | None, offered: Mapping[str, T]) -> T | None:
         return next(iter(offered.values()))
     best: tuple[float, int, int] | None = None
     choice: T | None = None
-    for media, q, i in _parse(accept):
+    for media, q, _order in _parse(accept):
         if q <= 0:
             continue
         for rank, (name, value) in enumerate(offered.items()):

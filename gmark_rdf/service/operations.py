@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import threading
 import time
+import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -65,15 +67,62 @@ def parse_tasks(text: str | None) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
-class SceneService:
-    """The service's operations on one store. Writes are serialized (one at a time)."""
+class GroupFlusher:
+    """Group commit: every caller returns only after a flush that *started* after its call,
+    and callers that arrive while a flush runs share the next one (one flush per group)."""
 
-    def __init__(self, store: SceneStore) -> None:
+    def __init__(self, flush: Callable[[], None]) -> None:
+        self._flush = flush
+        self._cond = threading.Condition()
+        self._started = 0
+        self._done = 0
+        self._flushing = False
+        self.flushes = 0
+
+    def wait_durable(self) -> None:
+        with self._cond:
+            need = self._started + 1
+            while self._done < need:
+                if self._flushing:
+                    self._cond.wait()
+                    continue
+                self._flushing = True
+                self._started += 1
+                gen = self._started
+                ok = False
+                self._cond.release()
+                try:
+                    self._flush()
+                    ok = True
+                finally:
+                    self._cond.acquire()
+                    self._flushing = False
+                    if ok:
+                        self._done = gen
+                        self.flushes += 1
+                    self._cond.notify_all()
+
+
+class SceneService:
+    """The service's operations on one store. Writes to one scene id are serialized (striped
+    locks), writes to different scenes run in parallel; with a ``flush`` function, a write is
+    acknowledged only after a (grouped) flush covering it."""
+
+    def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None) -> None:
         self.store = store
-        self._write_lock = threading.Lock()
+        self._flusher = GroupFlusher(flush) if flush is not None else None
+        self._write_locks = tuple(threading.Lock() for _ in range(64))
         self.ingest_counts: dict[str, int] = {"stored": 0, "replaced": 0, "invalid": 0,
                                               "rejected": 0}
         self._counts_lock = threading.Lock()
+
+    def _lock_for(self, scene_id: str) -> threading.Lock:
+        return self._write_locks[zlib.crc32(scene_id.encode()) % len(self._write_locks)]
+
+    def wait_durable(self) -> None:
+        """Return once everything written before this call is flushed to disk."""
+        if self._flusher is not None:
+            self._flusher.wait_durable()
 
     def _count(self, key: str) -> None:
         with self._counts_lock:
@@ -104,9 +153,10 @@ class SceneService:
                 pointer="/asker", found=repr(opts.asker),
                 expected="one of " + ", ".join(a.agent_id for a in sg.scene.agents))])
         t1 = time.perf_counter()
-        with self._write_lock:
+        with self._lock_for(sid):
             replaced = self.store.has_scene(sid)
             triples = self.store.put_scene(sid, sg.quads)
+        self.wait_durable()
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")
         answers = [answer_from_store(self.store, sid, t, asker).to_dict() for t in opts.tasks]
@@ -116,9 +166,11 @@ class SceneService:
                 "validation": validation, "answers": answers}
 
     def delete(self, scene_id: str) -> None:
-        with self._write_lock:
-            if not self.store.delete_scene(scene_id):
-                raise NotFoundError(f"no scene {scene_id!r} in the store")
+        with self._lock_for(scene_id):
+            deleted = self.store.delete_scene(scene_id)
+        if not deleted:
+            raise NotFoundError(f"no scene {scene_id!r} in the store")
+        self.wait_durable()
 
     # -- reads
     def ping(self) -> None:

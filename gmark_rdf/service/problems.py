@@ -51,9 +51,7 @@ def problem(status: int, slug: str, title: str, detail: str,
 
 
 def error_response(exc: GmarkError, retry_after_s: int) -> JSONResponse:
-    for cls, status, slug, title in _TABLE:
-        if isinstance(exc, cls):
-            break
+    status, slug, title = next((st, sl, ti) for cls, st, sl, ti in _TABLE if isinstance(exc, cls))
     extra: dict[str, Any] = {}
     if isinstance(exc, InputError) and exc.problems:
         extra["problems"] = [p.to_dict() for p in exc.problems]

@@ -22,7 +22,8 @@ _POST_BODY: dict[str, Any] = {"requestBody": {"content": {
 
 
 async def _answer(runner: QueryRunner, text: str, accept: str | None) -> Response:
-    out = await runner.query(text, negotiate(accept, SOLUTION_TYPES), negotiate(accept, GRAPH_TYPES))
+    out = await runner.query(text, negotiate(accept, SOLUTION_TYPES),
+                             negotiate(accept, GRAPH_TYPES))
     return Response(out.body, media_type=out.media_type)
 
 

@@ -69,7 +69,8 @@ _PROBLEM_SCHEMA = {"type": "object", "properties": {
     "detail": {"type": "string"}, "problems": {"type": "array", "items": {"type": "object"}}},
     "required": ["type", "title", "status", "detail"]}
 PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
-    code: {"description": desc, "content": {"application/problem+json": {"schema": _PROBLEM_SCHEMA}}}
+    code: {"description": desc,
+           "content": {"application/problem+json": {"schema": _PROBLEM_SCHEMA}}}
     for code, desc in ((400, "bad input"), (404, "not found"), (406, "not acceptable"),
                        (413, "body too large"), (422, "invalid scene / request / query limit"),
                        (503, "store unavailable; retry after Retry-After seconds"))}

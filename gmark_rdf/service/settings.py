@@ -22,18 +22,21 @@ class Settings(BaseSettings):
     data_dir: Path = Path("gmark-data")
     memory: bool = False
     store_url: str | None = None
-    store_timeout_s: float = Field(10.0, gt=0)  # remote store: connect/read timeout
-    retry_after_s: int = Field(5, ge=1)  # Retry-After sent with 503
+    # on-disk store: "flush" = acknowledge after a (group-committed) flush to SST files;
+    # "wal" = acknowledge once in RocksDB's write-ahead log (survives SIGKILL, faster)
+    durability: Literal["flush", "wal"] = "flush"
+    store_timeout_s: float = Field(default=10.0, gt=0)  # remote store: connect/read timeout
+    retry_after_s: int = Field(default=5, ge=1)  # Retry-After sent with 503
 
-    max_body_bytes: int = Field(8 * 1024 * 1024, ge=1024)  # request body cap (413 above)
-    query_timeout_s: float = Field(10.0, gt=0)  # per user SPARQL query
-    max_result_rows: int = Field(10_000, ge=1)  # user SELECT rows / CONSTRUCT triples cap
-    query_workers: int = Field(4, ge=1)  # concurrent user queries (503 when all are busy)
+    max_body_bytes: int = Field(default=8 * 1024 * 1024, ge=1024)  # request body cap (413 above)
+    query_timeout_s: float = Field(default=10.0, gt=0)  # per user SPARQL query
+    max_result_rows: int = Field(default=10_000, ge=1)  # user SELECT rows / CONSTRUCT triples cap
+    query_workers: int = Field(default=4, ge=1)  # concurrent user queries (503 when all are busy)
     update_token: str | None = None  # enables SPARQL Update at /sparql with this bearer token
 
     validate_default: bool = True  # POST /kg validates unless ?validate=false
     validation_level: Literal["core", "full"] = "core"
-    max_page: int = Field(1000, ge=1)  # GET /kg page size cap
+    max_page: int = Field(default=1000, ge=1)  # GET /kg page size cap
     cors_origins: list[str] = Field(default_factory=list)  # CORS off unless listed
 
     @model_validator(mode="after")

@@ -58,8 +58,10 @@ class QueryOutput:
 class QueryRunner:
     """Runs user queries and updates on ``store`` with the configured limits."""
 
-    def __init__(self, store: SceneStore, *, timeout_s: float, max_rows: int, workers: int) -> None:
+    def __init__(self, store: SceneStore, *, timeout_s: float, max_rows: int, workers: int,
+                 after_update: Callable[[], None] | None = None) -> None:
         self.store = store
+        self._after_update = after_update
         self.timeout_s = timeout_s
         self.max_rows = max_rows
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sparql")
@@ -69,13 +71,20 @@ class QueryRunner:
     async def query(self, text: str, solution_fmt: str | None,
                     graph_fmt: ox.RdfFormat | None) -> QueryOutput:
         check_user_query(text)
-        return await self._submit(
+        out: QueryOutput = await self._submit(
             lambda deadline, cancel: self._run_query(text, solution_fmt, graph_fmt,
                                                      deadline=deadline, cancel=cancel))
+        return out
 
     async def update(self, text: str) -> None:
         check_user_query(text)
-        await self._submit(lambda _deadline, _cancel: self.store.update_raw(text))
+
+        def run(_deadline: float, _cancel: threading.Event) -> None:
+            self.store.update_raw(text)
+            if self._after_update is not None:
+                self._after_update()
+
+        await self._submit(run)
 
     async def _submit(self, fn: Callable[[float, threading.Event], Any]) -> Any:
         if not self._slots.acquire(blocking=False):
@@ -85,7 +94,8 @@ class QueryRunner:
         fut = self._pool.submit(fn, deadline, cancel)
         fut.add_done_callback(lambda _f: self._slots.release())
         try:
-            return await asyncio.wait_for(asyncio.wrap_future(fut), timeout=self.timeout_s)
+            out = await asyncio.wait_for(asyncio.wrap_future(fut), timeout=self.timeout_s)
+            return out
         except TimeoutError:
             cancel.set()
             self.cut_off += 1
@@ -95,7 +105,7 @@ class QueryRunner:
 
     def _run_query(self, text: str, solution_fmt: str | None, graph_fmt: ox.RdfFormat | None,
                    *, deadline: float, cancel: threading.Event) -> QueryOutput:
-        result = self.store.query_raw(text)
+        result: Any = self.store.query_raw(text)
         try:
             return self._serialize(result, solution_fmt, graph_fmt, deadline, cancel)
         except Exception as exc:  # drop the frames that hold pyoxigraph objects with it
@@ -111,7 +121,7 @@ class QueryRunner:
         if isinstance(result, ox.QuerySolutions) or hasattr(result, "variables"):
             if solution_fmt is None:
                 raise NotAcceptableError(accept_problem(is_graph=False))
-            names = [v.value for v in result.variables]  # type: ignore[union-attr]
+            names = [v.value for v in result.variables]
             rows = [[sol[n] for n in names] for sol in self._capped(result, deadline, cancel)]
             return QueryOutput(serialize_solutions(names, rows, solution_fmt), _MEDIA[solution_fmt])
         if graph_fmt is None:

@@ -168,7 +168,8 @@ def test_post_with_answers(client: TestClient) -> None:
     kg = build_scene_graph(raw).kg
     assert body["answers"] == [answer_from_kg(kg, t, "cav1").to_dict() for t in ("q4", "q1")]
     assert body["answers"][0]["objects"], "the partner should be aware of some objects"
-    assert all(o["iri"].startswith(iri.scene_graph_iri("pa")) for o in body["answers"][0]["objects"])
+    graph = iri.scene_graph_iri("pa")
+    assert all(o["iri"].startswith(graph) for o in body["answers"][0]["objects"])
 
 
 def test_answer_errors(client: TestClient) -> None:
@@ -231,7 +232,8 @@ def test_sparql_result_formats(client: TestClient) -> None:
     assert list(csv.reader(io.StringIO(r.text))) == [["id"], ["cav1/1"], ["ego/0"], ["ego/1"]]
     r = client.get("/sparql", params={"query": q}, headers={"Accept": "text/tab-separated-values"})
     assert r.text.splitlines() == ["?id", '"cav1/1"', '"ego/0"', '"ego/1"']
-    r = client.get("/sparql", params={"query": q}, headers={"Accept": "application/sparql-results+xml"})
+    r = client.get("/sparql", params={"query": q},
+                   headers={"Accept": "application/sparql-results+xml"})
     assert r.headers["content-type"].startswith("application/sparql-results+xml")
     parsed = ox.parse_query_results(r.content, format=ox.QueryResultsFormat.XML)
     assert [s["id"].value for s in parsed] == ["cav1/1", "ego/0", "ego/1"]
@@ -282,7 +284,8 @@ def test_sparql_update_needs_token(client: TestClient) -> None:
 
 def test_sparql_update_disabled_without_token(make_client: Any) -> None:
     c = make_client()
-    r = c.post("/sparql", content="CLEAR ALL", headers={"Content-Type": "application/sparql-update"})
+    r = c.post("/sparql", content="CLEAR ALL",
+               headers={"Content-Type": "application/sparql-update"})
     assert r.status_code == 403
 
 

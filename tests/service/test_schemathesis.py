@@ -11,7 +11,6 @@ from gmark_rdf.service import Settings, create_app
 from .conftest import ThreadServer
 
 
-
 @schemathesis.serializer("application/sparql-query", "application/sparql-update")
 def _sparql_text(_ctx: object, value: object) -> bytes:
     return str(value).encode("utf-8")
