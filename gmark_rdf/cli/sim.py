@@ -66,6 +66,7 @@ def run_generate(args: argparse.Namespace) -> int:
             n_cavs=args.agents,
             val_fraction=args.val_fraction,
             workers=args.workers,
+            profile=args.profile,
             progress=bar,
         )
     summary = {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import hashlib
 import io
@@ -200,8 +201,16 @@ def generate_kit(
     val_fraction: float = 0.2,
     workers: int = 1,
     progress: Any = None,
+    profile: str = "realistic",
 ) -> dict[str, Any]:
-    """Simulate a train/val kit into ``out_dir``; returns (and writes) the manifest."""
+    """Simulate a train/val kit into ``out_dir``; returns (and writes) the manifest.
+
+    Kits hold ground truth and ray-cast visibility; ``profile`` (a detection profile name) is
+    recorded with its parameters as the default for turning frames into scene JSON.
+    """
+    from gmark_rdf.sim.detection import get_profile
+
+    det = dataclasses.asdict(get_profile(profile))
     cfg = cfg or SimConfig()
     if n_scenes < 1 or n_frames < 1 or n_cavs < 2:
         raise InputError("need scenes >= 1, frames >= 1 and agents >= 2")
@@ -215,6 +224,7 @@ def generate_kit(
         "agents": n_cavs,
         "frames_per_scene": n_frames,
         "config": cfg.to_dict(),
+        "detection_profile": det,
         "files": {},
     }
     for split, count in splits.items():
