@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import socket
 import subprocess
@@ -60,6 +61,15 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux /proc; NaN elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def percentile(values: list[float], p: float) -> float:
     if not values:
         return float("nan")
@@ -74,6 +84,8 @@ class Phase:
         self.errors: list[str] = []
         self.lock = threading.Lock()
         self.elapsed_s = 0.0
+        self.server_cpu_s = 0.0
+        self.client_cpu_s = 0.0
 
     def record(self, kind: str, ms: float, error: str | None) -> None:
         with self.lock:
@@ -85,6 +97,8 @@ class Phase:
         n = sum(len(v) for v in self.latencies_ms.values())
         return {"phase": self.name, "requests": n, "seconds": round(self.elapsed_s, 3),
                 "throughput_rps": round(n / self.elapsed_s, 1) if self.elapsed_s else None,
+                "server_cpu_ms_per_request": round(self.server_cpu_s / n * 1e3, 2) if n else None,
+                "client_cpu_ms_per_request": round(self.client_cpu_s / n * 1e3, 2) if n else None,
                 "errors": len(self.errors), "error_samples": self.errors[:5],
                 "latency_ms": {k: {"n": len(v), "p50": round(percentile(v, 50), 2),
                                    "p99": round(percentile(v, 99), 2),
@@ -93,7 +107,7 @@ class Phase:
 
 
 def run_phase(phase: Phase, jobs: list[Callable[[httpx.Client], tuple[str, str | None]]],
-              base: str, clients: int) -> None:
+              base: str, clients: int, server_pid: int) -> None:
     it = iter(jobs)
     lock = threading.Lock()
 
@@ -111,6 +125,7 @@ def run_phase(phase: Phase, jobs: list[Callable[[httpx.Client], tuple[str, str |
                     kind, err = "transport", repr(exc)
                 phase.record(kind, (time.perf_counter() - t0) * 1e3, err)
 
+    cpu0, own0 = process_cpu_s(server_pid), time.process_time()
     t0 = time.perf_counter()
     threads = [threading.Thread(target=worker) for _ in range(clients)]
     for t in threads:
@@ -118,6 +133,8 @@ def run_phase(phase: Phase, jobs: list[Callable[[httpx.Client], tuple[str, str |
     for t in threads:
         t.join()
     phase.elapsed_s = time.perf_counter() - t0
+    phase.server_cpu_s = process_cpu_s(server_pid) - cpu0
+    phase.client_cpu_s = time.process_time() - own0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -166,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
                     sid = f"load/{'v' if validate else 'n'}/{i:06d}"
                     jobs.append(ingest(sid, make_scene(sid, args.objects, args.seed + i), validate))
                 phase = Phase(name)
-                run_phase(phase, jobs, base, args.clients)
+                run_phase(phase, jobs, base, args.clients, proc.pid)
                 reports.append(phase.report())
 
             rng = random.Random(args.seed)
@@ -195,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
             jobs = [answer(rng.choice(ids), rng.choice(("q1", "q2", "q3", "q4")))
                     if k % 4 else query(sparql[k // 4 % 2]) for k in range(args.requests)]
             phase = Phase("answers_and_sparql")
-            run_phase(phase, jobs, base, args.clients)
+            run_phase(phase, jobs, base, args.clients, proc.pid)
             reports.append(phase.report())
 
             missing, wrong = [], []

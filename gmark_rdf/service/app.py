@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import AsyncIterator
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -39,7 +41,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         store = open_store(settings)
         flush = store.flush if isinstance(store, OxigraphStore) and store.path is not None \
             and settings.durability == "flush" else None
-        service = SceneService(store, flush)
+        pool = ProcessPoolExecutor(settings.validation_processes,
+                                   mp_context=multiprocessing.get_context("spawn")) \
+            if settings.validation_processes else None
+        service = SceneService(store, flush, pool)
         app.state.service = service
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,
@@ -49,6 +54,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             app.state.runner.close()
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
             store.close()
 
     app = FastAPI(title="gmark-rdf", version="0.1.0", lifespan=lifespan,

@@ -10,6 +10,7 @@ import threading
 import time
 import zlib
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -17,7 +18,7 @@ import pyoxigraph as ox
 
 from gmark_rdf.errors import InputError, NotFoundError, Problem
 from gmark_rdf.heads.retrieval import TASKS, answer_from_store
-from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
+from gmark_rdf.pipeline import SceneGraph, build_scene_graph, validate_scene_graph
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.shacl import Level, ValidationReport, validate_quads
 from gmark_rdf.rdf.sparql import load_query
@@ -36,13 +37,20 @@ _TRACE_SKIP: Final = {"http://www.w3.org/ns/prov#wasDerivedFrom", GMARK + "hasPe
 class ValidationFailedError(InputError):
     """A scene built but broke the SHACL shapes; it was not stored."""
 
-    def __init__(self, scene_id: str, report: ValidationReport) -> None:
+    def __init__(self, scene_id: str, report: dict[str, Any]) -> None:
+        violations = report["violations"]
         super().__init__(
-            f"scene {scene_id!r} does not conform to the {report.level} shapes "
-            f"({len(report.violations)} violations); it was not stored",
-            [Problem(pointer="/", found=v.message, expected=f"conformance to {v.shape}")
-             for v in report.violations[:50]])
+            f"scene {scene_id!r} does not conform to the {report['level']} shapes "
+            f"({len(violations)} violations); it was not stored",
+            [Problem(pointer="/", found=v["message"], expected=f"conformance to {v['shape']}")
+             for v in violations[:50]])
         self.report = report
+
+
+def validate_raw(raw: Any, level: Level) -> tuple[dict[str, Any], float]:
+    """SHACL report (as a dict) of a scene JSON and its time (ms); runs in a worker process."""
+    report, ms = validate_scene_graph(build_scene_graph(raw), level)
+    return report.to_dict(), ms
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -108,8 +116,10 @@ class SceneService:
     locks), writes to different scenes run in parallel; with a ``flush`` function, a write is
     acknowledged only after a (grouped) flush covering it."""
 
-    def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None) -> None:
+    def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None,
+                 validation_pool: Executor | None = None) -> None:
         self.store = store
+        self._validation_pool = validation_pool
         self._flusher = GroupFlusher(flush) if flush is not None else None
         self._write_locks = tuple(threading.Lock() for _ in range(64))
         self.ingest_counts: dict[str, int] = {"stored": 0, "replaced": 0, "invalid": 0,
@@ -140,12 +150,12 @@ class SceneService:
         timings = dict(sg.timings_ms)
         validation: dict[str, Any] | None = None
         if opts.validate:
-            report, ms = validate_scene_graph(sg, opts.level)
+            report, ms = self._validate(raw, sg, opts.level)
             timings["validate_ms"] = ms
-            if not report.conforms:
+            if not report["conforms"]:
                 self._count("invalid")
                 raise ValidationFailedError(sg.scene.scene_id, report)
-            validation = {"conforms": True, "level": report.level, "violation_count": 0}
+            validation = {"conforms": True, "level": report["level"], "violation_count": 0}
         sid = sg.scene.scene_id
         asker = opts.asker or sg.scene.ego.agent_id
         if opts.asker is not None and opts.asker not in {a.agent_id for a in sg.scene.agents}:
@@ -164,6 +174,13 @@ class SceneService:
         return {"scene_id": sid, "graph": iri.scene_graph_iri(sid), "replaced": replaced,
                 "counts": {**sg.counts(), "triples": triples}, "timings_ms": timings,
                 "validation": validation, "answers": answers}
+
+    def _validate(self, raw: Any, sg: SceneGraph, level: Level) -> tuple[dict[str, Any], float]:
+        """pyshacl holds the GIL: with a process pool, validation runs there (in parallel)."""
+        if self._validation_pool is None:
+            report, ms = validate_scene_graph(sg, level)
+            return report.to_dict(), ms
+        return self._validation_pool.submit(validate_raw, raw, level).result()
 
     def delete(self, scene_id: str) -> None:
         with self._lock_for(scene_id):

@@ -56,7 +56,7 @@ def error_response(exc: GmarkError, retry_after_s: int) -> JSONResponse:
     if isinstance(exc, InputError) and exc.problems:
         extra["problems"] = [p.to_dict() for p in exc.problems]
     if isinstance(exc, ValidationFailedError):
-        extra["validation"] = exc.report.to_dict()
+        extra["validation"] = exc.report
     headers = {"Retry-After": str(retry_after_s)} if status == 503 else None
     return problem(status, slug, title, str(exc), headers, **extra)
 

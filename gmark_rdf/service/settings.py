@@ -36,6 +36,7 @@ class Settings(BaseSettings):
 
     validate_default: bool = True  # POST /kg validates unless ?validate=false
     validation_level: Literal["core", "full"] = "core"
+    validation_processes: int = Field(default=0, ge=0)  # >0: run POST /kg SHACL in a process pool
     max_page: int = Field(default=1000, ge=1)  # GET /kg page size cap
     cors_origins: list[str] = Field(default_factory=list)  # CORS off unless listed
 

@@ -21,10 +21,11 @@ from .conftest import OxigraphServer, free_port, needs_oxigraph, wait_http
 from .scenes import make_scene
 
 
-def _serve(data: Path, port: int) -> subprocess.Popen[bytes]:
+def _serve(data: Path, port: int, durability: str = "flush") -> subprocess.Popen[bytes]:
+    env = {**os.environ, "GMARK_DURABILITY": durability}
     proc = subprocess.Popen(
         [sys.executable, "-m", "gmark_rdf.cli.main", "serve", "--data", str(data),
-         "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+         "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     wait_http(f"http://127.0.0.1:{port}/healthz", timeout_s=60, proc=proc)
     return proc
 
@@ -36,7 +37,9 @@ def _count(base: str, sid: str) -> int:
 
 
 @pytest.mark.integration
-def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path) -> None:
+@pytest.mark.parametrize("durability", ["flush", "wal"])
+def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path,
+                                                              durability: str) -> None:
     data, port = tmp_path / "store", free_port()
     base = f"http://127.0.0.1:{port}"
     scenes = {f"kill/{i}": make_scene(f"kill/{i}", objects=1 + i % 17, seed=i) for i in range(400)}
@@ -56,7 +59,7 @@ def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path) ->
                 if len(acked) >= 40:
                     enough.set()
 
-    proc = _serve(data, port)
+    proc = _serve(data, port, durability)
     ids = sorted(scenes)
     threads = [threading.Thread(target=ingest, args=(ids[k::2],)) for k in range(2)]
     for t in threads:
