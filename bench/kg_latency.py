@@ -2,19 +2,26 @@
 
 Usage:  python bench/kg_latency.py [--scenes 200] [--seed 0] [--rdflib-scenes 20]
 
-Scenes: seeded random road scenes (gmark_rdf.scene.random) sized like V2V4Real (2 CAVs, 3–25
-detections each) and one 6-CAV scene with ~700 detections. Timings are medians per scene on one
-core (single-threaded Python), measured after one warm-up pass; the ratio columns compare, in the
-same run, the same SPARQL files on pyoxigraph against rdflib's in-memory engine.
+Scenes:
+* ``sim``: V2V4Real-sized 2-CAV scenes from the simulator, whose defaults are calibrated to the
+  V2V4Real train ground truth (objects per frame, distances, visibility shares), with the
+  ``realistic`` detection profile: a seeded kit of 4 scenes x 120 frames, every 4th frame;
+* ``real`` (when ../shared/data/v2v4real_gt is present): real V2V4Real train frames, each CAV's
+  observations = the ground-truth boxes in its annotation list (partner pose estimated, see
+  gmark_rdf/scene/adapters/v2v4real.py), every 25th frame;
+* ``6cav``: seeded random road scenes (gmark_rdf.scene.random) with 6 CAVs and ~700 detections.
+Timings are medians per scene on one core (single-threaded Python), after a warm-up pass; the
+ratio compares, in the same run, the same SPARQL files on pyoxigraph and on rdflib in memory.
 """
 
 from __future__ import annotations
 
 import argparse
-import random
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pyoxigraph as ox
@@ -31,9 +38,39 @@ from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.random import random_scene
 
 
-def v2v4real_sized(seed: int) -> dict[str, Any]:
-    rng = random.Random(seed)
-    return random_scene(seed, 2, rng.randint(4, 30), p_detect=0.7)
+def sim_scenes(seed: int, n_scenes: int = 4, n_frames: int = 120, step: int = 4) -> list[dict[str, Any]]:
+    from gmark_rdf.sim.detection import get_profile
+    from gmark_rdf.sim.kit import generate_kit, iter_kit_records
+    from gmark_rdf.sim.to_scene import frame_to_scene
+
+    with tempfile.TemporaryDirectory() as tmp:
+        generate_kit(out_dir=Path(tmp), n_scenes=n_scenes, n_frames=n_frames, seed=seed,
+                     val_fraction=0.0)
+        records = list(iter_kit_records(Path(tmp) / "train.jsonl.gz"))
+    by_scene: dict[int, list[dict[str, Any]]] = {}
+    for r in records:
+        by_scene.setdefault(r["scene_index"], []).append(r)
+    profile = get_profile("realistic")
+    return [frame_to_scene(frames, t, profile=profile, seed=seed)
+            for frames in by_scene.values() for t in range(0, len(frames) - 30, step)]
+
+
+def real_scenes(step: int = 25) -> list[dict[str, Any]]:
+    from gmark_rdf.errors import InputError
+    from gmark_rdf.scene.adapters.v2v4real import iter_real_frames, real_frame_to_scene
+    from gmark_rdf.sim.detection import get_profile
+
+    out = []
+    try:
+        for k, rec in enumerate(iter_real_frames()):
+            if k % step == 0 and rec.get("visibility_method") != "unavailable":
+                try:
+                    out.append(real_frame_to_scene(rec, profile=get_profile("oracle")))
+                except InputError:
+                    continue
+    except InputError:
+        return []
+    return out
 
 
 def six_agent(seed: int) -> dict[str, Any]:
@@ -132,18 +169,26 @@ def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--scenes", type=int, default=200)
+    ap.add_argument("--scenes", type=int, default=200, help="at most this many per set")
+    ap.add_argument("--big", type=int, default=10, help="how many 6-CAV scenes")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rdflib-scenes", type=int, default=20)
     args = ap.parse_args()
-    small = [v2v4real_sized(args.seed + k) for k in range(args.scenes)]
-    big = [six_agent(args.seed + k) for k in range(max(5, args.scenes // 20))]
-    for raw in small[:10] + big[:1]:  # warm-up: imports, query caches
+    sets = {"sim": sim_scenes(args.seed)[: args.scenes], "real": real_scenes()[: args.scenes],
+            "6cav": [six_agent(args.seed + k) for k in range(args.big)]}
+    for raw in sets["sim"][:10] + sets["6cav"][:1]:  # warm-up: imports, query caches
         measure(raw)
-    small_rows = [measure(r) for r in small]
-    big_rows = [measure(r) for r in big]
-    report("V2V4Real-sized (2 CAVs, 3-25 detections each)", small_rows)
-    report("6 CAVs, ~700 detections", big_rows)
+    rows = {name: [measure(r) for r in raws] for name, raws in sets.items() if raws}
+    titles = {"sim": "simulated, V2V4Real-calibrated (2 CAVs, realistic detections)",
+              "real": "real V2V4Real train frames (2 CAVs, GT boxes as detections)",
+              "6cav": "6 CAVs, ~700 detections (random road scenes)"}
+    for name, r in rows.items():
+        report(titles[name], r)
+    if "real" not in rows:
+        print("\n(real V2V4Real frames skipped: ../shared/data/v2v4real_gt not found)")
+    small_rows = rows["sim"] + rows.get("real", [])
+    big_rows = rows["6cav"]
+    small = sets["sim"]
     ratios = [query_ratio(r) for r in small[: args.rdflib_scenes]]
     ox_ms = statistics.median(r[0] for r in ratios)
     rl_ms = statistics.median(r[1] for r in ratios)
@@ -153,7 +198,7 @@ def main() -> None:
         f" rdflib in-memory {rl_ms:.3f} ms, ratio rdflib/pyoxigraph = {rl_ms / ox_ms:.1f}x"
     )
     med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
-    print("\ntargets (median per scene, one core):")
+    print(f"\ntargets (median per scene over sim + real, {len(small_rows)} scenes; one core):")
     print(
         f"  in-memory KG + Q1-Q4   {med(small_rows, 'kg_plus_answers_ms'):.3f} ms  (target <= 0.7; "
         "G-MARK public code 1.37)"

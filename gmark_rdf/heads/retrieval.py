@@ -113,26 +113,34 @@ def answer_from_kg(
     kg: EnrichedKG, task: str, asker_id: str | None = None, cfg: RetrievalConfig | None = None
 ) -> Answer:
     """Answer ``task`` for ``asker_id`` (default: the ego) from the in-memory KG."""
-    task = check_task(task)
+    return answer_all_from_kg(kg, asker_id, (task,), cfg)[0]
+
+
+def answer_all_from_kg(
+    kg: EnrichedKG,
+    asker_id: str | None = None,
+    tasks: tuple[str, ...] = TASKS,
+    cfg: RetrievalConfig | None = None,
+) -> list[Answer]:
+    """Answer several tasks for one asker; Q1/Q3 reuse the Q4 list they partition."""
+    checked = tuple(check_task(t) for t in tasks)
     cfg = cfg or RetrievalConfig()
     asker_id = asker_id or kg.scene.ego.agent_id
     a = _asker_index(kg, asker_id)
-    if task == "q2":
-        idx = _occluders(kg, a, cfg)
-    else:
-        idx = _notable(kg, a, cfg)
-        if task == "q1":
-            idx = [k for k in idx if kg.visibility[k, a] == Visibility.VISIBLE]
-        elif task == "q3":
-            idx = [k for k in idx if kg.visibility[k, a] != Visibility.VISIBLE]
-    objects = tuple(_kg_object(kg, k, a) for k in idx)
-    return Answer(
-        task=task,
-        scene_id=kg.scene.scene_id,
-        asker_id=asker_id,
-        objects=objects,
-        sentence=_sentence(task, objects),
-    )
+    notable = _notable(kg, a, cfg) if set(checked) & {"q1", "q3", "q4"} else []
+    visible = {k for k in notable if kg.visibility[k, a] == Visibility.VISIBLE}
+    picks = {
+        "q1": lambda: [k for k in notable if k in visible],
+        "q2": lambda: _occluders(kg, a, cfg),
+        "q3": lambda: [k for k in notable if k not in visible],
+        "q4": lambda: notable,
+    }
+    answers = []
+    for task in checked:
+        objects = tuple(_kg_object(kg, k, a) for k in picks[task]())
+        answers.append(Answer(task=task, scene_id=kg.scene.scene_id, asker_id=asker_id,
+                              objects=objects, sentence=_sentence(task, objects)))
+    return answers
 
 
 def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
@@ -265,16 +273,12 @@ def answer_all_from_store(
             )
     vis = {r["h"].value: _VIS_NAMES[r["vis"].value] for r in views}
     support = _support(store, graph)
+    rows_of: dict[str, list[dict[str, Any]]] = {}
+    if "q4" in checked and {"q1", "q3"} & set(checked):
+        _task_rows(store, "q4", graph, asker, cfg, rows_of)  # Q1 and Q3 partition it
     answers = []
     for task in checked:
-        bindings: dict[str, Any] = {
-            "scene": graph,
-            "asker": asker,
-            "minConfidence": double(cfg.min_confidence),
-        }
-        if task != "q2":
-            bindings["radius"] = double(cfg.radius_m)
-        rows = store.select(load_query(QUERY_FILES[task]), bindings)
+        rows = _task_rows(store, task, graph, asker, cfg, rows_of)
         objects = tuple(
             _store_object(r["o"] if task == "q2" else r["h"], r, support, vis) for r in rows
         )
@@ -288,6 +292,32 @@ def answer_all_from_store(
             )
         )
     return answers
+
+
+_VISIBLE_IRI: Final = "https://w3id.org/gmark/ns#Visible"
+
+
+def _task_rows(
+    store: SceneStore,
+    task: str,
+    graph: ox.NamedNode,
+    asker: ox.NamedNode,
+    cfg: RetrievalConfig,
+    rows_of: dict[str, list[dict[str, Any]]],
+) -> list[dict[str, Any]]:
+    """Rows of ``queries/<task>.rq``; Q1 and Q3 partition Q4's rows when those are at hand."""
+    if task in ("q1", "q3") and "q4" in rows_of:
+        keep_visible = task == "q1"
+        return [r for r in rows_of["q4"] if (r["vis"].value == _VISIBLE_IRI) == keep_visible]
+    bindings: dict[str, Any] = {
+        "scene": graph,
+        "asker": asker,
+        "minConfidence": double(cfg.min_confidence),
+    }
+    if task != "q2":
+        bindings["radius"] = double(cfg.radius_m)
+    rows_of[task] = store.select(load_query(QUERY_FILES[task]), bindings)
+    return rows_of[task]
 
 
 def _store_object(

@@ -117,7 +117,7 @@ def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses
     miss = np.multiply.reduceat(1.0 - c, starts) if h else np.empty(0)
     conf = np.where(sizes == 1, c[starts] if h else 0.0, 1.0 - miss)  # noisy-or
     cluster = np.repeat(np.arange(h), sizes)
-    sq = np.sum((ev.xy[members] - xy[cluster]) ** 2, axis=1)
+    sq = np.sum((ev.xy[members] - xy[cluster]) ** 2, axis=1)  # member order
     spread = np.sqrt(np.add.reduceat(w * sq, starts) / wsum) if h else np.empty(0)
     best = [s[int(np.argmax(ev.confidence[list(s)]))] if len(s) > 1 else s[0] for s in support]
     return Hypotheses(
@@ -129,4 +129,11 @@ def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses
         yaw_rad=ev.yaw_rad[best] if h else np.empty(0),
         spread_m=spread,
         is_candidate=sizes == 1,
+        cluster_of=_cluster_of(members, sizes),
     )
+
+
+def _cluster_of(members: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    out = np.empty(len(members), dtype=np.int64)
+    out[members] = np.repeat(np.arange(len(sizes)), sizes)
+    return out

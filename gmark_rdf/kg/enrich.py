@@ -21,8 +21,6 @@ Definitions (all distances in metres, in the ego frame):
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -38,6 +36,13 @@ from gmark_rdf.kg.model import EnrichedKG, Hypotheses, LocalEvidence, Sector, St
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, FloatArray
 
 COINCIDE_M = 2.0
+# Plain ints of the enum codes: numpy's where/select on IntEnum members pays enum lookups.
+_VISIBLE, _OCCLUDED, _UNCERTAIN = int(Visibility.VISIBLE), int(Visibility.OCCLUDED), int(
+    Visibility.UNCERTAIN)
+_EGO_ONLY, _PARTNER_ONLY, _COOPERATIVE = int(Status.EGO_ONLY), int(Status.PARTNER_ONLY), int(
+    Status.COOPERATIVE)
+_FRONT, _BEHIND, _LEFT, _RIGHT = (int(Sector.FRONT), int(Sector.BEHIND), int(Sector.LEFT),
+                                  int(Sector.RIGHT))
 FREE_SPACE_WEIGHT = 0.5
 _HISTORY_FIT_POINTS = 5
 
@@ -52,33 +57,28 @@ def enrich(
     assoc = assoc or AssociationConfig()
     n_h, n_a = len(hyps), len(ev.agents)
     supported = np.zeros((n_h, n_a), dtype=bool)
-    for k, members in enumerate(hyps.support):
-        supported[k, ev.agent_index[list(members)]] = True
+    supported[hyps.cluster_of, ev.agent_index] = True
     ego = next(i for i, a in enumerate(ev.agents) if a.role == "ego")
-    n_partner = supported.sum(axis=1) - supported[:, ego]
+    n_agents = supported.sum(axis=1)
     status = np.where(
         supported[:, ego],
-        np.where(n_partner > 0, Status.COOPERATIVE, Status.EGO_ONLY),
-        Status.PARTNER_ONLY,
+        np.where(n_agents > 1, _COOPERATIVE, _EGO_ONLY),
+        _PARTNER_ONLY,
     ).astype(np.int64)
 
     pos = np.array([(a.pose.x_m, a.pose.y_m) for a in ev.agents]).reshape(n_a, 2)
     yaw = np.array([a.pose.yaw_rad for a in ev.agents])
     rel = hyps.xy[:, None, :] - pos[None, :, :]  # (H, A, 2)
-    distance = np.linalg.norm(rel, axis=2)
+    distance = np.hypot(rel[..., 0], rel[..., 1])
     c, s = np.cos(yaw), np.sin(yaw)
     lon = rel[..., 0] * c + rel[..., 1] * s
     lat = -rel[..., 0] * s + rel[..., 1] * c
-    theta = np.degrees(np.arctan2(lat, lon))
+    abs_theta = np.abs(np.degrees(np.arctan2(lat, lon)))
     front = cfg.front_half_angle_deg
     sector = np.where(
-        np.abs(theta) <= front,
-        Sector.FRONT,
-        np.where(
-            np.abs(theta) >= 180.0 - front,
-            Sector.BEHIND,
-            np.where(lat > 0, Sector.RIGHT, Sector.LEFT),
-        ),
+        abs_theta <= front,
+        _FRONT,
+        np.where(abs_theta >= 180.0 - front, _BEHIND, np.where(lat > 0, _RIGHT, _LEFT)),
     ).astype(np.int64)
 
     visibility, occluder = _visibility(ev, hyps, supported, pos, yaw, distance)
@@ -94,11 +94,11 @@ def enrich(
 
     eps = gate_array(assoc)[hyps.class_index]
     geo = np.minimum(1.0, hyps.spread_m / eps)
-    class_conflict = _class_conflict(ev, hyps, eps)
+    class_conflict = _class_conflict(ev, hyps, eps, supported)
     ego_range = ev.agents[ego].sensor_range_m
     free_space = (
         (~supported[:, ego])
-        & (visibility[:, ego] == Visibility.UNCERTAIN)
+        & (visibility[:, ego] == _UNCERTAIN)
         & (distance[:, ego] <= ego_range)
     )
     disagreement = 1.0 - (1.0 - geo) * (1.0 - class_conflict) * (
@@ -132,7 +132,7 @@ def enrich(
         disagreement=disagreement,
         class_conflict=class_conflict,
         free_space_conflict=free_space,
-        cooperative=supported.sum(axis=1) >= 2,
+        cooperative=n_agents >= 2,
         low_conflict=disagreement < cfg.low_conflict_max,
         velocity_mps=velocity,
         history_xy=history,
@@ -149,7 +149,7 @@ def _visibility(
 ) -> tuple[np.ndarray, np.ndarray]:
     """vis(h, a) codes and the nearest occluder (hypothesis index, or -2-k for agent k's body)."""
     n_h, n_a = supported.shape
-    visibility = np.where(supported, Visibility.VISIBLE, Visibility.UNCERTAIN).astype(np.int64)
+    visibility = np.where(supported, _VISIBLE, _UNCERTAIN).astype(np.int64)
     occluder = np.full((n_h, n_a), -1, dtype=np.int64)
     if n_h == 0:
         return visibility, occluder
@@ -173,36 +173,51 @@ def _visibility(
         shadow[np.arange(len(targets)), targets] = np.inf  # no box shadows itself
         best = np.argmin(shadow, axis=1)
         hidden = np.isfinite(shadow[np.arange(len(targets)), best])
-        visibility[targets[hidden], a] = Visibility.OCCLUDED
+        visibility[targets[hidden], a] = _OCCLUDED
         occluder[targets[hidden], a] = labels[best[hidden]]
     return visibility, occluder
 
 
-def _class_conflict(ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray) -> FloatArray:
-    out = np.zeros(len(hyps))
-    if len(hyps) == 0 or len(ev.observations) == 0:
-        return out
-    tree = cKDTree(ev.xy)
-    near = tree.query_ball_point(hyps.xy, r=eps)
-    for k, found in enumerate(near):
-        if len(found) <= len(hyps.support[k]):
-            continue
-        own_agents = set(ev.agent_index[list(hyps.support[k])].tolist())
-        cls = hyps.class_index[k]
-        others = sum(
-            1
-            for m in found
-            if ev.class_index[m] != cls
-            and int(ev.agent_index[m]) not in own_agents
-            and math.dist(ev.xy[m], hyps.xy[k]) < eps[k]
-        )
-        out[k] = others / (others + len(hyps.support[k]))
+def _class_conflict(
+    ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray, supported: np.ndarray
+) -> FloatArray:
+    """n_other / (n_other + |S(h)|): other-class claims of agents outside S(h) within ε of h."""
+    n_h = len(hyps)
+    if n_h == 0 or len(np.unique(ev.class_index)) < 2:
+        return np.zeros(n_h)  # one class in the scene: nothing can conflict
+    found = cKDTree(ev.xy).query_ball_point(hyps.xy, r=eps)
+    lens = np.fromiter((len(f) for f in found), np.int64, n_h)
+    flat = np.fromiter((m for f in found for m in f), np.int64, int(lens.sum()))
+    owner = np.repeat(np.arange(n_h), lens)
+    d = np.hypot(*(ev.xy[flat] - hyps.xy[owner]).T)
+    other = (
+        (ev.class_index[flat] != hyps.class_index[owner])
+        & ~supported[owner, ev.agent_index[flat]]
+        & (d < eps[owner])
+    )
+    n_other = np.bincount(owner[other], minlength=n_h).astype(np.float64)
+    n_support = np.bincount(hyps.cluster_of, minlength=n_h).astype(np.float64)
+    out: FloatArray = n_other / (n_other + n_support)
     return out
 
 
 def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[FloatArray, ...]]:
     """Velocity per hypothesis (reported, else fitted on its track history) and the track."""
+    n_h = len(hyps)
+    reported = ~np.isnan(ev.velocity_mps[:, 0])
+    w = np.where(reported, np.maximum(ev.confidence, 1e-6), 0.0)
+    den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h)
+    v = np.nan_to_num(ev.velocity_mps)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        velocity = np.stack([
+            np.bincount(hyps.cluster_of, weights=w * v[:, 0], minlength=n_h) / den,
+            np.bincount(hyps.cluster_of, weights=w * v[:, 1], minlength=n_h) / den,
+        ], axis=1)
+    velocity[den == 0] = np.nan
+    empty = np.empty((0, 3))
     scene = ev.scene
+    if not scene.history:
+        return velocity, (empty,) * n_h
     tracks: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
     for frame in scene.history:
         for agent in frame.agents:
@@ -211,24 +226,17 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
                     tracks.setdefault((agent.agent_id, o.track_id), []).append(
                         (frame.timestamp_s, o.x_m, o.y_m)
                     )
-    velocity = np.full((len(hyps), 2), np.nan)
     history: list[FloatArray] = []
     t_now = scene.timestamp_s
-    empty = np.empty((0, 3))
     for k, members in enumerate(hyps.support):
-        ordered = sorted(members, key=lambda m: -ev.confidence[m])
         track = empty
-        for m in ordered:
+        for m in sorted(members, key=lambda m: -ev.confidence[m]):
             o = ev.observations[m]
             if o.track_id is not None and (o.agent_id, o.track_id) in tracks:
                 track = np.array(tracks[(o.agent_id, o.track_id)])
                 break
         history.append(track)
-        reported = [m for m in members if not np.isnan(ev.velocity_mps[m, 0])]
-        if reported:
-            w = np.maximum(ev.confidence[reported], 1e-6)
-            velocity[k] = (w / w.sum()) @ ev.velocity_mps[reported]
-        elif len(track):
+        if den[k] == 0 and len(track):
             pts = np.vstack([track[-_HISTORY_FIT_POINTS:], [[t_now, *hyps.xy[k]]]])
             t = pts[:, 0] - t_now
             if np.ptp(t) > 0:

@@ -77,6 +77,7 @@ class Hypotheses:
     yaw_rad: FloatArray  # (H,) yaw of the most confident support
     spread_m: FloatArray  # (H,) confidence-weighted RMS distance of the support to xy
     is_candidate: BoolArray  # (H,) exactly one supporting observation
+    cluster_of: IntArray  # (N,) the hypothesis each observation supports
 
     def __len__(self) -> int:
         return len(self.support)

@@ -17,6 +17,7 @@ metrics count as the spec prescribes.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -39,9 +40,17 @@ CAV_NAMES: dict[str, str] = {"ego": "CAV_EGO", "1": "CAV_1"}
 
 
 def format_number(value: float) -> str:
-    """One decimal, round-half-even (numpy semantics on the float64 value), numpy ``str``."""
-    rounded = np.round(np.float64(value), 1)
-    return str(np.float64(rounded))
+    """One decimal, round-half-even (numpy semantics on the float64 value), numpy ``str``.
+
+    ``np.round(x, 1)`` is ``rint(x * 10) / 10``; Python's ``round`` of a float with no digits is
+    the same round-half-even ``rint``, and ``repr`` of a float64 prints as numpy's ``str``. Done in
+    plain Python because it runs for every number of every answer; ``-0.0`` keeps its sign.
+    """
+    x = float(value)
+    rounded = round(x * 10.0) / 10.0
+    if rounded == 0.0:
+        rounded = math.copysign(0.0, x)
+    return repr(rounded)
 
 
 def format_point(x: float, y: float) -> str:

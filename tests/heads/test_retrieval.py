@@ -1,7 +1,13 @@
 import pytest
 
 from gmark_rdf.errors import InputError, NotFoundError
-from gmark_rdf.heads.retrieval import TASKS, answer_from_kg, answer_from_store
+from gmark_rdf.heads.retrieval import (
+    TASKS,
+    answer_all_from_kg,
+    answer_all_from_store,
+    answer_from_kg,
+    answer_from_store,
+)
 from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf.store import OxigraphStore
 from tests.conftest import agent, obs, random_scene, scene
@@ -101,3 +107,13 @@ def test_bad_asker_task_and_scene(road):
         answer_from_kg(sg.kg, "q9")
     with pytest.raises(NotFoundError):
         answer_from_store(store, "missing", "q1", "ego")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_answering_all_tasks_at_once_equals_one_by_one(seed):
+    raw = random_scene(100 + seed, n_agents=3, n_objects=25)
+    sg, store = stored(raw)
+    for asker in [a["agent_id"] for a in raw["agents"]]:
+        singles = [answer_from_store(store, raw["scene_id"], t, asker) for t in TASKS]
+        assert answer_all_from_store(store, raw["scene_id"], asker) == singles
+        assert answer_all_from_kg(sg.kg, asker) == singles

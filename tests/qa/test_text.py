@@ -204,3 +204,17 @@ def test_parse_trajectory_pads_with_zeros() -> None:
     np.testing.assert_array_equal(traj, [[1, 2], [3, 4], [0, 0], [0, 0], [0, 0], [0, 0]])
     traj, ok = T.parse_trajectory(T.answer_nq9([(i, -i) for i in range(6)]))
     assert ok and traj[5].tolist() == [5.0, -5.0]
+
+
+def test_format_number_matches_numpy_on_many_values():
+    import random
+
+    import numpy as np
+
+    from gmark_rdf.qa.text import format_number
+
+    rng = random.Random(0)
+    values = [rng.uniform(-200, 200) for _ in range(20000)]
+    values += [k / 20 for k in range(-4000, 4000)] + [-0.0, 0.0, -0.04, 1e-9, -1e-9, 123456.75]
+    for v in values:
+        assert format_number(v) == str(np.float64(np.round(np.float64(v), 1))), v
