@@ -138,8 +138,15 @@ def answer_all_from_kg(
     answers = []
     for task in checked:
         objects = tuple(_kg_object(kg, k, a) for k in picks[task]())
-        answers.append(Answer(task=task, scene_id=kg.scene.scene_id, asker_id=asker_id,
-                              objects=objects, sentence=_sentence(task, objects)))
+        answers.append(
+            Answer(
+                task=task,
+                scene_id=kg.scene.scene_id,
+                asker_id=asker_id,
+                objects=objects,
+                sentence=_sentence(task, objects),
+            )
+        )
     return answers
 
 

@@ -46,7 +46,8 @@ def compute_gated_pairs(ev: LocalEvidence, cfg: AssociationConfig) -> tuple[np.n
     same = (ev.class_index[i] == ev.class_index[j]) & (ev.agent_index[i] != ev.agent_index[j])
     pairs = pairs[same]
     i, j = pairs[:, 0], pairs[:, 1]
-    d = np.linalg.norm(ev.xy[i] - ev.xy[j], axis=1)
+    diff = ev.xy[i] - ev.xy[j]
+    d = np.hypot(diff[:, 0], diff[:, 1])
     eps = gates[ev.class_index[i]]
     keep = d < eps
     pairs, d, eps = pairs[keep], d[keep], eps[keep]

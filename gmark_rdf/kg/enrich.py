@@ -37,12 +37,22 @@ from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, FloatArray
 
 COINCIDE_M = 2.0
 # Plain ints of the enum codes: numpy's where/select on IntEnum members pays enum lookups.
-_VISIBLE, _OCCLUDED, _UNCERTAIN = int(Visibility.VISIBLE), int(Visibility.OCCLUDED), int(
-    Visibility.UNCERTAIN)
-_EGO_ONLY, _PARTNER_ONLY, _COOPERATIVE = int(Status.EGO_ONLY), int(Status.PARTNER_ONLY), int(
-    Status.COOPERATIVE)
-_FRONT, _BEHIND, _LEFT, _RIGHT = (int(Sector.FRONT), int(Sector.BEHIND), int(Sector.LEFT),
-                                  int(Sector.RIGHT))
+_VISIBLE, _OCCLUDED, _UNCERTAIN = (
+    int(Visibility.VISIBLE),
+    int(Visibility.OCCLUDED),
+    int(Visibility.UNCERTAIN),
+)
+_EGO_ONLY, _PARTNER_ONLY, _COOPERATIVE = (
+    int(Status.EGO_ONLY),
+    int(Status.PARTNER_ONLY),
+    int(Status.COOPERATIVE),
+)
+_FRONT, _BEHIND, _LEFT, _RIGHT = (
+    int(Sector.FRONT),
+    int(Sector.BEHIND),
+    int(Sector.LEFT),
+    int(Sector.RIGHT),
+)
 FREE_SPACE_WEIGHT = 0.5
 _HISTORY_FIT_POINTS = 5
 
@@ -97,9 +107,7 @@ def enrich(
     class_conflict = _class_conflict(ev, hyps, eps, supported)
     ego_range = ev.agents[ego].sensor_range_m
     free_space = (
-        (~supported[:, ego])
-        & (visibility[:, ego] == _UNCERTAIN)
-        & (distance[:, ego] <= ego_range)
+        (~supported[:, ego]) & (visibility[:, ego] == _UNCERTAIN) & (distance[:, ego] <= ego_range)
     )
     disagreement = 1.0 - (1.0 - geo) * (1.0 - class_conflict) * (
         1.0 - FREE_SPACE_WEIGHT * free_space
@@ -209,10 +217,13 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
     den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h)
     v = np.nan_to_num(ev.velocity_mps)
     with np.errstate(invalid="ignore", divide="ignore"):
-        velocity = np.stack([
-            np.bincount(hyps.cluster_of, weights=w * v[:, 0], minlength=n_h) / den,
-            np.bincount(hyps.cluster_of, weights=w * v[:, 1], minlength=n_h) / den,
-        ], axis=1)
+        velocity = np.stack(
+            [
+                np.bincount(hyps.cluster_of, weights=w * v[:, 0], minlength=n_h) / den,
+                np.bincount(hyps.cluster_of, weights=w * v[:, 1], minlength=n_h) / den,
+            ],
+            axis=1,
+        )
     velocity[den == 0] = np.nan
     empty = np.empty((0, 3))
     scene = ev.scene

@@ -56,7 +56,8 @@ def compute_polyline_distance(
     the closest point (0 = first vertex). A one-vertex polyline is a point. K must be >= 1.
     """
     if len(polyline) == 1:
-        return np.linalg.norm(points - polyline[0], axis=1), np.zeros(len(points))
+        d0 = points - polyline[0]
+        return np.hypot(d0[:, 0], d0[:, 1]), np.zeros(len(points))
     a = polyline[:-1]  # (S, 2)
     ab = polyline[1:] - a
     len2 = np.einsum("ij,ij->i", ab, ab)
@@ -64,7 +65,8 @@ def compute_polyline_distance(
     t = np.einsum("psk,sk->ps", ap, ab) / np.where(len2 > 0, len2, 1.0)
     t = np.clip(t, 0.0, 1.0)
     closest = a[None] + t[..., None] * ab[None]
-    dist = np.linalg.norm(points[:, None, :] - closest, axis=2)  # (P, S)
+    off = points[:, None, :] - closest
+    dist = np.hypot(off[..., 0], off[..., 1])  # (P, S)
     seg = np.argmin(dist, axis=1)
     rows = np.arange(len(points))
     return dist[rows, seg], seg + t[rows, seg]
@@ -92,10 +94,10 @@ def compute_shadowing(
     ang_o = np.arctan2(rel_o[:, 1], rel_o[:, 0])  # (O,)
     delta = wrap_angle(ang_c - ang_o[:, None])
     lo, hi = delta.min(axis=1), delta.max(axis=1)
-    far = np.linalg.norm(rel_c, axis=2).max(axis=1)  # (O,)
+    far = np.hypot(rel_c[..., 0], rel_c[..., 1]).max(axis=1)  # (O,)
     rel_t = targets - viewpoint
     ang_t = np.arctan2(rel_t[:, 1], rel_t[:, 0])
-    r_t = np.linalg.norm(rel_t, axis=1)
+    r_t = np.hypot(rel_t[:, 0], rel_t[:, 1])
     dt = wrap_angle(ang_t[:, None] - ang_o[None, :])  # (T, O)
     hit = (dt >= lo[None]) & (dt <= hi[None]) & (r_t[:, None] > far[None]) & blockers[None]
-    return np.where(hit, np.linalg.norm(rel_o, axis=1)[None, :], np.inf)
+    return np.where(hit, np.hypot(rel_o[:, 0], rel_o[:, 1])[None, :], np.inf)

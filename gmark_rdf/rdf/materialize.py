@@ -48,7 +48,7 @@ _FALSE = ox.Literal("false", datatype=ox.NamedNode(XSD_NS + "boolean"))
 
 
 def _d(value: float) -> ox.Literal:
-    # pyoxigraph writes a float as an xsd:double in the canonical form the store keeps
+    # pyoxigraph writes a Python float as an xsd:double in the canonical form the store keeps
     return ox.Literal(float(value))
 
 
@@ -170,81 +170,135 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
         yield Q(gate, G.gate, _d(assoc.gate_m[c]), g)
 
     h = kg.hypotheses
+    lit = ox.Literal
     hyp_nodes = [ox.NamedNode(iri.hypothesis_iri(sid, iri.hyp_id(k))) for k in range(len(h))]
-    status = kg.status.tolist()
-    cand = h.is_candidate.tolist()
-    vis = kg.visibility.tolist()
-    occl = kg.occluder.tolist()
-    dist = kg.distance_m.tolist()
-    lon = kg.longitudinal_m.tolist()
-    lat = kg.lateral_m.tolist()
-    sector = kg.sector.tolist()
-    near = kg.near.tolist()
-    coincides = kg.coincides.tolist()
-    path_d = kg.path_distance_m.tolist()
-    path_t = kg.path_time_s.tolist()
-    near_traj = kg.near_trajectory.tolist()
-    relevant = kg.path_relevant.tolist()
-    supported = kg.supported_by.tolist()
-    for k, node in enumerate(hyp_nodes):
+    p_derived, p_generated = prov("wasDerivedFrom"), prov("wasGeneratedBy")
+    vis_terms = [getattr(G, t) for t in VISIBILITY_TERMS]
+    status_terms = [getattr(G, t) for t in STATUS_TERMS]
+    sector_terms = [getattr(G, t) for t in SECTOR_TERMS]
+    occluded = int(Visibility.OCCLUDED)
+    # Python lists, not numpy scalars, in the loop: every value below becomes a literal.
+    rows = zip(
+        h.xy.tolist(),
+        h.size_m.tolist(),
+        h.yaw_rad.tolist(),
+        kg.velocity_mps.tolist(),
+        h.confidence.tolist(),
+        kg.uncertainty.tolist(),
+        kg.disagreement.tolist(),
+        h.spread_m.tolist(),
+        kg.class_conflict.tolist(),
+        kg.free_space_conflict.tolist(),
+        kg.relevance.tolist(),
+        kg.status.tolist(),
+        kg.cooperative.tolist(),
+        kg.low_conflict.tolist(),
+        h.is_candidate.tolist(),
+        h.class_index.tolist(),
+        kg.supported_by.tolist(),
+        kg.visibility.tolist(),
+        kg.occluder.tolist(),
+        kg.distance_m.tolist(),
+        kg.longitudinal_m.tolist(),
+        kg.lateral_m.tolist(),
+        kg.sector.tolist(),
+        kg.near.tolist(),
+        kg.coincides.tolist(),
+        kg.path_distance_m.tolist(),
+        kg.path_time_s.tolist(),
+        kg.near_trajectory.tolist(),
+        kg.path_relevant.tolist(),
+        strict=True,
+    )
+    agent_ids = [a.agent_id for a in kg.agents]
+    for k, (
+        (x, y),
+        (length, width),
+        yaw,
+        (vx, vy),
+        conf,
+        unc,
+        dis,
+        spread,
+        class_conflict,
+        free_space,
+        relevance,
+        status,
+        coop,
+        low_conflict,
+        cand,
+        cls,
+        supported,
+        vis,
+        occl,
+        dist,
+        lon,
+        lat,
+        sector,
+        near,
+        coincides,
+        path_d,
+        path_t,
+        near_traj,
+        relevant,
+    ) in enumerate(rows):
+        node = hyp_nodes[k]
         hid = iri.hyp_id(k)
         yield Q(g, G.hasHypothesis, node, g)
         yield Q(node, a_, G.ObjectHypothesis, g)
-        if cand[k]:
+        if cand:
             yield Q(node, a_, G.CandidateHypothesis, g)
-        yield Q(node, G.hypId, ox.Literal(hid), g)
-        yield Q(node, prov("wasGeneratedBy"), act, g)
+        yield Q(node, G.hypId, lit(hid), g)
+        yield Q(node, p_generated, act, g)
         for m in h.support[k]:
-            yield Q(node, prov("wasDerivedFrom"), obs_nodes[m], g)
-        for ai in range(len(agent_nodes)):
-            if supported[k][ai]:
+            yield Q(node, p_derived, obs_nodes[m], g)
+        for ai, s_ in enumerate(supported):
+            if s_:
                 yield Q(node, G.provenanceAgent, agent_nodes[ai], g)
-        yield Q(node, G.objectClass, classes[int(h.class_index[k])], g)
-        x, y = h.xy[k].tolist()
-        yield Q(node, G.x, _d(x), g)
-        yield Q(node, G.y, _d(y), g)
-        yield Q(node, G.length, _d(h.size_m[k, 0]), g)
-        yield Q(node, G.width, _d(h.size_m[k, 1]), g)
-        yield Q(node, G.yaw, _d(h.yaw_rad[k]), g)
-        vx, vy = kg.velocity_mps[k].tolist()
+        yield Q(node, G.objectClass, classes[cls], g)
+        yield Q(node, G.x, lit(x), g)
+        yield Q(node, G.y, lit(y), g)
+        yield Q(node, G.length, lit(length), g)
+        yield Q(node, G.width, lit(width), g)
+        yield Q(node, G.yaw, lit(yaw), g)
         if not math.isnan(vx):
-            yield Q(node, G.vx, _d(vx), g)
-            yield Q(node, G.vy, _d(vy), g)
-        yield Q(node, G.confidence, _d(h.confidence[k]), g)
-        yield Q(node, G.uncertainty, _d(kg.uncertainty[k]), g)
-        yield Q(node, G.disagreement, _d(kg.disagreement[k]), g)
-        yield Q(node, G.spread, _d(h.spread_m[k]), g)
-        yield Q(node, G.classConflict, _d(kg.class_conflict[k]), g)
-        yield Q(node, G.freeSpaceConflict, _b(bool(kg.free_space_conflict[k])), g)
-        yield Q(node, G.relevance, _d(kg.relevance[k]), g)
-        yield Q(node, G.supportCount, _i(len(h.support[k])), g)
-        yield Q(node, G.agentCount, _i(sum(supported[k])), g)
-        yield Q(node, G.evidenceStatus, getattr(G, STATUS_TERMS[status[k]]), g)
-        yield Q(node, G.cooperativelySupported, _b(bool(kg.cooperative[k])), g)
-        yield Q(node, G.lowConflict, _b(bool(kg.low_conflict[k])), g)
+            yield Q(node, G.vx, lit(vx), g)
+            yield Q(node, G.vy, lit(vy), g)
+        yield Q(node, G.confidence, lit(conf), g)
+        yield Q(node, G.uncertainty, lit(unc), g)
+        yield Q(node, G.disagreement, lit(dis), g)
+        yield Q(node, G.spread, lit(spread), g)
+        yield Q(node, G.classConflict, lit(class_conflict), g)
+        yield Q(node, G.freeSpaceConflict, _TRUE if free_space else _FALSE, g)
+        yield Q(node, G.relevance, lit(relevance), g)
+        yield Q(node, G.supportCount, lit(len(h.support[k])), g)
+        yield Q(node, G.agentCount, lit(sum(supported)), g)
+        yield Q(node, G.evidenceStatus, status_terms[status], g)
+        yield Q(node, G.cooperativelySupported, _TRUE if coop else _FALSE, g)
+        yield Q(node, G.lowConflict, _TRUE if low_conflict else _FALSE, g)
         for ai, agent_node in enumerate(agent_nodes):
-            view = ox.NamedNode(iri.perspective_iri(sid, hid, kg.agents[ai].agent_id))
+            view = ox.NamedNode(iri.perspective_iri(sid, hid, agent_ids[ai]))
             yield Q(node, G.hasPerspective, view, g)
             yield Q(view, G.forAgent, agent_node, g)
-            yield Q(view, G.visibility, getattr(G, VISIBILITY_TERMS[vis[k][ai]]), g)
-            if vis[k][ai] == Visibility.OCCLUDED:
-                o = occl[k][ai]
+            yield Q(view, G.visibility, vis_terms[vis[ai]], g)
+            if vis[ai] == occluded:
+                o = occl[ai]
                 blocker = hyp_nodes[o] if o >= 0 else agent_nodes[-2 - o]
                 yield Q(view, G.occludedBy, blocker, g)
                 yield Q(blocker, G.occludes, node, g)
-            yield Q(view, G.distance, _d(dist[k][ai]), g)
-            yield Q(view, G.longitudinal, _d(lon[k][ai]), g)
-            yield Q(view, G.lateral, _d(lat[k][ai]), g)
-            yield Q(node, getattr(G, SECTOR_TERMS[sector[k][ai]]), agent_node, g)
-            if near[k][ai]:
+            yield Q(view, G.distance, lit(dist[ai]), g)
+            yield Q(view, G.longitudinal, lit(lon[ai]), g)
+            yield Q(view, G.lateral, lit(lat[ai]), g)
+            yield Q(node, sector_terms[sector[ai]], agent_node, g)
+            if near[ai]:
                 yield Q(node, G.near, agent_node, g)
-            if coincides[k][ai]:
+            if coincides[ai]:
                 yield Q(node, G.coincidesWith, agent_node, g)
             traj = traj_nodes[ai]
             if traj is not None:
-                yield Q(view, G.pathDistance, _d(path_d[k][ai]), g)
-                yield Q(view, G.pathTime, _d(path_t[k][ai]), g)
-                if near_traj[k][ai]:
+                yield Q(view, G.pathDistance, lit(path_d[ai]), g)
+                yield Q(view, G.pathTime, lit(path_t[ai]), g)
+                if near_traj[ai]:
                     yield Q(node, G.nearTrajectory, traj, g)
-                if relevant[k][ai]:
+                if relevant[ai]:
                     yield Q(node, G.pathRelevant, traj, g)
