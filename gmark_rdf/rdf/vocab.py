@@ -4,7 +4,7 @@ same terms as pyoxigraph nodes for the hot path.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from typing import Final
 
 import pyoxigraph as ox
@@ -145,11 +145,11 @@ G: Final = _Ox()
 RDF_TYPE_NODE: Final = ox.NamedNode(RDF_TYPE)
 
 
-@lru_cache(maxsize=None)
+@cache
 def prov(name: str) -> ox.NamedNode:
     return ox.NamedNode(PROV_NS + name)
 
 
-@lru_cache(maxsize=None)
+@cache
 def sosa(name: str) -> ox.NamedNode:
     return ox.NamedNode(SOSA_NS + name)
