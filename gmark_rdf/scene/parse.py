@@ -40,10 +40,11 @@ def _fast_validator() -> Any:
     return jsonschema_rs.validator_for(SCENE_SCHEMA)
 
 
-def _all_finite(raw: Any) -> bool:
+def _plain_json(raw: Any) -> bool:
+    """Finite numbers and encodable text only (a fast C-level check of the whole document)."""
     try:
-        json.dumps(raw, allow_nan=False)
-    except ValueError:
+        json.dumps(raw, allow_nan=False, ensure_ascii=False).encode("utf-8")
+    except (ValueError, UnicodeEncodeError):
         return False
     except TypeError:
         return True  # not JSON-shaped at all: the schema check reports it
@@ -110,19 +111,41 @@ def _schema_problem(err: ValidationError) -> Problem:
 
 
 def _non_finite(value: Any, path: list[Any]) -> Iterator[Problem]:
+    """Non-finite numbers and text that is not valid Unicode (lone surrogates), anywhere."""
     if isinstance(value, float) and not math.isfinite(value):
         yield Problem(pointer=_pointer(path), found=repr(value), expected="a finite number")
+    elif isinstance(value, str) and not _encodable(value):
+        yield Problem(
+            pointer=_pointer(path),
+            found=ascii(value)[:_MAX_FOUND_CHARS],
+            expected="valid Unicode text (no lone surrogates)",
+        )
     elif isinstance(value, dict):
         for k, v in value.items():
+            if isinstance(k, str) and not _encodable(k):
+                yield Problem(
+                    pointer=_pointer(path),
+                    found=ascii(k)[:_MAX_FOUND_CHARS],
+                    expected="field names of valid Unicode text",
+                )
+                continue
             yield from _non_finite(v, [*path, k])
     elif isinstance(value, list):
         for i, v in enumerate(value):
             yield from _non_finite(v, [*path, i])
 
 
+def _encodable(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def check_scene_json(raw: Any) -> list[Problem]:
     """Every problem of ``raw`` against the contract; an empty list means it is valid."""
-    if _all_finite(raw) and _fast_validator().is_valid(raw):
+    if _plain_json(raw) and _fast_validator().is_valid(raw):
         return _semantic_problems(raw)
     problems = list(_non_finite(raw, []))
     problems += [_schema_problem(e) for e in _validator().iter_errors(raw)]

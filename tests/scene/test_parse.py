@@ -135,3 +135,10 @@ def test_schema_is_valid_json_schema():
 
     Draft202012Validator.check_schema(scene_json_schema())
     assert scene_json_schema()["properties"]["version"] == {"const": 1}
+
+
+def test_lone_surrogates_are_refused(example):
+    example["agents"][0]["observations"][0]["obs_id"] = "bad\ud800id"
+    problems = check_scene_json(example)
+    assert [p.pointer for p in problems] == ["/agents/0/observations/0/obs_id"]
+    assert "Unicode" in problems[0].expected
