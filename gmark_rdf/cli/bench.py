@@ -4,11 +4,20 @@
     gmark bench eval --questions Q.json --answers A.jsonl [--out REPORT.json] [--kit KIT]
     gmark bench assets-import --assets NPY_DIR --out KIT.jsonl.gz [--scenes-dir DIR]
     gmark bench assets-export --kit KIT --out NPY_DIR
+    gmark bench make --kit KIT --profile realistic|oracle [--rules official|corrected]
+                     [--seed S] [--history H] --out DIR
+    gmark bench run --bench DIR --method gmark|ego-only|late-fusion|flat [...] [--out DIR]
 
 ``eval`` prints one table line per node and, with ``--out``, writes the JSON report. The NQ9
 collision rate needs the ground-truth boxes of future frames: questions written by
 ``bench questions`` carry them (``gmark_future_gt_boxes_bev``); for other question files pass
 ``--kit``; without either the collision keys are left out of the report.
+
+``make`` writes scene JSON files, questions and a manifest (``gmark_rdf.bench.make``); ``run``
+answers every question with each method given (``gmark_rdf.bench.run``), writes
+``answers_<method>.jsonl`` (record + ``outputs``), ``report_<method>.json`` and
+``results.md`` / ``results.json`` (our rows beside the published ones) into ``--out``
+(default: the bench folder), and prints the Markdown table.
 """
 
 from __future__ import annotations
@@ -21,11 +30,22 @@ from collections import Counter
 from pathlib import Path
 
 from gmark_rdf.bench.assets import load_v2vgot_assets, save_v2vgot_assets, to_scene_dict
+from gmark_rdf.bench.baselines import METHODS
 from gmark_rdf.bench.evaluate import evaluate, format_report_table
 from gmark_rdf.bench.generate import generate_question_set
 from gmark_rdf.bench.kit import load_kit_frames
-from gmark_rdf.bench.records import load_answers, load_questions, save_questions
+from gmark_rdf.bench.make import make_benchmark
+from gmark_rdf.bench.records import load_answers, load_questions, save_answers, save_questions
 from gmark_rdf.bench.rules import RULE_SETS
+from gmark_rdf.bench.run import (
+    compute_table_values,
+    format_results_markdown,
+    load_manifest,
+    results_json,
+    run_benchmark,
+    run_label,
+)
+from gmark_rdf.sim.detection import PROFILES
 
 
 def _questions(args: argparse.Namespace) -> int:
@@ -75,6 +95,44 @@ def _assets_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _make(args: argparse.Namespace) -> int:
+    manifest = make_benchmark(
+        args.kit,
+        args.out,
+        profile=args.profile,
+        rules=args.rules,
+        seed=args.seed,
+        history=args.history,
+    )
+    print(json.dumps({"out": str(args.out), **manifest["counts"]}, indent=2))
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    out = args.out or args.bench
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = load_manifest(args.bench)
+    runs = []
+    for method in args.method:
+        run = run_benchmark(args.bench, method)
+        save_answers(run.records, run.outputs, out / f"answers_{method}.jsonl")
+        (out / f"report_{method}.json").write_text(
+            json.dumps(run.report.to_dict(), indent=2), encoding="utf-8"
+        )
+        print(f"{method}: {run.wall_s:.1f} s", file=sys.stderr)
+        print(format_report_table(run.report), file=sys.stderr)
+        runs.append(run)
+    table = format_results_markdown(
+        [(run_label(r.method, manifest), compute_table_values(r.report)) for r in runs]
+    )
+    (out / "results.md").write_text(table, encoding="utf-8")
+    (out / "results.json").write_text(
+        json.dumps(results_json(runs, manifest), indent=2), encoding="utf-8"
+    )
+    print(table)
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     bench = subparsers.add_parser("bench", help="V2V-GoT-QA questions, evaluation and assets")
     sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
@@ -102,6 +160,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     x.add_argument("--kit", required=True, type=Path)
     x.add_argument("--out", required=True, type=Path)
     x.set_defaults(handler=_assets_export)
+
+    m = sub.add_parser("make", help="kit -> scene JSON files + questions + manifest")
+    m.add_argument("--kit", required=True, type=Path, help="one kit split file (.jsonl.gz)")
+    m.add_argument("--profile", choices=sorted(PROFILES), default="realistic")
+    m.add_argument("--rules", choices=sorted(RULE_SETS), default="official")
+    m.add_argument("--seed", type=int, default=0, help="seed of the detection model")
+    m.add_argument("--history", type=int, default=5, help="earlier frames per scene (10 Hz)")
+    m.add_argument("--out", required=True, type=Path)
+    m.set_defaults(handler=_make)
+
+    r = sub.add_parser("run", help="answer and score a bench folder with one or more methods")
+    r.add_argument("--bench", required=True, type=Path, help="folder written by bench make")
+    r.add_argument("--method", required=True, nargs="+", choices=METHODS)
+    r.add_argument("--out", type=Path, help="folder for answers and results (default: --bench)")
+    r.set_defaults(handler=_run)
 
 
 if __name__ == "__main__":  # pragma: no cover

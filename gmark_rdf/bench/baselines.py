@@ -1,0 +1,233 @@
+"""Methods compared by ``gmark bench run``: what each one is allowed to know, on the same inputs.
+
+Every method starts from the same scene JSON (``bench make``) and the same question text, and
+answers all nine nodes with the same heads (``gmark_rdf.heads``); they differ only in the object
+evidence they build. Common input preparation (``prepare_scene``), applied to all of them:
+
+* **latency compensation**: a partner's message is stamped older than the scene (the simulator's
+  100 ms latency); its observations are moved by their reported velocity times the age, its pose
+  by its own velocity, and its plan is re-sampled to the scene's time grid (the receiver knows
+  the message time stamp; nothing of the ground truth is used);
+* **the question is authoritative** for the asker: its location (``I am CAV_1 at L``) replaces
+  the reported pose position and the plan it states (TE6), when it states one, replaces the
+  asker's planned trajectory (they agree up to rounding for CAV_EGO, and up to the latency
+  re-sampling for CAV_1).
+
+Methods:
+
+* ``gmark`` — the provenance-aware KG of the core (``build_kg``: class-gated association,
+  per-agent visibility, track-history motion cues); Q1–Q4 by the core KG head
+  (``heads.retrieval.answer_from_kg``), Q5–Q9 by the deterministic heads over its hypotheses.
+* ``ego-only`` — no cooperation: every observation not made by the asker (current frame and
+  history) is dropped before the KG is built; the other CAV's pose and plan stay known (V2V
+  intent sharing, and the NQ6 question states them anyway). What the asker alone could know.
+* ``late-fusion`` — a flat fused object list: the agents' detections are merged by the same
+  class gate and greedy one-to-one rule (``kg.associate``: confidence-weighted position,
+  noisy-or confidence, weighted reported velocity), then provenance, per-agent visibility and
+  track history are thrown away. Q1/Q3 then need a visibility proxy: an object counts as
+  visible to the asker iff it is inside the asker's sensor range and no nearer fused box
+  shadows it from the asker's position (line of sight over the fused list). Same geometric
+  rules for Q1–Q4 (``heads.objects.answer_retrieval_from_table``) and the same Q5–Q9 heads.
+* ``flat`` — unstructured object-level features: every detection is its own object, no
+  association; each keeps the features it carries (its source CAV, confidence, box, reported
+  velocity, and its own tracker's history). Visible iff the asker made the detection. An object
+  seen by both CAVs appears twice (once visible, once not) — the cost of having no association.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gmark_rdf.heads.objects import ASKER_BODY_M, ObjectTable, cav_states_from_agents, table_from_kg
+from gmark_rdf.kg import build_kg
+from gmark_rdf.kg.associate import associate
+from gmark_rdf.kg.evidence import build_local_evidence
+from gmark_rdf.kg.geometry import compute_box_corners, compute_shadowing
+from gmark_rdf.kg.model import EnrichedKG
+from gmark_rdf.scene import parse_scene
+from gmark_rdf.scene.model import FloatArray, Scene
+
+RawScene = dict[str, Any]  # scene JSON at the boundary (SCENE_FORMAT.md)
+METHODS: tuple[str, ...] = ("gmark", "ego-only", "late-fusion", "flat")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MethodView:
+    """What a method built for one (scene, asker): the object table, and the KG if it has one."""
+
+    table: ObjectTable
+    kg: EnrichedKG | None
+
+
+# --- input preparation ----------------------------------------------------------------------
+
+
+def _resample_plan(agent: RawScene, age_s: float) -> None:
+    plan = agent.get("planned_trajectory")
+    if not plan:
+        return
+    dt = float(agent.get("trajectory_dt_s", 0.5))
+    pose = agent["pose"]
+    pts = np.vstack([[pose["x_m"], pose["y_m"]], np.asarray(plan, np.float64)])
+    times = dt * np.arange(len(pts)) - age_s  # relative to the scene time
+    want = dt * np.arange(1, len(plan) + 1)
+    if len(pts) >= 2:  # extrapolate the last segment for the final waypoints
+        slope = (pts[-1] - pts[-2]) / dt
+        pts = np.vstack([pts, pts[-1] + slope * (want[-1] - times[-1] + dt)])
+        times = np.append(times, want[-1] + dt)
+    agent["planned_trajectory"] = [
+        [float(np.interp(t, times, pts[:, 0])), float(np.interp(t, times, pts[:, 1]))] for t in want
+    ]
+
+
+def _compensate_latency(agent: RawScene, scene_t_s: float) -> None:
+    age = scene_t_s - float(agent.get("timestamp_s", scene_t_s))
+    if age <= 0:
+        return
+    _resample_plan(agent, age)
+    v = agent.get("velocity_mps")
+    if v:
+        agent["pose"]["x_m"] += v[0] * age
+        agent["pose"]["y_m"] += v[1] * age
+    for o in agent.get("observations", []):
+        ov = o.get("velocity_mps")
+        if ov:
+            o["x_m"] += ov[0] * age
+            o["y_m"] += ov[1] * age
+    agent["timestamp_s"] = scene_t_s
+
+
+def prepare_scene(
+    raw: RawScene,
+    *,
+    asker_id: str,
+    asker_xy: tuple[float, float] | None = None,
+    asker_plan: FloatArray | None = None,
+    drop_others: bool = False,
+) -> RawScene:
+    """A copy of ``raw`` prepared for one question (see the module docstring)."""
+    out = copy.deepcopy(raw)
+    frames = [out, *out.get("history", [])]
+    for frame in frames:
+        for agent in frame["agents"]:
+            _compensate_latency(agent, float(frame["timestamp_s"]))
+            if drop_others and agent["agent_id"] != asker_id:
+                agent["observations"] = []
+    for agent in out["agents"]:
+        if agent["agent_id"] != asker_id:
+            continue
+        if asker_xy is not None:
+            agent["pose"]["x_m"], agent["pose"]["y_m"] = float(asker_xy[0]), float(asker_xy[1])
+        if asker_plan is not None:
+            agent["planned_trajectory"] = [[float(x), float(y)] for x, y in asker_plan]
+            agent["trajectory_dt_s"] = 0.5
+    return out
+
+
+# --- methods --------------------------------------------------------------------------------
+
+
+def _gmark(scene: Scene, asker_id: str) -> MethodView:
+    kg = build_kg(scene)
+    return MethodView(table=table_from_kg(kg, asker_id), kg=kg)
+
+
+def _line_of_sight(
+    asker_xy: FloatArray, range_m: float, xy: FloatArray, size: FloatArray, yaw: FloatArray
+) -> np.ndarray:
+    """(N,) in range and not shadowed by a nearer box (the late-fusion visibility proxy)."""
+    n = len(xy)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    dist = np.linalg.norm(xy - asker_xy, axis=1)
+    corners = compute_box_corners(xy, size[:, 0], size[:, 1], yaw)
+    shadow = compute_shadowing(asker_xy, corners, xy, xy, dist >= ASKER_BODY_M)
+    shadow[np.arange(n), np.arange(n)] = np.inf
+    return (dist <= range_m) & ~np.isfinite(shadow).any(axis=1)
+
+
+def _kg_free_table(scene: Scene, asker_id: str, *, fuse: bool) -> ObjectTable:
+    ev = build_local_evidence(scene)
+    cavs = cav_states_from_agents(scene.agents)
+    a = next(i for i, s in enumerate(cavs) if s.agent_id == asker_id)
+    asker = cavs[a]
+    others = tuple(s for i, s in enumerate(cavs) if i != a)
+    if fuse:
+        h = associate(ev)
+        xy, size, yaw, conf = h.xy, h.size_m, h.yaw_rad, h.confidence
+        vel = np.full((len(h), 2), np.nan)
+        for k, members in enumerate(h.support):
+            rep = [m for m in members if np.isfinite(ev.velocity_mps[m, 0])]
+            if rep:
+                w = np.maximum(ev.confidence[rep], 1e-6)
+                vel[k] = (w / w.sum()) @ ev.velocity_mps[rep]
+        visible = _line_of_sight(asker.xy, asker.sensor_range_m, xy, size, yaw)
+        history: tuple[FloatArray, ...] = tuple(np.empty((0, 3)) for _ in range(len(h)))
+    else:
+        xy, size, yaw, conf, vel = ev.xy, ev.size_m, ev.yaw_rad, ev.confidence, ev.velocity_mps
+        visible = np.array([o.agent_id == asker_id for o in ev.observations], dtype=bool)
+        history = _own_tracks(scene)
+    return ObjectTable(
+        asker=asker,
+        others=others,
+        xy=xy,
+        velocity_mps=vel,
+        size_m=size,
+        yaw_rad=yaw,
+        confidence=conf,
+        visible=visible.reshape(-1),
+        history=history,
+        t_s=scene.timestamp_s,
+    )
+
+
+def _own_tracks(scene: Scene) -> tuple[FloatArray, ...]:
+    """Per current detection, its own tracker's earlier positions (no cross-agent association)."""
+    tracks: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
+    for frame in scene.history:
+        for agent in frame.agents:
+            for o in agent.observations:
+                if o.track_id is not None:
+                    tracks.setdefault((agent.agent_id, o.track_id), []).append(
+                        (frame.timestamp_s, o.x_m, o.y_m)
+                    )
+    return tuple(
+        np.array(tracks[(o.agent_id, o.track_id)]).reshape(-1, 3)
+        if o.track_id is not None and (o.agent_id, o.track_id) in tracks
+        else np.empty((0, 3))
+        for o in scene.observations
+    )
+
+
+BUILDERS: dict[str, Callable[[Scene, str], MethodView]] = {
+    "gmark": _gmark,
+    "ego-only": _gmark,
+    "late-fusion": lambda s, a: MethodView(table=_kg_free_table(s, a, fuse=True), kg=None),
+    "flat": lambda s, a: MethodView(table=_kg_free_table(s, a, fuse=False), kg=None),
+}
+
+
+def build_method_view(
+    raw: RawScene,
+    method: str,
+    *,
+    asker_id: str,
+    asker_xy: tuple[float, float] | None = None,
+    asker_plan: FloatArray | None = None,
+) -> MethodView:
+    """The method's evidence for one question (``method`` in :data:`METHODS`)."""
+    if method not in BUILDERS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    prepared = prepare_scene(
+        raw,
+        asker_id=asker_id,
+        asker_xy=asker_xy,
+        asker_plan=asker_plan,
+        drop_others=method == "ego-only",
+    )
+    return BUILDERS[method](parse_scene(prepared), asker_id)

@@ -1,0 +1,131 @@
+"""NQ6 head: where the other CAV goes (its shared plan) and whether it is notable to the asker.
+
+The question's context gives the other CAV's location and 6-waypoint plan (``CAV_k is at L. Its
+planned future trajectory is TE6. Notable object context: <predicted NQ4>``). The answer
+repeats the location, the official action classifier on the plan (interpolated linearly to
+0.1 s steps from the location), and the plan's 3 s waypoint. Notability, configurable:
+
+* ``rule="position"`` (default): the notable-object rule of Q4 run over the asker's object table
+  with the other CAV added at its stated location (objects within ``cav_match_m`` of it are that
+  CAV): it is notable iff it lies within ``radius_m`` of the asker's planned path, not behind the
+  asker, and ranks among the 3 objects nearest to the path. This is how the benchmark defines
+  the label (the CAV's *current* box among the asker's notable objects, BENCHMARK.md §4).
+* ``rule="context"``: notable iff the predicted NQ4 answer in the context lists an object within
+  ``cav_match_m`` of the CAV's location (the graph-of-thoughts reading).
+* ``rule="plan"``: notable iff the CAV's planned positions come within ``radius_m`` of the
+  asker's planned positions at the same times (0.5 … 3 s) — a plan-versus-plan conflict test;
+  it does not match the benchmark's label definition and is offered for comparison.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from gmark_rdf.bench.geometry import compute_action
+from gmark_rdf.heads.motion import answer_part, compute_plan_future, context_of
+from gmark_rdf.heads.objects import CavState, ObjectTable, compute_notable_rows
+from gmark_rdf.heads.retrieval import RetrievalConfig
+from gmark_rdf.qa import text as T
+
+_PHRASE_RE = re.compile(
+    r"(CAV_EGO|CAV_1) is at \(([-\d.eE+]+),([-\d.eE+]+)\)\. Its planned future trajectory is "
+    r"(\[[^\]]*\])"
+)
+_NAME_TO_ASKER = {"CAV_EGO": "ego", "CAV_1": "1"}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class NotabilityConfig:
+    rule: Literal["position", "context", "plan"] = "position"
+    cav_match_m: float = 2.0
+    retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
+
+    def __post_init__(self) -> None:
+        if self.rule not in ("position", "context", "plan"):
+            raise ValueError(f"rule must be position, context or plan; got {self.rule!r}")
+        if not self.cav_match_m > 0:
+            raise ValueError("cav_match_m must be > 0 metres")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class OtherCav:
+    """The other CAV as the NQ6 question states it."""
+
+    name: str  # "ego" or "1" (``qa.text.CAV_NAMES`` keys)
+    xy: np.ndarray  # (2,)
+    plan_xy: np.ndarray  # (6, 2) at 0.5 s steps
+
+
+def parse_other_cav(question: str) -> OtherCav | None:
+    m = _PHRASE_RE.search(context_of(question))
+    if m is None:
+        return None
+    plan, _ = T.parse_trajectory(m.group(4), 6)
+    return OtherCav(
+        name=_NAME_TO_ASKER[m.group(1)],
+        xy=np.array([float(m.group(2)), float(m.group(3))]),
+        plan_xy=plan,
+    )
+
+
+def compute_is_notable(
+    table: ObjectTable, other: OtherCav, question: str, cfg: NotabilityConfig
+) -> bool:
+    if cfg.rule == "context":
+        ctx = answer_part(context_of(question).split("Notable object context: ", 1)[-1])
+        locs = [o.location for o in T.parse_answer_objects(ctx, with_future=False)]
+        return any(float(np.hypot(*(np.asarray(p) - other.xy))) < cfg.cav_match_m for p in locs)
+    if cfg.rule == "plan":
+        a = table.asker
+        n = min(len(a.plan_xy), len(other.plan_xy))
+        if n == 0:
+            return False
+        gap = np.linalg.norm(a.plan_xy[:n] - other.plan_xy[:n], axis=1)
+        return bool(gap.min() < cfg.retrieval.radius_m)
+    keep = np.linalg.norm(table.xy - other.xy, axis=1) >= cfg.cav_match_m
+    n = int(keep.sum())
+    with_cav = replace(
+        table,
+        xy=np.vstack([table.xy[keep], other.xy]),
+        velocity_mps=np.vstack([table.velocity_mps[keep], [[np.nan, np.nan]]]),
+        size_m=np.vstack([table.size_m[keep], [[4.6, 1.9]]]),
+        yaw_rad=np.append(table.yaw_rad[keep], 0.0),
+        confidence=np.append(table.confidence[keep], 1.0),
+        visible=np.append(table.visible[keep], True),
+        history=(*(h for h, k in zip(table.history, keep, strict=True) if k), np.empty((0, 3))),
+        labels=(),
+    )
+    return n in compute_notable_rows(with_cav, cfg.retrieval)
+
+
+def answer_nq6(table: ObjectTable, question: str, cfg: NotabilityConfig | None = None) -> str:
+    """NQ6 answer (see the module docstring); without a parsable context, the table's other CAV."""
+    cfg = cfg or NotabilityConfig()
+    other = parse_other_cav(question)
+    if other is None:
+        if not table.others:
+            return ""
+        cav = table.others[0]
+        other = OtherCav(
+            name="1" if table.asker.agent_id == "ego" else "ego", xy=cav.xy, plan_xy=cav.plan_xy
+        )
+    cav_state = CavState(
+        agent_id=other.name,
+        xy=other.xy,
+        yaw_rad=0.0,
+        plan_xy=other.plan_xy,
+        plan_dt_s=0.5,
+        sensor_range_m=0.0,
+    )
+    fut = compute_plan_future(cav_state)
+    return T.answer_nq6(
+        other_cav=other.name,
+        location=(float(other.xy[0]), float(other.xy[1])),
+        action=compute_action(other.xy, fut),
+        future=(float(fut[-1, 0]), float(fut[-1, 1])),
+        is_notable=compute_is_notable(table, other, question, cfg),
+    )
