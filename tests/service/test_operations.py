@@ -92,3 +92,23 @@ def test_cors_is_off_by_default_and_on_when_configured() -> None:
     with TestClient(create_app(Settings(memory=True, cors_origins=["https://ui.example"]))) as c:
         r = c.get("/healthz", headers=headers)
         assert r.headers["access-control-allow-origin"] == "https://ui.example"
+
+
+def test_a_non_conforming_report_maps_to_422_with_the_report() -> None:
+    import json as _json
+
+    from gmark_rdf.pipeline import build_scene_graph
+    from gmark_rdf.rdf.shacl import validate_quads
+    from gmark_rdf.service.operations import ValidationFailedError
+    from gmark_rdf.service.problems import error_response
+
+    sg = build_scene_graph(make_scene("broken", objects=3))
+    attributed = "http://www.w3.org/ns/prov#wasAttributedTo"
+    report = validate_quads([q for q in sg.quads if q.predicate.value != attributed]).to_dict()
+    assert report["conforms"] is False
+    resp = error_response(ValidationFailedError("broken", report), retry_after_s=5)
+    body = _json.loads(bytes(resp.body))
+    assert resp.status_code == 422 and resp.media_type == "application/problem+json"
+    assert body["type"].endswith("/scene-invalid")
+    assert body["validation"]["violation_count"] == len(report["violations"]) > 0
+    assert len(body["problems"]) == min(50, len(report["violations"]))
