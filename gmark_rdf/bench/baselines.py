@@ -43,11 +43,17 @@ from typing import Any
 
 import numpy as np
 
-from gmark_rdf.heads.objects import ASKER_BODY_M, ObjectTable, cav_states_from_agents, table_from_kg
+from gmark_rdf.heads.objects import (
+    ASKER_BODY_M,
+    ObjectTable,
+    cav_states_from_agents,
+    compute_shadow_from,
+    table_from_kg,
+)
 from gmark_rdf.kg import build_kg
 from gmark_rdf.kg.associate import associate
 from gmark_rdf.kg.evidence import build_local_evidence
-from gmark_rdf.kg.geometry import compute_box_corners, compute_shadowing
+from gmark_rdf.kg.geometry import compute_box_corners
 from gmark_rdf.kg.model import EnrichedKG
 from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.model import FloatArray, Scene
@@ -146,8 +152,7 @@ def _line_of_sight(
         return np.zeros(0, dtype=bool)
     dist = np.linalg.norm(xy - asker_xy, axis=1)
     corners = compute_box_corners(xy, size[:, 0], size[:, 1], yaw)
-    shadow = compute_shadowing(asker_xy, corners, xy, xy, dist >= ASKER_BODY_M)
-    shadow[np.arange(n), np.arange(n)] = np.inf
+    shadow = compute_shadow_from(asker_xy, corners, xy, dist >= ASKER_BODY_M)
     return (dist <= range_m) & ~np.isfinite(shadow).any(axis=1)
 
 
