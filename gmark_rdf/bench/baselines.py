@@ -153,7 +153,8 @@ def _line_of_sight(
     dist = np.linalg.norm(xy - asker_xy, axis=1)
     corners = compute_box_corners(xy, size[:, 0], size[:, 1], yaw)
     shadow = compute_shadow_from(asker_xy, corners, xy, dist >= ASKER_BODY_M)
-    return (dist <= range_m) & ~np.isfinite(shadow).any(axis=1)
+    seen: np.ndarray = (dist <= range_m) & ~np.isfinite(shadow).any(axis=1)
+    return seen
 
 
 def _kg_free_table(scene: Scene, asker_id: str, *, fuse: bool) -> ObjectTable:

@@ -124,8 +124,9 @@ def _with_question_plan(record: QARecord) -> QARecord:
     """NQ8's context phrase names the asker's plan: take it from the question text itself."""
     if record.node != 8:
         return record
-    m = control._TE6_RE.search(record.question)
-    return replace(record, future_trajectory_str_in_ego=m.group(1) if m else "")
+    return replace(
+        record, future_trajectory_str_in_ego=control.find_plan_text(record.question) or ""
+    )
 
 
 def answer_frame(

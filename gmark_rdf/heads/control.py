@@ -37,12 +37,19 @@ def parse_asker_location(question: str) -> tuple[float, float] | None:
     return (float(m.group(2)), float(m.group(3))) if m else None
 
 
-def parse_asker_plan(question: str) -> FloatArray | None:
-    """(6, 2) the asker's planned waypoints the question states (body or context phrase)."""
+def find_plan_text(question: str) -> str | None:
+    """The ``[(x,y),…]`` text of the asker's plan the question states (body or context
+    phrase: ``… my planned future trajectory [is] TE6``), if any."""
     m = _TE6_RE.search(question)
-    if m is None:
+    return m.group(1) if m else None
+
+
+def parse_asker_plan(question: str) -> FloatArray | None:
+    """(6, 2) the asker's planned waypoints the question states, if it states them."""
+    text = find_plan_text(question)
+    if text is None:
         return None
-    plan, ok = T.parse_trajectory(m.group(1), 6)
+    plan, ok = T.parse_trajectory(text, 6)
     return plan if ok else None
 
 

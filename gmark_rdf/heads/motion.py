@@ -237,4 +237,6 @@ def answer_nq7(table: ObjectTable, question: str, cfg: MotionConfig | None = Non
 
 def _line30(start: tuple[float, float], end: tuple[float, float]) -> FloatArray:
     f = np.arange(1, HORIZON_STEPS + 1)[:, None] / HORIZON_STEPS
-    return np.asarray(start)[None] + f * (np.asarray(end) - np.asarray(start))[None]
+    a, b = np.asarray(start, np.float64), np.asarray(end, np.float64)
+    out: FloatArray = a[None] + f * (b - a)[None]
+    return out

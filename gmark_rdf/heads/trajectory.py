@@ -131,4 +131,4 @@ def answer_nq9(
         plan = np.vstack([plan, np.repeat(plan[-1:], 6 - len(plan), axis=0)])
     now, at_wp = compute_table_obstacles(table, motion, cfg.min_confidence)
     adjusted, _ = compute_gap_plan(table.asker.xy, plan[:6], now, at_wp, cfg)
-    return T.answer_nq9(adjusted)
+    return T.answer_nq9(adjusted.tolist())
