@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
+from gmark_rdf.rdf.shacl import resolve_engine
 from gmark_rdf.rdf.store import OxigraphStore, SceneStore
 from gmark_rdf.service import problems, routes_kg, routes_ops, routes_sparql
 from gmark_rdf.service.metrics import Metrics, MetricsMiddleware
@@ -44,7 +45,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         pool = ProcessPoolExecutor(settings.validation_processes,
                                    mp_context=multiprocessing.get_context("spawn")) \
             if settings.validation_processes else None
-        service = SceneService(store, flush, pool)
+        service = SceneService(store, flush, pool,
+                               validation_engine=resolve_engine(settings.validation_engine))
         app.state.service = service
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,

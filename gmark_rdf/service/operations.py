@@ -18,9 +18,9 @@ import pyoxigraph as ox
 
 from gmark_rdf.errors import InputError, NotFoundError, Problem
 from gmark_rdf.heads.retrieval import TASKS, answer_from_store
-from gmark_rdf.pipeline import SceneGraph, build_scene_graph, validate_scene_graph
+from gmark_rdf.pipeline import SceneGraph, build_scene_graph
 from gmark_rdf.rdf import iri
-from gmark_rdf.rdf.shacl import Level, ValidationReport, validate_quads
+from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import SceneStore, serialize_quads
 
@@ -47,10 +47,17 @@ class ValidationFailedError(InputError):
         self.report = report
 
 
-def validate_raw(raw: Any, level: Level) -> tuple[dict[str, Any], float]:
+def validate_timed(sg: SceneGraph, level: Level, engine: str) -> tuple[dict[str, Any], float]:
+    """SHACL report (as a dict) of a built scene and its time (ms)."""
+    t0 = time.perf_counter()
+    report = validate_quads(sg.quads, level, engine=engine)
+    return report.to_dict(), (time.perf_counter() - t0) * 1e3
+
+
+def validate_raw(raw: Any, level: Level, engine: str = "pyshacl"
+                 ) -> tuple[dict[str, Any], float]:
     """SHACL report (as a dict) of a scene JSON and its time (ms); runs in a worker process."""
-    report, ms = validate_scene_graph(build_scene_graph(raw), level)
-    return report.to_dict(), ms
+    return validate_timed(build_scene_graph(raw), level, engine)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -114,11 +121,14 @@ class GroupFlusher:
 class SceneService:
     """The service's operations on one store. Writes to one scene id are serialized (striped
     locks), writes to different scenes run in parallel; with a ``flush`` function, a write is
-    acknowledged only after a (grouped) flush covering it."""
+    acknowledged only after a (grouped) flush covering it. Ingest validation runs with
+    ``validation_engine`` (see :mod:`gmark_rdf.rdf.shacl`; resolve ``"auto"`` before)."""
 
     def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None,
-                 validation_pool: Executor | None = None) -> None:
+                 validation_pool: Executor | None = None, *,
+                 validation_engine: Engine = "pyshacl") -> None:
         self.store = store
+        self.validation_engine: Engine = validation_engine
         self._validation_pool = validation_pool
         self._flusher = GroupFlusher(flush) if flush is not None else None
         self._write_locks = tuple(threading.Lock() for _ in range(64))
@@ -155,7 +165,8 @@ class SceneService:
             if not report["conforms"]:
                 self._count("invalid")
                 raise ValidationFailedError(sg.scene.scene_id, report)
-            validation = {"conforms": True, "level": report["level"], "violation_count": 0}
+            validation = {"conforms": True, "level": report["level"], "violation_count": 0,
+                          "engine": self.validation_engine}
         sid = sg.scene.scene_id
         asker = opts.asker or sg.scene.ego.agent_id
         if opts.asker is not None and opts.asker not in {a.agent_id for a in sg.scene.agents}:
@@ -178,9 +189,9 @@ class SceneService:
     def _validate(self, raw: Any, sg: SceneGraph, level: Level) -> tuple[dict[str, Any], float]:
         """pyshacl holds the GIL: with a process pool, validation runs there (in parallel)."""
         if self._validation_pool is None:
-            report, ms = validate_scene_graph(sg, level)
-            return report.to_dict(), ms
-        return self._validation_pool.submit(validate_raw, raw, level).result()
+            return validate_timed(sg, level, self.validation_engine)
+        return self._validation_pool.submit(validate_raw, raw, level,
+                                            self.validation_engine).result()
 
     def delete(self, scene_id: str) -> None:
         with self._lock_for(scene_id):

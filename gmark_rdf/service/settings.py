@@ -37,6 +37,10 @@ class Settings(BaseSettings):
     validate_default: bool = True  # POST /kg validates unless ?validate=false
     validation_level: Literal["core", "full"] = "core"
     validation_processes: int = Field(default=0, ge=0)  # >0: run POST /kg SHACL in a process pool
+    # SHACL engine of POST /kg: "auto" = the fastest installed one (the Rust `shacl` package,
+    # then `pyshacl-turbo`), else pyshacl (the reference). A named engine must be installed
+    # (startup fails otherwise). GET /kg/{id}/validation always uses pyshacl, the reference.
+    validation_engine: Literal["auto", "pyshacl", "shacl", "pyshacl-turbo"] = "auto"
     max_page: int = Field(default=1000, ge=1)  # GET /kg page size cap
     cors_origins: list[str] = Field(default_factory=list)  # CORS off unless listed
 

@@ -15,6 +15,7 @@ from fastapi.testclient import TestClient
 from gmark_rdf.heads.retrieval import answer_from_kg
 from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.shacl import resolve_engine
 
 from .scenes import make_scene
 
@@ -47,7 +48,8 @@ def test_post_stores_and_reports(client: TestClient) -> None:
     assert r.headers["location"] == "/kg/town/01:a"
     body = r.json()
     assert body["counts"] == expected
-    assert body["validation"] == {"conforms": True, "level": "core", "violation_count": 0}
+    assert body["validation"] == {"conforms": True, "level": "core", "violation_count": 0,
+                                  "engine": resolve_engine("auto")}
     assert body["replaced"] is False
     assert "validate_ms" in body["timings_ms"]
     assert nt_count(client, "town/01:a") == expected["triples"]

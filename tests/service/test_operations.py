@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from gmark_rdf.rdf.shacl import available_engines, resolve_engine
 from gmark_rdf.service import Settings, create_app
 from gmark_rdf.service.operations import GroupFlusher
 
@@ -79,7 +80,8 @@ def test_validation_in_a_process_pool() -> None:
     with TestClient(create_app(Settings(memory=True, validation_processes=1))) as c:
         r = c.post("/kg", json=make_scene("pool", objects=4))
         assert r.status_code == 201
-        assert r.json()["validation"] == {"conforms": True, "level": "core", "violation_count": 0}
+        assert r.json()["validation"] == {"conforms": True, "level": "core", "violation_count": 0,
+                                          "engine": resolve_engine("auto")}
         bad: dict[str, Any] = make_scene("pool2")
         bad["agents"][1]["role"] = "ego"
         assert c.post("/kg", json=bad).status_code == 422
@@ -112,3 +114,53 @@ def test_a_non_conforming_report_maps_to_422_with_the_report() -> None:
     assert body["type"].endswith("/scene-invalid")
     assert body["validation"]["violation_count"] == len(report["violations"]) > 0
     assert len(body["problems"]) == min(50, len(report["violations"]))
+
+
+def test_ingest_engine_setting_default_env_and_response(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert Settings().validation_engine == "auto"
+    monkeypatch.setenv("GMARK_VALIDATION_ENGINE", "pyshacl")
+    assert Settings().validation_engine == "pyshacl"
+    monkeypatch.setenv("GMARK_VALIDATION_ENGINE", "no-such-engine")
+    with pytest.raises(ValueError, match="validation_engine"):
+        Settings()
+    monkeypatch.delenv("GMARK_VALIDATION_ENGINE")
+    for engine in ("auto", "pyshacl"):
+        with TestClient(create_app(Settings(memory=True, validation_engine=engine))) as c:
+            r = c.post("/kg", json=make_scene(f"engine/{engine}", objects=4))
+            assert r.status_code == 201, r.text
+            assert r.json()["validation"]["engine"] == resolve_engine(engine)
+            assert r.json()["timings_ms"]["validate_ms"] > 0
+
+
+@pytest.mark.parametrize("engine", available_engines())
+def test_ingest_rejects_a_broken_graph_with_every_engine(engine: str,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """The graph (not the JSON) breaks a shape: the ingest's engine must catch it, store
+    nothing, and report the same violations as pyshacl."""
+    import dataclasses
+
+    from gmark_rdf.pipeline import build_scene_graph
+    from gmark_rdf.rdf.shacl import validate_quads
+    from gmark_rdf.rdf.store import OxigraphStore
+    from gmark_rdf.service import operations
+    from gmark_rdf.service.operations import IngestOptions, SceneService, ValidationFailedError
+
+    attributed = "http://www.w3.org/ns/prov#wasAttributedTo"
+
+    def broken_build(raw: Any) -> Any:
+        sg = build_scene_graph(raw)
+        return dataclasses.replace(sg, quads=[q for q in sg.quads
+                                              if q.predicate.value != attributed])
+
+    monkeypatch.setattr(operations, "build_scene_graph", broken_build)
+    service = SceneService(OxigraphStore(), validation_engine=engine)  # type: ignore[arg-type]
+    with pytest.raises(ValidationFailedError) as err:
+        service.ingest(make_scene("broken", objects=3), IngestOptions())
+    reference = validate_quads(broken_build(make_scene("broken", objects=3)).quads)
+    got = err.value.report["violations"]
+    assert len(got) == len(reference.violations) > 0
+    assert sorted(v["focus"] for v in got) == sorted(v.focus for v in reference.violations)
+    simple = "http://www.w3.org/ns/prov#wasAttributedTo"  # the detections' own shape
+    assert {v["focus"] for v in got if v["path"] == simple} == {
+        v.focus for v in reference.violations if v.path == simple} != set()
+    assert service.store.scene_ids() == [] and service.ingest_counts["invalid"] == 1
