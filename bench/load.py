@@ -5,6 +5,7 @@ Starts its own ``gmark serve --data <tmp>`` on 127.0.0.1 (free port), runs three
 with the triple count it was acknowledged with, and prints a JSON report.
 
     python bench/load.py --scenes 1000 --clients 8 --objects 8
+    python bench/load.py --validate-engine pyshacl   # the reference engine, for comparison
 
 Phases: (1) POST /kg?validate=false, (2) POST /kg (core SHACL validation), (3) a mix of
 GET /kg/{id}/answers/{q1..q4} and SPARQL SELECTs on /sparql. Loopback only, bounded by
@@ -144,7 +145,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clients", type=int, default=8, help="concurrent client threads")
     ap.add_argument("--requests", type=int, default=2000, help="requests in the query phase")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--validate-engine", default=None,
+                    choices=("auto", "pyshacl", "shacl", "pyshacl-turbo"),
+                    help="SHACL engine of the server's ingest validation "
+                         "(GMARK_VALIDATION_ENGINE; default: the server's, auto)")
+    ap.add_argument("--no-queries", action="store_true", help="skip the answers/SPARQL phase")
     args = ap.parse_args(argv)
+    env = dict(os.environ)
+    if args.validate_engine:
+        env["GMARK_VALIDATION_ENGINE"] = args.validate_engine
+    load_before = os.getloadavg()
+    engine_used: str | None = None
 
     port = free_port()
     base = f"http://127.0.0.1:{port}"
@@ -152,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     ack_lock = threading.Lock()
     with tempfile.TemporaryDirectory(prefix="gmark-load-") as tmp:
         proc = subprocess.Popen([sys.executable, "-m", "gmark_rdf.cli.main", "serve", "--data",
-                                 str(Path(tmp) / "store"), "--port", str(port)])
+                                 str(Path(tmp) / "store"), "--port", str(port)], env=env)
         try:
             deadline = time.monotonic() + 60
             while True:
@@ -170,8 +181,12 @@ def main(argv: list[str] | None = None) -> int:
                     r = c.post("/kg" + ("" if validate else "?validate=false"), json=raw)
                     if r.status_code != 201:
                         return "ingest", f"{r.status_code} {r.text[:200]}"
+                    nonlocal engine_used
+                    body = r.json()
                     with ack_lock:
-                        acked[sid] = r.json()["counts"]["triples"]
+                        acked[sid] = body["counts"]["triples"]
+                        if body["validation"]:
+                            engine_used = body["validation"].get("engine", "pyshacl")
                     return "ingest", None
                 return job
 
@@ -211,9 +226,10 @@ def main(argv: list[str] | None = None) -> int:
 
             jobs = [answer(rng.choice(ids), rng.choice(("q1", "q2", "q3", "q4")))
                     if k % 4 else query(sparql[k // 4 % 2]) for k in range(args.requests)]
-            phase = Phase("answers_and_sparql")
-            run_phase(phase, jobs, base, args.clients, proc.pid)
-            reports.append(phase.report())
+            if not args.no_queries:
+                phase = Phase("answers_and_sparql")
+                run_phase(phase, jobs, base, args.clients, proc.pid)
+                reports.append(phase.report())
 
             missing, wrong = [], []
             with httpx.Client(base_url=base, trust_env=False, timeout=30) as c:
@@ -229,7 +245,9 @@ def main(argv: list[str] | None = None) -> int:
             proc.wait(timeout=30)
     print(json.dumps({
         "command": "python bench/load.py " + " ".join(sys.argv[1:] if argv is None else argv),
-        "clients": args.clients, "objects_per_scene": args.objects, "phases": reports,
+        "clients": args.clients, "objects_per_scene": args.objects,
+        "validation_engine": engine_used, "loadavg_before": load_before,
+        "loadavg_after": os.getloadavg(), "phases": reports,
         "consistency": {"acknowledged": len(acked), "listed": listed, "missing": len(missing),
                         "wrong_triple_count": len(wrong), "samples": (missing + wrong)[:5]},
     }, indent=2))
