@@ -99,35 +99,40 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
 def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses:
     """Fused state of each cluster, vectorized over clusters (segment sums in member order)."""
     h = len(support)
+    if h == 0:
+        return Hypotheses(
+            support=(),
+            class_index=np.empty(0, np.int64),
+            xy=np.empty((0, 2)),
+            confidence=np.empty(0),
+            size_m=np.empty((0, 2)),
+            yaw_rad=np.empty(0),
+            spread_m=np.empty(0),
+            is_candidate=np.empty(0, bool),
+            cluster_of=np.empty(0, np.int64),
+        )
     members = np.fromiter((m for s in support for m in s), np.int64, len(ev.observations))
     sizes = np.fromiter((len(s) for s in support), np.int64, h)
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if h else np.empty(0, np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    cluster = np.repeat(np.arange(h), sizes)  # cluster of each member, member order
     c = ev.confidence[members]
     w = np.maximum(c, _WEIGHT_FLOOR)
-    wsum = np.add.reduceat(w, starts) if h else np.empty(0)
-    xy = (
-        np.add.reduceat(w[:, None] * ev.xy[members], starts, axis=0) / wsum[:, None]
-        if h
-        else np.empty((0, 2))
-    )
-    size = (
-        np.add.reduceat(w[:, None] * ev.size_m[members], starts, axis=0) / wsum[:, None]
-        if h
-        else np.empty((0, 2))
-    )
-    miss = np.multiply.reduceat(1.0 - c, starts) if h else np.empty(0)
-    conf = np.where(sizes == 1, c[starts] if h else 0.0, 1.0 - miss)  # noisy-or
-    cluster = np.repeat(np.arange(h), sizes)
-    sq = np.sum((ev.xy[members] - xy[cluster]) ** 2, axis=1)  # member order
-    spread = np.sqrt(np.add.reduceat(w * sq, starts) / wsum) if h else np.empty(0)
-    best = [s[int(np.argmax(ev.confidence[list(s)]))] if len(s) > 1 else s[0] for s in support]
+    wsum = np.add.reduceat(w, starts)
+    xy = np.add.reduceat(w[:, None] * ev.xy[members], starts, axis=0) / wsum[:, None]
+    size = np.add.reduceat(w[:, None] * ev.size_m[members], starts, axis=0) / wsum[:, None]
+    conf = 1.0 - np.multiply.reduceat(1.0 - c, starts)  # noisy-or
+    conf[sizes == 1] = c[starts[sizes == 1]]  # exactly the detection's own confidence
+    sq = np.sum((ev.xy[members] - xy[cluster]) ** 2, axis=1)
+    spread = np.sqrt(np.add.reduceat(w * sq, starts) / wsum)
+    # yaw of the most confident member (the first in member order on ties)
+    best = members[np.lexsort((-c, cluster))[starts]]
     return Hypotheses(
         support=support,
-        class_index=ev.class_index[members[starts]] if h else np.empty(0, np.int64),
+        class_index=ev.class_index[members[starts]],
         xy=xy,
         confidence=conf,
         size_m=size,
-        yaw_rad=ev.yaw_rad[best] if h else np.empty(0),
+        yaw_rad=ev.yaw_rad[best],
         spread_m=spread,
         is_candidate=sizes == 1,
         cluster_of=_cluster_of(members, sizes),

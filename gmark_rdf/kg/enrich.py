@@ -170,19 +170,20 @@ def _visibility(
     corners = compute_box_corners(centres, length, width, heading)
     contains = compute_points_in_boxes(pos, centres, length, width, heading, margin_m=0.5)  # (A, O)
     labels = np.concatenate([np.arange(n_h), -2 - np.arange(n_a)])
-    for a, agent in enumerate(ev.agents):
-        targets = np.flatnonzero(~supported[:, a] & (distance[:, a] <= agent.sensor_range_m))
-        if len(targets) == 0:
-            continue
-        blockers = ~contains[a]
-        blockers[n_h + a] = False  # an agent's own body never hides anything from itself
-        blockers[:n_h] &= distance[:, a] >= COINCIDE_M
-        shadow = compute_shadowing(pos[a], corners, centres, hyps.xy[targets], blockers)
-        shadow[np.arange(len(targets)), targets] = np.inf  # no box shadows itself
-        best = np.argmin(shadow, axis=1)
-        hidden = np.isfinite(shadow[np.arange(len(targets)), best])
-        visibility[targets[hidden], a] = _OCCLUDED
-        occluder[targets[hidden], a] = labels[best[hidden]]
+    ranges = np.array([agent.sensor_range_m for agent in ev.agents])
+    # (H, A): hypotheses an agent did not observe but could have (inside its sensor range)
+    tested = ~supported & (distance <= ranges[None, :])
+    if not tested.any():
+        return visibility, occluder
+    blockers = ~contains  # (A, O): boxes holding the viewpoint cast no shadow
+    blockers[np.arange(n_a), n_h + np.arange(n_a)] = False  # nor does an agent's own body
+    blockers[:, :n_h] &= (distance >= COINCIDE_M).T
+    shadow = compute_shadowing(pos, corners, centres, hyps.xy, blockers)  # (A, H, O)
+    shadow[:, np.arange(n_h), np.arange(n_h)] = np.inf  # no box shadows itself
+    best = np.argmin(shadow, axis=2)  # (A, H)
+    hidden = np.isfinite(np.take_along_axis(shadow, best[..., None], axis=2)[..., 0]).T & tested
+    visibility[hidden] = _OCCLUDED
+    occluder[hidden] = labels[best.T[hidden]]
     return visibility, occluder
 
 

@@ -73,31 +73,37 @@ def compute_polyline_distance(
 
 
 def compute_shadowing(
-    viewpoint: FloatArray,
+    viewpoints: FloatArray,
     corners: FloatArray,
     centres: FloatArray,
     targets: FloatArray,
     blockers: BoolArray,
 ) -> FloatArray:
-    """Which boxes shadow which target points as seen from ``viewpoint``.
+    """Which boxes shadow which target points, as seen from each of several viewpoints.
 
-    ``corners`` (O, 4, 2) and ``centres`` (O, 2) are the candidate occluders, ``targets`` (T, 2)
-    the points tested, ``blockers`` (O,) which occluders may cast a shadow at all. A target is
-    shadowed by box o when its bearing lies inside the angular sector of o's four corners and
-    it is farther than o's farthest corner. Returns a (T, O) array of the occluders' centre
-    distances where they shadow the target and ``inf`` elsewhere, so ``argmin`` along axis 1
-    names the nearest occluder.
+    ``viewpoints`` (A, 2); ``corners`` (O, 4, 2) and ``centres`` (O, 2) are the candidate
+    occluders, ``targets`` (T, 2) the points tested, ``blockers`` (A, O) which occluders may cast
+    a shadow for each viewpoint. A target is shadowed by box o when its bearing lies inside the
+    angular sector of o's four corners and it is farther than o's farthest corner. Returns an
+    (A, T, O) array of the occluders' centre distances where they shadow the target and ``inf``
+    elsewhere, so ``argmin`` along the last axis names the nearest occluder.
     """
-    rel_c = corners - viewpoint
-    ang_c = np.arctan2(rel_c[..., 1], rel_c[..., 0])  # (O, 4)
-    rel_o = centres - viewpoint
-    ang_o = np.arctan2(rel_o[:, 1], rel_o[:, 0])  # (O,)
-    delta = wrap_angle(ang_c - ang_o[:, None])
-    lo, hi = delta.min(axis=1), delta.max(axis=1)
-    far = np.hypot(rel_c[..., 0], rel_c[..., 1]).max(axis=1)  # (O,)
-    rel_t = targets - viewpoint
-    ang_t = np.arctan2(rel_t[:, 1], rel_t[:, 0])
-    r_t = np.hypot(rel_t[:, 0], rel_t[:, 1])
-    dt = wrap_angle(ang_t[:, None] - ang_o[None, :])  # (T, O)
-    hit = (dt >= lo[None]) & (dt <= hi[None]) & (r_t[:, None] > far[None]) & blockers[None]
-    return np.where(hit, np.hypot(rel_o[:, 0], rel_o[:, 1])[None, :], np.inf)
+    v = viewpoints[:, None, :]
+    rel_c = corners[None] - viewpoints[:, None, None, :]  # (A, O, 4, 2)
+    ang_c = np.arctan2(rel_c[..., 1], rel_c[..., 0])  # (A, O, 4)
+    rel_o = centres[None] - v  # (A, O, 2)
+    ang_o = np.arctan2(rel_o[..., 1], rel_o[..., 0])  # (A, O)
+    delta = wrap_angle(ang_c - ang_o[..., None])
+    lo, hi = delta.min(axis=2), delta.max(axis=2)  # (A, O)
+    far = np.hypot(rel_c[..., 0], rel_c[..., 1]).max(axis=2)  # (A, O)
+    rel_t = targets[None] - v  # (A, T, 2)
+    ang_t = np.arctan2(rel_t[..., 1], rel_t[..., 0])  # (A, T)
+    r_t = np.hypot(rel_t[..., 0], rel_t[..., 1])
+    dt = wrap_angle(ang_t[:, :, None] - ang_o[:, None, :])  # (A, T, O)
+    hit = (
+        (dt >= lo[:, None, :])
+        & (dt <= hi[:, None, :])
+        & (r_t[:, :, None] > far[:, None, :])
+        & blockers[:, None, :]
+    )
+    return np.where(hit, np.hypot(rel_o[..., 0], rel_o[..., 1])[:, None, :], np.inf)

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Final
 from urllib.parse import quote, unquote
 
 BASE: Final = "https://w3id.org/gmark/scene/"
 
 
+@lru_cache(maxsize=1 << 16)
 def _seg(text: str) -> str:
+    """One percent-encoded path segment (cached: ids repeat within and across scenes)."""
     return quote(text, safe="")
 
 

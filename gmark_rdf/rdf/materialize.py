@@ -80,6 +80,7 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
     yield Q(g, G.coordinates, ox.Literal(scene.coordinates), g)
 
     agent_nodes = []
+    perception: dict[str, ox.NamedNode] = {}
     traj_nodes: list[ox.NamedNode | None] = []
     for agent in kg.agents:
         aid = agent.agent_id
@@ -100,6 +101,7 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
         yield Q(node, sosa("hosts"), sensor, g)
         yield Q(sensor, a_, sosa("Sensor"), g)
         act = ox.NamedNode(iri.perception_iri(sid, aid))
+        perception[aid] = act
         yield Q(act, a_, G.PerceptionActivity, g)
         yield Q(act, a_, prov("Activity"), g)
         yield Q(act, prov("wasAssociatedWith"), node, g)
@@ -128,7 +130,7 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
         yield Q(node, a_, G.Detection, g)
         yield Q(node, G.obsId, ox.Literal(o.obs_id), g)
         yield Q(node, prov("wasAttributedTo"), agent_nodes[ai], g)
-        yield Q(node, prov("wasGeneratedBy"), ox.NamedNode(iri.perception_iri(sid, o.agent_id)), g)
+        yield Q(node, prov("wasGeneratedBy"), perception[o.agent_id], g)
         yield Q(node, G.objectClass, classes[CLASSES.index(o.cls)], g)
         yield Q(node, G.x, _d(o.x_m), g)
         yield Q(node, G.y, _d(o.y_m), g)
