@@ -22,7 +22,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gmark_rdf.heads.retrieval import RetrievalConfig
-from gmark_rdf.kg.geometry import compute_box_corners, compute_polyline_distance, wrap_angle
+from gmark_rdf.kg.geometry import (
+    compute_box_corners,
+    compute_polyline_distance,
+    compute_shadowing,
+)
 from gmark_rdf.kg.model import EnrichedKG, Visibility
 from gmark_rdf.qa.text import answer_nq1, answer_nq2, answer_nq3, answer_nq4
 from gmark_rdf.scene.model import Agent, FloatArray
@@ -114,21 +118,12 @@ def table_from_kg(kg: EnrichedKG, asker_id: str) -> ObjectTable:
 def compute_shadow_from(
     viewpoint: FloatArray, corners: FloatArray, centres: FloatArray, blockers: np.ndarray
 ) -> FloatArray:
-    """(T, O) centre distance of box o where it shadows box centre t seen from ``viewpoint``
-    (bearing inside o's corner sector, farther than o's farthest corner), ``inf`` elsewhere —
-    the enrichment stage's line-of-sight rule for one viewpoint, boxes as their own targets."""
-    rel_c = corners - viewpoint
-    ang_c = np.arctan2(rel_c[..., 1], rel_c[..., 0])
-    rel_o = centres - viewpoint
-    ang_o = np.arctan2(rel_o[:, 1], rel_o[:, 0])
-    delta = wrap_angle(ang_c - ang_o[:, None])
-    lo, hi = delta.min(axis=1), delta.max(axis=1)
-    far = np.linalg.norm(rel_c, axis=2).max(axis=1)
-    r_t = np.linalg.norm(rel_o, axis=1)
-    dt = wrap_angle(ang_o[:, None] - ang_o[None, :])
-    hit = (dt >= lo[None]) & (dt <= hi[None]) & (r_t[:, None] > far[None]) & blockers[None]
-    np.fill_diagonal(hit, False)
-    return np.where(hit, r_t[None, :], np.inf)
+    """(T, O) centre distance of box o where it shadows box centre t seen from ``viewpoint``,
+    ``inf`` elsewhere: the enrichment stage's line-of-sight rule (``kg.geometry``), one
+    viewpoint, the boxes as their own targets (a box never shadows itself)."""
+    shadow = compute_shadowing(viewpoint[None], corners, centres, centres, blockers[None])[0]
+    np.fill_diagonal(shadow, np.inf)
+    return shadow
 
 
 def compute_path_distance(table: ObjectTable, points: FloatArray | None = None) -> FloatArray:
