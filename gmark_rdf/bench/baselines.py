@@ -4,10 +4,9 @@ Every method starts from the same scene JSON (``bench make``) and the same quest
 answers all nine nodes with the same heads (``gmark_rdf.heads``); they differ only in the object
 evidence they build. Common input preparation (``prepare_scene``), applied to all of them:
 
-* **latency compensation**: a partner's message is stamped older than the scene (the simulator's
-  100 ms latency); its observations are moved by their reported velocity times the age, its pose
-  by its own velocity, and its plan is re-sampled to the scene's time grid (the receiver knows
-  the message time stamp; nothing of the ground truth is used);
+* **latency compensation** is the core's (``gmark_rdf.scene.latency``, applied by
+  ``parse_scene``): a partner's message stamped older than the scene (the simulator's 100 ms
+  latency) is brought forward by constant velocity;
 * **the question is authoritative** for the asker: its location (``I am CAV_1 at L``) replaces
   the reported pose position and the plan it states (TE6), when it states one, replaces the
   asker's planned trajectory (they agree up to rounding for CAV_EGO, and up to the latency
@@ -37,6 +36,7 @@ Methods:
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -73,66 +73,43 @@ class MethodView:
 # --- input preparation ----------------------------------------------------------------------
 
 
-def _resample_plan(agent: RawScene, age_s: float) -> None:
-    plan = agent.get("planned_trajectory")
-    if not plan:
-        return
-    dt = float(agent.get("trajectory_dt_s", 0.5))
-    pose = agent["pose"]
-    pts = np.vstack([[pose["x_m"], pose["y_m"]], np.asarray(plan, np.float64)])
-    times = dt * np.arange(len(pts)) - age_s  # relative to the scene time
-    want = dt * np.arange(1, len(plan) + 1)
-    if len(pts) >= 2:  # extrapolate the last segment for the final waypoints
-        slope = (pts[-1] - pts[-2]) / dt
-        pts = np.vstack([pts, pts[-1] + slope * (want[-1] - times[-1] + dt)])
-        times = np.append(times, want[-1] + dt)
-    agent["planned_trajectory"] = [
-        [float(np.interp(t, times, pts[:, 0])), float(np.interp(t, times, pts[:, 1]))] for t in want
-    ]
+def prepare_scene(raw: RawScene, *, asker_id: str, drop_others: bool = False) -> RawScene:
+    """``raw`` for one question: with ``drop_others``, a copy with only the asker's observations."""
+    if not drop_others:
+        return raw
+    out = copy.deepcopy(raw)
+    for frame in [out, *out.get("history", [])]:
+        for agent in frame["agents"]:
+            if agent["agent_id"] != asker_id:
+                agent["observations"] = []
+    return out
 
 
-def _compensate_latency(agent: RawScene, scene_t_s: float) -> None:
-    age = scene_t_s - float(agent.get("timestamp_s", scene_t_s))
-    if age <= 0:
-        return
-    _resample_plan(agent, age)
-    v = agent.get("velocity_mps")
-    if v:
-        agent["pose"]["x_m"] += v[0] * age
-        agent["pose"]["y_m"] += v[1] * age
-    for o in agent.get("observations", []):
-        ov = o.get("velocity_mps")
-        if ov:
-            o["x_m"] += ov[0] * age
-            o["y_m"] += ov[1] * age
-    agent["timestamp_s"] = scene_t_s
-
-
-def prepare_scene(
-    raw: RawScene,
-    *,
+def with_question_asker(
+    scene: Scene,
     asker_id: str,
     asker_xy: tuple[float, float] | None = None,
     asker_plan: FloatArray | None = None,
-    drop_others: bool = False,
-) -> RawScene:
-    """A copy of ``raw`` prepared for one question (see the module docstring)."""
-    out = copy.deepcopy(raw)
-    frames = [out, *out.get("history", [])]
-    for frame in frames:
-        for agent in frame["agents"]:
-            _compensate_latency(agent, float(frame["timestamp_s"]))
-            if drop_others and agent["agent_id"] != asker_id:
-                agent["observations"] = []
-    for agent in out["agents"]:
-        if agent["agent_id"] != asker_id:
-            continue
-        if asker_xy is not None:
-            agent["pose"]["x_m"], agent["pose"]["y_m"] = float(asker_xy[0]), float(asker_xy[1])
-        if asker_plan is not None:
-            agent["planned_trajectory"] = [[float(x), float(y)] for x, y in asker_plan]
-            agent["trajectory_dt_s"] = 0.5
-    return out
+) -> Scene:
+    """The parsed (latency-compensated) scene with the question's asker location and plan."""
+    agents = []
+    for agent in scene.current.agents:
+        if agent.agent_id == asker_id:
+            if asker_xy is not None:
+                pose = dataclasses.replace(
+                    agent.pose, x_m=float(asker_xy[0]), y_m=float(asker_xy[1])
+                )
+                agent = dataclasses.replace(agent, pose=pose)
+            if asker_plan is not None:
+                agent = dataclasses.replace(
+                    agent,
+                    planned_trajectory=np.asarray(asker_plan, np.float64).reshape(-1, 2),
+                    trajectory_dt_s=0.5,
+                )
+        agents.append(agent)
+    return dataclasses.replace(
+        scene, current=dataclasses.replace(scene.current, agents=tuple(agents))
+    )
 
 
 # --- methods --------------------------------------------------------------------------------
@@ -229,11 +206,6 @@ def build_method_view(
     """The method's evidence for one question (``method`` in :data:`METHODS`)."""
     if method not in BUILDERS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    prepared = prepare_scene(
-        raw,
-        asker_id=asker_id,
-        asker_xy=asker_xy,
-        asker_plan=asker_plan,
-        drop_others=method == "ego-only",
-    )
-    return BUILDERS[method](parse_scene(prepared), asker_id)
+    prepared = prepare_scene(raw, asker_id=asker_id, drop_others=method == "ego-only")
+    scene = with_question_asker(parse_scene(prepared), asker_id, asker_xy, asker_plan)
+    return BUILDERS[method](scene, asker_id)

@@ -94,6 +94,8 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
         yield Q(node, G.y, _d(agent.pose.y_m), g)
         yield Q(node, G.yaw, _d(agent.pose.yaw_rad), g)
         yield Q(node, G.sensorRange, _d(agent.sensor_range_m), g)
+        if agent.latency_s > 0:
+            yield Q(node, G.latency, _d(agent.latency_s), g)
         if agent.velocity_mps is not None:
             yield Q(node, G.vx, _d(agent.velocity_mps[0]), g)
             yield Q(node, G.vy, _d(agent.velocity_mps[1]), g)

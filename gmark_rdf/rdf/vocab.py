@@ -77,6 +77,7 @@ class GMARK(DefinedNamespace):
     vx: URIRef
     vy: URIRef
     sensorRange: URIRef
+    latency: URIRef
     objectClass: URIRef
     confidence: URIRef
     uncertainty: URIRef

@@ -99,6 +99,8 @@ class Agent:
     planned_trajectory: FloatArray  # (K, 2) waypoints in the ego frame, metres; K may be 0
     trajectory_dt_s: float
     observations: tuple[Observation, ...]
+    timestamp_s: float  # of the agent's message; after parsing, the frame's time
+    latency_s: float = 0.0  # how far the message was brought forward (scene.latency)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -19,6 +19,7 @@ from jsonschema import Draft202012Validator
 from jsonschema.exceptions import ValidationError
 
 from gmark_rdf.errors import Problem, SceneError
+from gmark_rdf.scene.latency import compensate_latency
 from gmark_rdf.scene.model import (
     DEFAULT_SENSOR_RANGE_M,
     DEFAULT_SIZE_M,
@@ -212,6 +213,14 @@ def _frame_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
     n_obs = 0
     for i, agent in enumerate(agents):
         ptr = f"{base}/agents/{i}"
+        if agent.get("timestamp_s", frame["timestamp_s"]) > frame["timestamp_s"]:
+            problems.append(
+                Problem(
+                    pointer=f"{ptr}/timestamp_s",
+                    found=_show(agent["timestamp_s"]),
+                    expected=f"a message time not later than the frame's ({frame['timestamp_s']})",
+                )
+            )
         if agent["agent_id"] in seen_agents:
             problems.append(
                 Problem(
@@ -310,11 +319,12 @@ def parse_scene_text(text: str | bytes) -> Scene:
 
 
 def _build_frame(raw: dict[str, Any], coordinates: str) -> Frame:
-    agents = tuple(_build_agent(a, coordinates) for a in raw["agents"])
-    return Frame(timestamp_s=float(raw["timestamp_s"]), agents=agents)
+    t = float(raw["timestamp_s"])
+    agents = tuple(compensate_latency(_build_agent(a, coordinates, t), t) for a in raw["agents"])
+    return Frame(timestamp_s=t, agents=agents)
 
 
-def _build_agent(raw: dict[str, Any], coordinates: str) -> Agent:
+def _build_agent(raw: dict[str, Any], coordinates: str, frame_t_s: float) -> Agent:
     pose = _pose(raw)
     to_ego = coordinates == "agent"
     observations = tuple(
@@ -338,6 +348,7 @@ def _build_agent(raw: dict[str, Any], coordinates: str) -> Agent:
         planned_trajectory=traj,
         trajectory_dt_s=float(raw.get("trajectory_dt_s", DEFAULT_TRAJECTORY_DT_S)),
         observations=observations,
+        timestamp_s=float(raw.get("timestamp_s", frame_t_s)),
     )
 
 
