@@ -71,6 +71,13 @@ def process_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def server_flushes(base: str) -> float:
+    """The server's group-commit flush count (``gmark_store_flushes_total`` in /metrics)."""
+    text = httpx.get(base + "/metrics", trust_env=False, timeout=30).text
+    line = next((x for x in text.splitlines() if x.startswith("gmark_store_flushes_total ")), "")
+    return float(line.split()[1]) if line else float("nan")
+
+
 def percentile(values: list[float], p: float) -> float:
     if not values:
         return float("nan")
@@ -149,11 +156,15 @@ def main(argv: list[str] | None = None) -> int:
                     choices=("auto", "pyshacl", "shacl", "pyshacl-turbo"),
                     help="SHACL engine of the server's ingest validation "
                          "(GMARK_VALIDATION_ENGINE; default: the server's, auto)")
+    ap.add_argument("--durability", default=None, choices=("flush", "wal"),
+                    help="the server's GMARK_DURABILITY (default: the server's, flush)")
     ap.add_argument("--no-queries", action="store_true", help="skip the answers/SPARQL phase")
     args = ap.parse_args(argv)
     env = dict(os.environ)
     if args.validate_engine:
         env["GMARK_VALIDATION_ENGINE"] = args.validate_engine
+    if args.durability:
+        env["GMARK_DURABILITY"] = args.durability
     load_before = os.getloadavg()
     engine_used: str | None = None
 
@@ -198,8 +209,11 @@ def main(argv: list[str] | None = None) -> int:
                     sid = f"load/{'v' if validate else 'n'}/{i:06d}"
                     jobs.append(ingest(sid, make_scene(sid, args.objects, args.seed + i), validate))
                 phase = Phase(name)
+                flushes0 = server_flushes(base)
                 run_phase(phase, jobs, base, args.clients, proc.pid)
-                reports.append(phase.report())
+                rep = phase.report()
+                rep["store_flushes"] = server_flushes(base) - flushes0
+                reports.append(rep)
 
             rng = random.Random(args.seed)
             ids = sorted(acked)
@@ -246,7 +260,9 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({
         "command": "python bench/load.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "clients": args.clients, "objects_per_scene": args.objects,
-        "validation_engine": engine_used, "loadavg_before": load_before,
+        "validation_engine": engine_used,
+        "server_env": {k: v for k, v in sorted(env.items()) if k.startswith("GMARK_")},
+        "loadavg_before": load_before,
         "loadavg_after": os.getloadavg(), "phases": reports,
         "consistency": {"acknowledged": len(acked), "listed": listed, "missing": len(missing),
                         "wrong_triple_count": len(wrong), "samples": (missing + wrong)[:5]},

@@ -84,23 +84,55 @@ def parse_tasks(text: str | None) -> tuple[str, ...]:
 
 class GroupFlusher:
     """Group commit: every caller returns only after a flush that *started* after its call,
-    and callers that arrive while a flush runs share the next one (one flush per group)."""
+    and callers that arrive while a flush runs share the next one (one flush per group).
 
-    def __init__(self, flush: Callable[[], None]) -> None:
+    With ``linger_s > 0``, a flush about to start waits (at most ``linger_s``) while writes
+    announced with :meth:`enter` are still on their way (building, storing), so they join
+    this flush instead of waiting for a whole next one: fewer, larger flushes."""
+
+    def __init__(self, flush: Callable[[], None], linger_s: float = 0.0) -> None:
         self._flush = flush
+        self._linger_s = linger_s
         self._cond = threading.Condition()
         self._started = 0
         self._done = 0
         self._flushing = False
+        self._writers = 0  # entered, not yet waiting
         self.flushes = 0
 
-    def wait_durable(self) -> None:
+    def enter(self) -> None:
+        """A write is on its way (call :meth:`leave` or ``wait_durable(leaving=True)``)."""
         with self._cond:
+            self._writers += 1
+
+    def leave(self) -> None:
+        with self._cond:
+            self._leave()
+
+    def _leave(self) -> None:
+        self._writers -= 1
+        if self._writers == 0:
+            self._cond.notify_all()
+
+    def wait_durable(self, *, leaving: bool = False) -> None:
+        with self._cond:
+            if leaving:
+                self._leave()
             need = self._started + 1
+            lingered = False
             while self._done < need:
                 if self._flushing:
                     self._cond.wait()
                     continue
+                if self._writers > 0 and self._linger_s > 0 and not lingered:
+                    lingered = True  # once: then flush even if a writer is still on its way
+                    deadline = time.monotonic() + self._linger_s
+                    while self._writers > 0 and not self._flushing:
+                        left = deadline - time.monotonic()
+                        if left <= 0:
+                            break
+                        self._cond.wait(left)
+                    continue  # another caller may have flushed for us meanwhile
                 self._flushing = True
                 self._started += 1
                 gen = self._started
@@ -118,6 +150,28 @@ class GroupFlusher:
                     self._cond.notify_all()
 
 
+class _PendingWrite:
+    """One write announced to a :class:`GroupFlusher` until it waits for its flush (or fails)."""
+
+    def __init__(self, flusher: GroupFlusher) -> None:
+        self._flusher = flusher
+        self._open = False
+
+    def __enter__(self) -> _PendingWrite:
+        self._flusher.enter()
+        self._open = True
+        return self
+
+    def wait_durable(self) -> None:
+        self._open = False
+        self._flusher.wait_durable(leaving=True)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._open:
+            self._open = False
+            self._flusher.leave()
+
+
 class SceneService:
     """The service's operations on one store. Writes to one scene id are serialized (striped
     locks), writes to different scenes run in parallel; with a ``flush`` function, a write is
@@ -126,11 +180,11 @@ class SceneService:
 
     def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None,
                  validation_pool: Executor | None = None, *,
-                 validation_engine: Engine = "pyshacl") -> None:
+                 validation_engine: Engine = "pyshacl", flush_linger_s: float = 0.0) -> None:
         self.store = store
         self.validation_engine: Engine = validation_engine
         self._validation_pool = validation_pool
-        self._flusher = GroupFlusher(flush) if flush is not None else None
+        self._flusher = GroupFlusher(flush, flush_linger_s) if flush is not None else None
         self._write_locks = tuple(threading.Lock() for _ in range(64))
         self.ingest_counts: dict[str, int] = {"stored": 0, "replaced": 0, "invalid": 0,
                                               "rejected": 0}
@@ -138,6 +192,11 @@ class SceneService:
 
     def _lock_for(self, scene_id: str) -> threading.Lock:
         return self._write_locks[zlib.crc32(scene_id.encode()) % len(self._write_locks)]
+
+    @property
+    def flushes(self) -> int:
+        """Group-commit flushes so far (0 without a flush function)."""
+        return self._flusher.flushes if self._flusher is not None else 0
 
     def wait_durable(self) -> None:
         """Return once everything written before this call is flushed to disk."""
@@ -151,6 +210,14 @@ class SceneService:
     # -- writes
     def ingest(self, raw: Any, opts: IngestOptions) -> dict[str, Any]:
         """Build, validate, store (durably), then answer; raises before anything is stored."""
+        if self._flusher is None:
+            return self._ingest(raw, opts, None)
+        # announced: a flush about to start may wait (briefly) for this write to join it
+        with _PendingWrite(self._flusher) as write:
+            return self._ingest(raw, opts, write)
+
+    def _ingest(self, raw: Any, opts: IngestOptions,
+                write: _PendingWrite | None) -> dict[str, Any]:
         t0 = time.perf_counter()
         try:
             sg = build_scene_graph(raw)
@@ -177,7 +244,8 @@ class SceneService:
         with self._lock_for(sid):
             replaced = self.store.has_scene(sid)
             triples = self.store.put_scene(sid, sg.quads)
-        self.wait_durable()
+        if write is not None:
+            write.wait_durable()
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")
         answers = [answer_from_store(self.store, sid, t, asker).to_dict() for t in opts.tasks]

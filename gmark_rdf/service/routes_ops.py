@@ -32,7 +32,9 @@ def metrics(metrics: MetricsDep, service: ServiceDep, runner: RunnerDep) -> Plai
         scenes = math.nan
     text = metrics.render(
         {"gmark_scenes_stored": ("Scenes in the store.", scenes),
-         "gmark_sparql_cut_off_total": ("User queries cut off by a limit.", runner.cut_off)},
+         "gmark_sparql_cut_off_total": ("User queries cut off by a limit.", runner.cut_off),
+         "gmark_store_flushes_total": ("Group-commit flushes of the on-disk store.",
+                                       float(service.flushes))},
         {"gmark_ingest_total": ("POST /kg outcomes.", dict(service.ingest_counts))})
     return PlainTextResponse(text, media_type="text/plain; version=0.0.4")
 

@@ -340,6 +340,9 @@ def test_health_and_metrics(client: TestClient, backend: str) -> None:
     assert 'gmark_http_requests_total{method="POST",route="/kg",status="201"} 2' in text
     assert ('gmark_http_request_duration_seconds_count{method="GET",'
             'route="/kg/{scene_id:path}/answers/{task}"} 1') in text
+    # only the on-disk store is flushed by the service: one flush per acknowledged write here
+    flushes = 2 if backend == "disk" else 0
+    assert f"gmark_store_flushes_total {flushes}\n" in text
 
 
 def test_openapi_documents_the_endpoints(client: TestClient) -> None:

@@ -164,3 +164,59 @@ def test_ingest_rejects_a_broken_graph_with_every_engine(engine: str,
     assert {v["focus"] for v in got if v["path"] == simple} == {
         v.focus for v in reference.violations if v.path == simple} != set()
     assert service.store.scene_ids() == [] and service.ingest_counts["invalid"] == 1
+
+
+def test_group_flush_linger_lets_an_announced_write_join_the_flush() -> None:
+    flushed: list[int] = []
+    state = {"written": 0}
+    flusher = GroupFlusher(lambda: flushed.append(state["written"]), linger_s=30.0)
+    flusher.enter()  # writer A is on its way
+    done = threading.Event()
+
+    def writer_b() -> None:
+        state["written"] += 1
+        flusher.wait_durable()
+        done.set()
+
+    b = threading.Thread(target=writer_b)
+    b.start()
+    assert not done.wait(0.2), "B's flush should wait for A, which is still writing"
+    assert flushed == []
+    state["written"] += 1
+    flusher.wait_durable(leaving=True)  # A arrives: one flush covers both
+    b.join(timeout=10)
+    assert done.is_set() and flushed == [2] and flusher.flushes == 1
+
+
+def test_group_flush_linger_is_bounded_and_zero_linger_does_not_wait() -> None:
+    flushed: list[int] = []
+    lingering = GroupFlusher(lambda: flushed.append(1), linger_s=0.01)
+    lingering.enter()  # a writer that never arrives
+    lingering.wait_durable()  # returns after the linger, flushed without it
+    assert flushed == [1]
+    eager = GroupFlusher(lambda: flushed.append(2), linger_s=0.0)
+    eager.enter()
+    eager.wait_durable()
+    assert flushed == [1, 2]
+    eager.leave()
+    assert eager._writers == 0
+
+
+def test_failed_ingests_leave_the_group_commit(tmp_path: Any) -> None:
+    """A rejected or invalid ingest must not be counted as a write on its way forever."""
+    from gmark_rdf.rdf.store import OxigraphStore
+    from gmark_rdf.service.operations import IngestOptions, SceneService
+
+    store = OxigraphStore(tmp_path / "s", flush_each_write=False)
+    service = SceneService(store, store.flush, flush_linger_s=5.0)
+    with pytest.raises(Exception):  # noqa: B017 - an input error, the type is not the point
+        service.ingest({"not": "a scene"}, IngestOptions())
+    bad: dict[str, Any] = make_scene("two-egos")
+    bad["agents"][1]["role"] = "ego"
+    with pytest.raises(Exception):  # noqa: B017
+        service.ingest(bad, IngestOptions())
+    assert service._flusher is not None and service._flusher._writers == 0
+    out = service.ingest(make_scene("ok", objects=3), IngestOptions())
+    assert out["counts"]["triples"] > 0 and service._flusher._writers == 0
+    assert service._flusher.flushes == 1
+    store.close()
