@@ -46,8 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                    mp_context=multiprocessing.get_context("spawn")) \
             if settings.validation_processes else None
         service = SceneService(store, flush, pool,
-                               validation_engine=resolve_engine(settings.validation_engine),
-                               flush_linger_s=settings.flush_linger_ms / 1e3)
+                               validation_engine=resolve_engine(settings.validation_engine))
         app.state.service = service
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,

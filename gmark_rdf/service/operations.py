@@ -84,55 +84,23 @@ def parse_tasks(text: str | None) -> tuple[str, ...]:
 
 class GroupFlusher:
     """Group commit: every caller returns only after a flush that *started* after its call,
-    and callers that arrive while a flush runs share the next one (one flush per group).
+    and callers that arrive while a flush runs share the next one (one flush per group)."""
 
-    With ``linger_s > 0``, a flush about to start waits (at most ``linger_s``) while writes
-    announced with :meth:`enter` are still on their way (building, storing), so they join
-    this flush instead of waiting for a whole next one: fewer, larger flushes."""
-
-    def __init__(self, flush: Callable[[], None], linger_s: float = 0.0) -> None:
+    def __init__(self, flush: Callable[[], None]) -> None:
         self._flush = flush
-        self._linger_s = linger_s
         self._cond = threading.Condition()
         self._started = 0
         self._done = 0
         self._flushing = False
-        self._writers = 0  # entered, not yet waiting
         self.flushes = 0
 
-    def enter(self) -> None:
-        """A write is on its way (call :meth:`leave` or ``wait_durable(leaving=True)``)."""
+    def wait_durable(self) -> None:
         with self._cond:
-            self._writers += 1
-
-    def leave(self) -> None:
-        with self._cond:
-            self._leave()
-
-    def _leave(self) -> None:
-        self._writers -= 1
-        if self._writers == 0:
-            self._cond.notify_all()
-
-    def wait_durable(self, *, leaving: bool = False) -> None:
-        with self._cond:
-            if leaving:
-                self._leave()
             need = self._started + 1
-            lingered = False
             while self._done < need:
                 if self._flushing:
                     self._cond.wait()
                     continue
-                if self._writers > 0 and self._linger_s > 0 and not lingered:
-                    lingered = True  # once: then flush even if a writer is still on its way
-                    deadline = time.monotonic() + self._linger_s
-                    while self._writers > 0 and not self._flushing:
-                        left = deadline - time.monotonic()
-                        if left <= 0:
-                            break
-                        self._cond.wait(left)
-                    continue  # another caller may have flushed for us meanwhile
                 self._flushing = True
                 self._started += 1
                 gen = self._started
@@ -150,28 +118,6 @@ class GroupFlusher:
                     self._cond.notify_all()
 
 
-class _PendingWrite:
-    """One write announced to a :class:`GroupFlusher` until it waits for its flush (or fails)."""
-
-    def __init__(self, flusher: GroupFlusher) -> None:
-        self._flusher = flusher
-        self._open = False
-
-    def __enter__(self) -> _PendingWrite:
-        self._flusher.enter()
-        self._open = True
-        return self
-
-    def wait_durable(self) -> None:
-        self._open = False
-        self._flusher.wait_durable(leaving=True)
-
-    def __exit__(self, *exc: object) -> None:
-        if self._open:
-            self._open = False
-            self._flusher.leave()
-
-
 class SceneService:
     """The service's operations on one store. Writes to one scene id are serialized (striped
     locks), writes to different scenes run in parallel; with a ``flush`` function, a write is
@@ -180,11 +126,11 @@ class SceneService:
 
     def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None,
                  validation_pool: Executor | None = None, *,
-                 validation_engine: Engine = "pyshacl", flush_linger_s: float = 0.0) -> None:
+                 validation_engine: Engine = "pyshacl") -> None:
         self.store = store
         self.validation_engine: Engine = validation_engine
         self._validation_pool = validation_pool
-        self._flusher = GroupFlusher(flush, flush_linger_s) if flush is not None else None
+        self._flusher = GroupFlusher(flush) if flush is not None else None
         self._write_locks = tuple(threading.Lock() for _ in range(64))
         self.ingest_counts: dict[str, int] = {"stored": 0, "replaced": 0, "invalid": 0,
                                               "rejected": 0}
@@ -210,14 +156,6 @@ class SceneService:
     # -- writes
     def ingest(self, raw: Any, opts: IngestOptions) -> dict[str, Any]:
         """Build, validate, store (durably), then answer; raises before anything is stored."""
-        if self._flusher is None:
-            return self._ingest(raw, opts, None)
-        # announced: a flush about to start may wait (briefly) for this write to join it
-        with _PendingWrite(self._flusher) as write:
-            return self._ingest(raw, opts, write)
-
-    def _ingest(self, raw: Any, opts: IngestOptions,
-                write: _PendingWrite | None) -> dict[str, Any]:
         t0 = time.perf_counter()
         try:
             sg = build_scene_graph(raw)
@@ -244,8 +182,7 @@ class SceneService:
         with self._lock_for(sid):
             replaced = self.store.has_scene(sid)
             triples = self.store.put_scene(sid, sg.quads)
-        if write is not None:
-            write.wait_durable()
+        self.wait_durable()
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")
         answers = [answer_from_store(self.store, sid, t, asker).to_dict() for t in opts.tasks]

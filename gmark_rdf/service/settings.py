@@ -25,9 +25,6 @@ class Settings(BaseSettings):
     # on-disk store: "flush" = acknowledge after a (group-committed) flush to SST files;
     # "wal" = acknowledge once in RocksDB's write-ahead log (survives SIGKILL, faster)
     durability: Literal["flush", "wal"] = "flush"
-    # "flush": a flush about to start waits up to this long for ingests already on their way,
-    # so they share it (fewer, larger flushes; 0 = flush as soon as one write waits)
-    flush_linger_ms: float = Field(default=0.0, ge=0, le=1000)
     store_timeout_s: float = Field(default=10.0, gt=0)  # remote store: connect/read timeout
     retry_after_s: int = Field(default=5, ge=1)  # Retry-After sent with 503
 
