@@ -259,16 +259,17 @@ def compute_table_values(report: Report) -> tuple[float | None, ...]:
     return tuple(out)
 
 
-def run_label(method: str, manifest: Mapping[str, Any]) -> str:
+def run_label(method: str, manifest: Mapping[str, Any], visibility: str = "observed") -> str:
     name = {
         "gmark": "gmark-rdf (KG)",
         "ego-only": "ego-only (no cooperation)",
         "late-fusion": "late fusion (flat fused list)",
         "flat": "flat (every detection)",
     }[method]
+    vis = f", Q1/Q3 visibility {visibility}" if method in ("gmark", "ego-only") else ""
     return (
         f"{name} — simulated {manifest['profile']} detections, {manifest['rules']} rules, "
-        f"seed {manifest['seed']}, deterministic heads"
+        f"seed {manifest['seed']}, deterministic heads{vis}"
     )
 
 
@@ -288,14 +289,16 @@ def format_results_markdown(rows: Sequence[tuple[str, tuple[float | None, ...]]]
     return "\n".join(lines) + "\n\n" + PUBLISHED_FIELDS_NOTE + "\n"
 
 
-def results_json(runs: Sequence[MethodRun], manifest: Mapping[str, Any]) -> dict[str, Any]:
+def results_json(
+    runs: Sequence[MethodRun], manifest: Mapping[str, Any], visibility: str = "observed"
+) -> dict[str, Any]:
     return {
         "bench": {k: manifest[k] for k in ("kit", "profile", "rules", "seed", "history_frames")},
         "columns": [{"column": c, "node": n, "field": k} for c, n, k in COLUMNS],
         "runs": [
             {
                 "method": r.method,
-                "label": run_label(r.method, manifest),
+                "label": run_label(r.method, manifest, visibility),
                 "wall_s": round(r.wall_s, 2),
                 "table": dict(
                     zip([c for c, _, _ in COLUMNS], compute_table_values(r.report), strict=True)

@@ -38,6 +38,7 @@ from gmark_rdf.bench.make import make_benchmark
 from gmark_rdf.bench.records import load_answers, load_questions, save_answers, save_questions
 from gmark_rdf.bench.rules import RULE_SETS
 from gmark_rdf.bench.run import (
+    RunConfig,
     compute_table_values,
     format_results_markdown,
     load_manifest,
@@ -45,6 +46,7 @@ from gmark_rdf.bench.run import (
     run_benchmark,
     run_label,
 )
+from gmark_rdf.heads.retrieval import RetrievalConfig
 from gmark_rdf.sim.detection import PROFILES
 
 
@@ -113,8 +115,9 @@ def _run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     manifest = load_manifest(args.bench)
     runs = []
+    cfg = RunConfig(retrieval=RetrievalConfig(visibility=args.visibility))
     for method in args.method:
-        run = run_benchmark(args.bench, method)
+        run = run_benchmark(args.bench, method, cfg)
         save_answers(run.records, run.outputs, out / f"answers_{method}.jsonl")
         (out / f"report_{method}.json").write_text(
             json.dumps(run.report.to_dict(), indent=2), encoding="utf-8"
@@ -123,11 +126,14 @@ def _run(args: argparse.Namespace) -> int:
         print(format_report_table(run.report), file=sys.stderr)
         runs.append(run)
     table = format_results_markdown(
-        [(run_label(r.method, manifest), compute_table_values(r.report)) for r in runs]
+        [
+            (run_label(r.method, manifest, args.visibility), compute_table_values(r.report))
+            for r in runs
+        ]
     )
     (out / "results.md").write_text(table, encoding="utf-8")
     (out / "results.json").write_text(
-        json.dumps(results_json(runs, manifest), indent=2), encoding="utf-8"
+        json.dumps(results_json(runs, manifest, args.visibility), indent=2), encoding="utf-8"
     )
     print(table)
     return 0
@@ -174,6 +180,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     r.add_argument("--bench", required=True, type=Path, help="folder written by bench make")
     r.add_argument("--method", required=True, nargs="+", choices=METHODS)
     r.add_argument("--out", type=Path, help="folder for answers and results (default: --bench)")
+    r.add_argument(
+        "--visibility",
+        choices=("observed", "line-of-sight"),
+        default="observed",
+        help="Q1/Q3 rule of KG methods: the asker observed it, or it is in the asker's sensor "
+        "range with a clear line of sight (sensor coverage, the meaning of V2V-GoT's labels)",
+    )
     r.set_defaults(handler=_run)
 
 

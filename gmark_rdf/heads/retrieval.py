@@ -33,18 +33,24 @@ QUERY_FILES: Final = {
 }
 _SENTENCES: Final = {"q1": answer_nq1, "q2": answer_nq2, "q3": answer_nq3, "q4": answer_nq4}
 _TOP_K = 3
+VISIBILITY_RULES: Final = ("observed", "line-of-sight")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class RetrievalConfig:
     radius_m: float = 10.0  # notable: within this of the planned path (V2V-GoT uses 10 m)
     min_confidence: float = 0.3  # hypotheses below this are not reported
+    # Q1/Q3 "visible to the asker": "observed" (vis(h, asker) = visible) or "line-of-sight"
+    # (also in its sensor range with a clear line of sight: sensor coverage, V2V-GoT's meaning)
+    visibility: str = "observed"
 
     def __post_init__(self) -> None:
         if not self.radius_m > 0:
             raise ValueError("radius_m must be > 0")
         if not 0.0 <= self.min_confidence <= 1.0:
             raise ValueError("min_confidence must be in [0, 1]")
+        if self.visibility not in VISIBILITY_RULES:
+            raise ValueError(f"visibility must be one of {VISIBILITY_RULES}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -128,7 +134,7 @@ def answer_all_from_kg(
     asker_id = asker_id or kg.scene.ego.agent_id
     a = _asker_index(kg, asker_id)
     notable = _notable(kg, a, cfg) if set(checked) & {"q1", "q3", "q4"} else []
-    visible = {k for k in notable if kg.visibility[k, a] == Visibility.VISIBLE}
+    visible = {k for k in notable if _seen(kg, k, a, cfg)}
     picks = {
         "q1": lambda: [k for k in notable if k in visible],
         "q2": lambda: _occluders(kg, a, cfg),
@@ -148,6 +154,18 @@ def answer_all_from_kg(
             )
         )
     return answers
+
+
+def _seen(kg: EnrichedKG, k: int, a: int, cfg: RetrievalConfig) -> bool:
+    """Does the asker see hypothesis k, under the configured visibility rule?"""
+    vis = kg.visibility[k, a]
+    if vis == Visibility.VISIBLE:
+        return True
+    return bool(
+        cfg.visibility == "line-of-sight"
+        and vis == Visibility.UNCERTAIN
+        and kg.distance_m[k, a] <= kg.agents[a].sensor_range_m
+    )
 
 
 def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
@@ -301,9 +319,6 @@ def answer_all_from_store(
     return answers
 
 
-_VISIBLE_IRI: Final = "https://w3id.org/gmark/ns#Visible"
-
-
 def _task_rows(
     store: SceneStore,
     task: str,
@@ -314,8 +329,8 @@ def _task_rows(
 ) -> list[dict[str, Any]]:
     """Rows of ``queries/<task>.rq``; Q1 and Q3 partition Q4's rows when those are at hand."""
     if task in ("q1", "q3") and "q4" in rows_of:
-        keep_visible = task == "q1"
-        return [r for r in rows_of["q4"] if (r["vis"].value == _VISIBLE_IRI) == keep_visible]
+        keep_seen = task == "q1"
+        return [r for r in rows_of["q4"] if (r["seen"].value == "true") == keep_seen]
     bindings: dict[str, Any] = {
         "scene": graph,
         "asker": asker,
@@ -323,6 +338,7 @@ def _task_rows(
     }
     if task != "q2":
         bindings["radius"] = double(cfg.radius_m)
+        bindings["lineOfSight"] = ox.Literal(cfg.visibility == "line-of-sight")
     rows_of[task] = store.select(load_query(QUERY_FILES[task]), bindings)
     return rows_of[task]
 

@@ -3,6 +3,7 @@ import pytest
 from gmark_rdf.errors import InputError, NotFoundError
 from gmark_rdf.heads.retrieval import (
     TASKS,
+    RetrievalConfig,
     answer_all_from_kg,
     answer_all_from_store,
     answer_from_kg,
@@ -117,3 +118,34 @@ def test_answering_all_tasks_at_once_equals_one_by_one(seed):
         singles = [answer_from_store(store, raw["scene_id"], t, asker) for t in TASKS]
         assert answer_all_from_store(store, raw["scene_id"], asker) == singles
         assert answer_all_from_kg(sg.kg, asker) == singles
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_line_of_sight_rule_is_the_same_in_both_engines(seed):
+    cfg = RetrievalConfig(visibility="line-of-sight")
+    raw = random_scene(200 + seed, n_agents=2 + seed % 2, n_objects=20)
+    sg, store = stored(raw)
+    for asker in [a["agent_id"] for a in raw["agents"]]:
+        assert answer_all_from_store(store, raw["scene_id"], asker, cfg=cfg) == answer_all_from_kg(
+            sg.kg, asker, cfg=cfg
+        )
+
+
+def test_line_of_sight_counts_an_undetected_object_in_clear_view_as_visible():
+    # only the partner reports the car at 20 m; the ego has a clear line of sight to it
+    raw = scene(
+        [
+            agent("ego", "ego", planned_trajectory=[[10, 0], [20, 0], [30, 0]]),
+            agent("cav1", x=50.0, y=3.5, observations=[obs("c1", 20.0, 0.5)]),
+        ],
+        scene_id="los",
+    )
+    _sg, store = stored(raw)
+    observed = {a.task: a.sentence for a in answer_all_from_store(store, "los", "ego")}
+    assert observed["q3"] == "There is a car at (20.0,0.5) invisible to you. "
+    los = RetrievalConfig(visibility="line-of-sight")
+    by_los = {a.task: a.sentence for a in answer_all_from_store(store, "los", "ego", cfg=los)}
+    assert by_los["q1"] == "There is a car at (20.0,0.5) visible to you. "
+    assert by_los["q3"] == "There is no notable object invisible to you."
+    with pytest.raises(ValueError, match="visibility"):
+        RetrievalConfig(visibility="psychic")
