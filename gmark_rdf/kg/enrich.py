@@ -214,18 +214,16 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
     """Velocity per hypothesis (reported, else fitted on its track history) and the track."""
     n_h = len(hyps)
     reported = ~np.isnan(ev.velocity_mps[:, 0])
-    w = np.where(reported, np.maximum(ev.confidence, 1e-6), 0.0)
-    den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h)
-    v = np.nan_to_num(ev.velocity_mps)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        velocity = np.stack(
-            [
-                np.bincount(hyps.cluster_of, weights=w * v[:, 0], minlength=n_h) / den,
-                np.bincount(hyps.cluster_of, weights=w * v[:, 1], minlength=n_h) / den,
-            ],
-            axis=1,
-        )
-    velocity[den == 0] = np.nan
+    velocity = np.full((n_h, 2), np.nan)
+    den = np.zeros(n_h)
+    if reported.any():  # confidence-weighted mean of the reported velocities of the support
+        w = np.where(reported, np.maximum(ev.confidence, 1e-6), 0.0)
+        den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h)
+        some = den > 0
+        for axis in (0, 1):
+            v = np.where(reported, ev.velocity_mps[:, axis], 0.0)
+            num = np.bincount(hyps.cluster_of, weights=w * v, minlength=n_h)
+            velocity[some, axis] = num[some] / den[some]
     empty = np.empty((0, 3))
     scene = ev.scene
     if not scene.history:
