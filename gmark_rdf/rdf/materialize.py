@@ -14,10 +14,11 @@ What is written, per scene graph ``g``:
   relations, and one gmark:Perspective per CAV: vis(h, a), occluder, range, offsets and the
   distance to a's planned path.
 
-Types implied by the ontology's subclass axioms (prov:Entity of detections and hypotheses,
-sosa:Platform and prov:Agent of CAVs, gmark:Perspective of perspectives, the range of
-gmark:hasPerspective) are not repeated on every node: they would double the graph on the hot
-path. Load ``ontology/gmark.ttl`` beside a scene (or use RDFS inference) to see them.
+Types implied by the ontology's axioms (prov:Entity of detections and hypotheses, sosa:Platform
+and prov:Agent of CAVs; gmark:Perspective, gmark:Waypoint and gmark:ClassGate as the ranges of
+gmark:hasPerspective, gmark:waypoint and gmark:usedGate) and the inverse gmark:occludes of
+gmark:occludedBy are not repeated on every node: they would double the graph on the hot path.
+Load ``ontology/gmark.ttl`` beside a scene (or use RDFS/OWL inference) to see them.
 """
 
 from __future__ import annotations
@@ -116,7 +117,6 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
             for k, (x, y) in enumerate(agent.planned_trajectory.tolist()):
                 wp = ox.NamedNode(iri.waypoint_iri(sid, aid, k))
                 yield Q(traj, G.waypoint, wp, g)
-                yield Q(wp, a_, G.Waypoint, g)
                 yield Q(wp, G.index, _i(k), g)
                 yield Q(wp, G.x, _d(x), g)
                 yield Q(wp, G.y, _d(y), g)
@@ -169,7 +169,6 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
     for c in CLASSES:
         gate = ox.NamedNode(iri.gate_iri(sid, c))
         yield Q(plan, G.usedGate, gate, g)
-        yield Q(gate, a_, G.ClassGate, g)
         yield Q(gate, G.objectClass, classes[CLASSES.index(c)], g)
         yield Q(gate, G.gate, _d(assoc.gate_m[c]), g)
 
@@ -289,7 +288,6 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
                 o = occl[ai]
                 blocker = hyp_nodes[o] if o >= 0 else agent_nodes[-2 - o]
                 yield Q(view, G.occludedBy, blocker, g)
-                yield Q(blocker, G.occludes, node, g)
             yield Q(view, G.distance, lit(dist[ai]), g)
             yield Q(view, G.longitudinal, lit(lon[ai]), g)
             yield Q(view, G.lateral, lit(lat[ai]), g)
