@@ -38,7 +38,9 @@ from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.random import random_scene
 
 
-def sim_scenes(seed: int, n_scenes: int = 4, n_frames: int = 120, step: int = 4) -> list[dict[str, Any]]:
+def sim_scenes(
+    seed: int, n_scenes: int = 4, n_frames: int = 120, step: int = 4
+) -> list[dict[str, Any]]:
     from gmark_rdf.sim.detection import get_profile
     from gmark_rdf.sim.kit import generate_kit, iter_kit_records
     from gmark_rdf.sim.to_scene import frame_to_scene

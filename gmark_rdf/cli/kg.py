@@ -238,7 +238,7 @@ def cmd_query(args: argparse.Namespace) -> int:
     except SyntaxError as exc:
         raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
     if isinstance(result, ox.QueryTriples):
-        sys.stdout.write(ox.serialize(result, format=ox.RdfFormat.TURTLE).decode())
+        sys.stdout.write((ox.serialize(result, format=ox.RdfFormat.TURTLE) or b"").decode())
         return 0
     fmt = {
         "json": ox.QueryResultsFormat.JSON,
@@ -246,7 +246,7 @@ def cmd_query(args: argparse.Namespace) -> int:
         "tsv": ox.QueryResultsFormat.TSV,
         "xml": ox.QueryResultsFormat.XML,
     }[args.results]
-    sys.stdout.write(result.serialize(format=fmt).decode())
+    sys.stdout.write((result.serialize(format=fmt) or b"").decode())
     sys.stdout.write("\n")
     return 0
 

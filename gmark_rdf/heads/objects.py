@@ -121,7 +121,9 @@ def compute_shadow_from(
     """(T, O) centre distance of box o where it shadows box centre t seen from ``viewpoint``,
     ``inf`` elsewhere: the enrichment stage's line-of-sight rule (``kg.geometry``), one
     viewpoint, the boxes as their own targets (a box never shadows itself)."""
-    shadow = compute_shadowing(viewpoint[None], corners, centres, centres, blockers[None])[0]
+    shadow: FloatArray = compute_shadowing(
+        viewpoint[None], corners, centres, centres, blockers[None]
+    )[0]
     np.fill_diagonal(shadow, np.inf)
     return shadow
 

@@ -218,7 +218,7 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
     den = np.zeros(n_h)
     if reported.any():  # confidence-weighted mean of the reported velocities of the support
         w = np.where(reported, np.maximum(ev.confidence, 1e-6), 0.0)
-        den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h)
+        den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h).astype(np.float64)
         some = den > 0
         for axis in (0, 1):
             v = np.where(reported, ev.velocity_mps[:, axis], 0.0)

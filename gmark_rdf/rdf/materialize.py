@@ -296,11 +296,11 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
                 yield Q(node, G.near, agent_node, g)
             if coincides[ai]:
                 yield Q(node, G.coincidesWith, agent_node, g)
-            traj = traj_nodes[ai]
-            if traj is not None:
+            plan_node = traj_nodes[ai]
+            if plan_node is not None:
                 yield Q(view, G.pathDistance, lit(path_d[ai]), g)
                 yield Q(view, G.pathTime, lit(path_t[ai]), g)
                 if near_traj[ai]:
-                    yield Q(node, G.nearTrajectory, traj, g)
+                    yield Q(node, G.nearTrajectory, plan_node, g)
                 if relevant[ai]:
-                    yield Q(node, G.pathRelevant, traj, g)
+                    yield Q(node, G.pathRelevant, plan_node, g)

@@ -162,7 +162,8 @@ def compute_detection_probability(
     half = np.array([r50[c] for c in classes])
     falloff = 1.0 / (1.0 + np.exp((np.asarray(range_m) - half) / profile.falloff_width_m))
     occ = profile.occluded_floor + (1.0 - profile.occluded_floor) * np.asarray(visible_fraction)
-    return np.clip(pm * falloff * occ, 0.0, 1.0)
+    out: FloatArray = np.clip(pm * falloff * occ, 0.0, 1.0)
+    return out
 
 
 def compute_position_sigma(profile: DetectionProfile, range_m: FloatArray) -> FloatArray:

@@ -43,7 +43,8 @@ def to_local_xy(points_xy: FloatArray, frame_pose: FloatArray) -> FloatArray:
     """(N, 2) parent-frame points -> (N, 2) points in the frame of ``frame_pose``."""
     inv = np.linalg.inv(frame_pose)
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
-    return pts @ inv[:2, :2].T + inv[:2, 3]
+    out: FloatArray = pts @ inv[:2, :2].T + inv[:2, 3]
+    return out
 
 
 def to_local_boxes(boxes: FloatArray, frame_pose: FloatArray) -> FloatArray:
@@ -73,4 +74,5 @@ def box_corners(boxes: FloatArray) -> FloatArray:
     )
     c, s = np.cos(boxes[:, 6]), np.sin(boxes[:, 6])
     rot = np.stack([np.stack([c, -s], axis=1), np.stack([s, c], axis=1)], axis=1)  # (N, 2, 2)
-    return np.einsum("nij,nkj->nki", rot, local) + boxes[:, None, 0:2]
+    out: FloatArray = np.einsum("nij,nkj->nki", rot, local) + boxes[:, None, 0:2]
+    return out

@@ -183,7 +183,8 @@ def build_curved(lanes_per_direction: int, radius_m: float, waviness: float) -> 
 
 def _rot(xy: FloatArray, angle_rad: float) -> FloatArray:
     c, s = np.cos(angle_rad), np.sin(angle_rad)
-    return xy @ np.array([[c, s], [-s, c]])
+    out: FloatArray = xy @ np.array([[c, s], [-s, c]])
+    return out
 
 
 def build_intersection(

@@ -157,7 +157,8 @@ def _seen_over_roofs(
     prev_min = np.empty_like(running)
     prev_min[1:] = running[:-1]
     prev_min[first] = np.inf
-    return need < prev_min
+    out: np.ndarray = need < prev_min
+    return out
 
 
 def compute_sensor_reading(

@@ -5,6 +5,7 @@ Also holds the mutable per-agent state arrays and the agent positions on their p
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,8 +191,8 @@ def _spawn_kind(
     path_idx: int,
     path: Path,
     kind_density_per_m: float,
-    cls_fn,
-    v0_fn,
+    cls_fn: Callable[[], str],
+    v0_fn: Callable[[str], float],
     rng: np.random.Generator,
     st: State,
     next_id: list[int],

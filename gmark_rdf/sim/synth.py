@@ -85,4 +85,5 @@ def synth_scene(
         )
         if agents == 1 or _is_plausible(scene):
             break
-    return json.loads(json.dumps(scene))
+    plain: dict[str, Any] = json.loads(json.dumps(scene))
+    return plain
