@@ -259,14 +259,21 @@ def compute_table_values(report: Report) -> tuple[float | None, ...]:
     return tuple(out)
 
 
-def run_label(method: str, manifest: Mapping[str, Any], visibility: str = "observed") -> str:
+def run_label(
+    method: str, manifest: Mapping[str, Any], retrieval: RetrievalConfig | None = None
+) -> str:
     name = {
         "gmark": "gmark-rdf (KG)",
         "ego-only": "ego-only (no cooperation)",
         "late-fusion": "late fusion (flat fused list)",
         "flat": "flat (every detection)",
     }[method]
-    vis = f", Q1/Q3 visibility {visibility}" if method in ("gmark", "ego-only") else ""
+    rc = retrieval or RetrievalConfig()
+    vis = ""
+    if method in ("gmark", "ego-only") and rc.visibility != "observed":
+        vis += f", Q1/Q3 visibility {rc.visibility}"
+    if method in ("gmark", "ego-only") and rc.occluders != "hidden":
+        vis += f", Q2 occluders {rc.occluders}"
     return (
         f"{name} — simulated {manifest['profile']} detections, {manifest['rules']} rules, "
         f"seed {manifest['seed']}, deterministic heads{vis}"
@@ -290,7 +297,7 @@ def format_results_markdown(rows: Sequence[tuple[str, tuple[float | None, ...]]]
 
 
 def results_json(
-    runs: Sequence[MethodRun], manifest: Mapping[str, Any], visibility: str = "observed"
+    runs: Sequence[MethodRun], manifest: Mapping[str, Any], retrieval: RetrievalConfig | None = None
 ) -> dict[str, Any]:
     return {
         "bench": {k: manifest[k] for k in ("kit", "profile", "rules", "seed", "history_frames")},
@@ -298,7 +305,7 @@ def results_json(
         "runs": [
             {
                 "method": r.method,
-                "label": run_label(r.method, manifest, visibility),
+                "label": run_label(r.method, manifest, retrieval),
                 "wall_s": round(r.wall_s, 2),
                 "table": dict(
                     zip([c for c, _, _ in COLUMNS], compute_table_values(r.report), strict=True)

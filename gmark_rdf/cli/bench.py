@@ -115,7 +115,8 @@ def _run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     manifest = load_manifest(args.bench)
     runs = []
-    cfg = RunConfig(retrieval=RetrievalConfig(visibility=args.visibility))
+    retrieval = RetrievalConfig(visibility=args.visibility, occluders=args.occluders)
+    cfg = RunConfig(retrieval=retrieval)
     for method in args.method:
         run = run_benchmark(args.bench, method, cfg)
         save_answers(run.records, run.outputs, out / f"answers_{method}.jsonl")
@@ -126,14 +127,11 @@ def _run(args: argparse.Namespace) -> int:
         print(format_report_table(run.report), file=sys.stderr)
         runs.append(run)
     table = format_results_markdown(
-        [
-            (run_label(r.method, manifest, args.visibility), compute_table_values(r.report))
-            for r in runs
-        ]
+        [(run_label(r.method, manifest, retrieval), compute_table_values(r.report)) for r in runs]
     )
     (out / "results.md").write_text(table, encoding="utf-8")
     (out / "results.json").write_text(
-        json.dumps(results_json(runs, manifest, args.visibility), indent=2), encoding="utf-8"
+        json.dumps(results_json(runs, manifest, retrieval), indent=2), encoding="utf-8"
     )
     print(table)
     return 0
@@ -186,6 +184,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         default="observed",
         help="Q1/Q3 rule of KG methods: the asker observed it, or it is in the asker's sensor "
         "range with a clear line of sight (sensor coverage, the meaning of V2V-GoT's labels)",
+    )
+    r.add_argument(
+        "--occluders",
+        choices=("hidden", "nearest-unobstructed"),
+        default="hidden",
+        help="Q2 rule of KG methods: the boxes hiding hypotheses the asker cannot see, or the "
+        "nearest boxes nothing shadows (V2V-GoT's greedy sweep on the KG's geometry)",
     )
     r.set_defaults(handler=_run)
 

@@ -34,6 +34,7 @@ QUERY_FILES: Final = {
 _SENTENCES: Final = {"q1": answer_nq1, "q2": answer_nq2, "q3": answer_nq3, "q4": answer_nq4}
 _TOP_K = 3
 VISIBILITY_RULES: Final = ("observed", "line-of-sight")
+OCCLUDER_RULES: Final = ("hidden", "nearest-unobstructed")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -43,6 +44,10 @@ class RetrievalConfig:
     # Q1/Q3 "visible to the asker": "observed" (vis(h, asker) = visible) or "line-of-sight"
     # (also in its sensor range with a clear line of sight: sensor coverage, V2V-GoT's meaning)
     visibility: str = "observed"
+    # Q2: "hidden" (the boxes that shadow hypotheses the asker cannot see) or
+    # "nearest-unobstructed" (V2V-GoT's greedy sweep: the nearest boxes nothing shadows)
+    occluders: str = "hidden"
+    occluder_min_distance_m: float = 3.0  # nearest-unobstructed skips the asker's own body
 
     def __post_init__(self) -> None:
         if not self.radius_m > 0:
@@ -51,6 +56,8 @@ class RetrievalConfig:
             raise ValueError("min_confidence must be in [0, 1]")
         if self.visibility not in VISIBILITY_RULES:
             raise ValueError(f"visibility must be one of {VISIBILITY_RULES}")
+        if self.occluders not in OCCLUDER_RULES:
+            raise ValueError(f"occluders must be one of {OCCLUDER_RULES}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -198,6 +205,14 @@ def _notable(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
 
 def _occluders(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
     """Occluder labels (hypothesis index, or -2-k for agent k) nearest to the asker first."""
+    if cfg.occluders == "nearest-unobstructed":
+        d = kg.distance_m[:, a]
+        ok = (
+            (kg.visibility[:, a] != Visibility.OCCLUDED)
+            & (d >= cfg.occluder_min_distance_m)
+            & (kg.hypotheses.confidence >= cfg.min_confidence)
+        )
+        return sorted(np.flatnonzero(ok).tolist(), key=lambda k: (d[k], iri.hyp_id(k)))[:_TOP_K]
     hidden = (kg.visibility[:, a] == Visibility.OCCLUDED) & (
         kg.hypotheses.confidence >= cfg.min_confidence
     )
@@ -336,10 +351,14 @@ def _task_rows(
         "asker": asker,
         "minConfidence": double(cfg.min_confidence),
     }
+    name = QUERY_FILES[task]
     if task != "q2":
         bindings["radius"] = double(cfg.radius_m)
         bindings["lineOfSight"] = ox.Literal(cfg.visibility == "line-of-sight")
-    rows_of[task] = store.select(load_query(QUERY_FILES[task]), bindings)
+    elif cfg.occluders == "nearest-unobstructed":
+        name = "q2_nearest_unobstructed"
+        bindings["minDistance"] = double(cfg.occluder_min_distance_m)
+    rows_of[task] = store.select(load_query(name), bindings)
     return rows_of[task]
 
 

@@ -149,3 +149,25 @@ def test_line_of_sight_counts_an_undetected_object_in_clear_view_as_visible():
     assert by_los["q3"] == "There is no notable object invisible to you."
     with pytest.raises(ValueError, match="visibility"):
         RetrievalConfig(visibility="psychic")
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_nearest_unobstructed_occluders_are_the_same_in_both_engines(seed):
+    cfg = RetrievalConfig(occluders="nearest-unobstructed")
+    raw = random_scene(300 + seed, n_agents=2 + seed % 2, n_objects=20)
+    sg, store = stored(raw)
+    for asker in [a["agent_id"] for a in raw["agents"]]:
+        assert answer_all_from_store(store, raw["scene_id"], asker, cfg=cfg) == answer_all_from_kg(
+            sg.kg, asker, cfg=cfg
+        )
+
+
+def test_nearest_unobstructed_picks_the_nearest_boxes_in_clear_view(road):
+    _sg, store = stored(road)
+    cfg = RetrievalConfig(occluders="nearest-unobstructed")
+    q2 = answer_from_store(store, "road", "q2", "ego", cfg)
+    # the car behind the ego (8 m), the car ahead (15 m), the one off the path (32 m); the car
+    # at 30 m straight ahead is shadowed by the one at 15 m
+    assert [round(o.x_m) for o in q2.objects] == [-8, 15, 20]
+    with pytest.raises(ValueError, match="occluders"):
+        RetrievalConfig(occluders="all")
