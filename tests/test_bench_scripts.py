@@ -1,0 +1,37 @@
+"""The latency benchmark keeps running (smoke test on tiny inputs; it asserts no timings)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_kg_latency_benchmark_runs_and_reports_every_target():
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "kg_latency.py"),
+            "--scenes",
+            "4",
+            "--big",
+            "1",
+            "--rdflib-scenes",
+            "2",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    ).stdout
+    for line in (
+        "in-memory KG + Q1-Q4",
+        "+ RDF + SPARQL answers",
+        "6-CAV scene KG + Q1-Q4",
+        "ratio rdflib/pyoxigraph",
+    ):
+        assert line in out
+    assert "kg_plus_answers_ms" in out and "materialize_ms" in out
