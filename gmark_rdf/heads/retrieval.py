@@ -294,33 +294,18 @@ def answer_all_from_store(
         raise NotFoundError(f"no scene {scene_id!r} in the store")
     graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
     asker = ox.NamedNode(iri.agent_iri(scene_id, asker_id))
-    views = store.select(load_query("asker_views"), {"scene": graph, "asker": asker})
-    if not views:
-        known = store.select(
-            "SELECT ?a ?scene WHERE { GRAPH ?scene { "
-            "?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
-            {"scene": graph},
-        )
-        if all(r["a"] != asker for r in known):
-            ids = sorted(unquote(r["a"].value.rsplit("/", 1)[-1]) for r in known)
-            raise InputError(
-                f"no agent {asker_id!r} in scene {scene_id!r}",
-                [
-                    Problem(
-                        pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids)
-                    )
-                ],
-            )
-    vis = {r["h"].value: _VIS_NAMES[r["vis"].value] for r in views}
     support = _support(store, graph)
     rows_of: dict[str, list[dict[str, Any]]] = {}
     if "q4" in checked and {"q1", "q3"} & set(checked):
         _task_rows(store, "q4", graph, asker, cfg, rows_of)  # Q1 and Q3 partition it
+    rows_by_task = {t: _task_rows(store, t, graph, asker, cfg, rows_of) for t in checked}
+    if not any(rows_by_task.values()):
+        _check_asker(store, graph, asker, scene_id, asker_id)  # nothing found: is it a CAV here?
     answers = []
     for task in checked:
-        rows = _task_rows(store, task, graph, asker, cfg, rows_of)
         objects = tuple(
-            _store_object(r["o"] if task == "q2" else r["h"], r, support, vis) for r in rows
+            _store_object(r["o"] if task == "q2" else r["h"], r, support)
+            for r in rows_by_task[task]
         )
         answers.append(
             Answer(
@@ -362,11 +347,26 @@ def _task_rows(
     return rows_of[task]
 
 
+def _check_asker(
+    store: SceneStore, graph: ox.NamedNode, asker: ox.NamedNode, scene_id: str, asker_id: str
+) -> None:
+    known = store.select(
+        "SELECT ?a ?scene WHERE { GRAPH ?scene { "
+        "?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
+        {"scene": graph},
+    )
+    if all(r["a"] != asker for r in known):
+        ids = sorted(unquote(r["a"].value.rsplit("/", 1)[-1]) for r in known)
+        raise InputError(
+            f"no agent {asker_id!r} in scene {scene_id!r}",
+            [Problem(pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))],
+        )
+
+
 def _store_object(
     node: ox.NamedNode,
     row: dict[str, Any],
     support: dict[str, tuple[str, list[tuple[str, str]]]],
-    vis: dict[str, str],
 ) -> AnswerObject:
     x, y = float(row["x"].value), float(row["y"].value)
     info = support.get(node.value)
@@ -388,7 +388,7 @@ def _store_object(
         x_m=x,
         y_m=y,
         cls=cls,
-        visibility=vis.get(node.value),
+        visibility=_VIS_NAMES[row["vis"].value] if row.get("vis") is not None else None,
         supporting_agents=tuple(sorted({agent for _, agent in obs})),
         supporting_observations=tuple(o for o, _ in obs),
     )
