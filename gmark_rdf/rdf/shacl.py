@@ -6,11 +6,12 @@
 ``validate_quads(..., engine=...)`` can run an optional, faster engine instead of pyshacl
 (pyshacl stays the reference and the default); every engine returns the same typed report:
 
-- ``"pyshacl"``: the reference (pure Python, holds the GIL; ~70 ms per 600-triple scene).
-- ``"shacl"``: the ``shacl`` package from PyPI (a Rust engine; ~20x faster here). Supports every
+- ``"pyshacl"``: the reference (pure Python, holds the GIL; ~50-80 ms per 600-triple scene).
+- ``"shacl"``: the ``shacl`` package from PyPI (a Rust engine; ~35-40x faster end to end,
+  quads in, report out: ``bench/shacl_engines.py``). Supports every
   construct our shapes use, ``sh:sparql`` included; ``tests/rdf/test_shacl_engines.py`` checks
   that it agrees with pyshacl on conformance and on the (focus node, path) of each violation.
-- ``"pyshacl-turbo"``: the ``pyshacl-turbo`` package (Rust, pySHACL-compatible API; ~3-8x).
+- ``"pyshacl-turbo"``: the ``pyshacl-turbo`` package (Rust, pySHACL-compatible API; ~7-8x).
 - ``"auto"``: the fastest of those that is installed, else pyshacl.
 
 Differences a reader of a report may see: a violation's ``message`` is the shape's
@@ -189,6 +190,7 @@ def render_path(g: rdflib.Graph, path: rdflib.term.Node) -> str:
     return "(" + "/".join(render_path(g, p) for p in rdflib.collection.Collection(g, path)) + ")"
 
 
+@lru_cache(maxsize=1)
 def available_engines() -> tuple[str, ...]:
     """The engines whose package is installed (pyshacl always is)."""
     return tuple(e for e in ENGINES if e == "pyshacl" or find_spec(_MODULES[e]) is not None)

@@ -21,7 +21,20 @@ from gmark_rdf.rdf.shacl import (
     validate_quads,
 )
 from gmark_rdf.scene.random import random_scene
-from tests.rdf.test_shapes import SPARQL_VIOLATIONS, VIOLATIONS, base_quads
+from tests.rdf.test_shapes import (
+    E1,
+    H0,
+    H1,
+    NS,
+    PROV,
+    SPARQL_VIOLATIONS,
+    VIOLATIONS,
+    G,
+    add,
+    base_quads,
+    drop,
+    view,
+)
 
 FAST = [e for e in ENGINES if e != "pyshacl"]
 _MODULE = {"shacl": "shacl", "pyshacl-turbo": "pyshacl_turbo"}
@@ -79,6 +92,43 @@ def test_core_violations_agree(engine: str, name: str) -> None:
     for v in report.violations:
         assert v.focus.startswith("https://w3id.org/gmark/scene/shapes")
         assert v.severity == "Violation" and v.message and v.shape
+
+
+def _lit(value: str, datatype: str) -> object:
+    import pyoxigraph as ox
+
+    return ox.Literal(value, datatype=G("http://www.w3.org/2001/XMLSchema#" + datatype))
+
+
+# constructs of gmark-core.ttl that the fixtures of test_shapes.py do not break
+MORE_VIOLATIONS = {
+    "perspective of two hypotheses (sh:inversePath)": lambda q: add(
+        q, H1, G(NS + "hasPerspective"), view(H0, "ego")),
+    "source is not a CAV (sh:class)": lambda q: add(
+        drop(q, E1, G(PROV + "wasAttributedTo")), E1, G(PROV + "wasAttributedTo"), H0),
+    "confidence as a string (sh:datatype)": lambda q: add(
+        drop(q, E1, G(NS + "confidence")), E1, G(NS + "confidence"), _lit("0.5", "string")),
+    "unknown object class (sh:in)": lambda q: add(
+        drop(q, E1, G(NS + "objectClass")), E1, G(NS + "objectClass"), G(NS + "Tree")),
+    "negative sensor range (sh:minExclusive)": lambda q: add(
+        drop(q, G("https://w3id.org/gmark/scene/shapes/agent/p"), G(NS + "sensorRange")),
+        G("https://w3id.org/gmark/scene/shapes/agent/p"), G(NS + "sensorRange"),
+        _lit("0.0", "double")),
+}
+
+
+@pytest.mark.parametrize("engine", ENGINE_PARAMS)
+@pytest.mark.parametrize("name", sorted(MORE_VIOLATIONS))
+def test_more_core_violations_agree(engine: str, name: str) -> None:
+    report = assert_agree(MORE_VIOLATIONS[name](base_quads()), "core", engine)
+    assert not report.conforms
+
+
+def test_inverse_path_is_rendered_alike() -> None:
+    """pyshacl's blank-node path and the fast engines' text name the same inverse path."""
+    quads = MORE_VIOLATIONS["perspective of two hypotheses (sh:inversePath)"](base_quads())
+    inverse = f"^<{NS}hasPerspective>"
+    assert (view(H0, "ego").value, inverse) in reference_keys(validate_quads(quads, "core"))
 
 
 @pytest.mark.parametrize("engine", ENGINE_PARAMS)
