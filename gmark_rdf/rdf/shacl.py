@@ -131,7 +131,7 @@ def to_rdflib_graph(quads: Iterable[ox.Quad]) -> rdflib.Graph:
     g = rdflib.Graph()
     add = g.add
     for q in quads:
-        add((_term(q.subject), _term(q.predicate), _term(q.object)))  # type: ignore[arg-type]
+        add((_term(q.subject), _term(q.predicate), _term(q.object)))
     return g
 
 
