@@ -51,6 +51,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,
                                        workers=settings.query_workers,
+                                       queue_s=settings.query_queue_s,
                                        after_update=service.wait_durable)
         try:
             yield

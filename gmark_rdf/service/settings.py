@@ -32,6 +32,7 @@ class Settings(BaseSettings):
     query_timeout_s: float = Field(default=10.0, gt=0)  # per user SPARQL query
     max_result_rows: int = Field(default=10_000, ge=1)  # user SELECT rows / CONSTRUCT triples cap
     query_workers: int = Field(default=4, ge=1)  # concurrent user queries (503 when all are busy)
+    query_queue_s: float = Field(default=1.0, ge=0, le=60)  # wait for a busy worker, then 503
     update_token: str | None = None  # enables SPARQL Update at /sparql with this bearer token
 
     validate_default: bool = True  # POST /kg validates unless ?validate=false

@@ -8,7 +8,8 @@ request keep going; results are pulled lazily and the pull stops at the deadline
 ``max_result_rows`` + 1, and the client gets a query-limit error at the deadline at the latest.
 Limitation, by design of pyoxigraph: a single blocking step (a huge ORDER BY / GROUP BY /
 COUNT) cannot be interrupted, so that thread stays busy until the step ends; it keeps its
-pool slot, and when every slot is taken new user queries get 503 + Retry-After instead of
+pool slot, and when every slot stays taken for ``queue_s`` (``query_queue_s``: a short wait
+that absorbs bursts of quick queries) new user queries get 503 + Retry-After instead of
 piling up. The remote backend also uses the server's own timeout (``oxigraph serve
 --timeout-s``) and the client timeout, and parses every response fully before trusting it.
 """
@@ -59,8 +60,9 @@ class QueryRunner:
     """Runs user queries and updates on ``store`` with the configured limits."""
 
     def __init__(self, store: SceneStore, *, timeout_s: float, max_rows: int, workers: int,
-                 after_update: Callable[[], None] | None = None) -> None:
+                 after_update: Callable[[], None] | None = None, queue_s: float = 0.0) -> None:
         self.store = store
+        self.queue_s = queue_s
         self._after_update = after_update
         self.timeout_s = timeout_s
         self.max_rows = max_rows
@@ -88,7 +90,12 @@ class QueryRunner:
 
     async def _submit(self, fn: Callable[[float, threading.Event], Any]) -> Any:
         if not self._slots.acquire(blocking=False):
-            raise StoreUnavailableError("every SPARQL worker is busy; retry later")
+            # wait a little for a slot without blocking the event loop, then give up
+            give_up = time.monotonic() + self.queue_s
+            while not self._slots.acquire(blocking=False):
+                if time.monotonic() >= give_up:
+                    raise StoreUnavailableError("every SPARQL worker is busy; retry later")
+                await asyncio.sleep(0.002)
         cancel = threading.Event()
         deadline = time.monotonic() + self.timeout_s
         fut = self._pool.submit(fn, deadline, cancel)

@@ -164,3 +164,31 @@ def test_ingest_rejects_a_broken_graph_with_every_engine(engine: str,
     assert {v["focus"] for v in got if v["path"] == simple} == {
         v.focus for v in reference.violations if v.path == simple} != set()
     assert service.store.scene_ids() == [] and service.ingest_counts["invalid"] == 1
+
+
+def test_a_busy_query_pool_queues_briefly_then_answers_503() -> None:
+    """Every worker taken: a query waits ``queue_s`` for one; freed in time it runs, else 503."""
+    import asyncio
+
+    import pyoxigraph as ox
+
+    from gmark_rdf.errors import StoreUnavailableError
+    from gmark_rdf.rdf.store import OxigraphStore
+    from gmark_rdf.service.userquery import QueryRunner
+
+    async def ask(runner: QueryRunner) -> bytes:
+        out = await runner.query("ASK {}", "json", ox.RdfFormat.N_TRIPLES)
+        return out.body
+
+    runner = QueryRunner(OxigraphStore(), timeout_s=5, max_rows=10, workers=1, queue_s=0.0)
+    runner._slots.acquire()  # the only worker is busy
+    with pytest.raises(StoreUnavailableError):
+        asyncio.run(ask(runner))
+    runner = QueryRunner(OxigraphStore(), timeout_s=5, max_rows=10, workers=1, queue_s=30.0)
+    runner._slots.acquire()
+    threading.Timer(0.05, runner._slots.release).start()  # freed while the query waits
+    assert b"true" in asyncio.run(ask(runner))
+    runner = QueryRunner(OxigraphStore(), timeout_s=5, max_rows=10, workers=1, queue_s=0.05)
+    runner._slots.acquire()  # never freed: the wait is bounded
+    with pytest.raises(StoreUnavailableError):
+        asyncio.run(ask(runner))
