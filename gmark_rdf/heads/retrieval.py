@@ -390,7 +390,7 @@ def _store_object(
         cls=cls,
         visibility=_VIS_NAMES[row["vis"].value] if row.get("vis") is not None else None,
         supporting_agents=tuple(sorted({agent for _, agent in obs})),
-        supporting_observations=tuple(o for o, _ in obs),
+        supporting_observations=tuple(sorted(o for o, _ in obs)),
     )
 
 

@@ -181,7 +181,7 @@ def _visibility(
     shadow = compute_shadowing(pos, corners, centres, hyps.xy, blockers)  # (A, H, O)
     shadow[:, np.arange(n_h), np.arange(n_h)] = np.inf  # no box shadows itself
     best = np.argmin(shadow, axis=2)  # (A, H)
-    hidden = np.isfinite(np.take_along_axis(shadow, best[..., None], axis=2)[..., 0]).T & tested
+    hidden = np.isfinite(shadow.min(axis=2)).T & tested
     visibility[hidden] = _OCCLUDED
     occluder[hidden] = labels[best.T[hidden]]
     return visibility, occluder
@@ -192,7 +192,7 @@ def _class_conflict(
 ) -> FloatArray:
     """n_other / (n_other + |S(h)|): other-class claims of agents outside S(h) within ε of h."""
     n_h = len(hyps)
-    if n_h == 0 or len(np.unique(ev.class_index)) < 2:
+    if n_h == 0 or (ev.class_index == ev.class_index[0]).all():
         return np.zeros(n_h)  # one class in the scene: nothing can conflict
     found = cKDTree(ev.xy).query_ball_point(hyps.xy, r=eps)
     lens = np.fromiter((len(f) for f in found), np.int64, n_h)

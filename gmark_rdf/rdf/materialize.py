@@ -114,13 +114,13 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
             traj_nodes.append(traj)
             yield Q(node, G.hasPlannedTrajectory, traj, g)
             yield Q(traj, a_, G.PlannedTrajectory, g)
+            yield Q(traj, G.timeStep, _d(agent.trajectory_dt_s), g)
             for k, (x, y) in enumerate(agent.planned_trajectory.tolist()):
                 wp = ox.NamedNode(iri.waypoint_iri(sid, aid, k))
                 yield Q(traj, G.waypoint, wp, g)
                 yield Q(wp, G.index, _i(k), g)
                 yield Q(wp, G.x, _d(x), g)
                 yield Q(wp, G.y, _d(y), g)
-                yield Q(wp, G.timeOffset, _d((k + 1) * agent.trajectory_dt_s), g)
         else:
             traj_nodes.append(None)
 

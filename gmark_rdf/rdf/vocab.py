@@ -117,6 +117,7 @@ class GMARK(DefinedNamespace):
     waypoint: URIRef
     index: URIRef
     timeOffset: URIRef
+    timeStep: URIRef
 
 
 CLASS_TERMS: Final = {
