@@ -27,7 +27,7 @@ from typing import Any
 import pyoxigraph as ox
 import rdflib
 
-from gmark_rdf.heads.retrieval import QUERY_FILES, TASKS, answer_all_from_store, answer_from_kg
+from gmark_rdf.heads.retrieval import QUERY_FILES, TASKS, answer_all_from_kg, answer_all_from_store
 from gmark_rdf.kg import build_kg_timed
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import to_quads
@@ -88,7 +88,7 @@ def _ms(fn: Callable[[], Any]) -> tuple[Any, float]:
 def measure(raw: dict[str, Any]) -> dict[str, float]:
     scene, parse_ms = _ms(lambda: parse_scene(raw))
     (kg, stages), kg_ms = _ms(lambda: build_kg_timed(scene))
-    _, answer_ms = _ms(lambda: [answer_from_kg(kg, t) for t in TASKS])
+    _, answer_ms = _ms(lambda: answer_all_from_kg(kg, scene.ego.agent_id, TASKS))
     quads, mat_ms = _ms(lambda: to_quads(kg))
 
     def store_and_answer() -> None:
