@@ -52,7 +52,7 @@ from gmark_rdf.heads.objects import (
 )
 from gmark_rdf.kg import build_kg
 from gmark_rdf.kg.associate import associate
-from gmark_rdf.kg.evidence import build_local_evidence
+from gmark_rdf.kg.evidence import build_local_evidence, collect_track_history
 from gmark_rdf.kg.geometry import compute_box_corners
 from gmark_rdf.kg.model import EnrichedKG
 from gmark_rdf.scene import parse_scene
@@ -171,14 +171,7 @@ def _kg_free_table(scene: Scene, asker_id: str, *, fuse: bool) -> ObjectTable:
 
 def _own_tracks(scene: Scene) -> tuple[FloatArray, ...]:
     """Per current detection, its own tracker's earlier positions (no cross-agent association)."""
-    tracks: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
-    for frame in scene.history:
-        for agent in frame.agents:
-            for o in agent.observations:
-                if o.track_id is not None:
-                    tracks.setdefault((agent.agent_id, o.track_id), []).append(
-                        (frame.timestamp_s, o.x_m, o.y_m)
-                    )
+    tracks = collect_track_history(scene)
     return tuple(
         np.array(tracks[(o.agent_id, o.track_id)]).reshape(-1, 3)
         if o.track_id is not None and (o.agent_id, o.track_id) in tracks

@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 
 from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
+from gmark_rdf.kg.evidence import collect_track_history
 from gmark_rdf.kg.geometry import (
     compute_box_corners,
     compute_points_in_boxes,
@@ -228,14 +229,7 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
     scene = ev.scene
     if not scene.history:
         return velocity, (empty,) * n_h
-    tracks: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
-    for frame in scene.history:
-        for agent in frame.agents:
-            for o in agent.observations:
-                if o.track_id is not None:
-                    tracks.setdefault((agent.agent_id, o.track_id), []).append(
-                        (frame.timestamp_s, o.x_m, o.y_m)
-                    )
+    tracks = collect_track_history(scene)
     history: list[FloatArray] = []
     t_now = scene.timestamp_s
     for k, members in enumerate(hyps.support):

@@ -45,3 +45,20 @@ def build_local_evidence(scene: Scene) -> LocalEvidence:
         yaw_rad=num[:, 5],
         velocity_mps=num[:, 6:8],
     )
+
+
+TrackHistory = dict[tuple[str, str], list[tuple[float, float, float]]]
+
+
+def collect_track_history(scene: Scene) -> TrackHistory:
+    """Earlier positions per (agent id, track id): rows (t_s, x_m, y_m) from the history, oldest
+    first. Each agent's own tracker links them; nothing is associated across agents here."""
+    tracks: TrackHistory = {}
+    for frame in scene.history:
+        for agent in frame.agents:
+            for o in agent.observations:
+                if o.track_id is not None:
+                    tracks.setdefault((agent.agent_id, o.track_id), []).append(
+                        (frame.timestamp_s, o.x_m, o.y_m)
+                    )
+    return tracks
