@@ -24,7 +24,7 @@ import pyoxigraph as ox
 
 from gmark_rdf.errors import QueryError, QueryLimitError, StoreUnavailableError
 from gmark_rdf.rdf import iri
-from gmark_rdf.rdf.store import RawResult, Row
+from gmark_rdf.rdf.store import RawResult, Row, select_rows
 
 _NT = "application/n-triples"
 _JSON = "application/sparql-results+json"
@@ -33,10 +33,18 @@ _JSON = "application/sparql-results+json"
 class RemoteStore:
     """A :class:`~gmark_rdf.rdf.store.SceneStore` on a SPARQL 1.1 Protocol + GSP server."""
 
-    def __init__(self, base_url: str, *, timeout_s: float = 10.0,
-                 query_timeout_s: float | None = None, max_response_bytes: int = 256 << 20,
-                 query_path: str = "/query", update_path: str = "/update",
-                 store_path: str = "/store", client: httpx.Client | None = None) -> None:
+    def __init__(
+        self,
+        base_url: str,
+        *,
+        timeout_s: float = 10.0,
+        query_timeout_s: float | None = None,
+        max_response_bytes: int = 256 << 20,
+        query_path: str = "/query",
+        update_path: str = "/update",
+        store_path: str = "/store",
+        client: httpx.Client | None = None,
+    ) -> None:
         self.base_url = base_url.rstrip("/")
         self._query_url = self.base_url + query_path
         self._update_url = self.base_url + update_path
@@ -53,7 +61,8 @@ class RemoteStore:
             if query:
                 raise QueryLimitError("the store did not answer the query in time") from exc
             raise StoreUnavailableError(
-                f"the store at {self.base_url} timed out; retry later") from exc
+                f"the store at {self.base_url} timed out; retry later"
+            ) from exc
         except httpx.TransportError as exc:
             raise StoreUnavailableError(
                 f"the store at {self.base_url} cannot be reached ({type(exc).__name__}); "
@@ -61,7 +70,8 @@ class RemoteStore:
             ) from exc
         if resp.status_code >= 500 or resp.status_code in (408, 429):
             raise StoreUnavailableError(
-                f"the store at {self.base_url} answered {resp.status_code}; retry later")
+                f"the store at {self.base_url} answered {resp.status_code}; retry later"
+            )
         if resp.status_code == 400 and query:
             raise QueryError(f"the store refused the query: {resp.text[:500]}")
         return resp
@@ -69,7 +79,8 @@ class RemoteStore:
     def _check(self, resp: httpx.Response, what: str) -> None:
         if not resp.is_success:
             raise StoreUnavailableError(
-                f"the store refused to {what} ({resp.status_code}: {resp.text[:200]})")
+                f"the store refused to {what} ({resp.status_code}: {resp.text[:200]})"
+            )
 
     def _graph_params(self, scene_id: str) -> dict[str, str]:
         return {"graph": iri.scene_graph_iri(scene_id)}
@@ -80,8 +91,13 @@ class RemoteStore:
         if any(q.graph_name != graph for q in quads):
             raise ValueError("every quad must be in the scene's own graph")
         body = ox.serialize([q.triple for q in quads], format=ox.RdfFormat.N_TRIPLES) or b""
-        resp = self._request("PUT", self._store_url, params=self._graph_params(scene_id),
-                             content=body, headers={"Content-Type": _NT})
+        resp = self._request(
+            "PUT",
+            self._store_url,
+            params=self._graph_params(scene_id),
+            content=body,
+            headers={"Content-Type": _NT},
+        )
         self._check(resp, "store the scene")
         return len(quads)
 
@@ -104,9 +120,13 @@ class RemoteStore:
             raise QueryLimitError(f"the store sent an incomplete result ({exc})") from exc
 
     def _post_query(self, query: str, accept: str) -> httpx.Response:
-        resp = self._request("POST", self._query_url, query=True, content=query.encode(),
-                             headers={"Content-Type": "application/sparql-query",
-                                      "Accept": accept})
+        resp = self._request(
+            "POST",
+            self._query_url,
+            query=True,
+            content=query.encode(),
+            headers={"Content-Type": "application/sparql-query", "Accept": accept},
+        )
         self._check(resp, "run the query")
         return resp
 
@@ -118,11 +138,13 @@ class RemoteStore:
         chunks: list[bytes] = []
         size = 0
         try:
-            with self.client.stream("POST", self._query_url, content=query.encode(),
-                                    headers=headers) as resp:
+            with self.client.stream(
+                "POST", self._query_url, content=query.encode(), headers=headers
+            ) as resp:
                 if resp.status_code >= 500 or resp.status_code in (408, 429):
                     raise StoreUnavailableError(
-                        f"the store at {self.base_url} answered {resp.status_code}; retry later")
+                        f"the store at {self.base_url} answered {resp.status_code}; retry later"
+                    )
                 if not resp.is_success:
                     resp.read()
                     raise QueryError(f"the store refused the query: {resp.text[:500]}")
@@ -151,14 +173,18 @@ class RemoteStore:
 
     def has_scene(self, scene_id: str) -> bool:
         g = ox.NamedNode(iri.scene_graph_iri(scene_id))
-        result = self._parse_results(self._post_query(
-            f"ASK {{ GRAPH {g} {{ ?s ?p ?o }} }}", _JSON).content)
+        result = self._parse_results(
+            self._post_query(f"ASK {{ GRAPH {g} {{ ?s ?p ?o }} }}", _JSON).content
+        )
         return bool(result)
 
     def scene_ids(self) -> list[str]:
         rows = self._select_json("SELECT DISTINCT ?g WHERE { GRAPH ?g { } }")
-        ids = (iri.scene_id_from_graph_iri(r["g"].value) for r in rows
-               if isinstance(r["g"], ox.NamedNode))
+        ids = (
+            iri.scene_id_from_graph_iri(r["g"].value)
+            for r in rows
+            if isinstance(r["g"], ox.NamedNode)
+        )
         return sorted(i for i in ids if i is not None)
 
     def triple_count(self, scene_id: str) -> int:
@@ -168,8 +194,9 @@ class RemoteStore:
 
     def scene_quads(self, scene_id: str) -> list[ox.Quad]:
         graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
-        resp = self._request("GET", self._store_url, params=self._graph_params(scene_id),
-                             headers={"Accept": _NT})
+        resp = self._request(
+            "GET", self._store_url, params=self._graph_params(scene_id), headers={"Accept": _NT}
+        )
         if resp.status_code == 404:
             return []
         self._check(resp, "read the scene")
@@ -188,15 +215,7 @@ class RemoteStore:
             raise QueryError("remote select() with bindings needs ?scene bound to a scene graph")
         local = ox.Store()
         local.extend(self.scene_quads(sid))
-        subs = {ox.Variable(k): v for k, v in bindings.items()}
-        try:
-            result = local.query(query, substitutions=subs)
-        except SyntaxError as exc:
-            raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
-        if not isinstance(result, ox.QuerySolutions):
-            raise QueryError("select() runs SELECT queries only")
-        names = [v.value for v in result.variables]
-        return [{n: sol[n] for n in names} for sol in result]
+        return select_rows(local, query, bindings)
 
     def query_raw(self, query: str) -> RawResult:
         """Run a user query on the server; the response is parsed completely before returning."""
@@ -216,8 +235,13 @@ class RemoteStore:
         return _Solutions(result.variables, rows)
 
     def update_raw(self, update: str) -> None:
-        resp = self._request("POST", self._update_url, query=True, content=update.encode(),
-                             headers={"Content-Type": "application/sparql-update"})
+        resp = self._request(
+            "POST",
+            self._update_url,
+            query=True,
+            content=update.encode(),
+            headers={"Content-Type": "application/sparql-update"},
+        )
         if resp.status_code == 400:
             raise QueryError(f"the store refused the update: {resp.text[:500]}")
         self._check(resp, "run the update")

@@ -59,12 +59,18 @@ def serialize_quads(quads: Iterable[ox.Quad], fmt: str) -> bytes:
         raise QueryError(f"unknown format {fmt!r}; accepted: {', '.join(FORMATS)}")
     rdf_format = FORMATS[fmt]
     if rdf_format.supports_datasets:
-        data = ox.serialize(quads, format=rdf_format, prefixes=PREFIXES) if fmt == "trig" else \
-            ox.serialize(quads, format=rdf_format)
+        data = (
+            ox.serialize(quads, format=rdf_format, prefixes=PREFIXES)
+            if fmt == "trig"
+            else ox.serialize(quads, format=rdf_format)
+        )
     else:
         triples = [q.triple for q in quads]
-        data = ox.serialize(triples, format=rdf_format, prefixes=PREFIXES) if fmt == "ttl" else \
-            ox.serialize(triples, format=rdf_format)
+        data = (
+            ox.serialize(triples, format=rdf_format, prefixes=PREFIXES)
+            if fmt == "ttl"
+            else ox.serialize(triples, format=rdf_format)
+        )
     return bytes(data or b"")
 
 
@@ -72,6 +78,21 @@ def _insert_data(graph: ox.NamedNode, quads: Sequence[ox.Quad]) -> str:
     # Terms are written by pyoxigraph itself (N-Triples syntax), never from user strings.
     body = " .\n".join(str(q.triple) for q in quads)
     return f"DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{body} .\n}} }}"
+
+
+def select_rows(
+    store: ox.Store, query: str, bindings: Mapping[str, Any] | None = None
+) -> list[Row]:
+    """Rows of a SELECT on a pyoxigraph store, values bound as typed terms (never as text)."""
+    subs = {ox.Variable(k): v for k, v in (bindings or {}).items()}
+    try:
+        result = store.query(query, substitutions=subs)
+    except SyntaxError as exc:
+        raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
+    if not isinstance(result, ox.QuerySolutions):
+        raise QueryError("select() runs SELECT queries only")
+    names = [v.value for v in result.variables]
+    return [{n: sol[n] for n in names} for sol in result]
 
 
 class OxigraphStore:
@@ -120,8 +141,11 @@ class OxigraphStore:
         return self.store.contains_named_graph(ox.NamedNode(iri.scene_graph_iri(scene_id)))
 
     def scene_ids(self) -> list[str]:
-        ids = (iri.scene_id_from_graph_iri(g.value) for g in self.store.named_graphs()
-               if isinstance(g, ox.NamedNode))
+        ids = (
+            iri.scene_id_from_graph_iri(g.value)
+            for g in self.store.named_graphs()
+            if isinstance(g, ox.NamedNode)
+        )
         return sorted(i for i in ids if i is not None)
 
     def triple_count(self, scene_id: str) -> int:
@@ -134,15 +158,7 @@ class OxigraphStore:
 
     def select(self, query: str, bindings: Mapping[str, Any] | None = None) -> list[Row]:
         """Run a SELECT with typed ``bindings`` (variable name → pyoxigraph term)."""
-        subs = {ox.Variable(k): v for k, v in (bindings or {}).items()}
-        try:
-            result = self.store.query(query, substitutions=subs)
-        except SyntaxError as exc:
-            raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
-        if not isinstance(result, ox.QuerySolutions):
-            raise QueryError("select() runs SELECT queries only")
-        names = [v.value for v in result.variables]
-        return [{n: sol[n] for n in names} for sol in result]
+        return select_rows(self.store, query, bindings)
 
     def query_raw(self, query: str) -> RawResult:
         """Run any query text (lazy result; all graphs are named graphs, default graph empty)."""
