@@ -36,7 +36,6 @@ Methods:
 from __future__ import annotations
 
 import copy
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -56,6 +55,7 @@ from gmark_rdf.kg.evidence import build_local_evidence, collect_track_history
 from gmark_rdf.kg.geometry import compute_box_corners
 from gmark_rdf.kg.model import EnrichedKG
 from gmark_rdf.scene import parse_scene
+from gmark_rdf.scene.edit import with_agent_state
 from gmark_rdf.scene.model import FloatArray, Scene
 
 RawScene = dict[str, Any]  # scene JSON at the boundary (SCENE_FORMAT.md)
@@ -92,24 +92,9 @@ def with_question_asker(
     asker_plan: FloatArray | None = None,
 ) -> Scene:
     """The parsed (latency-compensated) scene with the question's asker location and plan."""
-    agents = []
-    for agent in scene.current.agents:
-        if agent.agent_id == asker_id:
-            if asker_xy is not None:
-                pose = dataclasses.replace(
-                    agent.pose, x_m=float(asker_xy[0]), y_m=float(asker_xy[1])
-                )
-                agent = dataclasses.replace(agent, pose=pose)
-            if asker_plan is not None:
-                agent = dataclasses.replace(
-                    agent,
-                    planned_trajectory=np.asarray(asker_plan, np.float64).reshape(-1, 2),
-                    trajectory_dt_s=0.5,
-                )
-        agents.append(agent)
-    return dataclasses.replace(
-        scene, current=dataclasses.replace(scene.current, agents=tuple(agents))
-    )
+    plan = None if asker_plan is None else np.asarray(asker_plan, np.float64).tolist()
+    dt = None if asker_plan is None else 0.5
+    return with_agent_state(scene, asker_id, xy=asker_xy, plan=plan, plan_dt_s=dt)
 
 
 # --- methods --------------------------------------------------------------------------------

@@ -52,6 +52,24 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--task", required=True, help="q1, q2, q3, q4 or all")
     p.add_argument("--asker", help="agent id of the asker (default: the ego)")
     p.add_argument("--engine", choices=("sparql", "memory"), default="sparql")
+    p.add_argument(
+        "--trajectory",
+        help="answer for this planned trajectory of the asker instead of its reported one: "
+        'JSON [[x, y], ...] in the ego frame, metres (e.g. "[[5,0],[10,0.5]]")',
+    )
+    p.add_argument("--trajectory-dt", type=float, help="seconds between its waypoints")
+    p.add_argument(
+        "--visibility",
+        choices=("observed", "line-of-sight"),
+        default="observed",
+        help="Q1/Q3 rule (see README)",
+    )
+    p.add_argument(
+        "--occluders",
+        choices=("hidden", "nearest-unobstructed"),
+        default="hidden",
+        help="Q2 rule (see README)",
+    )
     p.set_defaults(handler=cmd_answer)
 
     p = sub.add_parser("schema", help="print the JSON Schema of scene JSON v1")
@@ -252,22 +270,60 @@ def cmd_query(args: argparse.Namespace) -> int:
 
 
 def cmd_answer(args: argparse.Namespace) -> int:
-    from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_kg, check_task
+    from gmark_rdf.heads.retrieval import (
+        TASKS,
+        RetrievalConfig,
+        answer_all_from_kg,
+        answer_all_from_store,
+        check_task,
+    )
     from gmark_rdf.pipeline import build_scene_graph
     from gmark_rdf.rdf.store import OxigraphStore
+    from gmark_rdf.scene import parse_scene
+    from gmark_rdf.scene.edit import with_agent_state
 
-    tasks = list(TASKS) if args.task.lower() == "all" else [check_task(args.task)]
-    sg = build_scene_graph(read_json(args.scene))
-    asker = args.asker or sg.scene.ego.agent_id
+    tasks = tuple(TASKS) if args.task.lower() == "all" else (check_task(args.task),)
+    cfg = RetrievalConfig(visibility=args.visibility, occluders=args.occluders)
+    scene = parse_scene(read_json(args.scene))
+    asker = args.asker or scene.ego.agent_id
+    if args.trajectory is not None:
+        scene = with_agent_state(
+            scene, asker, plan=_parse_trajectory(args.trajectory), plan_dt_s=args.trajectory_dt
+        )
+    sg = build_scene_graph(scene)
     if args.engine == "memory":
-        answers = [answer_from_kg(sg.kg, t, asker) for t in tasks]
+        answers = answer_all_from_kg(sg.kg, asker, tasks, cfg)
     else:
         store = OxigraphStore()
         store.put_scene(sg.scene.scene_id, sg.quads)
-        answers = answer_all_from_store(store, sg.scene.scene_id, asker, tuple(tasks))
+        answers = answer_all_from_store(store, sg.scene.scene_id, asker, tasks, cfg)
     out = [a.to_dict() for a in answers]
     _print(out[0] if len(out) == 1 else out)
     return 0
+
+
+def _parse_trajectory(text: str) -> list[list[float]]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            "--trajectory is not JSON",
+            [
+                Problem(
+                    pointer="/trajectory", found=text[:80], expected="JSON like [[5,0],[10,0.5]]"
+                )
+            ],
+        ) from exc
+    if not isinstance(value, list) or not value:
+        raise InputError(
+            "--trajectory must be a non-empty list of points",
+            [
+                Problem(
+                    pointer="/trajectory", found=text[:80], expected="JSON like [[5,0],[10,0.5]]"
+                )
+            ],
+        )
+    return value
 
 
 def cmd_schema(args: argparse.Namespace) -> int:

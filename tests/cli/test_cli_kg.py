@@ -116,3 +116,28 @@ def test_answer_all_tasks_both_engines_agree(tmp_path, capsys):
 def test_schema_command(capsys):
     code, stdout, _ = run(capsys, "schema")
     assert code == 0 and json.loads(stdout)["title"].startswith("gmark-rdf scene")
+
+
+def test_answer_for_another_planned_trajectory(tmp_path, capsys):
+    from tests.conftest import agent, obs, scene
+
+    raw = scene(
+        [
+            agent(
+                "ego",
+                "ego",
+                planned_trajectory=[[10, 0], [20, 0]],
+                observations=[obs("e1", 15.0, 0.0), obs("e2", 15.0, 30.0)],
+            )
+        ],
+        scene_id="wi",
+    )
+    path = write(tmp_path, "s.json", raw)
+    code, stdout, _ = run(capsys, "answer", str(path), "--task", "q4")
+    assert code == 0 and json.loads(stdout)["answer"] == "There is a car at (15.0,0.0). "
+    turn = "[[5,5],[10,15],[15,25]]"  # a right turn toward the car at (15, 30)
+    code, stdout, _ = run(capsys, "answer", str(path), "--task", "q4", "--trajectory", turn)
+    assert code == 0 and json.loads(stdout)["answer"] == "There is a car at (15.0,30.0). "
+    for bad in ("[[5,5],[1]]", "not json", "[]", '[["a","b"]]', "[[5000,0]]"):
+        code, _, stderr = run(capsys, "answer", str(path), "--task", "q4", "--trajectory", bad)
+        assert code == 2 and json.loads(stderr)["problems"], bad
