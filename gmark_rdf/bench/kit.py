@@ -9,8 +9,6 @@ arrays, poses as float32 4×4 or None).
 
 from __future__ import annotations
 
-import gzip
-import json
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -19,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from gmark_rdf.bench.jsonl import iter_json_lines
 from gmark_rdf.errors import InputError, Problem
 
 #: A kit frame as read from JSON (raw boundary data; ``parse_kit_frame`` types it).
@@ -60,35 +59,11 @@ def _files(path: Path) -> list[Path]:
     return [path]
 
 
-def _read_lines(path: Path) -> Iterable[tuple[int, str]]:
-    opener = gzip.open if path.name.endswith(".gz") else open
-    try:
-        with opener(path, "rt", encoding="utf-8") as fh:
-            yield from enumerate(fh)
-    except (OSError, EOFError) as exc:
-        raise InputError(
-            f"{path} cannot be read as a kit ({exc}); pass a gzip JSON Lines file"
-        ) from exc
-
-
 def load_kit_frames(path: str | Path) -> list[JsonDict]:
     """Every frame dict of a kit file or folder, ordered by (scene_index, frame)."""
     frames: list[JsonDict] = []
     for f in _files(Path(path)):
-        for i, line in _read_lines(f):
-            if not line.strip():
-                continue
-            try:
-                d = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise InputError(
-                    f"{f}: line {i + 1} is not JSON",
-                    [
-                        Problem(
-                            pointer=f"/{i}", found=line[:60], expected="one frame object per line"
-                        )
-                    ],
-                ) from exc
+        for i, d in iter_json_lines(f, what="one frame object per line"):
             if not isinstance(d, dict):
                 raise InputError(f"{f}: line {i + 1} is not a frame object")
             frames.append(d)

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gmark_rdf.bench.jsonl import iter_json_lines
 from gmark_rdf.errors import InputError, Problem
 from gmark_rdf.qa.text import infer_node
 
@@ -435,24 +436,10 @@ def _answer_from_dict(d: object, index: int) -> AnswerRecord:
 
 def load_answers(path: str | Path) -> list[AnswerRecord]:
     """JSON Lines; blank lines are skipped; a line that is not JSON is an InputError."""
-    p = Path(path)
-    try:
-        lines = p.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError as exc:
-        raise InputError(f"{p}: no such file; pass an existing answers file") from exc
-    answers = []
-    for i, line in enumerate(lines):
-        if not line.strip():
-            continue
-        try:
-            d = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise InputError(
-                f"{p}: line {i + 1} is not JSON",
-                [Problem(pointer=f"/{i}", found=line[:80], expected="one JSON object per line")],
-            ) from exc
-        answers.append(_answer_from_dict(d, i))
-    return answers
+    return [
+        _answer_from_dict(d, i)
+        for i, d in iter_json_lines(Path(path), what="one JSON object per line")
+    ]
 
 
 def save_answers(records: Sequence[QARecord], outputs: Sequence[str], path: str | Path) -> None:
