@@ -8,7 +8,7 @@ Scenes:
   ``realistic`` detection profile: a seeded kit of 4 scenes x 120 frames, every 4th frame;
 * ``real`` (when ../shared/data/v2v4real_gt is present): real V2V4Real train frames, each CAV's
   observations = the ground-truth boxes in its annotation list (partner pose estimated, see
-  gmark_rdf/scene/adapters/v2v4real.py), every 25th frame;
+  gmark_rdf/scene/adapters/real_kit.py), every 25th frame;
 * ``6cav``: seeded random road scenes (gmark_rdf.scene.random) with 6 CAVs and ~700 detections.
 Timings are medians per scene on one core (single-threaded Python), after a warm-up pass; the
 ratio compares, in the same run, the same SPARQL files on pyoxigraph and on rdflib in memory.
@@ -59,7 +59,7 @@ def sim_scenes(
 
 def real_scenes(step: int = 25) -> list[dict[str, Any]]:
     from gmark_rdf.errors import InputError
-    from gmark_rdf.scene.adapters.v2v4real import iter_real_frames, real_frame_to_scene
+    from gmark_rdf.scene.adapters.real_kit import iter_real_frames, real_frame_to_scene
     from gmark_rdf.sim.detection import get_profile
 
     out = []

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from gmark_rdf.errors import InputError
-from gmark_rdf.scene.adapters.v2v4real import (
+from gmark_rdf.scene.adapters.real_kit import (
     default_real_dir,
     iter_real_frames,
     real_frame_to_scene,

@@ -203,7 +203,7 @@ def frame_to_scene(
     if not records[t].get("poses"):
         raise InputError(
             "this kit has no CAV poses (e.g. the real train split); use "
-            "gmark_rdf.scene.adapters.v2v4real for real frames"
+            "gmark_rdf.scene.adapters.real_kit for real frames"
         )
     sensor = sensor or SensorConfig()
     n_cavs = sum(1 for key in records[t]["poses"] if key.endswith("_lidar_to_world"))

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from gmark_rdf.cli.main import main
-from gmark_rdf.scene.adapters.v2v4real import default_real_dir
+from gmark_rdf.scene.adapters.real_kit import default_real_dir
 
 
 @pytest.fixture(scope="module")
