@@ -17,7 +17,7 @@ from typing import Any, Final
 import pyoxigraph as ox
 
 from gmark_rdf.errors import InputError, NotFoundError, Problem
-from gmark_rdf.heads.retrieval import TASKS, answer_from_store
+from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_store
 from gmark_rdf.pipeline import SceneGraph, build_scene_graph
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads
@@ -185,7 +185,11 @@ class SceneService:
         self.wait_durable()
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")
-        answers = [answer_from_store(self.store, sid, t, asker).to_dict() for t in opts.tasks]
+        answers = (
+            [a.to_dict() for a in answer_all_from_store(self.store, sid, asker, tuple(opts.tasks))]
+            if opts.tasks
+            else []
+        )
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
         return {"scene_id": sid, "graph": iri.scene_graph_iri(sid), "replaced": replaced,
                 "counts": {**sg.counts(), "triples": triples}, "timings_ms": timings,
