@@ -13,35 +13,13 @@ from gmark_rdf.heads.motion import (
     compute_row_future,
     compute_yaw_rate,
 )
-from gmark_rdf.heads.objects import CavState, ObjectTable
-
-
-def cav(agent_id, xy, plan=(), yaw=0.0):
-    return CavState(
-        agent_id=agent_id,
-        xy=np.asarray(xy, float),
-        yaw_rad=yaw,
-        plan_xy=np.asarray(plan, float).reshape(-1, 2),
-        plan_dt_s=0.5,
-        sensor_range_m=50.0,
-    )
+from tests.heads.tables import cav, make_table
 
 
 def table(rows, *, others=(), history=None):
-    """rows: (x, y, vx, vy); velocity NaN allowed."""
-    r = np.asarray(rows, float).reshape(-1, 4)
-    n = len(r)
-    return ObjectTable(
-        asker=cav("ego", (0, 0), [(5 * k, 0) for k in range(1, 7)]),
-        others=tuple(others),
-        xy=r[:, :2],
-        velocity_mps=r[:, 2:],
-        size_m=np.tile([4.6, 1.9], (n, 1)),
-        yaw_rad=np.zeros(n),
-        confidence=np.full(n, 0.9),
-        visible=np.ones(n, bool),
-        history=tuple(history or [np.empty((0, 3))] * n),
-        t_s=10.0,
+    """rows: (x, y, vx, vy); the asker plans 5 m per 0.5 s along x."""
+    return make_table(
+        rows, plan=[(5 * k, 0) for k in range(1, 7)], others=others, history=history, t_s=10.0
     )
 
 

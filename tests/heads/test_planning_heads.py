@@ -7,38 +7,14 @@ import pytest
 
 from gmark_rdf.heads.control import answer_nq8, compute_speed_steering_of_plan
 from gmark_rdf.heads.notability import NotabilityConfig, answer_nq6
-from gmark_rdf.heads.objects import CavState, ObjectTable
 from gmark_rdf.heads.trajectory import GapConfig, answer_nq9, compute_gap_plan
+from tests.heads.tables import make_table
 
 PLAN_20 = [(10.0 * k, 0.0) for k in range(1, 7)]  # 20 m/s straight along x
 
 
-def cav(agent_id, xy, plan=(), yaw=0.0):
-    return CavState(
-        agent_id=agent_id,
-        xy=np.asarray(xy, float),
-        yaw_rad=yaw,
-        plan_xy=np.asarray(plan, float).reshape(-1, 2),
-        plan_dt_s=0.5,
-        sensor_range_m=50.0,
-    )
-
-
 def table(rows, plan=PLAN_20, others=()):
-    r = np.asarray(rows, float).reshape(-1, 4)
-    n = len(r)
-    return ObjectTable(
-        asker=cav("ego", (0, 0), plan),
-        others=tuple(others),
-        xy=r[:, :2],
-        velocity_mps=r[:, 2:],
-        size_m=np.tile([4.6, 1.9], (n, 1)),
-        yaw_rad=np.zeros(n),
-        confidence=np.full(n, 0.9),
-        visible=np.ones(n, bool),
-        history=tuple(np.empty((0, 3)) for _ in range(n)),
-        t_s=0.0,
-    )
+    return make_table(rows, plan=plan, others=others)
 
 
 def fmt(points):
