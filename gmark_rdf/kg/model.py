@@ -45,8 +45,6 @@ class Sector(IntEnum):
 
 
 VISIBILITY_NAMES: Final = ("visible", "occluded", "uncertain")
-STATUS_NAMES: Final = ("ego-only", "partner-only", "cooperative")
-SECTOR_NAMES: Final = ("front-of", "behind", "left-of", "right-of")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -57,10 +57,6 @@ def _i(value: int) -> ox.Literal:
     return ox.Literal(int(value))
 
 
-def _b(value: bool) -> ox.Literal:
-    return _TRUE if value else _FALSE
-
-
 def to_quads(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> list[ox.Quad]:
     """Every quad of the scene's named graph."""
     return list(_iter_quads(kg, assoc or AssociationConfig()))

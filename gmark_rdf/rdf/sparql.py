@@ -46,18 +46,3 @@ def check_user_query(text: str) -> None:
             f"{found.group(1).upper()} is not allowed in queries: "
             "gmark-rdf only queries its own store",
         )
-
-
-def parse_check(text: str, *, update: bool = False) -> None:
-    """Raise :class:`QueryError` with the parser's message if ``text`` is not valid SPARQL."""
-    store = ox.Store()
-    try:
-        if update:
-            store.update(text)
-        else:
-            result = store.query(text)
-            if isinstance(result, ox.QuerySolutions | ox.QueryTriples):
-                for _ in result:
-                    break
-    except SyntaxError as exc:
-        raise QueryError(f"the query is not valid SPARQL: {exc}") from exc

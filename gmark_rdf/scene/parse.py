@@ -111,7 +111,7 @@ def _schema_problem(err: ValidationError) -> Problem:
     return Problem(pointer=_pointer(path), found=_show(err.instance), expected=expected)
 
 
-def _non_finite(value: Any, path: list[Any]) -> Iterator[Problem]:
+def _unplain_values(value: Any, path: list[Any]) -> Iterator[Problem]:
     """Non-finite numbers and text that is not valid Unicode (lone surrogates), anywhere."""
     if isinstance(value, float) and not math.isfinite(value):
         yield Problem(pointer=_pointer(path), found=repr(value), expected="a finite number")
@@ -130,10 +130,10 @@ def _non_finite(value: Any, path: list[Any]) -> Iterator[Problem]:
                     expected="field names of valid Unicode text",
                 )
                 continue
-            yield from _non_finite(v, [*path, k])
+            yield from _unplain_values(v, [*path, k])
     elif isinstance(value, list):
         for i, v in enumerate(value):
-            yield from _non_finite(v, [*path, i])
+            yield from _unplain_values(v, [*path, i])
 
 
 def _encodable(text: str) -> bool:
@@ -148,7 +148,7 @@ def check_scene_json(raw: Any) -> list[Problem]:
     """Every problem of ``raw`` against the contract; an empty list means it is valid."""
     if _plain_json(raw) and _fast_validator().is_valid(raw):
         return _semantic_problems(raw)
-    problems = list(_non_finite(raw, []))
+    problems = list(_unplain_values(raw, []))
     problems += [_schema_problem(e) for e in _validator().iter_errors(raw)]
     if problems:
         return _dedupe(problems)
