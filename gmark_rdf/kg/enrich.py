@@ -28,12 +28,22 @@ from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
 from gmark_rdf.kg.evidence import collect_track_history
 from gmark_rdf.kg.geometry import (
-    compute_box_corners,
-    compute_points_in_boxes,
-    compute_polyline_distance,
-    compute_shadowing,
+    box_corners_cs,
+    compute_occluder_sectors,
+    compute_polylines_distance,
+    compute_shadow_hits,
+    points_in_boxes_cs,
 )
-from gmark_rdf.kg.model import EnrichedKG, Hypotheses, LocalEvidence, Sector, Status, Visibility
+from gmark_rdf.kg.model import (
+    BoolArray,
+    EnrichedKG,
+    Hypotheses,
+    IntArray,
+    LocalEvidence,
+    Sector,
+    Status,
+    Visibility,
+)
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, FloatArray
 
 COINCIDE_M = 2.0
@@ -70,38 +80,34 @@ def enrich(
     supported = np.zeros((n_h, n_a), dtype=bool)
     supported[hyps.cluster_of, ev.agent_index] = True
     ego = next(i for i, a in enumerate(ev.agents) if a.role == "ego")
-    n_agents = supported.sum(axis=1)
+    n_agents = np.add.reduce(supported, axis=1)
     status = np.where(
         supported[:, ego],
         np.where(n_agents > 1, _COOPERATIVE, _EGO_ONLY),
         _PARTNER_ONLY,
-    ).astype(np.int64)
+    )
 
-    pos = np.array([(a.pose.x_m, a.pose.y_m) for a in ev.agents]).reshape(n_a, 2)
-    yaw = np.array([a.pose.yaw_rad for a in ev.agents])
-    rel = hyps.xy[:, None, :] - pos[None, :, :]  # (H, A, 2)
-    distance = np.hypot(rel[..., 0], rel[..., 1])
+    # (A, 4): x, y, yaw, sensor range of each agent
+    agent_rows = np.array(
+        [(a.pose.x_m, a.pose.y_m, a.pose.yaw_rad, a.sensor_range_m) for a in ev.agents]
+    ).reshape(n_a, 4)
+    pos, yaw = agent_rows[:, 0:2], agent_rows[:, 2]
+    rel_x = hyps.xy[:, 0:1] - pos[:, 0]  # (H, A)
+    rel_y = hyps.xy[:, 1:2] - pos[:, 1]
+    distance = np.hypot(rel_x, rel_y)
     c, s = np.cos(yaw), np.sin(yaw)
-    lon = rel[..., 0] * c + rel[..., 1] * s
-    lat = -rel[..., 0] * s + rel[..., 1] * c
+    lon = rel_x * c + rel_y * s
+    lat = -rel_x * s + rel_y * c
     abs_theta = np.abs(np.degrees(np.arctan2(lat, lon)))
     front = cfg.front_half_angle_deg
     sector = np.where(
         abs_theta <= front,
         _FRONT,
         np.where(abs_theta >= 180.0 - front, _BEHIND, np.where(lat > 0, _RIGHT, _LEFT)),
-    ).astype(np.int64)
+    )
 
-    visibility, occluder = _visibility(ev, hyps, supported, pos, yaw, distance)
-
-    path_d = np.full((n_h, n_a), np.inf)
-    path_t = np.full((n_h, n_a), np.nan)
-    for i, agent in enumerate(ev.agents):
-        if len(agent.planned_trajectory) and n_h:
-            poly = np.vstack([pos[i], agent.planned_trajectory])
-            d, along = compute_polyline_distance(hyps.xy, poly)
-            path_d[:, i] = d
-            path_t[:, i] = along * agent.trajectory_dt_s
+    visibility, occluder = _visibility(hyps, supported, agent_rows, distance)
+    path_d, path_t = _paths(ev, hyps, pos)
 
     eps = gate_array(assoc)[hyps.class_index]
     geo = np.minimum(1.0, hyps.spread_m / eps)
@@ -148,53 +154,108 @@ def enrich(
     )
 
 
+def _paths(ev: LocalEvidence, hyps: Hypotheses, pos: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(H, A) distance to each agent's planned path (inf without one) and time along it (NaN)."""
+    n_h, n_a = len(hyps), len(ev.agents)
+    path_d = np.full((n_h, n_a), np.inf)
+    path_t = np.full((n_h, n_a), np.nan)
+    planners = [i for i, a in enumerate(ev.agents) if len(a.planned_trajectory)] if n_h else []
+    if not planners:
+        return path_d, path_t
+    polylines = [
+        np.concatenate((pos[i : i + 1], ev.agents[i].planned_trajectory)) for i in planners
+    ]
+    for i, (d, along) in zip(planners, compute_polylines_distance(hyps.xy, polylines), strict=True):
+        path_d[:, i] = d
+        path_t[:, i] = along * ev.agents[i].trajectory_dt_s
+    return path_d, path_t
+
+
 def _visibility(
-    ev: LocalEvidence,
-    hyps: Hypotheses,
-    supported: np.ndarray,
-    pos: FloatArray,
-    yaw: FloatArray,
-    distance: FloatArray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """vis(h, a) codes and the nearest occluder (hypothesis index, or -2-k for agent k's body)."""
+    hyps: Hypotheses, supported: BoolArray, agent_rows: FloatArray, distance: FloatArray
+) -> tuple[IntArray, IntArray]:
+    """vis(h, a) codes and the nearest occluder (hypothesis index, or -2-k for agent k's body).
+
+    ``agent_rows`` (A, 4) holds each agent's x, y, yaw and sensor range. Only the (h, a) pairs
+    an agent did not observe but could have (inside its sensor range) are tested for shadows.
+    """
     n_h, n_a = supported.shape
-    visibility = np.where(supported, _VISIBLE, _UNCERTAIN).astype(np.int64)
+    visibility = np.where(supported, _VISIBLE, _UNCERTAIN)
     occluder = np.full((n_h, n_a), -1, dtype=np.int64)
-    if n_h == 0:
+    tested = ~supported & (distance <= agent_rows[:, 3])
+    ta, th = np.nonzero(tested.T)  # tested (agent, hypothesis) pairs
+    if len(ta) == 0:
         return visibility, occluder
-    body_l = np.full(n_a, AGENT_BODY_SIZE_M[0])
-    body_w = np.full(n_a, AGENT_BODY_SIZE_M[1])
-    centres = np.vstack([hyps.xy, pos])
-    length = np.concatenate([hyps.size_m[:, 0], body_l])
-    width = np.concatenate([hyps.size_m[:, 1], body_w])
-    heading = np.concatenate([hyps.yaw_rad, yaw])
-    corners = compute_box_corners(centres, length, width, heading)
-    contains = compute_points_in_boxes(pos, centres, length, width, heading, margin_m=0.5)  # (A, O)
-    labels = np.concatenate([np.arange(n_h), -2 - np.arange(n_a)])
-    ranges = np.array([agent.sensor_range_m for agent in ev.agents])
-    # (H, A): hypotheses an agent did not observe but could have (inside its sensor range)
-    tested = ~supported & (distance <= ranges[None, :])
-    if not tested.any():
-        return visibility, occluder
-    blockers = ~contains  # (A, O): boxes holding the viewpoint cast no shadow
-    blockers[np.arange(n_a), n_h + np.arange(n_a)] = False  # nor does an agent's own body
+    pos = agent_rows[:, 0:2]
+    # the boxes: hypotheses, then the agents' own bodies; (O, 5) x, y, length, width, yaw
+    boxes = np.empty((n_h + n_a, 5))
+    boxes[:n_h, 0:2] = hyps.xy
+    boxes[:n_h, 2:4] = hyps.size_m
+    boxes[:n_h, 4] = hyps.yaw_rad
+    boxes[n_h:, 0:2] = pos
+    boxes[n_h:, 2:4] = AGENT_BODY_SIZE_M
+    boxes[n_h:, 4] = agent_rows[:, 2]
+    centres, length, width = boxes[:, 0:2], boxes[:, 2], boxes[:, 3]
+    c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+    corners = box_corners_cs(centres, length, width, c, s)
+    # boxes holding the viewpoint cast no shadow (an agent's own body among them), nor do the
+    # hypotheses that coincide with the agent
+    blockers = ~points_in_boxes_cs(pos, centres, length, width, c, s, margin_m=0.5)  # (A, O)
+    blockers[np.arange(n_a), n_h + np.arange(n_a)] = False
     blockers[:, :n_h] &= (distance >= COINCIDE_M).T
-    shadow = compute_shadowing(pos, corners, centres, hyps.xy, blockers)  # (A, H, O)
-    shadow[:, np.arange(n_h), np.arange(n_h)] = np.inf  # no box shadows itself
-    best = np.argmin(shadow, axis=2)  # (A, H)
-    hidden = np.isfinite(shadow.min(axis=2)).T & tested
-    visibility[hidden] = _OCCLUDED
-    occluder[hidden] = labels[best.T[hidden]]
+    sectors = compute_occluder_sectors(pos, corners, centres, blockers)
+    rows = sectors.take(ta)  # (K, O): the tested pairs' viewpoints
+    hit = compute_shadow_hits(rows, sectors.bearing[ta, th], sectors.distance[ta, th])
+    k = np.arange(len(ta))
+    hit[k, th] = False  # no box shadows itself
+    best = np.argmin(np.where(hit, rows.distance, np.inf), axis=1)
+    found = hit[k, best]
+    h, a, o = th[found], ta[found], best[found]
+    visibility[h, a] = _OCCLUDED
+    occluder[h, a] = np.where(o < n_h, o, n_h - 2 - o)  # box n_h + j is agent j's body: -2-j
     return visibility, occluder
 
 
+# Below this many (hypothesis, observation) pairs, class conflict compares all pairs directly;
+# above it a k-d tree finds the nearby ones (same result, n log n).
+BRUTE_FORCE_PAIRS = 4096
+
+
 def _class_conflict(
-    ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray, supported: np.ndarray
+    ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray, supported: BoolArray
 ) -> FloatArray:
     """n_other / (n_other + |S(h)|): other-class claims of agents outside S(h) within ε of h."""
     n_h = len(hyps)
     if n_h == 0 or (ev.class_index == ev.class_index[0]).all():
         return np.zeros(n_h)  # one class in the scene: nothing can conflict
+    if n_h * len(ev.observations) <= BRUTE_FORCE_PAIRS:
+        n_other = _count_other_class_brute(ev, hyps, eps, supported)
+    else:
+        n_other = _count_other_class_tree(ev, hyps, eps, supported)
+    n_support = np.bincount(hyps.cluster_of, minlength=n_h).astype(np.float64)
+    out: FloatArray = n_other / (n_other + n_support)
+    return out
+
+
+def _count_other_class_brute(
+    ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray, supported: BoolArray
+) -> FloatArray:
+    """Other-class claims near each hypothesis, from the full (H, N) distance matrix."""
+    d = np.hypot(ev.xy[:, 0] - hyps.xy[:, 0:1], ev.xy[:, 1] - hyps.xy[:, 1:2])  # (H, N)
+    other = (
+        (ev.class_index != hyps.class_index[:, None])
+        & ~supported[:, ev.agent_index]
+        & (d < eps[:, None])
+    )
+    n_other: FloatArray = np.add.reduce(other, axis=1).astype(np.float64)
+    return n_other
+
+
+def _count_other_class_tree(
+    ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray, supported: BoolArray
+) -> FloatArray:
+    """Other-class claims near each hypothesis, candidates from a k-d tree ball query."""
+    n_h = len(hyps)
     found = cKDTree(ev.xy).query_ball_point(hyps.xy, r=eps)
     lens = np.fromiter((len(f) for f in found), np.int64, n_h)
     flat = np.fromiter((m for f in found for m in f), np.int64, int(lens.sum()))
@@ -205,10 +266,8 @@ def _class_conflict(
         & ~supported[owner, ev.agent_index[flat]]
         & (d < eps[owner])
     )
-    n_other = np.bincount(owner[other], minlength=n_h).astype(np.float64)
-    n_support = np.bincount(hyps.cluster_of, minlength=n_h).astype(np.float64)
-    out: FloatArray = n_other / (n_other + n_support)
-    return out
+    n_other: FloatArray = np.bincount(owner[other], minlength=n_h).astype(np.float64)
+    return n_other
 
 
 def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[FloatArray, ...]]:

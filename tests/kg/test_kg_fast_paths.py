@@ -1,0 +1,70 @@
+"""The small-scene fast paths of the KG stages give exactly what the general paths give.
+
+Small scenes compare all pairs directly where large ones use a k-d tree, and occlusion is
+tested only on the (hypothesis, agent) pairs that need it; each check forces one path and then
+the other (or recomputes the reference rule) on the same random scenes and wants equal arrays.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+import pytest
+
+from gmark_rdf.kg import build_kg, build_local_evidence
+from gmark_rdf.kg.geometry import compute_box_corners, compute_points_in_boxes, compute_shadowing
+from gmark_rdf.kg.model import Visibility
+from gmark_rdf.scene import parse_scene
+from gmark_rdf.scene.model import AGENT_BODY_SIZE_M
+from tests.conftest import random_scene
+
+# the modules, not the functions of the same name that gmark_rdf.kg re-exports
+enrich_module = importlib.import_module("gmark_rdf.kg.enrich")
+
+SCENES = [(seed, 1 + seed % 4, 5 + 3 * seed) for seed in range(12)]
+
+
+def _scene(seed: int, n_agents: int, n_objects: int):
+    return parse_scene(random_scene(seed, n_agents, n_objects, p_detect=0.8, span_m=(-30, 60)))
+
+
+@pytest.mark.parametrize(("seed", "n_agents", "n_objects"), SCENES)
+def test_class_conflict_brute_force_equals_kd_tree(monkeypatch, seed, n_agents, n_objects):
+    scene = _scene(seed, n_agents, n_objects)
+    monkeypatch.setattr(enrich_module, "BRUTE_FORCE_PAIRS", 0)
+    tree = build_kg(scene)
+    monkeypatch.setattr(enrich_module, "BRUTE_FORCE_PAIRS", 10**9)
+    brute = build_kg(scene)
+    np.testing.assert_array_equal(brute.class_conflict, tree.class_conflict)
+    np.testing.assert_array_equal(brute.disagreement, tree.disagreement)
+
+
+@pytest.mark.parametrize(("seed", "n_agents", "n_objects"), SCENES)
+def test_occlusion_of_tested_pairs_equals_the_full_shadow_rule(seed, n_agents, n_objects):
+    """vis / occluder recomputed with the (A, T, O) shadow array over every pair."""
+    scene = _scene(seed, n_agents, n_objects)
+    kg = build_kg(scene)
+    ev, h = build_local_evidence(scene), kg.hypotheses
+    n_h, n_a = len(h), len(ev.agents)
+    pos = np.array([(a.pose.x_m, a.pose.y_m) for a in ev.agents])
+    centres = np.vstack([h.xy, pos])
+    length = np.concatenate([h.size_m[:, 0], np.full(n_a, AGENT_BODY_SIZE_M[0])])
+    width = np.concatenate([h.size_m[:, 1], np.full(n_a, AGENT_BODY_SIZE_M[1])])
+    heading = np.concatenate([h.yaw_rad, [a.pose.yaw_rad for a in ev.agents]])
+    corners = compute_box_corners(centres, length, width, heading)
+    blockers = ~compute_points_in_boxes(pos, centres, length, width, heading, margin_m=0.5)
+    blockers[np.arange(n_a), n_h + np.arange(n_a)] = False
+    blockers[:, :n_h] &= (kg.distance_m >= 2.0).T
+    shadow = compute_shadowing(pos, corners, centres, h.xy, blockers)
+    shadow[:, np.arange(n_h), np.arange(n_h)] = np.inf
+    ranges = np.array([a.sensor_range_m for a in ev.agents])
+    tested = ~kg.supported_by & (kg.distance_m <= ranges)
+    hidden = np.isfinite(shadow.min(axis=2)).T & tested
+    labels = np.concatenate([np.arange(n_h), -2 - np.arange(n_a)])
+    expected = np.where(kg.supported_by, Visibility.VISIBLE, Visibility.UNCERTAIN)
+    expected[hidden] = Visibility.OCCLUDED
+    occluder = np.full((n_h, n_a), -1)
+    occluder[hidden] = labels[np.argmin(shadow, axis=2).T[hidden]]
+    np.testing.assert_array_equal(kg.visibility, expected)
+    np.testing.assert_array_equal(kg.occluder, occluder)
