@@ -30,7 +30,7 @@ import rdflib
 from gmark_rdf.heads.retrieval import QUERY_FILES, TASKS, answer_all_from_kg, answer_all_from_store
 from gmark_rdf.kg import build_kg_timed
 from gmark_rdf.rdf import iri
-from gmark_rdf.rdf.materialize import to_quads
+from gmark_rdf.rdf.materialize import text_quads, to_text
 from gmark_rdf.rdf.shacl import to_rdflib_graph
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import OxigraphStore
@@ -89,18 +89,18 @@ def measure(raw: dict[str, Any]) -> dict[str, float]:
     scene, parse_ms = _ms(lambda: parse_scene(raw))
     (kg, stages), kg_ms = _ms(lambda: build_kg_timed(scene))
     _, answer_ms = _ms(lambda: answer_all_from_kg(kg, scene.ego.agent_id, TASKS))
-    quads, mat_ms = _ms(lambda: to_quads(kg))
+    text, mat_ms = _ms(lambda: to_text(kg))
 
     def store_and_answer() -> None:
         store = OxigraphStore()
-        store.put_scene(scene.scene_id, quads)
+        store.put_scene(scene.scene_id, text)
         answer_all_from_store(store, scene.scene_id, scene.ego.agent_id, TASKS)
 
     _, sparql_ms = _ms(store_and_answer)
     return {
         "observations": float(len(kg.evidence.observations)),
         "hypotheses": float(len(kg)),
-        "triples": float(len(quads)),
+        "triples": float(text.triples),
         "parse_ms": parse_ms,
         **stages.to_dict(),
         "answers_memory_ms": answer_ms,
@@ -115,7 +115,7 @@ def query_ratio(raw: dict[str, Any]) -> tuple[float, float]:
     """Q1–Q4 SPARQL time (ms) on pyoxigraph vs rdflib for one scene graph, same query files."""
     scene = parse_scene(raw)
     kg, _ = build_kg_timed(scene)
-    quads = to_quads(kg)
+    quads = text_quads(to_text(kg))
     sid = scene.scene_id
     ego = scene.ego.agent_id
     store = ox.Store()

@@ -30,7 +30,7 @@ def run_demo(*, seed: int = 7, agents: int = 2, out_dir: Path = Path("out/demo")
     (out_dir / "scene.trig").write_bytes(serialize_quads(sg.quads, "trig"))
     store = OxigraphStore(out_dir / "store")
     try:
-        store.put_scene(sg.scene.scene_id, sg.quads)
+        store.put_scene(sg.scene.scene_id, sg.text)
         answers = {
             a.agent_id: {
                 ans.task: ans.to_dict()

@@ -1,4 +1,4 @@
-"""The library's front door: scene JSON → enriched KG → quads, timed; the calls the CLI and
+"""The library's front door: scene JSON → enriched KG → RDF text, timed; the calls the CLI and
 the service share.
 """
 
@@ -6,24 +6,30 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import pyoxigraph as ox
 
 from gmark_rdf.kg import EnrichedKG, KGConfig, build_kg_timed
-from gmark_rdf.rdf.materialize import to_quads
-from gmark_rdf.rdf.shacl import Level, ValidationReport, validate_quads
+from gmark_rdf.rdf.materialize import SceneText, text_quads, to_text
+from gmark_rdf.rdf.shacl import Level, ValidationReport, validate_text
 from gmark_rdf.scene import Scene, parse_scene
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True)  # no slots: quads is a cached_property
 class SceneGraph:
-    """A built scene: its canonical model, enriched KG, quads and per-stage timings (ms)."""
+    """A built scene: its canonical model, enriched KG, RDF text and per-stage timings (ms)."""
 
     scene: Scene
     kg: EnrichedKG
-    quads: list[ox.Quad]
+    text: SceneText
     timings_ms: dict[str, float] = field(default_factory=dict)
+
+    @cached_property
+    def quads(self) -> list[ox.Quad]:
+        """The scene graph's quads (parsed from :attr:`text` on first access)."""
+        return text_quads(self.text)
 
     def counts(self) -> dict[str, int]:
         h = self.kg.hypotheses
@@ -34,7 +40,7 @@ class SceneGraph:
             "hypotheses": len(h),
             "candidates": int(h.is_candidate.sum()),
             "cooperative": int(self.kg.cooperative.sum()),
-            "triples": len(self.quads),
+            "triples": self.text.triples,
         }
 
 
@@ -46,14 +52,14 @@ def build_scene_graph(raw: Any, cfg: KGConfig | None = None) -> SceneGraph:
     t1 = time.perf_counter()
     kg, stages = build_kg_timed(scene, cfg)
     t2 = time.perf_counter()
-    quads = to_quads(kg, cfg.association)
+    text = to_text(kg, cfg.association)
     t3 = time.perf_counter()
     timings = {"parse_ms": (t1 - t0) * 1e3, **stages.to_dict(), "materialize_ms": (t3 - t2) * 1e3}
-    return SceneGraph(scene=scene, kg=kg, quads=quads, timings_ms=timings)
+    return SceneGraph(scene=scene, kg=kg, text=text, timings_ms=timings)
 
 
 def validate_scene_graph(sg: SceneGraph, level: Level = "core") -> tuple[ValidationReport, float]:
     """SHACL report of a built scene and the time it took (ms)."""
     t0 = time.perf_counter()
-    report = validate_quads(sg.quads, level)
+    report = validate_text(sg.text, level)
     return report, (time.perf_counter() - t0) * 1e3

@@ -147,7 +147,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     if status == 0 and args.store:
         store = OxigraphStore(args.store)
         try:
-            store.put_scene(sg.scene.scene_id, sg.quads)
+            store.put_scene(sg.scene.scene_id, sg.text)
         finally:
             store.close()
         summary["store"] = args.store
@@ -295,7 +295,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
         answers = answer_all_from_kg(sg.kg, asker, tasks, cfg)
     else:
         store = OxigraphStore()
-        store.put_scene(sg.scene.scene_id, sg.quads)
+        store.put_scene(sg.scene.scene_id, sg.text)
         answers = answer_all_from_store(store, sg.scene.scene_id, asker, tasks, cfg)
     out = [a.to_dict() for a in answers]
     _print(out[0] if len(out) == 1 else out)

@@ -10,14 +10,19 @@ BASE: Final = "https://w3id.org/gmark/scene/"
 
 
 @lru_cache(maxsize=1 << 16)
-def _seg(text: str) -> str:
-    """One percent-encoded path segment (cached: ids repeat within and across scenes)."""
-    return quote(text, safe="")
+def seg(text: str) -> str:
+    """One percent-encoded path segment (cached: ids repeat within and across scenes).
+
+    A segment of dots only (``.``, ``..``) is encoded too (``%2E``): IRI resolution and
+    normalization would otherwise remove it, so relative references could not name it.
+    """
+    s = quote(text, safe="")
+    return s.replace(".", "%2E") if not s.strip(".") else s
 
 
 def scene_graph_iri(scene_id: str) -> str:
     """The named graph (and prov:Bundle) of a scene."""
-    return BASE + _seg(scene_id)
+    return BASE + seg(scene_id)
 
 
 def scene_id_from_graph_iri(iri: str) -> str | None:
@@ -28,7 +33,7 @@ def scene_id_from_graph_iri(iri: str) -> str | None:
 
 
 def agent_iri(scene_id: str, agent_id: str) -> str:
-    return f"{scene_graph_iri(scene_id)}/agent/{_seg(agent_id)}"
+    return f"{scene_graph_iri(scene_id)}/agent/{seg(agent_id)}"
 
 
 def perception_iri(scene_id: str, agent_id: str) -> str:
@@ -48,15 +53,15 @@ def waypoint_iri(scene_id: str, agent_id: str, k: int) -> str:
 
 
 def observation_iri(scene_id: str, obs_id: str) -> str:
-    return f"{scene_graph_iri(scene_id)}/obs/{_seg(obs_id)}"
+    return f"{scene_graph_iri(scene_id)}/obs/{seg(obs_id)}"
 
 
 def hypothesis_iri(scene_id: str, hyp_id: str) -> str:
-    return f"{scene_graph_iri(scene_id)}/hyp/{_seg(hyp_id)}"
+    return f"{scene_graph_iri(scene_id)}/hyp/{seg(hyp_id)}"
 
 
 def perspective_iri(scene_id: str, hyp_id: str, agent_id: str) -> str:
-    return f"{hypothesis_iri(scene_id, hyp_id)}/view/{_seg(agent_id)}"
+    return f"{hypothesis_iri(scene_id, hyp_id)}/view/{seg(agent_id)}"
 
 
 def association_iri(scene_id: str) -> str:
@@ -68,7 +73,7 @@ def plan_iri(scene_id: str) -> str:
 
 
 def gate_iri(scene_id: str, cls: str) -> str:
-    return f"{plan_iri(scene_id)}/gate/{_seg(cls)}"
+    return f"{plan_iri(scene_id)}/gate/{seg(cls)}"
 
 
 def hyp_id(index: int) -> str:

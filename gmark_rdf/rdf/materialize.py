@@ -1,4 +1,4 @@
-"""Materialization: an enriched KG as quads in its scene's named graph (PROV-O / SOSA aligned).
+"""Materialization: an enriched KG as the TriG text of its scene's named graph (PROV-O / SOSA).
 
 What is written, per scene graph ``g``:
 
@@ -19,12 +19,22 @@ and prov:Agent of CAVs; gmark:Perspective, gmark:Waypoint and gmark:ClassGate as
 gmark:hasPerspective, gmark:waypoint and gmark:usedGate) and the inverse gmark:occludes of
 gmark:occludedBy are not repeated on every node: they would double the graph on the hot path.
 Load ``ontology/gmark.ttl`` beside a scene (or use RDFS/OWL inference) to see them.
+
+Why text: building one pyoxigraph ``Quad`` from Python costs ~2.7 µs (argument conversion),
+more than Oxigraph needs to parse a compact Turtle triple and insert it. So the one writer
+emits TriG (prefixed names, IRIs relative to the scene's base, xsd:double literals in the
+canonical form Oxigraph stores); the store loads it directly and :func:`to_quads` parses it
+when terms are needed (exports, SHACL, rdflib).
 """
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Iterator
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Final
 
 import pyoxigraph as ox
 
@@ -33,149 +43,230 @@ from gmark_rdf.kg.model import EnrichedKG, Visibility
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.vocab import (
     CLASS_TERMS,
-    RDF_TYPE_NODE,
+    GMARK,
+    PROV_NS,
     SECTOR_TERMS,
+    SOSA_NS,
     STATUS_TERMS,
     VISIBILITY_TERMS,
     XSD_NS,
-    G,
-    prov,
-    sosa,
 )
 from gmark_rdf.scene.model import CLASSES
 
-_TRUE = ox.Literal("true", datatype=ox.NamedNode(XSD_NS + "boolean"))
-_FALSE = ox.Literal("false", datatype=ox.NamedNode(XSD_NS + "boolean"))
+_PROLOGUE: Final = (
+    f"PREFIX gmark: <{GMARK._NS}>\n"
+    f"PREFIX prov: <{PROV_NS}>\n"
+    f"PREFIX sosa: <{SOSA_NS}>\n"
+    f"PREFIX xsd: <{XSD_NS}>\n"
+)
 
 
-def _d(value: float) -> ox.Literal:
-    # pyoxigraph writes a Python float as an xsd:double in the canonical form the store keeps
-    return ox.Literal(float(value))
+class _Terms:
+    """``gmark:`` prefixed names of the vocabulary, checked against :class:`GMARK` once."""
+
+    def __getattr__(self, name: str) -> str:
+        getattr(GMARK, name)  # raises for a term the ontology does not define
+        term = f"gmark:{name}"
+        setattr(self, name, term)
+        return term
 
 
-def _i(value: int) -> ox.Literal:
-    return ox.Literal(int(value))
+T: Final = _Terms()
+_SEP: Final = " ;\n  "
 
 
-def to_quads(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> list[ox.Quad]:
-    """Every quad of the scene's named graph."""
-    return list(_iter_quads(kg, assoc or AssociationConfig()))
+@dataclass(frozen=True, slots=True)
+class SceneText:
+    """One scene graph as text: ``prologue`` (prefixes, base), ``body`` (its triples in Turtle
+    syntax) and ``triples``, how many the body holds; ``graph`` is the graph's name."""
+
+    graph: str
+    prologue: str
+    body: str
+    triples: int
+
+    def trig(self) -> bytes:
+        """The named graph as TriG."""
+        return f"{self.prologue}<{self.graph}> {{\n{self.body}}}\n".encode()
+
+    def turtle(self) -> bytes:
+        """The graph alone as Turtle (graph name dropped)."""
+        return f"{self.prologue}{self.body}".encode()
+
+    def replace_update(self) -> str:
+        """SPARQL Update replacing the named graph by this text in one transaction."""
+        g = f"<{self.graph}>"
+        return (f"{self.prologue}DROP SILENT GRAPH {g} ;\n"
+                f"INSERT DATA {{ GRAPH {g} {{\n{self.body}}} }}\n")
+
+    @classmethod
+    def from_quads(cls, quads: Sequence[ox.Quad]) -> SceneText:
+        """Quads of one named graph (any origin) as a :class:`SceneText`."""
+        graphs = {q.graph_name for q in quads}
+        if len(graphs) != 1 or not isinstance(g := graphs.pop(), ox.NamedNode):
+            raise ValueError("the quads must all be in one named graph")
+        body = ox.serialize([q.triple for q in quads], format=ox.RdfFormat.N_TRIPLES) or b""
+        return cls(graph=g.value, prologue="", body=body.decode(), triples=len(quads))
 
 
-def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
+def dbl(value: float) -> str:
+    """``value`` as an xsd:double literal, lexical form exactly as Oxigraph writes it."""
+    r = repr(value)
+    if not -1e11 < value < 1e11 or "e" in r:
+        # exponent, inf, nan, or digits where Python's and Rust's shortest forms can differ
+        # (ties above ~1e12): rare here, so ask Oxigraph
+        r = ox.Literal(value).value
+    elif r.endswith(".0"):
+        r = r[:-2]
+    return f'"{r}"^^xsd:double'
+
+
+@lru_cache(maxsize=1 << 16)
+def string(text: str) -> str:
+    """A Turtle string literal (JSON's escapes are a subset of Turtle's; text is valid Unicode)."""
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _bool(value: bool) -> str:
+    return "true" if value else "false"
+
+
+def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText:
+    """The scene's named graph as TriG."""
+    assoc = assoc or AssociationConfig()
     scene = kg.scene
     sid = scene.scene_id
-    g = ox.NamedNode(iri.scene_graph_iri(sid))
-    Q = ox.Quad
-    a_ = RDF_TYPE_NODE
-    classes = [getattr(G, CLASS_TERMS[c]) for c in CLASSES]
+    graph = iri.scene_graph_iri(sid)
+    out: list[str] = []
+    n = 0
 
-    yield Q(g, a_, G.Scene, g)
-    yield Q(g, a_, prov("Bundle"), g)
-    yield Q(g, G.sceneId, ox.Literal(sid), g)
-    yield Q(g, G.timestamp, _d(scene.timestamp_s), g)
-    yield Q(g, G.coordinates, ox.Literal(scene.coordinates), g)
+    def block(subject: str, pairs: list[str]) -> None:
+        nonlocal n
+        n += len(pairs)
+        out.append(f"{subject} {_SEP.join(pairs)} .\n")
 
-    agent_nodes = []
-    perception: dict[str, ox.NamedNode] = {}
-    traj_nodes: list[ox.NamedNode | None] = []
-    for agent in kg.agents:
-        aid = agent.agent_id
-        node = ox.NamedNode(iri.agent_iri(sid, aid))
-        agent_nodes.append(node)
-        yield Q(g, G.hasAgent, node, g)
-        yield Q(node, a_, G.EgoVehicle if agent.role == "ego" else G.PartnerVehicle, g)
-        yield Q(node, a_, G.CAV, g)
-        yield Q(node, G.agentId, ox.Literal(aid), g)
-        yield Q(node, G.x, _d(agent.pose.x_m), g)
-        yield Q(node, G.y, _d(agent.pose.y_m), g)
-        yield Q(node, G.yaw, _d(agent.pose.yaw_rad), g)
-        yield Q(node, G.sensorRange, _d(agent.sensor_range_m), g)
+    d = dbl
+    classes = [f"gmark:{CLASS_TERMS[c]}" for c in CLASSES]
+    agent_refs = [f"<agent/{iri.seg(a.agent_id)}>" for a in kg.agents]
+
+    block(
+        f"<{graph}>",
+        [
+            "a gmark:Scene, prov:Bundle",
+            f"{T.sceneId} {string(sid)}",
+            f"{T.timestamp} {d(scene.timestamp_s)}",
+            f"{T.coordinates} {string(scene.coordinates)}",
+            *(f"{T.hasAgent} {ref}" for ref in agent_refs),
+        ],
+    )
+    n += 1  # "a X, Y" is two triples
+    traj_refs: list[str | None] = []
+    for agent, node in zip(kg.agents, agent_refs, strict=True):
+        base = node[1:-1]
+        sensor, act = f"<{base}/lidar>", f"<{base}/perception>"
+        pairs = [
+            f"a {T.EgoVehicle if agent.role == 'ego' else T.PartnerVehicle}, {T.CAV}",
+            f"{T.agentId} {string(agent.agent_id)}",
+            f"{T.x} {d(agent.pose.x_m)}",
+            f"{T.y} {d(agent.pose.y_m)}",
+            f"{T.yaw} {d(agent.pose.yaw_rad)}",
+            f"{T.sensorRange} {d(agent.sensor_range_m)}",
+            f"sosa:hosts {sensor}",
+        ]
+        n += 1
         if agent.latency_s > 0:
-            yield Q(node, G.latency, _d(agent.latency_s), g)
+            pairs.append(f"{T.latency} {d(agent.latency_s)}")
         if agent.velocity_mps is not None:
-            yield Q(node, G.vx, _d(agent.velocity_mps[0]), g)
-            yield Q(node, G.vy, _d(agent.velocity_mps[1]), g)
-        sensor = ox.NamedNode(iri.sensor_iri(sid, aid))
-        yield Q(node, sosa("hosts"), sensor, g)
-        yield Q(sensor, a_, sosa("Sensor"), g)
-        act = ox.NamedNode(iri.perception_iri(sid, aid))
-        perception[aid] = act
-        yield Q(act, a_, G.PerceptionActivity, g)
-        yield Q(act, a_, prov("Activity"), g)
-        yield Q(act, prov("wasAssociatedWith"), node, g)
-        yield Q(act, sosa("madeBySensor"), sensor, g)
-        if len(agent.planned_trajectory):
-            traj = ox.NamedNode(iri.trajectory_iri(sid, aid))
-            traj_nodes.append(traj)
-            yield Q(node, G.hasPlannedTrajectory, traj, g)
-            yield Q(traj, a_, G.PlannedTrajectory, g)
-            yield Q(traj, G.timeStep, _d(agent.trajectory_dt_s), g)
-            for k, (x, y) in enumerate(agent.planned_trajectory.tolist()):
-                wp = ox.NamedNode(iri.waypoint_iri(sid, aid, k))
-                yield Q(traj, G.waypoint, wp, g)
-                yield Q(wp, G.index, _i(k), g)
-                yield Q(wp, G.x, _d(x), g)
-                yield Q(wp, G.y, _d(y), g)
-        else:
-            traj_nodes.append(None)
+            pairs.append(f"{T.vx} {d(agent.velocity_mps[0])}")
+            pairs.append(f"{T.vy} {d(agent.velocity_mps[1])}")
+        traj = f"<{base}/plan>" if len(agent.planned_trajectory) else None
+        traj_refs.append(traj)
+        if traj is not None:
+            pairs.append(f"{T.hasPlannedTrajectory} {traj}")
+        block(node, pairs)
+        block(sensor, ["a sosa:Sensor"])
+        block(
+            act,
+            [
+                f"a {T.PerceptionActivity}, prov:Activity",
+                f"prov:wasAssociatedWith {node}",
+                f"sosa:madeBySensor {sensor}",
+            ],
+        )
+        n += 1
+        if traj is not None:
+            waypoints = agent.planned_trajectory.tolist()
+            block(
+                traj,
+                [
+                    f"a {T.PlannedTrajectory}",
+                    f"{T.timeStep} {d(agent.trajectory_dt_s)}",
+                    *(f"{T.waypoint} <{base}/plan/{k}>" for k in range(len(waypoints))),
+                ],
+            )
+            for k, (x, y) in enumerate(waypoints):
+                block(f"<{base}/plan/{k}>", [f"{T.index} {k}", f"{T.x} {d(x)}", f"{T.y} {d(y)}"])
 
     ev = kg.evidence
-    obs_nodes = []
+    obs_refs = []
     for o, ai in zip(ev.observations, ev.agent_index.tolist(), strict=True):
-        node = ox.NamedNode(iri.observation_iri(sid, o.obs_id))
-        obs_nodes.append(node)
-        yield Q(node, a_, G.Detection, g)
-        yield Q(node, G.obsId, ox.Literal(o.obs_id), g)
-        yield Q(node, prov("wasAttributedTo"), agent_nodes[ai], g)
-        yield Q(node, prov("wasGeneratedBy"), perception[o.agent_id], g)
-        yield Q(node, G.objectClass, classes[CLASSES.index(o.cls)], g)
-        yield Q(node, G.x, _d(o.x_m), g)
-        yield Q(node, G.y, _d(o.y_m), g)
-        yield Q(node, G.z, _d(o.z_m), g)
-        yield Q(node, G.length, _d(o.length_m), g)
-        yield Q(node, G.width, _d(o.width_m), g)
-        yield Q(node, G.height, _d(o.height_m), g)
-        yield Q(node, G.yaw, _d(o.yaw_rad), g)
-        yield Q(node, G.confidence, _d(o.confidence), g)
+        node = f"<obs/{iri.seg(o.obs_id)}>"
+        obs_refs.append(node)
+        agent_base = agent_refs[ai][1:-1]
+        pairs = [
+            f"a {T.Detection}",
+            f"{T.obsId} {string(o.obs_id)}",
+            f"prov:wasAttributedTo {agent_refs[ai]}",
+            f"prov:wasGeneratedBy <{agent_base}/perception>",
+            f"{T.objectClass} {classes[CLASSES.index(o.cls)]}",
+            f"{T.x} {d(o.x_m)}",
+            f"{T.y} {d(o.y_m)}",
+            f"{T.z} {d(o.z_m)}",
+            f"{T.length} {d(o.length_m)}",
+            f"{T.width} {d(o.width_m)}",
+            f"{T.height} {d(o.height_m)}",
+            f"{T.yaw} {d(o.yaw_rad)}",
+            f"{T.confidence} {d(o.confidence)}",
+        ]
         if o.velocity_mps is not None:
-            yield Q(node, G.vx, _d(o.velocity_mps[0]), g)
-            yield Q(node, G.vy, _d(o.velocity_mps[1]), g)
+            pairs.append(f"{T.vx} {d(o.velocity_mps[0])}")
+            pairs.append(f"{T.vy} {d(o.velocity_mps[1])}")
         if o.track_id is not None:
-            yield Q(node, G.trackId, ox.Literal(o.track_id), g)
-        for flag in o.flags:
-            yield Q(node, G.flag, ox.Literal(flag), g)
+            pairs.append(f"{T.trackId} {string(o.track_id)}")
+        pairs.extend(f"{T.flag} {string(flag)}" for flag in o.flags)
+        block(node, pairs)
 
-    act = ox.NamedNode(iri.association_iri(sid))
-    plan = ox.NamedNode(iri.plan_iri(sid))
-    yield Q(act, a_, G.Association, g)
-    yield Q(act, a_, prov("Activity"), g)
-    yield Q(plan, a_, G.AssociationPlan, g)
-    yield Q(plan, a_, prov("Plan"), g)
-    qa = ox.NamedNode(iri.association_iri(sid) + "/qualified")
-    yield Q(act, prov("qualifiedAssociation"), qa, g)
-    yield Q(qa, a_, prov("Association"), g)
-    yield Q(qa, prov("hadPlan"), plan, g)
-    yield Q(
-        qa,
-        prov("agent"),
-        agent_nodes[next(i for i, a in enumerate(kg.agents) if a.role == "ego")],
-        g,
+    ego = next(i for i, a in enumerate(kg.agents) if a.role == "ego")
+    block(
+        "<association>",
+        [f"a {T.Association}, prov:Activity", "prov:qualifiedAssociation <association/qualified>"],
     )
-    for c in CLASSES:
-        gate = ox.NamedNode(iri.gate_iri(sid, c))
-        yield Q(plan, G.usedGate, gate, g)
-        yield Q(gate, G.objectClass, classes[CLASSES.index(c)], g)
-        yield Q(gate, G.gate, _d(assoc.gate_m[c]), g)
+    block(
+        "<association/qualified>",
+        ["a prov:Association", "prov:hadPlan <association/plan>",
+         f"prov:agent {agent_refs[ego]}"],
+    )
+    block(
+        "<association/plan>",
+        [f"a {T.AssociationPlan}, prov:Plan",
+         *(f"{T.usedGate} <association/plan/gate/{iri.seg(c)}>" for c in CLASSES)],
+    )
+    n += 2
+    for c, cls in zip(CLASSES, classes, strict=True):
+        block(
+            f"<association/plan/gate/{iri.seg(c)}>",
+            [f"{T.objectClass} {cls}", f"{T.gate} {d(assoc.gate_m[c])}"],
+        )
 
     h = kg.hypotheses
-    lit = ox.Literal
-    hyp_nodes = [ox.NamedNode(iri.hypothesis_iri(sid, iri.hyp_id(k))) for k in range(len(h))]
-    p_derived, p_generated = prov("wasDerivedFrom"), prov("wasGeneratedBy")
-    vis_terms = [getattr(G, t) for t in VISIBILITY_TERMS]
-    status_terms = [getattr(G, t) for t in STATUS_TERMS]
-    sector_terms = [getattr(G, t) for t in SECTOR_TERMS]
+    vis_terms = [f"gmark:{t}" for t in VISIBILITY_TERMS]
+    status_terms = [f"gmark:{t}" for t in STATUS_TERMS]
+    sector_terms = [f"gmark:{t}" for t in SECTOR_TERMS]
     occluded = int(Visibility.OCCLUDED)
+    agent_segs = [iri.seg(a.agent_id) for a in kg.agents]
+    hyp_refs = [f"<hyp/{iri.hyp_id(k)}>" for k in range(len(h))]
+    if hyp_refs:
+        block(f"<{graph}>", [f"{T.hasHypothesis} {ref}" for ref in hyp_refs])
     # Python lists, not numpy scalars, in the loop: every value below becomes a literal.
     rows = zip(
         h.xy.tolist(),
@@ -209,7 +300,6 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
         kg.path_relevant.tolist(),
         strict=True,
     )
-    agent_ids = [a.agent_id for a in kg.agents]
     for k, (
         (x, y),
         (length, width),
@@ -241,62 +331,79 @@ def _iter_quads(kg: EnrichedKG, assoc: AssociationConfig) -> Iterator[ox.Quad]:
         near_traj,
         relevant,
     ) in enumerate(rows):
-        node = hyp_nodes[k]
+        node = hyp_refs[k]
         hid = iri.hyp_id(k)
-        yield Q(g, G.hasHypothesis, node, g)
-        yield Q(node, a_, G.ObjectHypothesis, g)
+        support = h.support[k]
+        pairs = [
+            f"a {T.ObjectHypothesis}, {T.CandidateHypothesis}" if cand
+            else f"a {T.ObjectHypothesis}",
+            f'{T.hypId} "{hid}"',
+            "prov:wasGeneratedBy <association>",
+            *(f"prov:wasDerivedFrom {obs_refs[m]}" for m in support),
+            *(f"{T.provenanceAgent} {agent_refs[ai]}" for ai, s_ in enumerate(supported) if s_),
+            f"{T.objectClass} {classes[cls]}",
+            f"{T.x} {d(x)}",
+            f"{T.y} {d(y)}",
+            f"{T.length} {d(length)}",
+            f"{T.width} {d(width)}",
+            f"{T.yaw} {d(yaw)}",
+        ]
         if cand:
-            yield Q(node, a_, G.CandidateHypothesis, g)
-        yield Q(node, G.hypId, lit(hid), g)
-        yield Q(node, p_generated, act, g)
-        for m in h.support[k]:
-            yield Q(node, p_derived, obs_nodes[m], g)
-        for ai, s_ in enumerate(supported):
-            if s_:
-                yield Q(node, G.provenanceAgent, agent_nodes[ai], g)
-        yield Q(node, G.objectClass, classes[cls], g)
-        yield Q(node, G.x, lit(x), g)
-        yield Q(node, G.y, lit(y), g)
-        yield Q(node, G.length, lit(length), g)
-        yield Q(node, G.width, lit(width), g)
-        yield Q(node, G.yaw, lit(yaw), g)
+            n += 1
         if not math.isnan(vx):
-            yield Q(node, G.vx, lit(vx), g)
-            yield Q(node, G.vy, lit(vy), g)
-        yield Q(node, G.confidence, lit(conf), g)
-        yield Q(node, G.uncertainty, lit(unc), g)
-        yield Q(node, G.disagreement, lit(dis), g)
-        yield Q(node, G.spread, lit(spread), g)
-        yield Q(node, G.classConflict, lit(class_conflict), g)
-        yield Q(node, G.freeSpaceConflict, _TRUE if free_space else _FALSE, g)
-        yield Q(node, G.relevance, lit(relevance), g)
-        yield Q(node, G.supportCount, lit(len(h.support[k])), g)
-        yield Q(node, G.agentCount, lit(sum(supported)), g)
-        yield Q(node, G.evidenceStatus, status_terms[status], g)
-        yield Q(node, G.cooperativelySupported, _TRUE if coop else _FALSE, g)
-        yield Q(node, G.lowConflict, _TRUE if low_conflict else _FALSE, g)
-        for ai, agent_node in enumerate(agent_nodes):
-            view = ox.NamedNode(iri.perspective_iri(sid, hid, agent_ids[ai]))
-            yield Q(node, G.hasPerspective, view, g)
-            yield Q(view, G.forAgent, agent_node, g)
-            yield Q(view, G.visibility, vis_terms[vis[ai]], g)
+            pairs.append(f"{T.vx} {d(vx)}")
+            pairs.append(f"{T.vy} {d(vy)}")
+        pairs += [
+            f"{T.confidence} {d(conf)}",
+            f"{T.uncertainty} {d(unc)}",
+            f"{T.disagreement} {d(dis)}",
+            f"{T.spread} {d(spread)}",
+            f"{T.classConflict} {d(class_conflict)}",
+            f"{T.freeSpaceConflict} {_bool(free_space)}",
+            f"{T.relevance} {d(relevance)}",
+            f"{T.supportCount} {len(support)}",
+            f"{T.agentCount} {sum(supported)}",
+            f"{T.evidenceStatus} {status_terms[status]}",
+            f"{T.cooperativelySupported} {_bool(coop)}",
+            f"{T.lowConflict} {_bool(low_conflict)}",
+        ]
+        for ai, agent_ref in enumerate(agent_refs):
+            view = f"<hyp/{hid}/view/{agent_segs[ai]}>"
+            pairs.append(f"{T.hasPerspective} {view}")
+            pairs.append(f"{sector_terms[sector[ai]]} {agent_ref}")
+            if near[ai]:
+                pairs.append(f"{T.near} {agent_ref}")
+            if coincides[ai]:
+                pairs.append(f"{T.coincidesWith} {agent_ref}")
+            view_pairs = [
+                f"{T.forAgent} {agent_ref}",
+                f"{T.visibility} {vis_terms[vis[ai]]}",
+                f"{T.distance} {d(dist[ai])}",
+                f"{T.longitudinal} {d(lon[ai])}",
+                f"{T.lateral} {d(lat[ai])}",
+            ]
             if vis[ai] == occluded:
                 o = occl[ai]
-                blocker = hyp_nodes[o] if o >= 0 else agent_nodes[-2 - o]
-                yield Q(view, G.occludedBy, blocker, g)
-            yield Q(view, G.distance, lit(dist[ai]), g)
-            yield Q(view, G.longitudinal, lit(lon[ai]), g)
-            yield Q(view, G.lateral, lit(lat[ai]), g)
-            yield Q(node, sector_terms[sector[ai]], agent_node, g)
-            if near[ai]:
-                yield Q(node, G.near, agent_node, g)
-            if coincides[ai]:
-                yield Q(node, G.coincidesWith, agent_node, g)
-            plan_node = traj_nodes[ai]
-            if plan_node is not None:
-                yield Q(view, G.pathDistance, lit(path_d[ai]), g)
-                yield Q(view, G.pathTime, lit(path_t[ai]), g)
+                view_pairs.append(f"{T.occludedBy} {hyp_refs[o] if o >= 0 else agent_refs[-2 - o]}")
+            plan_ref = traj_refs[ai]
+            if plan_ref is not None:
+                view_pairs.append(f"{T.pathDistance} {d(path_d[ai])}")
+                view_pairs.append(f"{T.pathTime} {d(path_t[ai])}")
                 if near_traj[ai]:
-                    yield Q(node, G.nearTrajectory, plan_node, g)
+                    pairs.append(f"{T.nearTrajectory} {plan_ref}")
                 if relevant[ai]:
-                    yield Q(node, G.pathRelevant, plan_node, g)
+                    pairs.append(f"{T.pathRelevant} {plan_ref}")
+            block(view, view_pairs)
+        block(node, pairs)
+    return SceneText(graph=graph, prologue=f"{_PROLOGUE}BASE <{graph}/>\n", body="".join(out),
+                     triples=n)
+
+
+def to_quads(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> list[ox.Quad]:
+    """Every quad of the scene's named graph (parsed from :func:`to_text`)."""
+    return text_quads(to_text(kg, assoc))
+
+
+def text_quads(text: SceneText) -> list[ox.Quad]:
+    """The quads of a written scene (the text is ours: IRIs are not validated again)."""
+    return list(ox.parse(text.trig(), format=ox.RdfFormat.TRIG, lenient=True))

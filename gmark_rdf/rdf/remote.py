@@ -16,7 +16,7 @@ included). Unbound queries are sent to the server as they are.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import httpx
@@ -24,6 +24,7 @@ import pyoxigraph as ox
 
 from gmark_rdf.errors import QueryError, QueryLimitError, StoreUnavailableError
 from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.materialize import SceneText
 from gmark_rdf.rdf.store import RawResult, Row, select_rows
 
 _NT = "application/n-triples"
@@ -86,20 +87,18 @@ class RemoteStore:
         return {"graph": iri.scene_graph_iri(scene_id)}
 
     # -- writes
-    def put_scene(self, scene_id: str, quads: Sequence[ox.Quad]) -> int:
-        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
-        if any(q.graph_name != graph for q in quads):
-            raise ValueError("every quad must be in the scene's own graph")
-        body = ox.serialize([q.triple for q in quads], format=ox.RdfFormat.N_TRIPLES) or b""
+    def put_scene(self, scene_id: str, text: SceneText) -> int:
+        if text.graph != iri.scene_graph_iri(scene_id):
+            raise ValueError(f"the text is of graph <{text.graph}>, not of scene {scene_id!r}")
         resp = self._request(
             "PUT",
             self._store_url,
             params=self._graph_params(scene_id),
-            content=body,
-            headers={"Content-Type": _NT},
+            content=text.turtle(),
+            headers={"Content-Type": "text/turtle"},
         )
         self._check(resp, "store the scene")
-        return len(quads)
+        return text.triples
 
     def delete_scene(self, scene_id: str) -> bool:
         resp = self._request("DELETE", self._store_url, params=self._graph_params(scene_id))

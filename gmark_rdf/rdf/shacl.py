@@ -36,6 +36,7 @@ from pyshacl import validate as pyshacl_validate
 from rdflib.namespace import SH
 
 from gmark_rdf.errors import InputError, Problem
+from gmark_rdf.rdf.materialize import SceneText, text_quads
 from gmark_rdf.resources import resource_dir
 
 Level = Literal["core", "full"]
@@ -245,11 +246,8 @@ def _plain(term: str | None) -> str | None:
     return term
 
 
-def _validate_shacl_rs(quads: Iterable[ox.Quad], level: Level) -> ValidationReport:
-    # graph names are dropped, as in to_rdflib_graph: one scene is one graph
-    text = ox.serialize([q.triple for q in quads], format=ox.RdfFormat.N_TRIPLES) or b""
-    report = _shacl_rs_shapes(level).validate_text(text.decode("utf-8"), format="ntriples",
-                                                   allow_warnings=True)
+def _validate_shacl_rs(text: str, fmt: str, level: Level) -> ValidationReport:
+    report = _shacl_rs_shapes(level).validate_text(text, format=fmt, allow_warnings=True)
     violations = []
     for r in report.results:
         path = r.path
@@ -281,7 +279,18 @@ def validate_quads(quads: Iterable[ox.Quad], level: Level = "core",
     ``engine`` (``"pyshacl"``, ``"shacl"``, ``"pyshacl-turbo"`` or ``"auto"``)."""
     which = resolve_engine(engine)
     if which == "shacl":
-        return _validate_shacl_rs(list(quads), level)
+        # graph names are dropped, as in to_rdflib_graph: one scene is one graph
+        data = ox.serialize([q.triple for q in quads], format=ox.RdfFormat.N_TRIPLES) or b""
+        return _validate_shacl_rs(data.decode("utf-8"), "ntriples", level)
     if which == "pyshacl-turbo":
         return _validate_turbo(list(quads), level)
     return validate_graph(to_rdflib_graph(quads), level)
+
+
+def validate_text(text: SceneText, level: Level = "core", engine: str = "pyshacl"
+                  ) -> ValidationReport:
+    """:func:`validate_quads` of a scene written by :func:`~gmark_rdf.rdf.materialize.to_text`
+    (the ``shacl`` engine reads the text itself; the others get its quads)."""
+    if resolve_engine(engine) == "shacl":
+        return _validate_shacl_rs(text.turtle().decode("utf-8"), "turtle", level)
+    return validate_quads(text_quads(text), level, engine)

@@ -10,7 +10,7 @@ scene id drops and inserts its graph in one SPARQL update (one transaction).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Final, Protocol
 
@@ -18,6 +18,7 @@ import pyoxigraph as ox
 
 from gmark_rdf.errors import QueryError
 from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.materialize import SceneText
 
 FORMATS: Final[dict[str, ox.RdfFormat]] = {
     "ttl": ox.RdfFormat.TURTLE,
@@ -41,7 +42,7 @@ RawResult = ox.QuerySolutions | ox.QueryBoolean | Iterable[ox.Triple]
 class SceneStore(Protocol):
     """What every backend offers."""
 
-    def put_scene(self, scene_id: str, quads: Sequence[ox.Quad]) -> int: ...
+    def put_scene(self, scene_id: str, text: SceneText) -> int: ...
     def delete_scene(self, scene_id: str) -> bool: ...
     def has_scene(self, scene_id: str) -> bool: ...
     def scene_ids(self) -> list[str]: ...
@@ -74,10 +75,11 @@ def serialize_quads(quads: Iterable[ox.Quad], fmt: str) -> bytes:
     return bytes(data or b"")
 
 
-def _insert_data(graph: ox.NamedNode, quads: Sequence[ox.Quad]) -> str:
-    # Terms are written by pyoxigraph itself (N-Triples syntax), never from user strings.
-    body = " .\n".join(str(q.triple) for q in quads)
-    return f"DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{body} .\n}} }}"
+def _scene_graph(scene_id: str, text: SceneText) -> ox.NamedNode:
+    graph = iri.scene_graph_iri(scene_id)
+    if text.graph != graph:
+        raise ValueError(f"the text is of graph <{text.graph}>, not of scene {scene_id!r}")
+    return ox.NamedNode(graph)
 
 
 def select_rows(
@@ -109,18 +111,16 @@ class OxigraphStore:
         self.store = ox.Store(str(self.path)) if self.path is not None else ox.Store()
 
     # -- writes
-    def put_scene(self, scene_id: str, quads: Sequence[ox.Quad]) -> int:
-        """Store ``quads`` as the scene's graph, replacing any previous version atomically."""
-        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
-        if any(q.graph_name != graph for q in quads):
-            raise ValueError("every quad must be in the scene's own graph")
+    def put_scene(self, scene_id: str, text: SceneText) -> int:
+        """Store ``text`` as the scene's graph, replacing any previous version atomically."""
+        graph = _scene_graph(scene_id, text)
         if self.store.contains_named_graph(graph):
-            self.store.update(_insert_data(graph, quads))
+            self.store.update(text.replace_update())
         else:
-            self.store.extend(quads)
+            self.store.load(text.trig(), format=ox.RdfFormat.TRIG)  # one transaction
         if self.path is not None and self.flush_each_write:
             self.store.flush()
-        return len(quads)
+        return text.triples
 
     def delete_scene(self, scene_id: str) -> bool:
         graph = ox.NamedNode(iri.scene_graph_iri(scene_id))

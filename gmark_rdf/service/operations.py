@@ -20,7 +20,7 @@ from gmark_rdf.errors import InputError, NotFoundError, Problem
 from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_store
 from gmark_rdf.pipeline import SceneGraph, build_scene_graph
 from gmark_rdf.rdf import iri
-from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads
+from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads, validate_text
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import SceneStore, serialize_quads
 
@@ -50,7 +50,7 @@ class ValidationFailedError(InputError):
 def validate_timed(sg: SceneGraph, level: Level, engine: str) -> tuple[dict[str, Any], float]:
     """SHACL report (as a dict) of a built scene and its time (ms)."""
     t0 = time.perf_counter()
-    report = validate_quads(sg.quads, level, engine=engine)
+    report = validate_text(sg.text, level, engine=engine)
     return report.to_dict(), (time.perf_counter() - t0) * 1e3
 
 
@@ -181,7 +181,7 @@ class SceneService:
         t1 = time.perf_counter()
         with self._lock_for(sid):
             replaced = self.store.has_scene(sid)
-            triples = self.store.put_scene(sid, sg.quads)
+            triples = self.store.put_scene(sid, sg.text)
         self.wait_durable()
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")

@@ -17,7 +17,7 @@ from tests.conftest import agent, obs, random_scene, scene
 def stored(raw):
     sg = build_scene_graph(raw)
     store = OxigraphStore()
-    store.put_scene(sg.scene.scene_id, sg.quads)
+    store.put_scene(sg.scene.scene_id, sg.text)
     return sg, store
 
 

@@ -140,6 +140,7 @@ def test_ingest_rejects_a_broken_graph_with_every_engine(engine: str,
     import dataclasses
 
     from gmark_rdf.pipeline import build_scene_graph
+    from gmark_rdf.rdf.materialize import SceneText
     from gmark_rdf.rdf.shacl import validate_quads
     from gmark_rdf.rdf.store import OxigraphStore
     from gmark_rdf.service import operations
@@ -149,8 +150,8 @@ def test_ingest_rejects_a_broken_graph_with_every_engine(engine: str,
 
     def broken_build(raw: Any) -> Any:
         sg = build_scene_graph(raw)
-        return dataclasses.replace(sg, quads=[q for q in sg.quads
-                                              if q.predicate.value != attributed])
+        kept = [q for q in sg.quads if q.predicate.value != attributed]
+        return dataclasses.replace(sg, text=SceneText.from_quads(kept))
 
     monkeypatch.setattr(operations, "build_scene_graph", broken_build)
     service = SceneService(OxigraphStore(), validation_engine=engine)  # type: ignore[arg-type]
