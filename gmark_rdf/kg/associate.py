@@ -21,30 +21,72 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from gmark_rdf.kg.config import AssociationConfig
+from gmark_rdf.kg.config import DEFAULT_GATE_M, AssociationConfig
 from gmark_rdf.kg.model import Hypotheses, LocalEvidence
 from gmark_rdf.scene.model import CLASSES
 
 _WEIGHT_FLOOR = 1e-6
 
 
+# Below this many observations, gating compares all pairs directly; above it a k-d tree finds
+# the candidate pairs (the same pairs, in the same order; ~ n log n).
+BRUTE_FORCE_OBSERVATIONS = 64
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+_DEFAULT_GATES = _frozen(np.array([DEFAULT_GATE_M[c] for c in CLASSES], dtype=np.float64))
+
+
 def gate_array(cfg: AssociationConfig) -> np.ndarray:
-    """ε per class index, metres."""
-    return np.array([cfg.gate_m[c] for c in CLASSES], dtype=np.float64)
+    """ε per class index, metres (read-only)."""
+    if cfg.gate_m is DEFAULT_GATE_M:
+        return _DEFAULT_GATES
+    return _frozen(np.array([cfg.gate_m[c] for c in CLASSES], dtype=np.float64))
 
 
 def compute_gated_pairs(ev: LocalEvidence, cfg: AssociationConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Observation pairs (P, 2) that pass the gate (same class, other agent, d < ε), and α (P,)."""
+    """Observation pairs (P, 2) that pass the gate (same class, other agent, d < ε), and α (P,).
+
+    Pairs are (i, j) with i < j, in lexicographic order."""
     n = len(ev.observations)
     if n < 2:
         return np.empty((0, 2), dtype=np.int64), np.empty(0)
     gates = gate_array(cfg)
+    if n <= BRUTE_FORCE_OBSERVATIONS:
+        return _gated_pairs_brute(ev, gates)
+    return _gated_pairs_tree(ev, gates)
+
+
+def _gated_pairs_brute(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All (n, n) distances at once: for small n, cheaper than building a tree."""
+    x, y = ev.xy[:, 0], ev.xy[:, 1]
+    d = np.hypot(x[:, None] - x, y[:, None] - y)
+    eps = gates[ev.class_index]
+    idx = np.arange(len(x))
+    ok = (
+        (d < eps[:, None])
+        & (ev.class_index[:, None] == ev.class_index)
+        & (ev.agent_index[:, None] != ev.agent_index)
+        & (idx[:, None] < idx)
+    )
+    pairs = np.argwhere(ok)  # (i, j) in lexicographic order
+    i, j = pairs[:, 0], pairs[:, 1]
+    return pairs.astype(np.int64, copy=False), 1.0 - d[i, j] / eps[i]
+
+
+def _gated_pairs_tree(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate pairs within the largest gate from a k-d tree, then the exact gate."""
     pairs = cKDTree(ev.xy).query_pairs(r=float(gates.max()), output_type="ndarray")
     if len(pairs) == 0:
         return np.empty((0, 2), dtype=np.int64), np.empty(0)
     i, j = pairs[:, 0], pairs[:, 1]
     same = (ev.class_index[i] == ev.class_index[j]) & (ev.agent_index[i] != ev.agent_index[j])
     pairs = pairs[same]
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]  # the tree's order is its own
     i, j = pairs[:, 0], pairs[:, 1]
     diff = ev.xy[i] - ev.xy[j]
     d = np.hypot(diff[:, 0], diff[:, 1])
@@ -59,10 +101,13 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
     cfg = cfg or AssociationConfig()
     n = len(ev.observations)
     pairs, alpha = compute_gated_pairs(ev, cfg)
-    gates = gate_array(cfg)
+    if len(pairs) == 0:  # nothing to merge: every observation is a candidate
+        return _fuse(ev, tuple((k,) for k in range(n)), list(range(n)))
+    gate2 = (gate_array(cfg)[ev.class_index[pairs[:, 0]]] ** 2).tolist()
+    first, second = pairs[:, 0].tolist(), pairs[:, 1].tolist()
     w = np.maximum(ev.confidence, _WEIGHT_FLOOR)
     parent = list(range(n))
-    agents = [1 << int(a) for a in ev.agent_index]
+    agents = [1 << a for a in ev.agent_index.tolist()]
     sw = w.tolist()
     sx = (w * ev.xy[:, 0]).tolist()
     sy = (w * ev.xy[:, 1]).tolist()
@@ -73,14 +118,14 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
             k = parent[k]
         return k
 
-    # Highest affinity first; stable sort keeps observation order on ties.
+    # Highest affinity first; pairs come in (i, j) order and the stable sort keeps it on ties.
     for p in np.argsort(-alpha, kind="stable").tolist():
-        a, b = find(int(pairs[p, 0])), find(int(pairs[p, 1]))
+        a, b = find(first[p]), find(second[p])
         if a == b or agents[a] & agents[b]:
             continue
         dx = sx[a] / sw[a] - sx[b] / sw[b]
         dy = sy[a] / sw[a] - sy[b] / sw[b]
-        if dx * dx + dy * dy >= gates[ev.class_index[pairs[p, 0]]] ** 2:
+        if dx * dx + dy * dy >= gate2[p]:
             continue
         keep, gone = (a, b) if a < b else (b, a)
         parent[gone] = keep
@@ -89,14 +134,18 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
         sx[keep] += sx[gone]
         sy[keep] += sy[gone]
 
-    clusters: dict[int, list[int]] = {}
-    for k in range(n):
-        clusters.setdefault(find(k), []).append(k)
-    support = tuple(tuple(m) for m in clusters.values())  # ordered by first observation
-    return _fuse(ev, support)
+    # clusters numbered by first observation, members in observation order
+    number: dict[int, int] = {}
+    cluster_of = [number.setdefault(find(k), len(number)) for k in range(n)]
+    members: list[list[int]] = [[] for _ in number]
+    for k, c in enumerate(cluster_of):
+        members[c].append(k)
+    return _fuse(ev, tuple(tuple(m) for m in members), cluster_of)
 
 
-def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses:
+def _fuse(
+    ev: LocalEvidence, support: tuple[tuple[int, ...], ...], cluster_of: list[int]
+) -> Hypotheses:
     """Fused state of each cluster, vectorized over clusters (segment sums in member order)."""
     h = len(support)
     if h == 0:
@@ -111,18 +160,22 @@ def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses
             is_candidate=np.empty(0, bool),
             cluster_of=np.empty(0, np.int64),
         )
-    members = np.fromiter((m for s in support for m in s), np.int64, len(ev.observations))
-    sizes = np.fromiter((len(s) for s in support), np.int64, h)
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    members = np.array([m for s in support for m in s], dtype=np.int64)
+    sizes = np.array([len(s) for s in support], dtype=np.int64)
+    starts = np.zeros(h, dtype=np.int64)
+    np.cumsum(sizes[:-1], out=starts[1:])
     cluster = np.repeat(np.arange(h), sizes)  # cluster of each member, member order
+    single = sizes == 1
     c = ev.confidence[members]
     w = np.maximum(c, _WEIGHT_FLOOR)
     wsum = np.add.reduceat(w, starts)
-    xy = np.add.reduceat(w[:, None] * ev.xy[members], starts, axis=0) / wsum[:, None]
-    size = np.add.reduceat(w[:, None] * ev.size_m[members], starts, axis=0) / wsum[:, None]
+    # x, y, length, width of the members; their confidence-weighted means per cluster
+    state = np.concatenate((ev.xy, ev.size_m), axis=1)[members]
+    mean = np.add.reduceat(w[:, None] * state, starts, axis=0) / wsum[:, None]
+    xy = mean[:, 0:2]
     conf = 1.0 - np.multiply.reduceat(1.0 - c, starts)  # noisy-or
-    conf[sizes == 1] = c[starts[sizes == 1]]  # exactly the detection's own confidence
-    sq = np.sum((ev.xy[members] - xy[cluster]) ** 2, axis=1)
+    conf[single] = c[starts[single]]  # exactly the detection's own confidence
+    sq = np.add.reduce((state[:, 0:2] - xy[cluster]) ** 2, axis=1)
     spread = np.sqrt(np.add.reduceat(w * sq, starts) / wsum)
     # yaw of the most confident member (the first in member order on ties)
     best = members[np.lexsort((-c, cluster))[starts]]
@@ -131,15 +184,9 @@ def _fuse(ev: LocalEvidence, support: tuple[tuple[int, ...], ...]) -> Hypotheses
         class_index=ev.class_index[members[starts]],
         xy=xy,
         confidence=conf,
-        size_m=size,
+        size_m=mean[:, 2:4],
         yaw_rad=ev.yaw_rad[best],
         spread_m=spread,
-        is_candidate=sizes == 1,
-        cluster_of=_cluster_of(members, sizes),
+        is_candidate=single,
+        cluster_of=np.array(cluster_of, dtype=np.int64),
     )
-
-
-def _cluster_of(members: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    out = np.empty(len(members), dtype=np.int64)
-    out[members] = np.repeat(np.arange(len(sizes)), sizes)
-    return out

@@ -12,7 +12,7 @@ import importlib
 import numpy as np
 import pytest
 
-from gmark_rdf.kg import build_kg, build_local_evidence
+from gmark_rdf.kg import AssociationConfig, associate, build_kg, build_local_evidence
 from gmark_rdf.kg.geometry import compute_box_corners, compute_points_in_boxes, compute_shadowing
 from gmark_rdf.kg.model import Visibility
 from gmark_rdf.scene import parse_scene
@@ -21,6 +21,7 @@ from tests.conftest import random_scene
 
 # the modules, not the functions of the same name that gmark_rdf.kg re-exports
 enrich_module = importlib.import_module("gmark_rdf.kg.enrich")
+associate_module = importlib.import_module("gmark_rdf.kg.associate")
 
 SCENES = [(seed, 1 + seed % 4, 5 + 3 * seed) for seed in range(12)]
 
@@ -68,3 +69,27 @@ def test_occlusion_of_tested_pairs_equals_the_full_shadow_rule(seed, n_agents, n
     occluder[hidden] = labels[np.argmin(shadow, axis=2).T[hidden]]
     np.testing.assert_array_equal(kg.visibility, expected)
     np.testing.assert_array_equal(kg.occluder, occluder)
+
+
+@pytest.mark.parametrize(("seed", "n_agents", "n_objects"), SCENES)
+def test_gating_brute_force_equals_kd_tree(monkeypatch, seed, n_agents, n_objects):
+    scene = _scene(seed, n_agents, n_objects)
+    ev = build_local_evidence(scene)
+    monkeypatch.setattr(associate_module, "BRUTE_FORCE_OBSERVATIONS", 0)
+    tree_pairs, tree_alpha = associate_module.compute_gated_pairs(ev, AssociationConfig())
+    tree = associate(ev)
+    monkeypatch.setattr(associate_module, "BRUTE_FORCE_OBSERVATIONS", 10**9)
+    brute_pairs, brute_alpha = associate_module.compute_gated_pairs(ev, AssociationConfig())
+    brute = associate(ev)
+    np.testing.assert_array_equal(brute_pairs, tree_pairs)
+    np.testing.assert_array_equal(brute_alpha, tree_alpha)
+    assert brute.support == tree.support
+    np.testing.assert_array_equal(brute.xy, tree.xy)
+
+
+def test_gated_pairs_come_in_observation_order():
+    ev = build_local_evidence(_scene(7, 3, 30))
+    pairs, _ = associate_module.compute_gated_pairs(ev, AssociationConfig())
+    assert len(pairs) > 1
+    assert (pairs[:, 0] < pairs[:, 1]).all()
+    assert (np.lexsort((pairs[:, 1], pairs[:, 0])) == np.arange(len(pairs))).all()
