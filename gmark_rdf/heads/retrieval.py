@@ -60,6 +60,15 @@ class RetrievalConfig:
             raise ValueError(f"occluders must be one of {OCCLUDER_RULES}")
 
 
+_DEFAULT_RETRIEVAL: Final = RetrievalConfig()
+# Plain ints of the visibility codes: comparing numpy integers to IntEnum members is slow.
+_VISIBLE, _OCCLUDED, _UNCERTAIN = (
+    int(Visibility.VISIBLE),
+    int(Visibility.OCCLUDED),
+    int(Visibility.UNCERTAIN),
+)
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class AnswerObject:
     """One object of an answer, traceable to its hypothesis, detections and CAVs."""
@@ -137,7 +146,7 @@ def answer_all_from_kg(
 ) -> list[Answer]:
     """Answer several tasks for one asker; Q1/Q3 reuse the Q4 list they partition."""
     checked = tuple(check_task(t) for t in tasks)
-    cfg = cfg or RetrievalConfig()
+    cfg = cfg or _DEFAULT_RETRIEVAL
     asker_id = asker_id or kg.scene.ego.agent_id
     a = _asker_index(kg, asker_id)
     notable = _notable(kg, a, cfg) if set(checked) & {"q1", "q3", "q4"} else []
@@ -148,9 +157,16 @@ def answer_all_from_kg(
         "q3": lambda: [k for k in notable if k not in visible],
         "q4": lambda: notable,
     }
+    made: dict[int, AnswerObject] = {}  # Q1/Q3 objects are Q4's: each is made once
+
+    def kg_object(label: int) -> AnswerObject:
+        if label not in made:
+            made[label] = _kg_object(kg, label, a)
+        return made[label]
+
     answers = []
     for task in checked:
-        objects = tuple(_kg_object(kg, k, a) for k in picks[task]())
+        objects = tuple(kg_object(k) for k in picks[task]())
         answers.append(
             Answer(
                 task=task,
@@ -165,12 +181,12 @@ def answer_all_from_kg(
 
 def _seen(kg: EnrichedKG, k: int, a: int, cfg: RetrievalConfig) -> bool:
     """Does the asker see hypothesis k, under the configured visibility rule?"""
-    vis = kg.visibility[k, a]
-    if vis == Visibility.VISIBLE:
+    vis = int(kg.visibility[k, a])
+    if vis == _VISIBLE:
         return True
     return bool(
         cfg.visibility == "line-of-sight"
-        and vis == Visibility.UNCERTAIN
+        and vis == _UNCERTAIN
         and kg.distance_m[k, a] <= kg.agents[a].sensor_range_m
     )
 
@@ -196,9 +212,12 @@ def _notable(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
         & (h.confidence >= cfg.min_confidence)
     )
     cand = np.flatnonzero(ok).tolist()
+    if not cand:
+        return []
+    dist = d.tolist()
     # ties are broken as the SPARQL head does: by IRI, i.e. by hypothesis id within one scene
-    top = sorted(cand, key=lambda k: (d[k], iri.hyp_id(k)))[:_TOP_K]
-    r2 = (h.xy[top] ** 2).sum(axis=1).tolist()
+    top = sorted(cand, key=lambda k: (dist[k], iri.hyp_id(k)))[:_TOP_K]
+    r2 = [x * x + y * y for x, y in h.xy[top].tolist()]
     chosen = sorted(zip(top, r2, strict=True), key=lambda c: (c[1], iri.hyp_id(c[0])))
     return [c[0] for c in chosen]
 
@@ -208,23 +227,24 @@ def _occluders(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
     if cfg.occluders == "nearest-unobstructed":
         d = kg.distance_m[:, a]
         ok = (
-            (kg.visibility[:, a] != Visibility.OCCLUDED)
+            (kg.visibility[:, a] != _OCCLUDED)
             & (d >= cfg.occluder_min_distance_m)
             & (kg.hypotheses.confidence >= cfg.min_confidence)
         )
-        return sorted(np.flatnonzero(ok).tolist(), key=lambda k: (d[k], iri.hyp_id(k)))[:_TOP_K]
-    hidden = (kg.visibility[:, a] == Visibility.OCCLUDED) & (
-        kg.hypotheses.confidence >= cfg.min_confidence
-    )
-    labels = sorted(set(kg.occluder[hidden, a].tolist()))
-    pos = np.array([kg.agents[a].pose.x_m, kg.agents[a].pose.y_m])
+        dist = d.tolist()
+        return sorted(np.flatnonzero(ok).tolist(), key=lambda k: (dist[k], iri.hyp_id(k)))[:_TOP_K]
+    hidden = (kg.visibility[:, a] == _OCCLUDED) & (kg.hypotheses.confidence >= cfg.min_confidence)
+    labels = set(kg.occluder[hidden, a].tolist())
+    if not labels:
+        return []
+    px, py = kg.agents[a].pose.x_m, kg.agents[a].pose.y_m
     sid = kg.scene.scene_id
 
     def key(label: int) -> tuple[float, str]:
-        xy, node = _label_xy_iri(kg, label, sid)
-        return (float((xy[0] - pos[0]) ** 2 + (xy[1] - pos[1]) ** 2), node)
+        (x, y), node = _label_xy_iri(kg, label, sid)
+        return ((x - px) ** 2 + (y - py) ** 2, node)
 
-    return sorted(labels, key=key)[:_TOP_K]
+    return sorted(sorted(labels), key=key)[:_TOP_K]
 
 
 def _label_xy_iri(kg: EnrichedKG, label: int, sid: str) -> tuple[tuple[float, float], str]:
