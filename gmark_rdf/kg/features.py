@@ -15,6 +15,7 @@ from typing import Final
 
 import numpy as np
 
+from gmark_rdf.kg.config import EnrichmentConfig
 from gmark_rdf.kg.model import EnrichedKG, Status, Visibility
 from gmark_rdf.scene.model import CLASSES, FloatArray
 
@@ -96,8 +97,14 @@ class FeatureTable:
         return self.values[:, self.columns.index(name)]
 
 
-def compute_features(kg: EnrichedKG, asker_id: str) -> FeatureTable:
-    """ψ(h) for every hypothesis of ``kg`` relative to the agent ``asker_id``."""
+def compute_features(
+    kg: EnrichedKG, asker_id: str, cfg: EnrichmentConfig | None = None
+) -> FeatureTable:
+    """ψ(h) for every hypothesis of ``kg`` relative to the agent ``asker_id``.
+
+    ``cfg`` is the enrichment configuration ``kg`` was built with: its relevance radius scales
+    the asker-relative ``relevance`` column as the stage's r_h does for the ego."""
+    cfg = cfg or EnrichmentConfig()
     a = kg.agent_index(asker_id)
     h = kg.hypotheses
     ev = kg.evidence
@@ -147,7 +154,7 @@ def compute_features(kg: EnrichedKG, asker_id: str) -> FeatureTable:
         np.nan_to_num(kg.path_time_s[:, a], nan=-1.0),
         kg.near_trajectory[:, a],
         kg.path_relevant[:, a],
-        np.maximum(0.0, 1.0 - path_d / 10.0),
+        np.maximum(0.0, 1.0 - path_d / cfg.relevance_radius_m),
         kg.coincides[:, a],
     ]
     values = (

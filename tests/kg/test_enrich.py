@@ -180,3 +180,13 @@ def test_feature_bank_has_named_columns_and_views():
     assert f.view("motion").values.shape[1] < f.values.shape[1]
     row = compute_scene_action_features(kg, "cav1")
     assert np.isfinite(row).all()
+
+
+@pytest.mark.parametrize("radius", [10.0, 25.0])
+def test_feature_relevance_uses_the_configured_radius(radius):
+    cfg = EnrichmentConfig(relevance_radius_m=radius)
+    kg = kg_of(random_scene(3), KGConfig(enrichment=cfg))
+    relevance = compute_features(kg, "ego", cfg).column("relevance")
+    assert np.isfinite(kg.path_distance_m[:, 0]).all()
+    np.testing.assert_array_equal(relevance, kg.relevance)
+    assert (relevance > 0).any() and (relevance < 1).any()
