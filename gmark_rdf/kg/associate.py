@@ -18,6 +18,8 @@ Fused position: confidence-weighted mean; confidence: noisy-or c_h = 1 − Π(1 
 
 from __future__ import annotations
 
+from itertools import accumulate
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -73,9 +75,8 @@ def _gated_pairs_brute(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray
         & (ev.agent_index[:, None] != ev.agent_index)
         & (idx[:, None] < idx)
     )
-    pairs = np.argwhere(ok)  # (i, j) in lexicographic order
-    i, j = pairs[:, 0], pairs[:, 1]
-    return pairs.astype(np.int64, copy=False), 1.0 - d[i, j] / eps[i]
+    i, j = np.nonzero(ok)  # (i, j) in lexicographic order
+    return np.array((i, j), dtype=np.int64).T, 1.0 - d[i, j] / eps[i]
 
 
 def _gated_pairs_tree(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -160,10 +161,10 @@ def _fuse(
             is_candidate=np.empty(0, bool),
             cluster_of=np.empty(0, np.int64),
         )
+    size_list = [len(s) for s in support]
     members = np.array([m for s in support for m in s], dtype=np.int64)
-    sizes = np.array([len(s) for s in support], dtype=np.int64)
-    starts = np.zeros(h, dtype=np.int64)
-    np.cumsum(sizes[:-1], out=starts[1:])
+    sizes = np.array(size_list, dtype=np.int64)
+    starts = np.array(list(accumulate(size_list[:-1], initial=0)), dtype=np.int64)
     cluster = np.repeat(np.arange(h), sizes)  # cluster of each member, member order
     single = sizes == 1
     c = ev.confidence[members]

@@ -28,7 +28,7 @@ from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
 from gmark_rdf.kg.evidence import collect_track_history
 from gmark_rdf.kg.geometry import (
-    box_corners_cs,
+    compute_box_outline,
     compute_occluder_sectors,
     compute_polylines_distance,
     compute_shadow_hits,
@@ -165,9 +165,9 @@ def _paths(ev: LocalEvidence, hyps: Hypotheses, pos: FloatArray) -> tuple[FloatA
     polylines = [
         np.concatenate((pos[i : i + 1], ev.agents[i].planned_trajectory)) for i in planners
     ]
-    for i, (d, along) in zip(planners, compute_polylines_distance(hyps.xy, polylines), strict=True):
-        path_d[:, i] = d
-        path_t[:, i] = along * ev.agents[i].trajectory_dt_s
+    d, along = compute_polylines_distance(hyps.xy, polylines)
+    path_d[:, planners] = d
+    path_t[:, planners] = along * np.array([ev.agents[i].trajectory_dt_s for i in planners])
     return path_d, path_t
 
 
@@ -197,13 +197,13 @@ def _visibility(
     boxes[n_h:, 4] = agent_rows[:, 2]
     centres, length, width = boxes[:, 0:2], boxes[:, 2], boxes[:, 3]
     c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
-    corners = box_corners_cs(centres, length, width, c, s)
+    outline = compute_box_outline(centres, length, width, c, s)
     # boxes holding the viewpoint cast no shadow (an agent's own body among them), nor do the
     # hypotheses that coincide with the agent
     blockers = ~points_in_boxes_cs(pos, centres, length, width, c, s, margin_m=0.5)  # (A, O)
     blockers[np.arange(n_a), n_h + np.arange(n_a)] = False
     blockers[:, :n_h] &= (distance >= COINCIDE_M).T
-    sectors = compute_occluder_sectors(pos, corners, centres, blockers)
+    sectors = compute_occluder_sectors(pos, outline, blockers)
     rows = sectors.take(ta)  # (K, O): the tested pairs' viewpoints
     hit = compute_shadow_hits(rows, sectors.bearing[ta, th], sectors.distance[ta, th])
     k = np.arange(len(ta))

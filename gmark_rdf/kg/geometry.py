@@ -3,8 +3,9 @@
 Arrays: positions (N, 2) in metres; yaw (N,) radians; corners (N, 4, 2).
 
 The scenes are small (tens of boxes), so each function is written as few numpy calls as it
-can be: per-call overhead, not arithmetic, is what they cost. Helpers taking ``cos``/``sin``
-let a caller share the trigonometry of one set of boxes between corners and containment.
+can be, on arrays whose innermost axis is the long one (boxes, points): per-call and per-row
+overhead, not arithmetic, is what they cost. Helpers taking ``cos``/``sin`` let a caller share
+the trigonometry of one set of boxes between corners and containment.
 """
 
 from __future__ import annotations
@@ -28,19 +29,24 @@ def compute_box_corners(
     xy: FloatArray, length_m: FloatArray, width_m: FloatArray, yaw_rad: FloatArray
 ) -> FloatArray:
     """(N, 4, 2) corners of oriented boxes, counter-clockwise from front-left."""
-    return box_corners_cs(xy, length_m, width_m, np.cos(yaw_rad), np.sin(yaw_rad))
+    outline = compute_box_outline(xy, length_m, width_m, np.cos(yaw_rad), np.sin(yaw_rad))
+    corners: FloatArray = outline[:, :4].transpose(2, 1, 0)
+    return corners
 
 
-def box_corners_cs(
+def compute_box_outline(
     xy: FloatArray, length_m: FloatArray, width_m: FloatArray, cos: FloatArray, sin: FloatArray
 ) -> FloatArray:
-    """:func:`compute_box_corners` from the cosine and sine of the yaw."""
-    half_l = (length_m / 2.0)[:, None] * _SIGN_LENGTH  # (N, 4) signed half lengths
-    half_w = (width_m / 2.0)[:, None] * _SIGN_WIDTH
-    out = np.empty((len(xy), 4, 2))
-    c, s = cos[:, None], sin[:, None]
-    np.add(half_l * c - half_w * s, xy[:, 0:1], out=out[..., 0])
-    np.add(half_l * s + half_w * c, xy[:, 1:2], out=out[..., 1])
+    """(2, 5, N) x and y of each box's four corners (as :func:`compute_box_corners`) and, as
+    row 4, of its centre: the layout :func:`compute_occluder_sectors` works in, the boxes
+    innermost. Takes the cosine and sine of the yaw."""
+    half_l = _SIGN_LENGTH[:, None] * (length_m / 2.0)  # (4, N) signed half lengths
+    half_w = _SIGN_WIDTH[:, None] * (width_m / 2.0)
+    out = np.empty((2, 5, len(xy)))
+    x, y = xy[:, 0], xy[:, 1]
+    np.add(half_l * cos - half_w * sin, x, out=out[0, :4])
+    np.add(half_l * sin + half_w * cos, y, out=out[1, :4])
+    out[0, 4], out[1, 4] = x, y
     return out
 
 
@@ -94,31 +100,36 @@ def compute_polyline_distance(
     if len(polyline) == 1:
         d0 = points - polyline[0]
         return np.hypot(d0[:, 0], d0[:, 1]), np.zeros(len(points))
-    return compute_polylines_distance(points, [polyline])[0]
+    d, along = compute_polylines_distance(points, [polyline])
+    return d[:, 0], along[:, 0]
 
 
 def compute_polylines_distance(
     points: FloatArray, polylines: list[FloatArray]
-) -> list[tuple[FloatArray, FloatArray]]:
-    """:func:`compute_polyline_distance` to each of several polylines of >= 2 vertices, with
-    the segments of all of them in one array (one pass instead of one per polyline)."""
-    a = np.concatenate([p[:-1] for p in polylines])  # (S, 2) segment starts
-    ab = np.concatenate([p[1:] - p[:-1] for p in polylines])
-    ax, ay, abx, aby = a[:, 0], a[:, 1], ab[:, 0], ab[:, 1]
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`compute_polyline_distance` to each of M polylines of >= 2 vertices at once:
+    ``(distance_m (P, M), along (P, M))``. Shorter polylines are padded with segments that
+    never win."""
+    m = len(polylines)
+    n_seg = [len(p) - 1 for p in polylines]
+    s_max = max(n_seg)
+    a = np.zeros((m, s_max, 2))  # segment starts
+    ab = np.zeros((m, s_max, 2))  # segment vectors
+    for k, p in enumerate(polylines):
+        a[k, : n_seg[k]] = p[:-1]
+        ab[k, : n_seg[k]] = p[1:] - p[:-1]
+    # (M, S, 1) segment terms against (P,) point coordinates: (M, S, P), points innermost
+    ax, ay, abx, aby = a[..., 0, None], a[..., 1, None], ab[..., 0, None], ab[..., 1, None]
     len2 = abx * abx + aby * aby
-    px, py = points[:, 0:1], points[:, 1:2]
-    t = ((px - ax) * abx + (py - ay) * aby) / np.where(len2 > 0, len2, 1.0)  # (P, S)
+    px, py = points[:, 0], points[:, 1]
+    t = ((px - ax) * abx + (py - ay) * aby) / np.where(len2 > 0, len2, 1.0)
     t = np.minimum(np.maximum(t, 0.0), 1.0)
     dist = np.hypot(px - (ax + t * abx), py - (ay + t * aby))
-    rows = np.arange(len(points))
-    out = []
-    lo = 0
-    for p in polylines:
-        hi = lo + len(p) - 1
-        seg = np.argmin(dist[:, lo:hi], axis=1)
-        out.append((dist[rows, lo + seg], seg + t[rows, lo + seg]))
-        lo = hi
-    return out
+    if min(n_seg) < s_max:
+        dist[np.arange(s_max) >= np.array(n_seg)[:, None]] = np.inf  # the padding
+    seg = np.argmin(dist, axis=1)  # (M, P)
+    lines, cols = np.arange(m)[:, None], np.arange(len(points))
+    return dist[lines, seg, cols].T, (seg + t[lines, seg, cols]).T
 
 
 class OccluderSectors(NamedTuple):
@@ -136,22 +147,22 @@ class OccluderSectors(NamedTuple):
 
 
 def compute_occluder_sectors(
-    viewpoints: FloatArray, corners: FloatArray, centres: FloatArray, blockers: BoolArray
+    viewpoints: FloatArray, outline: FloatArray, blockers: BoolArray
 ) -> OccluderSectors:
-    """Bearing, distance and corner sector of (O,) boxes seen from (A, 2) viewpoints; boxes that
-    may not block a viewpoint (``blockers`` (A, O) false) get an empty sector (``lo`` = inf)."""
-    rel_c = corners[None] - viewpoints[:, None, None, :]  # (A, O, 4, 2)
-    cx, cy = rel_c[..., 0], rel_c[..., 1]
-    rel_o = centres[None] - viewpoints[:, None, :]  # (A, O, 2)
-    ox, oy = rel_o[..., 0], rel_o[..., 1]
-    bearing = np.arctan2(oy, ox)
-    delta = wrap_angle(np.arctan2(cy, cx) - bearing[..., None])  # (A, O, 4)
+    """Bearing, distance and corner sector of boxes (``outline`` (2, 5, O), see
+    :func:`compute_box_outline`) seen from (A, 2) viewpoints; boxes that may not block a
+    viewpoint (``blockers`` (A, O) false) get an empty sector (``lo`` = inf)."""
+    rel = outline[:, None] - viewpoints.T[:, :, None, None]  # (2, A, 5, O)
+    angle = np.arctan2(rel[1], rel[0])  # (A, 5, O)
+    dist = np.hypot(rel[0], rel[1])
+    bearing = angle[:, 4]
+    delta = wrap_angle(angle[:, :4] - bearing[:, None])  # (A, 4, O)
     return OccluderSectors(
         bearing=bearing,
-        distance=np.hypot(ox, oy),
-        lo=np.where(blockers, np.minimum.reduce(delta, axis=2), np.inf),
-        hi=np.maximum.reduce(delta, axis=2),
-        far=np.maximum.reduce(np.hypot(cx, cy), axis=2),
+        distance=dist[:, 4],
+        lo=np.where(blockers, np.minimum.reduce(delta, axis=1), np.inf),
+        hi=np.maximum.reduce(delta, axis=1),
+        far=np.maximum.reduce(dist[:, :4], axis=1),
     )
 
 
@@ -184,7 +195,10 @@ def compute_shadowing(
     (A, T, O) array of the occluders' centre distances where they shadow the target and ``inf``
     elsewhere, so ``argmin`` along the last axis names the nearest occluder.
     """
-    sectors = compute_occluder_sectors(viewpoints, corners, centres, blockers)
+    outline = np.empty((2, 5, len(centres)))
+    outline[:, :4] = corners.transpose(2, 1, 0)
+    outline[:, 4] = centres.T
+    sectors = compute_occluder_sectors(viewpoints, outline, blockers)
     rel_t = targets[None] - viewpoints[:, None, :]  # (A, T, 2)
     hit = compute_shadow_hits(
         sectors.take(np.s_[:, None, :]),

@@ -13,7 +13,13 @@ import numpy as np
 import pytest
 
 from gmark_rdf.kg import AssociationConfig, associate, build_kg, build_local_evidence
-from gmark_rdf.kg.geometry import compute_box_corners, compute_points_in_boxes, compute_shadowing
+from gmark_rdf.kg.geometry import (
+    compute_box_corners,
+    compute_points_in_boxes,
+    compute_polyline_distance,
+    compute_polylines_distance,
+    compute_shadowing,
+)
 from gmark_rdf.kg.model import Visibility
 from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M
@@ -93,3 +99,17 @@ def test_gated_pairs_come_in_observation_order():
     assert len(pairs) > 1
     assert (pairs[:, 0] < pairs[:, 1]).all()
     assert (np.lexsort((pairs[:, 1], pairs[:, 0])) == np.arange(len(pairs))).all()
+
+
+def test_several_polylines_at_once_equal_one_at_a_time():
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(30, 2)) * 20
+    # ragged: the shorter polylines are padded inside compute_polylines_distance
+    polylines = [np.cumsum(rng.normal(size=(k, 2)) * 5, axis=0) for k in (2, 7, 4)]
+    polylines[1][3] = polylines[1][2]  # a zero-length segment
+    d, along = compute_polylines_distance(points, polylines)
+    assert d.shape == along.shape == (30, 3)
+    for m, poly in enumerate(polylines):
+        one_d, one_along = compute_polyline_distance(points, poly)
+        np.testing.assert_array_equal(d[:, m], one_d)
+        np.testing.assert_array_equal(along[:, m], one_along)
