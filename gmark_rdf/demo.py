@@ -15,6 +15,7 @@ import pyoxigraph as ox
 from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store
 from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
 from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.journal import open_store_folder
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import OxigraphStore, serialize_quads
 
@@ -28,7 +29,7 @@ def run_demo(*, seed: int = 7, agents: int = 2, out_dir: Path = Path("out/demo")
     sg = build_scene_graph(raw)
     report, validate_ms = validate_scene_graph(sg, "full")
     (out_dir / "scene.trig").write_bytes(serialize_quads(sg.quads, "trig"))
-    store = OxigraphStore(out_dir / "store")
+    store = open_store_folder(out_dir / "store")
     try:
         store.put_scene(sg.scene.scene_id, sg.text)
         answers = {

@@ -126,7 +126,8 @@ def _graph_format(output: str | None, fmt: str | None) -> str:
 
 def cmd_build(args: argparse.Namespace) -> int:
     from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
-    from gmark_rdf.rdf.store import OxigraphStore, serialize_quads
+    from gmark_rdf.rdf.journal import open_store_folder
+    from gmark_rdf.rdf.store import serialize_quads
 
     sg = build_scene_graph(read_json(args.scene))
     summary: dict[str, Any] = {
@@ -145,7 +146,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         _write_atomic(Path(args.output), serialize_quads(sg.quads, fmt))
         summary["output"] = {"path": args.output, "format": fmt}
     if status == 0 and args.store:
-        store = OxigraphStore(args.store)
+        store = open_store_folder(args.store)
         try:
             store.put_scene(sg.scene.scene_id, sg.text)
         finally:
@@ -243,14 +244,16 @@ def cmd_query(args: argparse.Namespace) -> int:
     import pyoxigraph as ox
 
     from gmark_rdf.errors import QueryError
+    from gmark_rdf.rdf.journal import open_store_folder
     from gmark_rdf.rdf.sparql import check_user_query
 
     text = Path(args.query).read_text(encoding="utf-8")
     check_user_query(text)
-    if not Path(args.store).is_dir():
-        raise NotFoundError(f"no store at {args.store} (create one with `gmark build --store`)")
     bindings = dict(parse_binding(b) for b in args.bind)
-    store = ox.Store.read_only(args.store)
+    try:
+        store = open_store_folder(args.store, read_only=True).store
+    except NotFoundError as exc:
+        raise NotFoundError(f"{exc} (create one with `gmark build --store`)") from exc
     try:
         result = store.query(text, substitutions={ox.Variable(k): v for k, v in bindings.items()})
     except SyntaxError as exc:

@@ -12,6 +12,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--port", type=int, default=None, help="port (default 8000)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--data", metavar="DIR", help="embedded on-disk store folder (default)")
+    p.add_argument("--store-engine", choices=("auto", "journal", "rocksdb"), default=None,
+                   help="store kept in --data: journal = served from memory, every write "
+                        "journaled (fast; data must fit in RAM), rocksdb = pyoxigraph's "
+                        "RocksDB store; auto (default) = what the folder holds, else journal")
     where.add_argument("--memory", action="store_true", help="in-memory store (lost on exit)")
     where.add_argument("--store-url", metavar="URL",
                        help="remote SPARQL 1.1 Protocol + Graph Store Protocol server")
@@ -32,6 +36,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         overrides["memory"] = True
     if args.store_url:
         overrides["store_url"] = args.store_url
+    if args.store_engine:
+        overrides["store_engine"] = args.store_engine
     settings = Settings(_env_file=args.env_file, **overrides)  # type: ignore[call-arg]
     uvicorn.run(create_app(settings), host=args.host or "127.0.0.1", port=args.port or 8000,
                 log_level=args.log_level, access_log=False)

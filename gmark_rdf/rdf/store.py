@@ -75,7 +75,8 @@ def serialize_quads(quads: Iterable[ox.Quad], fmt: str) -> bytes:
     return bytes(data or b"")
 
 
-def _scene_graph(scene_id: str, text: SceneText) -> ox.NamedNode:
+def checked_graph(scene_id: str, text: SceneText) -> ox.NamedNode:
+    """The scene's graph node; ``text`` must be of that graph."""
     graph = iri.scene_graph_iri(scene_id)
     if text.graph != graph:
         raise ValueError(f"the text is of graph <{text.graph}>, not of scene {scene_id!r}")
@@ -100,20 +101,32 @@ def select_rows(
 class OxigraphStore:
     """pyoxigraph store: in memory (``path=None``) or on disk at ``path``."""
 
-    def __init__(self, path: str | Path | None = None, *, flush_each_write: bool = True) -> None:
+    def __init__(self, path: str | Path | None = None, *, flush_each_write: bool = True,
+                 read_only: bool = False) -> None:
         """``flush_each_write=False`` leaves flushing to the caller (:meth:`flush`), e.g. to
         flush once for a group of concurrent writes; each write is still in RocksDB's
-        write-ahead log when it returns (survives a killed process)."""
+        write-ahead log when it returns (survives a killed process). ``read_only`` opens an
+        existing on-disk store beside the process that writes it."""
         self.path = Path(path) if path is not None else None
-        self.flush_each_write = flush_each_write
-        if self.path is not None:
+        self.flush_each_write = flush_each_write and not read_only
+        if self.path is None:
+            self.store = ox.Store()
+        elif read_only:
+            self.store = ox.Store.read_only(str(self.path))
+        else:
             self.path.mkdir(parents=True, exist_ok=True)
-        self.store = ox.Store(str(self.path)) if self.path is not None else ox.Store()
+            self.store = ox.Store(str(self.path))
+        self._writable = not read_only
+
+    @property
+    def persistent(self) -> bool:
+        """Whether writes outlive the process (and :meth:`flush` makes them durable)."""
+        return self.path is not None
 
     # -- writes
     def put_scene(self, scene_id: str, text: SceneText) -> int:
         """Store ``text`` as the scene's graph, replacing any previous version atomically."""
-        graph = _scene_graph(scene_id, text)
+        graph = checked_graph(scene_id, text)
         if self.store.contains_named_graph(graph):
             self.store.update(text.replace_update())
         else:
@@ -133,7 +146,7 @@ class OxigraphStore:
 
     def flush(self) -> None:
         """Write every buffered change to disk (memtables to SST files)."""
-        if self.path is not None:
+        if self.path is not None and self._writable:
             self.store.flush()
 
     # -- reads
@@ -177,6 +190,5 @@ class OxigraphStore:
             self.store.flush()
 
     def close(self) -> None:
-        if self.path is not None:
-            self.store.flush()
+        self.flush()
         del self.store

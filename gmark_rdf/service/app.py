@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
+from gmark_rdf.rdf.journal import open_store_folder
 from gmark_rdf.rdf.shacl import resolve_engine
 from gmark_rdf.rdf.store import OxigraphStore, SceneStore
 from gmark_rdf.service import problems, routes_kg, routes_ops, routes_sparql
@@ -29,8 +30,8 @@ def open_store(settings: Settings) -> SceneStore:
     if settings.memory:
         return OxigraphStore()
     # "flush": writes are flushed by the service's group commit before they are acknowledged;
-    # "wal": acknowledged once in RocksDB's write-ahead log (survives a killed process).
-    return OxigraphStore(settings.data_dir, flush_each_write=False)
+    # "wal": acknowledged once in the journal file / RocksDB's write-ahead log.
+    return open_store_folder(settings.data_dir, settings.store_engine, flush_each_write=False)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -40,7 +41,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = open_store(settings)
-        flush = store.flush if isinstance(store, OxigraphStore) and store.path is not None \
+        flush = store.flush if isinstance(store, OxigraphStore) and store.persistent \
             and settings.durability == "flush" else None
         pool = ProcessPoolExecutor(settings.validation_processes,
                                    mp_context=multiprocessing.get_context("spawn")) \

@@ -14,7 +14,9 @@ class Settings(BaseSettings):
 
     Exactly one store backend is used: ``store_url`` (remote SPARQL 1.1 Protocol + Graph Store
     Protocol server), else ``memory`` (in-process, lost on exit), else ``data_dir`` (embedded
-    on-disk pyoxigraph store, the default).
+    on-disk store, the default: ``store_engine`` "journal" = served from memory, every write
+    journaled to the folder; "rocksdb" = pyoxigraph's RocksDB store, for data beyond RAM;
+    "auto" = what the folder holds, a journal for a new one).
     """
 
     model_config = SettingsConfigDict(env_prefix="GMARK_", env_file=None, extra="ignore")
@@ -22,8 +24,10 @@ class Settings(BaseSettings):
     data_dir: Path = Path("gmark-data")
     memory: bool = False
     store_url: str | None = None
-    # on-disk store: "flush" = acknowledge after a (group-committed) flush to SST files;
-    # "wal" = acknowledge once in RocksDB's write-ahead log (survives SIGKILL, faster)
+    store_engine: Literal["auto", "journal", "rocksdb"] = "auto"
+    # on-disk store: "flush" = acknowledge after a group-committed fsync of the journal (RocksDB:
+    # a flush to SST files), survives power loss; "wal" = acknowledge once written to the
+    # journal file (RocksDB: its write-ahead log), survives a killed process, not power loss
     durability: Literal["flush", "wal"] = "flush"
     store_timeout_s: float = Field(default=10.0, gt=0)  # remote store: connect/read timeout
     retry_after_s: int = Field(default=5, ge=1)  # Retry-After sent with 503

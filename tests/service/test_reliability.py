@@ -21,8 +21,9 @@ from .conftest import OxigraphServer, free_port, needs_oxigraph, wait_http
 from .scenes import make_scene
 
 
-def _serve(data: Path, port: int, durability: str = "flush") -> subprocess.Popen[bytes]:
-    env = {**os.environ, "GMARK_DURABILITY": durability}
+def _serve(data: Path, port: int, durability: str = "flush",
+           engine: str = "auto") -> subprocess.Popen[bytes]:
+    env = {**os.environ, "GMARK_DURABILITY": durability, "GMARK_STORE_ENGINE": engine}
     proc = subprocess.Popen(
         [sys.executable, "-m", "gmark_rdf.cli.main", "serve", "--data", str(data),
          "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
@@ -37,8 +38,9 @@ def _count(base: str, sid: str) -> int:
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize("durability", ["flush", "wal"])
-def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path,
+@pytest.mark.parametrize(("engine", "durability"),
+                         [("journal", "flush"), ("journal", "wal"), ("rocksdb", "flush")])
+def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path, engine: str,
                                                               durability: str) -> None:
     data, port = tmp_path / "store", free_port()
     base = f"http://127.0.0.1:{port}"
@@ -59,7 +61,7 @@ def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path,
                 if len(acked) >= 40:
                     enough.set()
 
-    proc = _serve(data, port, durability)
+    proc = _serve(data, port, durability, engine)
     ids = sorted(scenes)
     threads = [threading.Thread(target=ingest, args=(ids[k::2],)) for k in range(2)]
     for t in threads:
@@ -71,7 +73,7 @@ def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path,
         t.join(timeout=30)
     assert len(acked) < len(scenes), "the kill came after the whole ingest; nothing was tested"
 
-    proc = _serve(data, port)
+    proc = _serve(data, port)  # auto: opens what the folder holds
     try:
         stored = httpx.get(base + "/kg", params={"limit": 1000}, trust_env=False).json()["scenes"]
         assert set(acked) <= set(stored)

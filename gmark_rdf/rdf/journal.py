@@ -1,0 +1,272 @@
+"""The journaled store: scene graphs served from memory, every write appended to a journal.
+
+``JournaledStore(path)`` keeps the dataset in an in-memory pyoxigraph store and appends every
+write (put a scene's TriG text, delete a graph, a SPARQL update) as one framed record to
+``path/journal.gmj`` before applying it; opening the folder replays the journal. Why: the
+on-disk RocksDB store costs ~8 ms of CPU per 600-triple scene on this kind of machine
+(~14 µs per quad, parallel writers do not help), the in-memory store + an append ~1.5 ms.
+
+Durability: a write is in the journal file (the OS page cache) when the call returns, so it
+survives a killed process; :meth:`flush` fsyncs the journal (survives power loss; the service
+acknowledges after a group-committed flush by default). Records carry their length and a CRC:
+a record torn by a crash (only ever the last one, the file is append-only) is cut off on the
+next open; damage anywhere else stops the open with an error instead of dropping later data.
+
+Limits (stated in the README): the dataset must fit in memory (~0.5 KB per quad, measured);
+the journal is compacted when the store is opened (superseded scene versions dropped), not
+while it runs; one process per folder (an exclusive lock on the journal).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import struct
+import threading
+import zlib
+from pathlib import Path
+from typing import Final
+
+import pyoxigraph as ox
+
+from gmark_rdf.errors import (
+    ConfigError,
+    GmarkError,
+    NotFoundError,
+    QueryError,
+    StoreUnavailableError,
+)
+from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.materialize import SceneText
+from gmark_rdf.rdf.store import PREFIXES, OxigraphStore, checked_graph
+
+JOURNAL_NAME: Final = "journal.gmj"
+_MAGIC: Final = b"GMARK-JOURNAL-1\n"
+_HEAD: Final = struct.Struct("<QIc")  # payload length, crc32 of kind + payload, kind
+_PUT, _DELETE, _UPDATE, _DATASET = b"P", b"D", b"U", b"Q"
+_COMPACT_MIN_BYTES: Final = 8 << 20
+
+
+class JournalError(GmarkError):
+    """The journal cannot be read back (damaged before its last record)."""
+
+
+def _frame(kind: bytes, payload: bytes) -> bytes:
+    return _HEAD.pack(len(payload), zlib.crc32(payload, zlib.crc32(kind)), kind) + payload
+
+
+class JournaledStore(OxigraphStore):
+    """In-memory pyoxigraph store whose writes are journaled to ``path`` (see module doc)."""
+
+    def __init__(self, path: str | Path, *, flush_each_write: bool = True,
+                 read_only: bool = False) -> None:
+        """``read_only``: replay a journal another process may be writing (no lock, the
+        file is left as it is) and refuse writes."""
+        super().__init__(None, flush_each_write=flush_each_write)
+        self.journal_dir = Path(path)
+        self.journal_path = self.journal_dir / JOURNAL_NAME
+        self.read_only = read_only
+        self._write_lock = threading.Lock()
+        if read_only:
+            self._fd = os.open(self.journal_path, os.O_RDONLY)
+        else:
+            self.journal_dir.mkdir(parents=True, exist_ok=True)
+            self._fd = os.open(self.journal_path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
+        try:
+            if not read_only:
+                try:
+                    fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError as exc:
+                    raise StoreUnavailableError(
+                        f"the store at {self.journal_dir} is in use by another process"
+                    ) from exc
+            dead = self._replay()
+            if (not read_only and dead >= _COMPACT_MIN_BYTES
+                    and dead * 2 >= os.fstat(self._fd).st_size):
+                self.compact()
+        except BaseException:
+            os.close(self._fd)
+            raise
+
+    @property
+    def persistent(self) -> bool:
+        return True
+
+    # -- journal
+    def _replay(self) -> int:
+        """Apply every record; return the bytes held by superseded records."""
+        with open(self.journal_path, "rb") as f:
+            data = f.read()
+        if len(data) < len(_MAGIC) and _MAGIC.startswith(data):  # new, or torn while created
+            if not self.read_only:
+                os.ftruncate(self._fd, 0)
+                os.write(self._fd, _MAGIC)
+                os.fsync(self._fd)
+            return 0
+        if not data.startswith(_MAGIC):
+            raise JournalError(f"{self.journal_path} is not a gmark journal")
+        pos, dead = len(_MAGIC), 0
+        live: dict[str, int] = {}  # graph -> size of the record that holds its current text
+        while pos < len(data):
+            end = pos + _HEAD.size
+            if end > len(data):
+                break  # torn header: the last write
+            length, crc, kind = _HEAD.unpack_from(data, pos)
+            payload = data[end:end + length]
+            if len(payload) < length or zlib.crc32(payload, zlib.crc32(kind)) != crc:
+                if end + length >= len(data):
+                    break  # torn last record
+                raise JournalError(f"{self.journal_path} is damaged at byte {pos}")
+            size = end + length - pos
+            if kind == _PUT:
+                graph, _, trig = payload.partition(b"\n")
+                node = ox.NamedNode(graph.decode())
+                if self.store.contains_named_graph(node):
+                    self.store.remove_graph(node)
+                self.store.load(trig, format=ox.RdfFormat.TRIG)
+                dead += live.pop(node.value, 0)
+                live[node.value] = size
+            elif kind == _DELETE:
+                node = ox.NamedNode(payload.decode())
+                if self.store.contains_named_graph(node):
+                    self.store.remove_graph(node)
+                dead += live.pop(node.value, 0) + size
+            elif kind == _UPDATE:
+                self.store.update(payload.decode())
+            elif kind == _DATASET:
+                self.store.load(payload, format=ox.RdfFormat.TRIG)
+            else:
+                raise JournalError(f"{self.journal_path}: unknown record kind at byte {pos}")
+            pos += size
+        if pos < len(data) and not self.read_only:
+            os.ftruncate(self._fd, pos)
+            os.fsync(self._fd)
+        return dead
+
+    def _append(self, record: bytes) -> None:
+        """Append one record, all of it or (on an error) nothing."""
+        if self.read_only:
+            raise StoreUnavailableError(f"the store at {self.journal_dir} is open read-only")
+        start = os.lseek(self._fd, 0, os.SEEK_END)
+        try:
+            view = memoryview(record)
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as exc:
+            os.ftruncate(self._fd, start)  # no torn record left behind a later one
+            raise StoreUnavailableError(f"cannot write the journal: {exc}") from exc
+        if self.flush_each_write:
+            self.flush()
+
+    def _undo_last(self, start: int) -> None:
+        os.ftruncate(self._fd, start)
+
+    def compact(self) -> None:
+        """Rewrite the journal as one record of the current dataset (atomic file replace)."""
+        with self._write_lock:
+            tmp = self.journal_path.with_suffix(".tmp")
+            data = self.store.dump(format=ox.RdfFormat.TRIG, prefixes=PREFIXES) or b""
+            with open(tmp, "wb") as f:
+                f.write(_MAGIC)
+                if data:
+                    f.write(_frame(_DATASET, data))
+                f.flush()
+                os.fsync(f.fileno())
+            fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            os.replace(tmp, self.journal_path)
+            dir_fd = os.open(self.journal_dir, os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)
+            finally:
+                os.close(dir_fd)
+            os.close(self._fd)
+            self._fd = fd
+
+    # -- writes: journal first, then the in-memory store, under one lock (journal order is
+    # the order the store saw)
+    def put_scene(self, scene_id: str, text: SceneText) -> int:
+        graph = checked_graph(scene_id, text)
+        record = _frame(_PUT, graph.value.encode() + b"\n" + text.trig())
+        with self._write_lock:
+            start = os.lseek(self._fd, 0, os.SEEK_END)
+            self._append(record)
+            try:
+                if self.store.contains_named_graph(graph):
+                    self.store.update(text.replace_update())
+                else:
+                    self.store.load(text.trig(), format=ox.RdfFormat.TRIG)
+            except BaseException:
+                self._undo_last(start)
+                raise
+        return text.triples
+
+    def delete_scene(self, scene_id: str) -> bool:
+        graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
+        with self._write_lock:
+            if not self.store.contains_named_graph(graph):
+                return False
+            self._append(_frame(_DELETE, graph.value.encode()))
+            self.store.remove_graph(graph)
+        return True
+
+    def update_raw(self, update: str) -> None:
+        try:
+            ox.Store().update(update)  # refuse what does not parse before journaling it
+        except SyntaxError as exc:
+            raise QueryError(f"the update is not valid SPARQL: {exc}") from exc
+        except Exception:
+            # a failure that needs the data (DROP of a missing graph, …) happens again below,
+            # on the real store, and the journal record is rolled back
+            pass
+        with self._write_lock:
+            start = os.lseek(self._fd, 0, os.SEEK_END)
+            self._append(_frame(_UPDATE, update.encode()))
+            try:
+                self.store.update(update)
+            except BaseException:
+                self._undo_last(start)
+                raise
+
+    def flush(self) -> None:
+        """fsync the journal: every write so far survives a power loss."""
+        if not self.read_only:
+            os.fsync(self._fd)
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            os.close(self._fd)
+            del self.store
+
+
+STORE_ENGINES: Final = ("journal", "rocksdb")
+
+
+def open_store_folder(path: str | Path, engine: str = "auto", *,
+                      flush_each_write: bool = True, read_only: bool = False) -> OxigraphStore:
+    """The store kept in folder ``path``: a journal (:class:`JournaledStore`) or an embedded
+    RocksDB store (``OxigraphStore(path)``). ``engine="auto"`` follows what the folder holds
+    and makes a journal in a new or empty folder; a named engine must match the folder.
+    ``read_only`` opens an existing store beside the process that writes it."""
+    folder = Path(path)
+    if read_only and not folder.is_dir():
+        raise NotFoundError(f"no store at {folder}")
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"{folder} is not a folder")
+    held = ("journal" if (folder / JOURNAL_NAME).exists()
+            else "rocksdb" if (folder / "CURRENT").exists() else None)
+    if engine not in ("auto", *STORE_ENGINES):
+        raise ConfigError(f"unknown store engine {engine!r}; accepted: auto, "
+                          + ", ".join(STORE_ENGINES))
+    if engine != "auto" and held is not None and held != engine:
+        raise ConfigError(f"{folder} holds a {held} store, not a {engine} one")
+    if held is None and folder.is_dir() and any(folder.iterdir()):
+        raise ConfigError(f"{folder} is neither empty nor a gmark store folder")
+    chosen = held or ("journal" if engine == "auto" else engine)
+    if read_only and held is None:
+        raise NotFoundError(f"no store at {folder}")
+    if chosen == "journal":
+        return JournaledStore(folder, flush_each_write=flush_each_write, read_only=read_only)
+    return OxigraphStore(folder, flush_each_write=flush_each_write, read_only=read_only)

@@ -1,0 +1,207 @@
+"""The journaled store: replay, torn tails, damage, compaction, folder detection, read-only."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gmark_rdf.errors import ConfigError, NotFoundError, QueryError, StoreUnavailableError
+from gmark_rdf.pipeline import build_scene_graph
+from gmark_rdf.rdf import journal as journal_module
+from gmark_rdf.rdf.journal import JOURNAL_NAME, JournaledStore, JournalError, open_store_folder
+from gmark_rdf.rdf.store import OxigraphStore
+from tests.conftest import random_scene
+
+
+def scene_text(seed, scene_id=None):
+    raw = random_scene(seed)
+    if scene_id:
+        raw["scene_id"] = scene_id
+    return build_scene_graph(raw).text
+
+
+def snapshot(store):
+    return {sid: set(store.scene_quads(sid)) for sid in store.scene_ids()}
+
+
+def test_replay_gives_back_puts_replacements_deletes_and_updates(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    s.put_scene("b", scene_text(2, "b"))
+    s.put_scene("a", scene_text(3, "a"))  # replaced
+    assert s.delete_scene("b") and not s.delete_scene("b")
+    s.put_scene("c", scene_text(4, "c"))
+    s.update_raw("INSERT DATA { GRAPH <urn:notes> { <urn:x> <urn:p> 1 } }")
+    before = snapshot(s)
+    notes = s.select("SELECT ?o WHERE { GRAPH <urn:notes> { <urn:x> <urn:p> ?o } }")
+    s.close()
+    again = JournaledStore(tmp_path)
+    assert snapshot(again) == before and sorted(before) == ["a", "c"]
+    again.close()
+    again = JournaledStore(tmp_path)
+    assert again.select("SELECT ?o WHERE { GRAPH <urn:notes> { <urn:x> <urn:p> ?o } }") == notes
+    assert again.triple_count("a") == scene_text(3, "a").triples
+
+
+def test_a_torn_last_record_is_cut_off_and_writing_goes_on(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    size_after_a = (tmp_path / JOURNAL_NAME).stat().st_size
+    s.put_scene("b", scene_text(2, "b"))
+    s.close()
+    path = tmp_path / JOURNAL_NAME
+    for cut in (size_after_a + 5, path.stat().st_size - 1):  # torn header, torn payload
+        data = path.read_bytes()
+        path.write_bytes(data[:cut])
+        again = JournaledStore(tmp_path)
+        assert again.scene_ids() == ["a"]
+        assert path.stat().st_size == size_after_a  # the torn bytes are gone
+        again.put_scene("b", scene_text(2, "b"))
+        again.close()
+        third = JournaledStore(tmp_path)
+        assert third.scene_ids() == ["a", "b"]
+        third.close()
+        path.write_bytes(data)
+
+
+def test_damage_before_the_last_record_refuses_to_open(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    s.put_scene("b", scene_text(2, "b"))
+    s.close()
+    path = tmp_path / JOURNAL_NAME
+    data = bytearray(path.read_bytes())
+    data[200] ^= 0xFF  # inside the first record
+    path.write_bytes(bytes(data))
+    with pytest.raises(JournalError, match="damaged at byte"):
+        JournaledStore(tmp_path)
+    assert path.read_bytes() == bytes(data)  # nothing dropped
+
+
+def test_not_a_journal(tmp_path):
+    (tmp_path / JOURNAL_NAME).write_bytes(b"something else entirely\n")
+    with pytest.raises(JournalError, match="not a gmark journal"):
+        JournaledStore(tmp_path)
+
+
+def test_compaction_on_open_drops_superseded_versions(tmp_path, monkeypatch):
+    monkeypatch.setattr(journal_module, "_COMPACT_MIN_BYTES", 1)
+    s = JournaledStore(tmp_path)
+    for k in range(5):
+        s.put_scene("a", scene_text(k, "a"))
+    s.put_scene("b", scene_text(9, "b"))
+    s.update_raw("INSERT DATA { GRAPH <urn:notes> { <urn:x> <urn:p> 1 } }")
+    before = snapshot(s)
+    s.close()
+    size = (tmp_path / JOURNAL_NAME).stat().st_size
+    again = JournaledStore(tmp_path)  # compacts
+    assert (tmp_path / JOURNAL_NAME).stat().st_size < size
+    assert snapshot(again) == before
+    again.put_scene("c", scene_text(10, "c"))
+    again.close()
+    third = JournaledStore(tmp_path)
+    assert sorted(snapshot(third)) == ["a", "b", "c"]
+    assert third.select("SELECT ?o WHERE { GRAPH <urn:notes> { <urn:x> <urn:p> ?o } }")
+
+
+def test_a_second_writer_is_refused_but_a_reader_sees_the_data(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    with pytest.raises(StoreUnavailableError, match="in use"):
+        JournaledStore(tmp_path)
+    reader = open_store_folder(tmp_path, read_only=True)
+    assert reader.scene_ids() == ["a"]
+    with pytest.raises(StoreUnavailableError, match="read-only"):
+        reader.put_scene("b", scene_text(2, "b"))
+    reader.close()
+    s.close()
+
+
+def test_a_bad_update_is_refused_and_not_journaled(tmp_path):
+    s = JournaledStore(tmp_path)
+    size = (tmp_path / JOURNAL_NAME).stat().st_size
+    with pytest.raises(QueryError):
+        s.update_raw("INSERT DATA { this is not sparql")
+    assert (tmp_path / JOURNAL_NAME).stat().st_size == size
+    s.close()
+
+
+def test_an_update_that_fails_on_the_data_is_rolled_back_from_the_journal(tmp_path):
+    s = JournaledStore(tmp_path)
+    size = (tmp_path / JOURNAL_NAME).stat().st_size
+    with pytest.raises(RuntimeError):
+        s.update_raw("DROP GRAPH <urn:missing>")
+    assert (tmp_path / JOURNAL_NAME).stat().st_size == size
+    s.close()
+    JournaledStore(tmp_path).close()  # and the journal still opens
+
+
+def test_a_failed_journal_write_leaves_no_partial_record(tmp_path, monkeypatch):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    size = (tmp_path / JOURNAL_NAME).stat().st_size
+    real_write = os.write
+
+    def short_then_fail(fd, data):
+        if fd == s._fd and len(data) > 100:
+            real_write(fd, bytes(data[:50]))
+            raise OSError(28, "No space left on device")
+        return real_write(fd, data)
+
+    monkeypatch.setattr(journal_module.os, "write", short_then_fail)
+    with pytest.raises(StoreUnavailableError, match="cannot write the journal"):
+        s.put_scene("b", scene_text(2, "b"))
+    monkeypatch.undo()
+    assert (tmp_path / JOURNAL_NAME).stat().st_size == size
+    assert s.scene_ids() == ["a"]  # journal first: the store was not touched
+    s.close()
+    assert JournaledStore(tmp_path).scene_ids() == ["a"]
+
+
+def test_folder_detection(tmp_path):
+    new = open_store_folder(tmp_path / "new")
+    assert isinstance(new, JournaledStore)
+    new.close()
+    rocks = open_store_folder(tmp_path / "rocks", "rocksdb")
+    assert type(rocks) is OxigraphStore
+    rocks.put_scene("a", scene_text(1, "a"))
+    rocks.close()
+    again = open_store_folder(tmp_path / "rocks")  # auto: what the folder holds
+    assert type(again) is OxigraphStore and again.scene_ids() == ["a"]
+    again.close()
+    with pytest.raises(ConfigError, match="holds a rocksdb store"):
+        open_store_folder(tmp_path / "rocks", "journal")
+    with pytest.raises(ConfigError, match="holds a journal store"):
+        open_store_folder(tmp_path / "new", "rocksdb")
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ConfigError, match="neither empty nor"):
+        open_store_folder(tmp_path / "other")
+    with pytest.raises(NotFoundError):
+        open_store_folder(tmp_path / "missing", read_only=True)
+    with pytest.raises(ConfigError, match="unknown store engine"):
+        open_store_folder(tmp_path / "x", "sqlite")
+
+
+def test_sigkill_right_after_acknowledged_writes_keeps_them(tmp_path):
+    """Writes returned by put_scene (journal file written, no fsync) survive a killed process."""
+    code = f"""
+import os, signal, sys
+sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
+from gmark_rdf.pipeline import build_scene_graph
+from gmark_rdf.rdf.journal import JournaledStore
+from tests.conftest import random_scene
+s = JournaledStore({str(tmp_path)!r}, flush_each_write=False)
+for k in range(5):
+    raw = random_scene(k)
+    raw["scene_id"] = f"s{{k}}"
+    s.put_scene(raw["scene_id"], build_scene_graph(raw).text)
+print("acked", flush=True)
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == -9 and "acked" in proc.stdout, proc.stderr
+    assert JournaledStore(tmp_path).scene_ids() == [f"s{k}" for k in range(5)]
