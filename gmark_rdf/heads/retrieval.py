@@ -20,7 +20,7 @@ from gmark_rdf.errors import InputError, NotFoundError, Problem
 from gmark_rdf.kg.model import VISIBILITY_NAMES, EnrichedKG, Visibility
 from gmark_rdf.qa.text import answer_nq1, answer_nq2, answer_nq3, answer_nq4
 from gmark_rdf.rdf import iri
-from gmark_rdf.rdf.sparql import double, load_query
+from gmark_rdf.rdf.sparql import double, load_query, with_values
 from gmark_rdf.rdf.store import SceneStore
 from gmark_rdf.scene.model import CLASSES
 
@@ -314,13 +314,14 @@ def answer_all_from_store(
         raise NotFoundError(f"no scene {scene_id!r} in the store")
     graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
     asker = ox.NamedNode(iri.agent_iri(scene_id, asker_id))
-    support = _support(store, graph)
     rows_of: dict[str, list[dict[str, Any]]] = {}
     if "q4" in checked and {"q1", "q3"} & set(checked):
         _task_rows(store, "q4", graph, asker, cfg, rows_of)  # Q1 and Q3 partition it
     rows_by_task = {t: _task_rows(store, t, graph, asker, cfg, rows_of) for t in checked}
     if not any(rows_by_task.values()):
         _check_asker(store, graph, asker, scene_id, asker_id)  # nothing found: is it a CAV here?
+    found = {r["o"] if t == "q2" else r["h"] for t, rows in rows_by_task.items() for r in rows}
+    support = _support(store, graph, found)
     answers = []
     for task in checked:
         objects = tuple(
@@ -415,10 +416,14 @@ def _store_object(
 
 
 def _support(
-    store: SceneStore, graph: ox.NamedNode
+    store: SceneStore, graph: ox.NamedNode, nodes: set[ox.NamedNode]
 ) -> dict[str, tuple[str, list[tuple[str, str]]]]:
+    """Class and (observation id, agent id) support of the answer ``nodes`` (one query)."""
     out: dict[str, tuple[str, list[tuple[str, str]]]] = {}
-    for r in store.select(load_query("support"), {"scene": graph}):
+    if not nodes:
+        return out
+    query = with_values(load_query("support"), "h", sorted(nodes, key=lambda n: n.value))
+    for r in store.select(query, {"scene": graph}):
         cls = _CLASS_NAMES.get(r["cls"].value, "unknown")
         out.setdefault(r["h"].value, (cls, []))[1].append((r["obsId"].value, r["agentId"].value))
     return out

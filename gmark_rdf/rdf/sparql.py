@@ -8,6 +8,7 @@ refused (both engines would fetch URLs or files).
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from functools import cache
 from typing import Final
 
@@ -35,6 +36,15 @@ def load_query(name: str) -> str:
 def double(value: float) -> ox.Literal:
     """An xsd:double literal (pyoxigraph maps a Python float to xsd:double)."""
     return ox.Literal(float(value))
+
+
+def with_values(query: str, var: str, nodes: Iterable[ox.NamedNode]) -> str:
+    """``query`` (a SELECT) restricted to ``?var`` in ``nodes`` by a trailing VALUES clause
+    (SPARQL 1.1 §10.2.2). The IRIs are written by pyoxigraph, never taken from user text."""
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", var):
+        raise ValueError(f"not a variable name: {var!r}")
+    terms = " ".join(str(ox.NamedNode(n.value)) for n in nodes)
+    return f"{query}\nVALUES ?{var} {{ {terms} }}\n"
 
 
 def check_user_query(text: str) -> None:
