@@ -232,7 +232,7 @@ def _class_conflict(
         n_other = _count_other_class_brute(ev, hyps, eps, supported)
     else:
         n_other = _count_other_class_tree(ev, hyps, eps, supported)
-    n_support = np.bincount(hyps.cluster_of, minlength=n_h).astype(np.float64)
+    n_support = np.bincount(hyps.cluster_of, minlength=n_h)
     out: FloatArray = n_other / (n_other + n_support)
     return out
 
@@ -247,7 +247,7 @@ def _count_other_class_brute(
         & ~supported[:, ev.agent_index]
         & (d < eps[:, None])
     )
-    n_other: FloatArray = np.add.reduce(other, axis=1).astype(np.float64)
+    n_other: FloatArray = np.add.reduce(other, axis=1, dtype=np.float64)
     return n_other
 
 
@@ -275,15 +275,15 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
     n_h = len(hyps)
     reported = ~np.isnan(ev.velocity_mps[:, 0])
     velocity = np.full((n_h, 2), np.nan)
-    den = np.zeros(n_h)
+    den: FloatArray = np.zeros(n_h)
     if reported.any():  # confidence-weighted mean of the reported velocities of the support
         w = np.where(reported, np.maximum(ev.confidence, 1e-6), 0.0)
-        den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h).astype(np.float64)
+        den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h).astype(np.float64, copy=False)
         some = den > 0
+        wv = w[:, None] * np.where(reported[:, None], ev.velocity_mps, 0.0)
         for axis in (0, 1):
-            v = np.where(reported, ev.velocity_mps[:, axis], 0.0)
-            num = np.bincount(hyps.cluster_of, weights=w * v, minlength=n_h)
-            velocity[some, axis] = num[some] / den[some]
+            num = np.bincount(hyps.cluster_of, weights=wv[:, axis], minlength=n_h)
+            np.divide(num, den, out=velocity[:, axis], where=some)
     empty = np.empty((0, 3))
     scene = ev.scene
     if not scene.history:

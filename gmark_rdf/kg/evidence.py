@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import chain
+
 import numpy as np
 
 from gmark_rdf.kg.model import LocalEvidence
@@ -18,21 +20,20 @@ def build_local_evidence(scene: Scene) -> LocalEvidence:
     agent_pos = {a.agent_id: i for i, a in enumerate(agents)}
     agent_index = np.fromiter((agent_pos[o.agent_id] for o in observations), np.int64, n)
     class_index = np.fromiter((_CLASS_INDEX[o.cls] for o in observations), np.int64, n)
-    num = np.array(
-        [
-            (
-                o.x_m,
-                o.y_m,
-                o.confidence,
-                o.length_m,
-                o.width_m,
-                o.yaw_rad,
-                *(o.velocity_mps if o.velocity_mps is not None else (np.nan, np.nan)),
-            )
-            for o in observations
-        ],
-        dtype=np.float64,
-    ).reshape(n, 8)
+    rows = [
+        (
+            o.x_m,
+            o.y_m,
+            o.confidence,
+            o.length_m,
+            o.width_m,
+            o.yaw_rad,
+            *(o.velocity_mps if o.velocity_mps is not None else (np.nan, np.nan)),
+        )
+        for o in observations
+    ]
+    # fromiter over the flattened rows: several times faster than np.array on a list of tuples
+    num = np.fromiter(chain.from_iterable(rows), np.float64, 8 * n).reshape(n, 8)
     return LocalEvidence(
         scene=scene,
         agents=agents,

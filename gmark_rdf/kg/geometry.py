@@ -113,11 +113,11 @@ def compute_polylines_distance(
     m = len(polylines)
     n_seg = [len(p) - 1 for p in polylines]
     s_max = max(n_seg)
-    a = np.zeros((m, s_max, 2))  # segment starts
-    ab = np.zeros((m, s_max, 2))  # segment vectors
+    vertices = np.zeros((m, s_max + 1, 2))
     for k, p in enumerate(polylines):
-        a[k, : n_seg[k]] = p[:-1]
-        ab[k, : n_seg[k]] = p[1:] - p[:-1]
+        vertices[k, : len(p)] = p
+    a = vertices[:, :-1]  # segment starts
+    ab = vertices[:, 1:] - a  # segment vectors
     # (M, S, 1) segment terms against (P,) point coordinates: (M, S, P), points innermost
     ax, ay, abx, aby = a[..., 0, None], a[..., 1, None], ab[..., 0, None], ab[..., 1, None]
     len2 = abx * abx + aby * aby

@@ -34,8 +34,11 @@ def build_kg(scene: Scene, cfg: KGConfig | None = None) -> EnrichedKG:
     return build_kg_timed(scene, cfg)[0]
 
 
+_DEFAULT_CONFIG = KGConfig()
+
+
 def build_kg_timed(scene: Scene, cfg: KGConfig | None = None) -> tuple[EnrichedKG, StageTimings]:
-    cfg = cfg or KGConfig()
+    cfg = cfg or _DEFAULT_CONFIG
     t0 = time.perf_counter()
     ev = build_local_evidence(scene)
     t1 = time.perf_counter()
