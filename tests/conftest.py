@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,11 @@ import pytest
 from gmark_rdf.scene.random import random_scene
 
 DATA = Path(__file__).parent / "data"
+
+# In-process app tests build scenes inline: a worker pool per TestClient app would add ~1.5 s
+# each. The pool has its own tests (tests/service/test_operations.py) and the servers started
+# as subprocesses run with the default (tests/service/test_reliability.py drops this).
+os.environ.setdefault("GMARK_INGEST_PROCESSES", "0")
 
 
 __all__ = ["agent", "load_example", "obs", "random_scene", "scene"]

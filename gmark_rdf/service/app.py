@@ -15,7 +15,7 @@ from gmark_rdf.rdf.shacl import resolve_engine
 from gmark_rdf.rdf.store import OxigraphStore, SceneStore
 from gmark_rdf.service import problems, routes_kg, routes_ops, routes_sparql
 from gmark_rdf.service.metrics import Metrics, MetricsMiddleware
-from gmark_rdf.service.operations import SceneService
+from gmark_rdf.service.operations import SceneService, warm_up
 from gmark_rdf.service.settings import Settings
 from gmark_rdf.service.userquery import QueryRunner
 
@@ -43,11 +43,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         store = open_store(settings)
         flush = store.flush if isinstance(store, OxigraphStore) and store.persistent \
             and settings.durability == "flush" else None
-        pool = ProcessPoolExecutor(settings.validation_processes,
-                                   mp_context=multiprocessing.get_context("spawn")) \
-            if settings.validation_processes else None
-        service = SceneService(store, flush, pool,
-                               validation_engine=resolve_engine(settings.validation_engine))
+        engine = resolve_engine(settings.validation_engine)
+        pool = None
+        if settings.ingest_workers:
+            pool = ProcessPoolExecutor(settings.ingest_workers,
+                                       mp_context=multiprocessing.get_context("spawn"))
+            warming = [pool.submit(warm_up, settings.validation_level, engine)
+                       for _ in range(settings.ingest_workers)]
+            for f in warming:  # ready before the first request, not during it
+                f.result()
+        service = SceneService(store, flush, pool, validation_engine=engine)
         app.state.service = service
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,

@@ -20,6 +20,7 @@ from gmark_rdf.errors import InputError, NotFoundError, Problem
 from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_store
 from gmark_rdf.pipeline import SceneGraph, build_scene_graph
 from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.materialize import SceneText
 from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads, validate_text
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import SceneStore, serialize_quads
@@ -54,10 +55,40 @@ def validate_timed(sg: SceneGraph, level: Level, engine: str) -> tuple[dict[str,
     return report.to_dict(), (time.perf_counter() - t0) * 1e3
 
 
-def validate_raw(raw: Any, level: Level, engine: str = "pyshacl"
-                 ) -> tuple[dict[str, Any], float]:
-    """SHACL report (as a dict) of a scene JSON and its time (ms); runs in a worker process."""
-    return validate_timed(build_scene_graph(raw), level, engine)
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PreparedScene:
+    """A scene built (and validated) for storing: what ingest needs of it; picklable, so it
+    can be prepared in a worker process while this one serves requests and owns the store."""
+
+    scene_id: str
+    agent_ids: tuple[str, ...]
+    ego_id: str
+    text: SceneText
+    counts: dict[str, int]
+    timings_ms: dict[str, float]
+    report: dict[str, Any] | None  # the SHACL report when validated
+
+
+def prepare_scene(raw: Any, validate: bool, level: Level, engine: str) -> PreparedScene:
+    """Parse, build, materialize and (``validate``) check one scene JSON; raises
+    :class:`InputError` for a scene that breaks the contract."""
+    sg = build_scene_graph(raw)
+    timings = dict(sg.timings_ms)
+    report = None
+    if validate:
+        report, timings["validate_ms"] = validate_timed(sg, level, engine)
+    return PreparedScene(scene_id=sg.scene.scene_id,
+                         agent_ids=tuple(a.agent_id for a in sg.scene.agents),
+                         ego_id=sg.scene.ego.agent_id, text=sg.text, counts=sg.counts(),
+                         timings_ms=timings, report=report)
+
+
+def warm_up(level: Level, engine: str) -> None:
+    """Build and validate a small scene: imports, compiled shapes and caches in place before a
+    worker process's first real scene."""
+    from gmark_rdf.scene.random import random_scene
+
+    prepare_scene(random_scene(0, 2, 4), True, level, engine)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -125,11 +156,11 @@ class SceneService:
     ``validation_engine`` (see :mod:`gmark_rdf.rdf.shacl`; resolve ``"auto"`` before)."""
 
     def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None,
-                 validation_pool: Executor | None = None, *,
+                 ingest_pool: Executor | None = None, *,
                  validation_engine: Engine = "pyshacl") -> None:
         self.store = store
         self.validation_engine: Engine = validation_engine
-        self._validation_pool = validation_pool
+        self._ingest_pool = ingest_pool
         self._flusher = GroupFlusher(flush) if flush is not None else None
         self._write_locks = tuple(threading.Lock() for _ in range(64))
         self.ingest_counts: dict[str, int] = {"stored": 0, "replaced": 0, "invalid": 0,
@@ -158,30 +189,29 @@ class SceneService:
         """Build, validate, store (durably), then answer; raises before anything is stored."""
         t0 = time.perf_counter()
         try:
-            sg = build_scene_graph(raw)
+            prepared = self._prepare(raw, opts)
         except InputError:
             self._count("rejected")
             raise
-        timings = dict(sg.timings_ms)
+        timings = dict(prepared.timings_ms)
         validation: dict[str, Any] | None = None
-        if opts.validate:
-            report, ms = self._validate(raw, sg, opts.level)
-            timings["validate_ms"] = ms
+        report = prepared.report
+        if report is not None:
             if not report["conforms"]:
                 self._count("invalid")
-                raise ValidationFailedError(sg.scene.scene_id, report)
+                raise ValidationFailedError(prepared.scene_id, report)
             validation = {"conforms": True, "level": report["level"], "violation_count": 0,
                           "engine": self.validation_engine}
-        sid = sg.scene.scene_id
-        asker = opts.asker or sg.scene.ego.agent_id
-        if opts.asker is not None and opts.asker not in {a.agent_id for a in sg.scene.agents}:
+        sid = prepared.scene_id
+        asker = opts.asker or prepared.ego_id
+        if opts.asker is not None and opts.asker not in prepared.agent_ids:
             raise InputError(f"no agent {opts.asker!r} in scene {sid!r}", [Problem(
                 pointer="/asker", found=repr(opts.asker),
-                expected="one of " + ", ".join(a.agent_id for a in sg.scene.agents))])
+                expected="one of " + ", ".join(prepared.agent_ids))])
         t1 = time.perf_counter()
         with self._lock_for(sid):
             replaced = self.store.has_scene(sid)
-            triples = self.store.put_scene(sid, sg.text)
+            triples = self.store.put_scene(sid, prepared.text)
         self.wait_durable()
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")
@@ -192,15 +222,16 @@ class SceneService:
         )
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
         return {"scene_id": sid, "graph": iri.scene_graph_iri(sid), "replaced": replaced,
-                "counts": {**sg.counts(), "triples": triples}, "timings_ms": timings,
+                "counts": {**prepared.counts, "triples": triples}, "timings_ms": timings,
                 "validation": validation, "answers": answers}
 
-    def _validate(self, raw: Any, sg: SceneGraph, level: Level) -> tuple[dict[str, Any], float]:
-        """pyshacl holds the GIL: with a process pool, validation runs there (in parallel)."""
-        if self._validation_pool is None:
-            return validate_timed(sg, level, self.validation_engine)
-        return self._validation_pool.submit(validate_raw, raw, level,
-                                            self.validation_engine).result()
+    def _prepare(self, raw: Any, opts: IngestOptions) -> PreparedScene:
+        """Build (and validate) in the ingest pool when there is one: that work runs in
+        parallel there, while this process keeps the GIL for HTTP and the store."""
+        args = (raw, opts.validate, opts.level, self.validation_engine)
+        if self._ingest_pool is None:
+            return prepare_scene(*args)
+        return self._ingest_pool.submit(prepare_scene, *args).result()
 
     def delete(self, scene_id: str) -> None:
         with self._lock_for(scene_id):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Literal
 
@@ -41,7 +42,10 @@ class Settings(BaseSettings):
 
     validate_default: bool = True  # POST /kg validates unless ?validate=false
     validation_level: Literal["core", "full"] = "core"
-    validation_processes: int = Field(default=0, ge=0)  # >0: run POST /kg SHACL in a process pool
+    # POST /kg builds and validates scenes in this many worker processes, in parallel with this
+    # one (which serves HTTP and owns the store); None = auto: one per CPU beyond the first,
+    # at most 4 (0 on one CPU: inline)
+    ingest_processes: int | None = Field(default=None, ge=0)
     # SHACL engine of POST /kg: "auto" = the fastest installed one (the Rust `shacl` package,
     # then `pyshacl-turbo`), else pyshacl (the reference). A named engine must be installed
     # (startup fails otherwise). GET /kg/{id}/validation always uses pyshacl, the reference.
@@ -54,6 +58,12 @@ class Settings(BaseSettings):
         if self.store_url and not self.store_url.startswith(("http://", "https://")):
             raise ValueError("store_url must be an http(s) URL, e.g. http://127.0.0.1:7878")
         return self
+
+    @property
+    def ingest_workers(self) -> int:
+        if self.ingest_processes is not None:
+            return self.ingest_processes
+        return min(4, max(0, (os.cpu_count() or 1) - 1))
 
     @property
     def backend(self) -> str:

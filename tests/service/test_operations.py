@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from typing import Any
@@ -9,6 +10,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf.shacl import available_engines, resolve_engine
 from gmark_rdf.service import Settings, create_app
 from gmark_rdf.service.operations import GroupFlusher
@@ -76,15 +78,31 @@ def test_settings_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:
         Settings()
 
 
-def test_validation_in_a_process_pool() -> None:
-    with TestClient(create_app(Settings(memory=True, validation_processes=1))) as c:
-        r = c.post("/kg", json=make_scene("pool", objects=4))
+def test_ingest_in_a_process_pool() -> None:
+    """Scenes built and validated in a worker process: same answers, same errors."""
+    with TestClient(create_app(Settings(memory=True, ingest_processes=1))) as c:
+        raw = make_scene("pool", objects=4)
+        r = c.post("/kg?answers=q4", json=raw)
         assert r.status_code == 201
-        assert r.json()["validation"] == {"conforms": True, "level": "core", "violation_count": 0,
-                                          "engine": resolve_engine("auto")}
+        body = r.json()
+        assert body["validation"] == {"conforms": True, "level": "core", "violation_count": 0,
+                                      "engine": resolve_engine("auto")}
+        assert body["counts"] == build_scene_graph(raw).counts()
+        assert body["answers"][0]["task"] == "q4"
+        assert c.post("/kg?validate=false", json=make_scene("pool1")).status_code == 201
         bad: dict[str, Any] = make_scene("pool2")
         bad["agents"][1]["role"] = "ego"
-        assert c.post("/kg", json=bad).status_code == 422
+        r = c.post("/kg", json=bad)
+        assert r.status_code == 422 and r.json()["problems"]  # the problem list came back
+        assert c.post("/kg?asker=nobody", json=make_scene("pool3")).status_code == 400
+        assert c.get("/kg").json()["scenes"] == ["pool", "pool1"]
+
+
+def test_ingest_processes_auto() -> None:
+    assert Settings(ingest_processes=0).ingest_workers == 0
+    assert Settings(ingest_processes=3).ingest_workers == 3
+    auto = Settings(ingest_processes=None).ingest_workers
+    assert auto == min(4, max(0, (os.cpu_count() or 1) - 1))
 
 
 def test_cors_is_off_by_default_and_on_when_configured() -> None:

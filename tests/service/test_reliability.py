@@ -24,6 +24,7 @@ from .scenes import make_scene
 def _serve(data: Path, port: int, durability: str = "flush",
            engine: str = "auto") -> subprocess.Popen[bytes]:
     env = {**os.environ, "GMARK_DURABILITY": durability, "GMARK_STORE_ENGINE": engine}
+    env.pop("GMARK_INGEST_PROCESSES", None)  # the default: an ingest worker process per spare CPU
     proc = subprocess.Popen(
         [sys.executable, "-m", "gmark_rdf.cli.main", "serve", "--data", str(data),
          "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
