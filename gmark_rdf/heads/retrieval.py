@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from typing import Any, Final
 from urllib.parse import unquote
 
-import numpy as np
 import pyoxigraph as ox
 
 from gmark_rdf.errors import InputError, NotFoundError, Problem
@@ -211,7 +210,7 @@ def _notable(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
         & ~kg.coincides[:, a]
         & (h.confidence >= cfg.min_confidence)
     )
-    cand = np.flatnonzero(ok).tolist()
+    cand = ok.nonzero()[0].tolist()
     if not cand:
         return []
     dist = d.tolist()
@@ -232,7 +231,7 @@ def _occluders(kg: EnrichedKG, a: int, cfg: RetrievalConfig) -> list[int]:
             & (kg.hypotheses.confidence >= cfg.min_confidence)
         )
         dist = d.tolist()
-        return sorted(np.flatnonzero(ok).tolist(), key=lambda k: (dist[k], iri.hyp_id(k)))[:_TOP_K]
+        return sorted(ok.nonzero()[0].tolist(), key=lambda k: (dist[k], iri.hyp_id(k)))[:_TOP_K]
     hidden = (kg.visibility[:, a] == _OCCLUDED) & (kg.hypotheses.confidence >= cfg.min_confidence)
     labels = set(kg.occluder[hidden, a].tolist())
     if not labels:
@@ -349,6 +348,8 @@ def _task_rows(
     rows_of: dict[str, list[dict[str, Any]]],
 ) -> list[dict[str, Any]]:
     """Rows of ``queries/<task>.rq``; Q1 and Q3 partition Q4's rows when those are at hand."""
+    if task in rows_of:
+        return rows_of[task]
     if task in ("q1", "q3") and "q4" in rows_of:
         keep_seen = task == "q1"
         return [r for r in rows_of["q4"] if (r["seen"].value == "true") == keep_seen]
