@@ -75,7 +75,7 @@ def _gated_pairs_brute(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray
         & (ev.agent_index[:, None] != ev.agent_index)
         & (idx[:, None] < idx)
     )
-    i, j = np.nonzero(ok)  # (i, j) in lexicographic order
+    i, j = ok.nonzero()  # (i, j) in lexicographic order
     return np.array((i, j), dtype=np.int64).T, 1.0 - d[i, j] / eps[i]
 
 
@@ -120,7 +120,7 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
         return k
 
     # Highest affinity first; pairs come in (i, j) order and the stable sort keeps it on ties.
-    for p in np.argsort(-alpha, kind="stable").tolist():
+    for p in (-alpha).argsort(kind="stable").tolist():
         a, b = find(first[p]), find(second[p])
         if a == b or agents[a] & agents[b]:
             continue
@@ -165,7 +165,7 @@ def _fuse(
     members = np.array([m for s in support for m in s], dtype=np.int64)
     sizes = np.array(size_list, dtype=np.int64)
     starts = np.array(list(accumulate(size_list[:-1], initial=0)), dtype=np.int64)
-    cluster = np.repeat(np.arange(h), sizes)  # cluster of each member, member order
+    cluster = np.arange(h).repeat(sizes)  # cluster of each member, member order
     single = sizes == 1
     c = ev.confidence[members]
     w = np.maximum(c, _WEIGHT_FLOOR)

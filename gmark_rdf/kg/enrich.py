@@ -68,6 +68,13 @@ FREE_SPACE_WEIGHT = 0.5
 _HISTORY_FIT_POINTS = 5
 
 
+def _filled(shape: tuple[int, ...], value: float, dtype: type = np.float64) -> np.ndarray:
+    """``np.full`` without its Python-level wrapper (it shows on arrays of tens of elements)."""
+    out: np.ndarray = np.empty(shape, dtype=dtype)
+    out.fill(value)
+    return out
+
+
 def enrich(
     ev: LocalEvidence,
     hyps: Hypotheses,
@@ -157,8 +164,8 @@ def enrich(
 def _paths(ev: LocalEvidence, hyps: Hypotheses, pos: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(H, A) distance to each agent's planned path (inf without one) and time along it (NaN)."""
     n_h, n_a = len(hyps), len(ev.agents)
-    path_d = np.full((n_h, n_a), np.inf)
-    path_t = np.full((n_h, n_a), np.nan)
+    path_d = _filled((n_h, n_a), np.inf)
+    path_t = _filled((n_h, n_a), np.nan)
     planners = [i for i, a in enumerate(ev.agents) if len(a.planned_trajectory)] if n_h else []
     if not planners:
         return path_d, path_t
@@ -181,9 +188,9 @@ def _visibility(
     """
     n_h, n_a = supported.shape
     visibility = np.where(supported, _VISIBLE, _UNCERTAIN)
-    occluder = np.full((n_h, n_a), -1, dtype=np.int64)
+    occluder = _filled((n_h, n_a), -1, np.int64)
     tested = ~supported & (distance <= agent_rows[:, 3])
-    ta, th = np.nonzero(tested.T)  # tested (agent, hypothesis) pairs
+    ta, th = tested.T.nonzero()  # tested (agent, hypothesis) pairs
     if len(ta) == 0:
         return visibility, occluder
     pos = agent_rows[:, 0:2]
@@ -208,7 +215,7 @@ def _visibility(
     hit = compute_shadow_hits(rows, sectors.bearing[ta, th], sectors.distance[ta, th])
     k = np.arange(len(ta))
     hit[k, th] = False  # no box shadows itself
-    best = np.argmin(np.where(hit, rows.distance, np.inf), axis=1)
+    best = np.where(hit, rows.distance, np.inf).argmin(axis=1)
     found = hit[k, best]
     h, a, o = th[found], ta[found], best[found]
     visibility[h, a] = _OCCLUDED
@@ -274,7 +281,7 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
     """Velocity per hypothesis (reported, else fitted on its track history) and the track."""
     n_h = len(hyps)
     reported = ~np.isnan(ev.velocity_mps[:, 0])
-    velocity = np.full((n_h, 2), np.nan)
+    velocity = _filled((n_h, 2), np.nan)
     den: FloatArray = np.zeros(n_h)
     if reported.any():  # confidence-weighted mean of the reported velocities of the support
         w = np.where(reported, np.maximum(ev.confidence, 1e-6), 0.0)

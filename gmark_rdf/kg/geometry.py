@@ -127,7 +127,7 @@ def compute_polylines_distance(
     dist = np.hypot(px - (ax + t * abx), py - (ay + t * aby))
     if min(n_seg) < s_max:
         dist[np.arange(s_max) >= np.array(n_seg)[:, None]] = np.inf  # the padding
-    seg = np.argmin(dist, axis=1)  # (M, P)
+    seg = dist.argmin(axis=1)  # (M, P)
     lines, cols = np.arange(m)[:, None], np.arange(len(points))
     return dist[lines, seg, cols].T, (seg + t[lines, seg, cols]).T
 
