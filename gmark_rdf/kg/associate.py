@@ -174,8 +174,8 @@ def _fuse(
     state = np.concatenate((ev.xy, ev.size_m), axis=1)[members]
     mean = np.add.reduceat(w[:, None] * state, starts, axis=0) / wsum[:, None]
     xy = mean[:, 0:2]
-    conf = 1.0 - np.multiply.reduceat(1.0 - c, starts)  # noisy-or
-    conf[single] = c[starts[single]]  # exactly the detection's own confidence
+    # noisy-or; a candidate's is exactly its detection's own confidence
+    conf = np.where(single, c[starts], 1.0 - np.multiply.reduceat(1.0 - c, starts))
     sq = np.add.reduce((state[:, 0:2] - xy[cluster]) ** 2, axis=1)
     spread = np.sqrt(np.add.reduceat(w * sq, starts) / wsum)
     # yaw of the most confident member (the first in member order on ties)

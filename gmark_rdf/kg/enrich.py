@@ -164,17 +164,20 @@ def enrich(
 def _paths(ev: LocalEvidence, hyps: Hypotheses, pos: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(H, A) distance to each agent's planned path (inf without one) and time along it (NaN)."""
     n_h, n_a = len(hyps), len(ev.agents)
+    planners = [i for i, a in enumerate(ev.agents) if len(a.planned_trajectory)] if n_h else []
+    if planners:
+        polylines = [
+            np.concatenate((pos[i : i + 1], ev.agents[i].planned_trajectory)) for i in planners
+        ]
+        d, along = compute_polylines_distance(hyps.xy, polylines)
+        t = along * np.array([ev.agents[i].trajectory_dt_s for i in planners])
+        if len(planners) == n_a:  # every agent has a plan (the usual case)
+            return d, t
     path_d = _filled((n_h, n_a), np.inf)
     path_t = _filled((n_h, n_a), np.nan)
-    planners = [i for i, a in enumerate(ev.agents) if len(a.planned_trajectory)] if n_h else []
-    if not planners:
-        return path_d, path_t
-    polylines = [
-        np.concatenate((pos[i : i + 1], ev.agents[i].planned_trajectory)) for i in planners
-    ]
-    d, along = compute_polylines_distance(hyps.xy, polylines)
-    path_d[:, planners] = d
-    path_t[:, planners] = along * np.array([ev.agents[i].trajectory_dt_s for i in planners])
+    if planners:
+        path_d[:, planners] = d
+        path_t[:, planners] = t
     return path_d, path_t
 
 
@@ -205,10 +208,9 @@ def _visibility(
     centres, length, width = boxes[:, 0:2], boxes[:, 2], boxes[:, 3]
     c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
     outline = compute_box_outline(centres, length, width, c, s)
-    # boxes holding the viewpoint cast no shadow (an agent's own body among them), nor do the
-    # hypotheses that coincide with the agent
+    # boxes holding the viewpoint cast no shadow (an agent's own body, centred on it, among
+    # them), nor do the hypotheses that coincide with the agent
     blockers = ~points_in_boxes_cs(pos, centres, length, width, c, s, margin_m=0.5)  # (A, O)
-    blockers[np.arange(n_a), n_h + np.arange(n_a)] = False
     blockers[:, :n_h] &= (distance >= COINCIDE_M).T
     sectors = compute_occluder_sectors(pos, outline, blockers)
     rows = sectors.take(ta)  # (K, O): the tested pairs' viewpoints

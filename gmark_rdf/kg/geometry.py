@@ -82,7 +82,7 @@ def points_in_boxes_cs(
     dx = points[:, 0:1] - xy[:, 0]  # (P, N)
     dy = points[:, 1:2] - xy[:, 1]
     lon = dx * cos + dy * sin
-    lat = -dx * sin + dy * cos
+    lat = dy * cos - dx * sin  # exactly -dx * sin + dy * cos
     inside: BoolArray = (np.abs(lon) <= length_m / 2 + margin_m) & (
         np.abs(lat) <= width_m / 2 + margin_m
     )
