@@ -9,9 +9,12 @@ hypothesis holds at most one observation per agent: one-to-one between agents) a
 fused positions still pass the gate. Single-observation clusters are *candidates*, and the
 candidate–candidate merge is that same rule. Why greedy and not Hungarian: it treats N agents
 symmetrically and order-independently in one pass, it is O(P log P) in the gated pairs P
-found by a k-d tree (so the whole stage is ~ n log n), and with conservative gates competing
-matches are rare, so it equals the Hungarian optimum on almost every real scene (ties are
-broken by observation order, so the result is deterministic).
+found by a k-d tree (so the whole stage is ~ n log n; scenes of at most
+``BRUTE_FORCE_OBSERVATIONS`` compare all pairs instead, which is cheaper there and gives the
+same pairs), and with conservative gates competing matches are rare, so it equals the
+Hungarian optimum on almost every real scene (ties in affinity are broken by observation
+order, pair (i, j) before (i, j') before (i', ·) for i < i', j < j', so the result is
+deterministic).
 
 Fused position: confidence-weighted mean; confidence: noisy-or c_h = 1 − Π(1 − c_o).
 """
@@ -104,7 +107,7 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
     pairs, alpha = compute_gated_pairs(ev, cfg)
     if len(pairs) == 0:  # nothing to merge: every observation is a candidate
         return _fuse(ev, tuple((k,) for k in range(n)), list(range(n)))
-    gate2 = (gate_array(cfg)[ev.class_index[pairs[:, 0]]] ** 2).tolist()
+    gate2 = [g**2 for g in gate_array(cfg)[ev.class_index[pairs[:, 0]]].tolist()]
     first, second = pairs[:, 0].tolist(), pairs[:, 1].tolist()
     w = np.maximum(ev.confidence, _WEIGHT_FLOOR)
     parent = list(range(n))

@@ -23,7 +23,7 @@ from gmark_rdf.kg.geometry import (
 from gmark_rdf.kg.model import Visibility
 from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M
-from tests.conftest import random_scene
+from tests.conftest import agent, obs, random_scene, scene
 
 # the modules, not the functions of the same name that gmark_rdf.kg re-exports
 enrich_module = importlib.import_module("gmark_rdf.kg.enrich")
@@ -113,3 +113,17 @@ def test_several_polylines_at_once_equal_one_at_a_time():
         one_d, one_along = compute_polyline_distance(points, poly)
         np.testing.assert_array_equal(d[:, m], one_d)
         np.testing.assert_array_equal(along[:, m], one_along)
+
+
+@pytest.mark.parametrize("brute_force_below", [0, 10**9])
+def test_affinity_ties_fall_back_to_observation_order(monkeypatch, brute_force_below):
+    # p1 and p2 are exactly as close to e1 (same affinity); the pair with p1 comes first
+    raw = scene(
+        [
+            agent("ego", "ego", observations=[obs("e1", 10.0, 0.0)]),
+            agent("p", observations=[obs("p1", 11.0, 0.0), obs("p2", 9.0, 0.0)]),
+        ]
+    )
+    monkeypatch.setattr(associate_module, "BRUTE_FORCE_OBSERVATIONS", brute_force_below)
+    hyps = associate(build_local_evidence(parse_scene(raw)))
+    assert hyps.support == ((0, 1), (2,))
