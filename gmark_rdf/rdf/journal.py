@@ -187,7 +187,8 @@ class JournaledStore(OxigraphStore):
     # the order the store saw)
     def put_scene(self, scene_id: str, text: SceneText) -> int:
         graph = checked_graph(scene_id, text)
-        record = _frame(_PUT, graph.value.encode() + b"\n" + text.trig())
+        trig = text.trig()
+        record = _frame(_PUT, graph.value.encode() + b"\n" + trig)
         with self._write_lock:
             start = os.lseek(self._fd, 0, os.SEEK_END)
             self._append(record)
@@ -195,7 +196,7 @@ class JournaledStore(OxigraphStore):
                 if self.store.contains_named_graph(graph):
                     self.store.update(text.replace_update())
                 else:
-                    self.store.load(text.trig(), format=ox.RdfFormat.TRIG)
+                    self.store.load(trig, format=ox.RdfFormat.TRIG)
             except BaseException:
                 self._undo_last(start)
                 raise
