@@ -6,6 +6,7 @@ itself lives here or in ``queries/*.rq``, with values bound as typed terms, neve
 
 from __future__ import annotations
 
+import asyncio
 import threading
 import time
 import zlib
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 import pyoxigraph as ox
+from starlette.concurrency import run_in_threadpool
 
 from gmark_rdf.errors import InputError, NotFoundError, Problem
 from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_store
@@ -193,6 +195,27 @@ class SceneService:
         except InputError:
             self._count("rejected")
             raise
+        return self.store_prepared(prepared, opts, t0)
+
+    async def ingest_async(self, raw: Any, opts: IngestOptions) -> dict[str, Any]:
+        """:meth:`ingest` for an event loop: no thread waits on the ingest pool, and only the
+        store step runs in a thread (a remote store does network I/O)."""
+        t0 = time.perf_counter()
+        args = (raw, opts.validate, opts.level, self.validation_engine)
+        try:
+            if self._ingest_pool is None:
+                prepared = await run_in_threadpool(prepare_scene, *args)
+            else:
+                prepared = await asyncio.wrap_future(
+                    self._ingest_pool.submit(prepare_scene, *args))
+        except InputError:
+            self._count("rejected")
+            raise
+        return await run_in_threadpool(self.store_prepared, prepared, opts, t0)
+
+    def store_prepared(self, prepared: PreparedScene, opts: IngestOptions, t0: float
+                       ) -> dict[str, Any]:
+        """Check, store (durably) and answer a prepared scene (the second half of ingest)."""
         timings = dict(prepared.timings_ms)
         validation: dict[str, Any] | None = None
         report = prepared.report

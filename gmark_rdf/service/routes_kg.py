@@ -28,13 +28,13 @@ _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
 
 @router.post("/kg", status_code=201, response_model=IngestOut,
              openapi_extra={"requestBody": scene_body_schema()})
-def post_scene(scene: SceneBody, service: ServiceDep, settings: SettingsDep,
+async def post_scene(scene: SceneBody, service: ServiceDep, settings: SettingsDep,
                validate: bool | None = None, answers: str | None = None,
                asker: str | None = None) -> JSONResponse:
     """Build, validate (core shapes unless ``validate=false``), store durably, answer."""
     opts = IngestOptions(validate=settings.validate_default if validate is None else validate,
                          level=settings.validation_level, tasks=parse_tasks(answers), asker=asker)
-    out = service.ingest(scene, opts)
+    out = await service.ingest_async(scene, opts)
     location = "/kg/" + quote(out["scene_id"], safe="/:")
     return JSONResponse(out, status_code=201, headers={"Location": location})
 
