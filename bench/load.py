@@ -15,6 +15,7 @@ GET /kg/{id}/answers/{q1..q4} and SPARQL SELECTs on /sparql. Loopback only, boun
 from __future__ import annotations
 
 import argparse
+import http.client
 import json
 import os
 import random
@@ -27,6 +28,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote, urlencode
 
 import httpx
 import pyoxigraph as ox
@@ -62,19 +64,21 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def process_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` and its live child processes (the ingest
-    workers), from Linux /proc; NaN elsewhere."""
-    total, found = 0.0, False
+def process_cpu_s(pid: int) -> tuple[float, float]:
+    """User + system CPU seconds of process ``pid`` and of its live child processes (the
+    ingest workers), from Linux /proc; NaN elsewhere."""
+    own, children, found = 0.0, 0.0, False
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
         except OSError:
             continue
-        if stat.parent.name == str(pid) or fields[1] == str(pid):  # itself or a child
-            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-            found = True
-    return total if found else float("nan")
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        if stat.parent.name == str(pid):
+            own, found = cpu, True
+        elif fields[1] == str(pid):
+            children += cpu
+    return (own, children) if found else (float("nan"), float("nan"))
 
 
 def server_flushes(base: str) -> float:
@@ -99,6 +103,7 @@ class Phase:
         self.lock = threading.Lock()
         self.elapsed_s = 0.0
         self.server_cpu_s = 0.0
+        self.workers_cpu_s = 0.0
         self.client_cpu_s = 0.0
 
     def record(self, kind: str, ms: float, error: str | None) -> None:
@@ -112,6 +117,8 @@ class Phase:
         return {"phase": self.name, "requests": n, "seconds": round(self.elapsed_s, 3),
                 "throughput_rps": round(n / self.elapsed_s, 1) if self.elapsed_s else None,
                 "server_cpu_ms_per_request": round(self.server_cpu_s / n * 1e3, 2) if n else None,
+                "ingest_workers_cpu_ms_per_request":
+                    round(self.workers_cpu_s / n * 1e3, 2) if n else None,
                 "client_cpu_ms_per_request": round(self.client_cpu_s / n * 1e3, 2) if n else None,
                 "errors": len(self.errors), "error_samples": self.errors[:5],
                 "latency_ms": {k: {"n": len(v), "p50": round(percentile(v, 50), 2),
@@ -120,13 +127,37 @@ class Phase:
                                sorted(self.latencies_ms.items())}}
 
 
-def run_phase(phase: Phase, jobs: list[Callable[[httpx.Client], tuple[str, str | None]]],
-              base: str, clients: int, server_pid: int) -> None:
+class Conn:
+    """One keep-alive HTTP/1.1 connection (stdlib): the clients share the machine's CPUs with
+    the server, so they stay lean (httpx costs ~1 ms of CPU per request, this ~0.2 ms)."""
+
+    def __init__(self, port: int) -> None:
+        self.http = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+
+    def request(self, method: str, path: str, body: bytes | None = None,
+                headers: dict[str, str] | None = None) -> tuple[int, bytes]:
+        try:
+            self.http.request(method, path, body=body, headers=headers or {})
+            resp = self.http.getresponse()
+            return resp.status, resp.read()
+        except (OSError, http.client.HTTPException):
+            self.http.close()  # reconnect on the next request
+            raise
+
+    def close(self) -> None:
+        self.http.close()
+
+
+Job = Callable[[Conn], tuple[str, str | None]]
+
+
+def run_phase(phase: Phase, jobs: list[Job], port: int, clients: int, server_pid: int) -> None:
     it = iter(jobs)
     lock = threading.Lock()
 
     def worker() -> None:
-        with httpx.Client(base_url=base, trust_env=False, timeout=30) as c:
+        c = Conn(port)
+        try:
             while True:
                 with lock:
                     job = next(it, None)
@@ -135,9 +166,11 @@ def run_phase(phase: Phase, jobs: list[Callable[[httpx.Client], tuple[str, str |
                 t0 = time.perf_counter()
                 try:
                     kind, err = job(c)
-                except httpx.HTTPError as exc:
+                except (OSError, http.client.HTTPException) as exc:
                     kind, err = "transport", repr(exc)
                 phase.record(kind, (time.perf_counter() - t0) * 1e3, err)
+        finally:
+            c.close()
 
     cpu0, own0 = process_cpu_s(server_pid), time.process_time()
     t0 = time.perf_counter()
@@ -147,7 +180,8 @@ def run_phase(phase: Phase, jobs: list[Callable[[httpx.Client], tuple[str, str |
     for t in threads:
         t.join()
     phase.elapsed_s = time.perf_counter() - t0
-    phase.server_cpu_s = process_cpu_s(server_pid) - cpu0
+    cpu1 = process_cpu_s(server_pid)
+    phase.server_cpu_s, phase.workers_cpu_s = cpu1[0] - cpu0[0], cpu1[1] - cpu0[1]
     phase.client_cpu_s = time.process_time() - own0
 
 
@@ -192,18 +226,21 @@ def main(argv: list[str] | None = None) -> int:
                         raise SystemExit("gmark serve did not start") from None
                     time.sleep(0.1)
 
-            def ingest(sid: str, raw: dict[str, Any], validate: bool
-                       ) -> Callable[[httpx.Client], tuple[str, str | None]]:
-                def job(c: httpx.Client) -> tuple[str, str | None]:
-                    r = c.post("/kg" + ("" if validate else "?validate=false"), json=raw)
-                    if r.status_code != 201:
-                        return "ingest", f"{r.status_code} {r.text[:200]}"
+            def ingest(sid: str, raw: dict[str, Any], validate: bool) -> Job:
+                body = json.dumps(raw).encode()  # encoded up front: the clients share the CPUs
+                url = "/kg" + ("" if validate else "?validate=false")
+
+                def job(c: Conn) -> tuple[str, str | None]:
+                    status, data = c.request("POST", url, body,
+                                             {"Content-Type": "application/json"})
+                    if status != 201:
+                        return "ingest", f"{status} {data[:200]!r}"
                     nonlocal engine_used
-                    body = r.json()
+                    out = json.loads(data)
                     with ack_lock:
-                        acked[sid] = body["counts"]["triples"]
-                        if body["validation"]:
-                            engine_used = body["validation"].get("engine", "pyshacl")
+                        acked[sid] = out["counts"]["triples"]
+                        if out["validation"]:
+                            engine_used = out["validation"].get("engine", "pyshacl")
                     return "ingest", None
                 return job
 
@@ -216,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
                     jobs.append(ingest(sid, make_scene(sid, args.objects, args.seed + i), validate))
                 phase = Phase(name)
                 flushes0 = server_flushes(base)
-                run_phase(phase, jobs, base, args.clients, proc.pid)
+                run_phase(phase, jobs, port, args.clients, proc.pid)
                 rep = phase.report()
                 rep["store_flushes"] = server_flushes(base) - flushes0
                 reports.append(rep)
@@ -230,25 +267,30 @@ def main(argv: list[str] | None = None) -> int:
                 "FILTER(?c > 0.9) } LIMIT 50",
             ]
 
-            def answer(sid: str, task: str) -> Callable[[httpx.Client], tuple[str, str | None]]:
-                def job(c: httpx.Client) -> tuple[str, str | None]:
-                    r = c.get(f"/kg/{sid}/answers/{task}")
-                    ok = r.status_code == 200 and "answer" in r.json()
-                    return "answer", None if ok else f"{r.status_code} {r.text[:200]}"
+            def answer(sid: str, task: str) -> Job:
+                path = f"/kg/{quote(sid, safe='/')}/answers/{task}"
+
+                def job(c: Conn) -> tuple[str, str | None]:
+                    status, data = c.request("GET", path)
+                    ok = status == 200 and "answer" in json.loads(data)
+                    return "answer", None if ok else f"{status} {data[:200]!r}"
                 return job
 
-            def query(q: str) -> Callable[[httpx.Client], tuple[str, str | None]]:
-                def job(c: httpx.Client) -> tuple[str, str | None]:
-                    r = c.get("/sparql", params={"query": q})
-                    ok = r.status_code == 200 and "results" in r.json()
-                    return "sparql", None if ok else f"{r.status_code} {r.text[:200]}"
+            def query(q: str) -> Job:
+                path = "/sparql?" + urlencode({"query": q})
+                accept = {"Accept": "application/sparql-results+json"}
+
+                def job(c: Conn) -> tuple[str, str | None]:
+                    status, data = c.request("GET", path, headers=accept)
+                    ok = status == 200 and "results" in json.loads(data)
+                    return "sparql", None if ok else f"{status} {data[:200]!r}"
                 return job
 
             jobs = [answer(rng.choice(ids), rng.choice(("q1", "q2", "q3", "q4")))
                     if k % 4 else query(sparql[k // 4 % 2]) for k in range(args.requests)]
             if not args.no_queries:
                 phase = Phase("answers_and_sparql")
-                run_phase(phase, jobs, base, args.clients, proc.pid)
+                run_phase(phase, jobs, port, args.clients, proc.pid)
                 reports.append(phase.report())
 
             missing, wrong = [], []
