@@ -198,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
                          "(GMARK_VALIDATION_ENGINE; default: the server's, auto)")
     ap.add_argument("--durability", default=None, choices=("flush", "wal"),
                     help="the server's GMARK_DURABILITY (default: the server's, flush)")
+    ap.add_argument("--store-engine", default=None, choices=("journal", "rocksdb"),
+                    help="the server's GMARK_STORE_ENGINE (default: the server's, a journal)")
     ap.add_argument("--no-queries", action="store_true", help="skip the answers/SPARQL phase")
     args = ap.parse_args(argv)
     env = dict(os.environ)
@@ -205,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         env["GMARK_VALIDATION_ENGINE"] = args.validate_engine
     if args.durability:
         env["GMARK_DURABILITY"] = args.durability
+    if args.store_engine:
+        env["GMARK_STORE_ENGINE"] = args.store_engine
     load_before = os.getloadavg()
     engine_used: str | None = None
 
