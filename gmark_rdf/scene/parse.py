@@ -273,9 +273,10 @@ def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
         ]
         for k, (ptr, xy) in enumerate(points + traj):
             if pose is not None and k > 0:
-                xy = tuple(pose.to_ego(np.array([xy]))[0])
+                with np.errstate(over="ignore", invalid="ignore"):  # huge values: refused below
+                    xy = tuple(pose.to_ego(np.array([xy]))[0])
             dist = math.hypot(*xy)
-            if dist > MAX_RANGE_FROM_EGO_M:
+            if not dist <= MAX_RANGE_FROM_EGO_M:  # NaN (inf - inf after a transform) too
                 problems.append(
                     Problem(
                         pointer=ptr,

@@ -121,6 +121,14 @@ def test_agent_coordinates_are_mapped_into_the_ego_frame():
     assert s.agents[1].planned_trajectory[0] == pytest.approx([10.0, 6.0])
 
 
+def test_agent_coordinates_that_overflow_are_out_of_range_not_accepted():
+    partner = agent("p", x=5.0, y=0.0, yaw=math.pi / 4,
+                    observations=[obs("p/1", 1.7e308, -1.7e308)])
+    with pytest.raises(SceneError) as err:
+        parse_scene(scene([agent("e", "ego"), partner], coordinates="agent"))
+    assert [p.pointer for p in err.value.problems] == ["/agents/1/observations/0"]
+
+
 def test_history_must_be_oldest_first(example):
     h1 = copy.deepcopy({"timestamp_s": 11.0, "agents": example["agents"]})
     h2 = copy.deepcopy({"timestamp_s": 11.5, "agents": example["agents"]})
