@@ -8,13 +8,17 @@ on-disk RocksDB store costs ~8 ms of CPU per 600-triple scene on this kind of ma
 
 Durability: a write is in the journal file (the OS page cache) when the call returns, so it
 survives a killed process; :meth:`flush` fsyncs the journal (survives power loss; the service
-acknowledges after a group-committed flush by default). Records carry their length and a CRC:
-a record torn by a crash (only ever the last one, the file is append-only) is cut off on the
-next open; damage anywhere else stops the open with an error instead of dropping later data.
+acknowledges after a group-committed flush by default). Each record has a header (length, kind,
+payload CRC) with its own CRC: a record torn by a crash (only ever the last one, the file is
+append-only) is cut off on the next open; damage anywhere else, a corrupt length included,
+stops the open with an error instead of silently dropping the records after it.
 
-Limits (stated in the README): the dataset must fit in memory (~0.5 KB per quad, measured);
-the journal is compacted when the store is opened (superseded scene versions dropped), not
-while it runs; one process per folder (an exclusive lock on the journal).
+Compaction: when superseded records (replaced or deleted scenes) hold ≥ 64 MiB and half the
+file, the journal is rewritten as one record of the current dataset (temporary file, fsync,
+atomic rename), on open or right after the write that crossed the line; writes wait for it.
+
+Limits (stated in the README): the dataset must fit in memory (~0.3 KB per quad, measured);
+one process per folder (an exclusive lock on the journal).
 """
 
 from __future__ import annotations
@@ -42,9 +46,11 @@ from gmark_rdf.rdf.store import PREFIXES, OxigraphStore, checked_graph
 
 JOURNAL_NAME: Final = "journal.gmj"
 _MAGIC: Final = b"GMARK-JOURNAL-1\n"
-_HEAD: Final = struct.Struct("<QIc")  # payload length, crc32 of kind + payload, kind
+# record header: payload length, crc32 of the payload, kind, crc32 of the three fields before
+_FIELDS: Final = struct.Struct("<QIc")
+_HEAD_SIZE: Final = _FIELDS.size + 4
 _PUT, _DELETE, _UPDATE, _DATASET = b"P", b"D", b"U", b"Q"
-_COMPACT_MIN_BYTES: Final = 8 << 20
+_COMPACT_MIN_BYTES: Final = 64 << 20  # and superseded records at least half the file
 
 
 class JournalError(GmarkError):
@@ -52,7 +58,8 @@ class JournalError(GmarkError):
 
 
 def _frame(kind: bytes, payload: bytes) -> bytes:
-    return _HEAD.pack(len(payload), zlib.crc32(payload, zlib.crc32(kind)), kind) + payload
+    fields = _FIELDS.pack(len(payload), zlib.crc32(payload), kind)
+    return fields + struct.pack("<I", zlib.crc32(fields)) + payload
 
 
 class JournaledStore(OxigraphStore):
@@ -66,7 +73,10 @@ class JournaledStore(OxigraphStore):
         self.journal_dir = Path(path)
         self.journal_path = self.journal_dir / JOURNAL_NAME
         self.read_only = read_only
-        self._write_lock = threading.Lock()
+        self._write_lock = threading.Lock()  # journal order = the order the store saw
+        self._fd_lock = threading.Lock()  # fsync vs the file swap of a compaction
+        self._live: dict[str, int] = {}  # graph -> size of the record holding its text
+        self._dead = 0  # bytes of superseded records
         if read_only:
             self._fd = os.open(self.journal_path, os.O_RDONLY)
         else:
@@ -80,10 +90,9 @@ class JournaledStore(OxigraphStore):
                     raise StoreUnavailableError(
                         f"the store at {self.journal_dir} is in use by another process"
                     ) from exc
-            dead = self._replay()
-            if (not read_only and dead >= _COMPACT_MIN_BYTES
-                    and dead * 2 >= os.fstat(self._fd).st_size):
-                self.compact()
+            self._replay()
+            if not read_only:
+                self._compact_if_worth_it()
         except BaseException:
             os.close(self._fd)
             raise
@@ -93,8 +102,8 @@ class JournaledStore(OxigraphStore):
         return True
 
     # -- journal
-    def _replay(self) -> int:
-        """Apply every record; return the bytes held by superseded records."""
+    def _replay(self) -> None:
+        """Apply every record; cut off a torn last record."""
         with open(self.journal_path, "rb") as f:
             data = f.read()
         if len(data) < len(_MAGIC) and _MAGIC.startswith(data):  # new, or torn while created
@@ -102,20 +111,27 @@ class JournaledStore(OxigraphStore):
                 os.ftruncate(self._fd, 0)
                 os.write(self._fd, _MAGIC)
                 os.fsync(self._fd)
-            return 0
+            return
         if not data.startswith(_MAGIC):
             raise JournalError(f"{self.journal_path} is not a gmark journal")
-        pos, dead = len(_MAGIC), 0
-        live: dict[str, int] = {}  # graph -> size of the record that holds its current text
+        pos = len(_MAGIC)
         while pos < len(data):
-            end = pos + _HEAD.size
+            end = pos + _HEAD_SIZE
             if end > len(data):
                 break  # torn header: the last write
-            length, crc, kind = _HEAD.unpack_from(data, pos)
+            fields = data[pos:pos + _FIELDS.size]
+            (head_crc,) = struct.unpack_from("<I", data, pos + _FIELDS.size)
+            if zlib.crc32(fields) != head_crc:
+                if not data[pos:].strip(b"\0"):
+                    break  # zero-filled tail of a torn write
+                raise JournalError(f"{self.journal_path} is damaged at byte {pos}")
+            length, crc, kind = _FIELDS.unpack(fields)
             payload = data[end:end + length]
-            if len(payload) < length or zlib.crc32(payload, zlib.crc32(kind)) != crc:
-                if end + length >= len(data):
-                    break  # torn last record
+            if len(payload) < length:
+                break  # torn last record (its header is intact, so the length is right)
+            if zlib.crc32(payload) != crc:
+                if end + length == len(data):
+                    break  # the last record, torn
                 raise JournalError(f"{self.journal_path} is damaged at byte {pos}")
             size = end + length - pos
             if kind == _PUT:
@@ -124,24 +140,37 @@ class JournaledStore(OxigraphStore):
                 if self.store.contains_named_graph(node):
                     self.store.remove_graph(node)
                 self.store.load(trig, format=ox.RdfFormat.TRIG)
-                dead += live.pop(node.value, 0)
-                live[node.value] = size
+                self._supersede(node.value, size)
             elif kind == _DELETE:
                 node = ox.NamedNode(payload.decode())
                 if self.store.contains_named_graph(node):
                     self.store.remove_graph(node)
-                dead += live.pop(node.value, 0) + size
+                self._supersede(node.value, None)
+                self._dead += size
             elif kind == _UPDATE:
                 self.store.update(payload.decode())
             elif kind == _DATASET:
                 self.store.load(payload, format=ox.RdfFormat.TRIG)
+                graphs = [g.value for g in self.store.named_graphs() if isinstance(g, ox.NamedNode)]
+                share = length // max(1, len(graphs))
+                self._live.update(dict.fromkeys(graphs, share))
             else:
                 raise JournalError(f"{self.journal_path}: unknown record kind at byte {pos}")
             pos += size
         if pos < len(data) and not self.read_only:
             os.ftruncate(self._fd, pos)
             os.fsync(self._fd)
-        return dead
+
+    def _supersede(self, graph: str, size: int | None) -> None:
+        """Book-keeping for compaction: ``graph``'s text is now in a record of ``size`` bytes
+        (``None``: the graph was deleted)."""
+        self._dead += self._live.pop(graph, 0)
+        if size is not None:
+            self._live[graph] = size
+
+    def _compact_if_worth_it(self) -> None:
+        if self._dead >= _COMPACT_MIN_BYTES and 2 * self._dead >= os.fstat(self._fd).st_size:
+            self._compact()
 
     def _append(self, record: bytes) -> None:
         """Append one record, all of it or (on an error) nothing."""
@@ -162,26 +191,37 @@ class JournaledStore(OxigraphStore):
         os.ftruncate(self._fd, start)
 
     def compact(self) -> None:
-        """Rewrite the journal as one record of the current dataset (atomic file replace)."""
+        """Rewrite the journal as one record of the current dataset (atomic file replace).
+        Runs by itself when superseded records hold ≥ 64 MiB and half the file, on open or
+        after a write; writes wait for it, reads do not."""
         with self._write_lock:
-            tmp = self.journal_path.with_suffix(".tmp")
-            data = self.store.dump(format=ox.RdfFormat.TRIG, prefixes=PREFIXES) or b""
-            with open(tmp, "wb") as f:
-                f.write(_MAGIC)
-                if data:
-                    f.write(_frame(_DATASET, data))
-                f.flush()
-                os.fsync(f.fileno())
-            fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            os.replace(tmp, self.journal_path)
-            dir_fd = os.open(self.journal_dir, os.O_RDONLY)
-            try:
-                os.fsync(dir_fd)
-            finally:
-                os.close(dir_fd)
+            self._compact()
+
+    def _compact(self) -> None:  # the write lock is held
+        tmp = self.journal_path.with_suffix(".tmp")
+        data = self.store.dump(format=ox.RdfFormat.TRIG, prefixes=PREFIXES) or b""
+        with open(tmp, "wb") as f:
+            f.write(_MAGIC)
+            if data:
+                f.write(_frame(_DATASET, data))
+            f.flush()
+            os.fsync(f.fileno())
+        fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.replace(tmp, self.journal_path)
+        dir_fd = os.open(self.journal_dir, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+        with self._fd_lock:
             os.close(self._fd)
             self._fd = fd
+        # every graph's text now lives in the one dataset record: each graph is booked for an
+        # equal share of it (an estimate), nothing is superseded yet
+        share = len(data) // max(1, len(self._live))
+        self._live = dict.fromkeys(self._live, share)
+        self._dead = 0
 
     # -- writes: journal first, then the in-memory store, under one lock (journal order is
     # the order the store saw)
@@ -200,6 +240,8 @@ class JournaledStore(OxigraphStore):
             except BaseException:
                 self._undo_last(start)
                 raise
+            self._supersede(graph.value, len(record))
+            self._compact_if_worth_it()
         return text.triples
 
     def delete_scene(self, scene_id: str) -> bool:
@@ -207,8 +249,12 @@ class JournaledStore(OxigraphStore):
         with self._write_lock:
             if not self.store.contains_named_graph(graph):
                 return False
-            self._append(_frame(_DELETE, graph.value.encode()))
+            record = _frame(_DELETE, graph.value.encode())
+            self._append(record)
             self.store.remove_graph(graph)
+            self._supersede(graph.value, None)
+            self._dead += len(record)
+            self._compact_if_worth_it()
         return True
 
     def update_raw(self, update: str) -> None:
@@ -232,13 +278,15 @@ class JournaledStore(OxigraphStore):
     def flush(self) -> None:
         """fsync the journal: every write so far survives a power loss."""
         if not self.read_only:
-            os.fsync(self._fd)
+            with self._fd_lock:
+                os.fsync(self._fd)
 
     def close(self) -> None:
         try:
             self.flush()
         finally:
-            os.close(self._fd)
+            with self._fd_lock:
+                os.close(self._fd)
             del self.store
 
 

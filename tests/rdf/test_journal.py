@@ -1,5 +1,6 @@
 """The journaled store: replay, torn tails, damage, compaction, folder detection, read-only."""
 
+import itertools
 import os
 import subprocess
 import sys
@@ -86,8 +87,7 @@ def test_not_a_journal(tmp_path):
         JournaledStore(tmp_path)
 
 
-def test_compaction_on_open_drops_superseded_versions(tmp_path, monkeypatch):
-    monkeypatch.setattr(journal_module, "_COMPACT_MIN_BYTES", 1)
+def test_compaction_drops_superseded_versions_while_running_and_on_open(tmp_path, monkeypatch):
     s = JournaledStore(tmp_path)
     for k in range(5):
         s.put_scene("a", scene_text(k, "a"))
@@ -96,14 +96,49 @@ def test_compaction_on_open_drops_superseded_versions(tmp_path, monkeypatch):
     before = snapshot(s)
     s.close()
     size = (tmp_path / JOURNAL_NAME).stat().st_size
-    again = JournaledStore(tmp_path)  # compacts
-    assert (tmp_path / JOURNAL_NAME).stat().st_size < size
-    assert snapshot(again) == before
+    monkeypatch.setattr(journal_module, "_COMPACT_MIN_BYTES", 1)
+    again = JournaledStore(tmp_path)  # compacts on open
+    compacted = (tmp_path / JOURNAL_NAME).stat().st_size
+    assert compacted < size and snapshot(again) == before
+    sizes = []
+    for k in range(6):  # replacing crosses the line again: compacted while running
+        again.put_scene("a", scene_text(20 + k, "a"))
+        sizes.append((tmp_path / JOURNAL_NAME).stat().st_size)
+    assert max(sizes) < 3 * compacted
+    assert any(later < earlier for earlier, later in itertools.pairwise(sizes))
     again.put_scene("c", scene_text(10, "c"))
+    assert again.delete_scene("b")
+    after = snapshot(again)
     again.close()
     third = JournaledStore(tmp_path)
-    assert sorted(snapshot(third)) == ["a", "b", "c"]
+    assert snapshot(third) == after and sorted(after) == ["a", "c"]
     assert third.select("SELECT ?o WHERE { GRAPH <urn:notes> { <urn:x> <urn:p> ?o } }")
+    third.close()
+
+
+def test_a_corrupt_length_is_damage_not_a_torn_tail(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    s.put_scene("b", scene_text(2, "b"))
+    s.close()
+    path = tmp_path / JOURNAL_NAME
+    data = bytearray(path.read_bytes())
+    first = len(b"GMARK-JOURNAL-1\n")
+    data[first + 5] = 0x7F  # the first record's length now points past the end of the file
+    path.write_bytes(bytes(data))
+    with pytest.raises(JournalError, match="damaged at byte"):
+        JournaledStore(tmp_path)
+
+
+def test_a_zero_filled_tail_is_cut_off(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    s.close()
+    path = tmp_path / JOURNAL_NAME
+    path.write_bytes(path.read_bytes() + bytes(4096))  # a torn page after a power loss
+    again = JournaledStore(tmp_path)
+    assert again.scene_ids() == ["a"]
+    again.close()
 
 
 def test_a_second_writer_is_refused_but_a_reader_sees_the_data(tmp_path):
@@ -205,3 +240,33 @@ os.kill(os.getpid(), signal.SIGKILL)
                           timeout=120)
     assert proc.returncode == -9 and "acked" in proc.stdout, proc.stderr
     assert JournaledStore(tmp_path).scene_ids() == [f"s{k}" for k in range(5)]
+
+
+def test_flushes_from_other_threads_survive_compactions(tmp_path, monkeypatch):
+    import threading
+
+    monkeypatch.setattr(journal_module, "_COMPACT_MIN_BYTES", 1)
+    s = JournaledStore(tmp_path, flush_each_write=False)
+    errors: list[BaseException] = []
+    stop = threading.Event()
+
+    def flusher() -> None:
+        while not stop.is_set():
+            try:
+                s.flush()
+            except BaseException as exc:  # collected and asserted below
+                errors.append(exc)
+                return
+
+    threads = [threading.Thread(target=flusher) for _ in range(2)]
+    for t in threads:
+        t.start()
+    texts = [scene_text(k, "a") for k in range(4)]
+    for k in range(40):
+        s.put_scene("a", texts[k % 4])
+    stop.set()
+    for t in threads:
+        t.join()
+    assert errors == []
+    s.close()
+    assert JournaledStore(tmp_path).scene_ids() == ["a"]
