@@ -26,8 +26,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
+    from pydantic import ValidationError
 
+    from gmark_rdf.errors import ConfigError
     from gmark_rdf.service import Settings, create_app
+    from gmark_rdf.service.app import open_store
 
     overrides: dict[str, Any] = {}
     if args.data:
@@ -38,7 +41,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
         overrides["store_url"] = args.store_url
     if args.store_engine:
         overrides["store_engine"] = args.store_engine
-    settings = Settings(_env_file=args.env_file, **overrides)  # type: ignore[call-arg]
-    uvicorn.run(create_app(settings), host=args.host or "127.0.0.1", port=args.port or 8000,
-                log_level=args.log_level, access_log=False)
+    try:
+        settings = Settings(_env_file=args.env_file, **overrides)  # type: ignore[call-arg]
+    except ValidationError as exc:
+        bad = "; ".join(f"GMARK_{'_'.join(map(str, e['loc'])).upper()}={e['input']!r}: "
+                        f"{e['msg']}" for e in exc.errors())
+        raise ConfigError(f"invalid setting(s): {bad}") from None
+    store = open_store(settings)  # before uvicorn: a bad folder is a clear error, not a traceback
+    uvicorn.run(create_app(settings, store), host=args.host or "127.0.0.1",
+                port=args.port or 8000, log_level=args.log_level, access_log=False)
     return 0

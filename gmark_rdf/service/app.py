@@ -34,13 +34,16 @@ def open_store(settings: Settings) -> SceneStore:
     return open_store_folder(settings.data_dir, settings.store_engine, flush_each_write=False)
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, store: SceneStore | None = None) -> FastAPI:
+    """The service over ``store`` (opened from ``settings`` at startup when not given; the app
+    closes it at shutdown either way)."""
     settings = settings or Settings()
     metrics = Metrics()
+    given = store
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = open_store(settings)
+        store = given if given is not None else open_store(settings)
         flush = store.flush if isinstance(store, OxigraphStore) and store.persistent \
             and settings.durability == "flush" else None
         engine = resolve_engine(settings.validation_engine)
