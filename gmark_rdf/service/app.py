@@ -15,7 +15,7 @@ from gmark_rdf.rdf.shacl import resolve_engine
 from gmark_rdf.rdf.store import OxigraphStore, SceneStore
 from gmark_rdf.service import problems, routes_kg, routes_ops, routes_sparql
 from gmark_rdf.service.metrics import Metrics, MetricsMiddleware
-from gmark_rdf.service.operations import SceneService, warm_up
+from gmark_rdf.service.operations import SceneService, exit_with_parent, warm_up
 from gmark_rdf.service.settings import Settings
 from gmark_rdf.service.userquery import QueryRunner
 
@@ -50,7 +50,8 @@ def create_app(settings: Settings | None = None, store: SceneStore | None = None
         pool = None
         if settings.ingest_workers:
             pool = ProcessPoolExecutor(settings.ingest_workers,
-                                       mp_context=multiprocessing.get_context("spawn"))
+                                       mp_context=multiprocessing.get_context("spawn"),
+                                       initializer=exit_with_parent)
             warming = [pool.submit(warm_up, settings.validation_level, engine)
                        for _ in range(settings.ingest_workers)]
             for f in warming:  # ready before the first request, not during it

@@ -7,6 +7,9 @@ itself lives here or in ``queries/*.rq``, with values bound as typed terms, neve
 from __future__ import annotations
 
 import asyncio
+import multiprocessing
+import multiprocessing.connection
+import os
 import threading
 import time
 import zlib
@@ -83,6 +86,21 @@ def prepare_scene(raw: Any, validate: bool, level: Level, engine: str) -> Prepar
                          agent_ids=tuple(a.agent_id for a in sg.scene.agents),
                          ego_id=sg.scene.ego.agent_id, text=sg.text, counts=sg.counts(),
                          timings_ms=timings, report=report)
+
+
+def exit_with_parent() -> None:
+    """Initializer of an ingest worker process: exit as soon as the server process is gone.
+    A worker blocks on its task queue, whose pipe it holds both ends of, so a server killed
+    with SIGKILL would otherwise leave it running forever."""
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        multiprocessing.connection.wait([parent.sentinel])
+        os._exit(0)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def warm_up(level: Level, engine: str) -> None:

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import httpx
@@ -30,6 +31,26 @@ def _serve(data: Path, port: int, durability: str = "flush",
          "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     wait_http(f"http://127.0.0.1:{port}/healthz", timeout_s=60, proc=proc)
     return proc
+
+
+def _children(pid: int) -> list[int]:
+    """Live child processes of ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if stat.read_text().rsplit(")", 1)[1].split()[1] == str(pid):
+                out.append(int(stat.parent.name))
+        except (OSError, IndexError):
+            continue
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
 
 
 def _count(base: str, sid: str) -> int:
@@ -68,8 +89,14 @@ def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path, en
     for t in threads:
         t.start()
     assert enough.wait(timeout=120), "the server acknowledged too few scenes"
+    workers = _children(proc.pid)  # the ingest worker (one per spare CPU) and its helpers
+    assert workers or (os.cpu_count() or 1) < 2
     os.kill(proc.pid, signal.SIGKILL)  # in the middle of ingest: both clients are still posting
     proc.wait()
+    deadline = time.monotonic() + 15
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [w for w in workers if _alive(w)], "ingest workers outlived the killed server"
     for t in threads:
         t.join(timeout=30)
     assert len(acked) < len(scenes), "the kill came after the whole ingest; nothing was tested"
