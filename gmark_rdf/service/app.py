@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import multiprocessing
 from collections.abc import AsyncIterator
-from concurrent.futures import ProcessPoolExecutor
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -15,9 +13,10 @@ from gmark_rdf.rdf.shacl import resolve_engine
 from gmark_rdf.rdf.store import OxigraphStore, SceneStore
 from gmark_rdf.service import problems, routes_kg, routes_ops, routes_sparql
 from gmark_rdf.service.metrics import Metrics, MetricsMiddleware
-from gmark_rdf.service.operations import SceneService, exit_with_parent, warm_up
+from gmark_rdf.service.operations import SceneService, warm_up
 from gmark_rdf.service.settings import Settings
 from gmark_rdf.service.userquery import QueryRunner
+from gmark_rdf.service.workers import IngestWorkers
 
 
 def open_store(settings: Settings) -> SceneStore:
@@ -47,16 +46,10 @@ def create_app(settings: Settings | None = None, store: SceneStore | None = None
         flush = store.flush if isinstance(store, OxigraphStore) and store.persistent \
             and settings.durability == "flush" else None
         engine = resolve_engine(settings.validation_engine)
-        pool = None
-        if settings.ingest_workers:
-            pool = ProcessPoolExecutor(settings.ingest_workers,
-                                       mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=exit_with_parent)
-            warming = [pool.submit(warm_up, settings.validation_level, engine)
-                       for _ in range(settings.ingest_workers)]
-            for f in warming:  # ready before the first request, not during it
-                f.result()
-        service = SceneService(store, flush, pool, validation_engine=engine)
+        workers = IngestWorkers(settings.ingest_workers, warm_up,  # ready before serving
+                                (settings.validation_level, engine)) \
+            if settings.ingest_workers else None
+        service = SceneService(store, flush, workers, validation_engine=engine)
         app.state.service = service
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,
@@ -67,8 +60,8 @@ def create_app(settings: Settings | None = None, store: SceneStore | None = None
             yield
         finally:
             app.state.runner.close()
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
+            if workers is not None:
+                workers.close()
             store.close()
 
     app = FastAPI(title="gmark-rdf", version="0.1.0", lifespan=lifespan,

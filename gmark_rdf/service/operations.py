@@ -6,15 +6,10 @@ itself lives here or in ``queries/*.rq``, with values bound as typed terms, neve
 
 from __future__ import annotations
 
-import asyncio
-import multiprocessing
-import multiprocessing.connection
-import os
 import threading
 import time
 import zlib
 from collections.abc import Callable
-from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -29,6 +24,7 @@ from gmark_rdf.rdf.materialize import SceneText
 from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads, validate_text
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import SceneStore, serialize_quads
+from gmark_rdf.service.workers import IngestWorkers
 
 GMARK: Final = "https://w3id.org/gmark/ns#"
 RDF_TYPE: Final = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
@@ -86,21 +82,6 @@ def prepare_scene(raw: Any, validate: bool, level: Level, engine: str) -> Prepar
                          agent_ids=tuple(a.agent_id for a in sg.scene.agents),
                          ego_id=sg.scene.ego.agent_id, text=sg.text, counts=sg.counts(),
                          timings_ms=timings, report=report)
-
-
-def exit_with_parent() -> None:
-    """Initializer of an ingest worker process: exit as soon as the server process is gone.
-    A worker blocks on its task queue, whose pipe it holds both ends of, so a server killed
-    with SIGKILL would otherwise leave it running forever."""
-    parent = multiprocessing.parent_process()
-    if parent is None:
-        return
-
-    def watch() -> None:
-        multiprocessing.connection.wait([parent.sentinel])
-        os._exit(0)
-
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def warm_up(level: Level, engine: str) -> None:
@@ -176,11 +157,11 @@ class SceneService:
     ``validation_engine`` (see :mod:`gmark_rdf.rdf.shacl`; resolve ``"auto"`` before)."""
 
     def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None,
-                 ingest_pool: Executor | None = None, *,
+                 ingest_workers: IngestWorkers | None = None, *,
                  validation_engine: Engine = "pyshacl") -> None:
         self.store = store
         self.validation_engine: Engine = validation_engine
-        self._ingest_pool = ingest_pool
+        self._ingest_workers = ingest_workers
         self._flusher = GroupFlusher(flush) if flush is not None else None
         self._write_locks = tuple(threading.Lock() for _ in range(64))
         self.ingest_counts: dict[str, int] = {"stored": 0, "replaced": 0, "invalid": 0,
@@ -209,23 +190,23 @@ class SceneService:
         """Build, validate, store (durably), then answer; raises before anything is stored."""
         t0 = time.perf_counter()
         try:
-            prepared = self._prepare(raw, opts)
+            prepared = prepare_scene(raw, opts.validate, opts.level, self.validation_engine)
         except InputError:
             self._count("rejected")
             raise
         return self.store_prepared(prepared, opts, t0)
 
     async def ingest_async(self, raw: Any, opts: IngestOptions) -> dict[str, Any]:
-        """:meth:`ingest` for an event loop: no thread waits on the ingest pool, and only the
-        store step runs in a thread (a remote store does network I/O)."""
+        """:meth:`ingest` for an event loop: the scene is built in an ingest worker process
+        when there are any (else in a thread), and only the store step runs in a thread (a
+        remote store does network I/O)."""
         t0 = time.perf_counter()
         args = (raw, opts.validate, opts.level, self.validation_engine)
         try:
-            if self._ingest_pool is None:
+            if self._ingest_workers is None:
                 prepared = await run_in_threadpool(prepare_scene, *args)
             else:
-                prepared = await asyncio.wrap_future(
-                    self._ingest_pool.submit(prepare_scene, *args))
+                prepared = await self._ingest_workers.run(prepare_scene, *args)
         except InputError:
             self._count("rejected")
             raise
@@ -265,14 +246,6 @@ class SceneService:
         return {"scene_id": sid, "graph": iri.scene_graph_iri(sid), "replaced": replaced,
                 "counts": {**prepared.counts, "triples": triples}, "timings_ms": timings,
                 "validation": validation, "answers": answers}
-
-    def _prepare(self, raw: Any, opts: IngestOptions) -> PreparedScene:
-        """Build (and validate) in the ingest pool when there is one: that work runs in
-        parallel there, while this process keeps the GIL for HTTP and the store."""
-        args = (raw, opts.validate, opts.level, self.validation_engine)
-        if self._ingest_pool is None:
-            return prepare_scene(*args)
-        return self._ingest_pool.submit(prepare_scene, *args).result()
 
     def delete(self, scene_id: str) -> None:
         with self._lock_for(scene_id):
