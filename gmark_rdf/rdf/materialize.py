@@ -140,9 +140,12 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
     out: list[str] = []
     n = 0
 
-    def block(subject: str, pairs: list[str]) -> None:
+    def block(subject: str, pairs: list[str], types: tuple[str, ...] = ()) -> None:
+        """One subject with its ``rdf:type``s and (predicate object) pairs."""
         nonlocal n
-        n += len(pairs)
+        n += len(types) + len(pairs)
+        if types:
+            pairs = [f"a {', '.join(types)}", *pairs]
         out.append(f"{subject} {_SEP.join(pairs)} .\n")
 
     d = dbl
@@ -152,20 +155,18 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
     block(
         f"<{graph}>",
         [
-            "a gmark:Scene, prov:Bundle",
             f"{T.sceneId} {string(sid)}",
             f"{T.timestamp} {d(scene.timestamp_s)}",
             f"{T.coordinates} {string(scene.coordinates)}",
             *(f"{T.hasAgent} {ref}" for ref in agent_refs),
         ],
+        (T.Scene, "prov:Bundle"),
     )
-    n += 1  # "a X, Y" is two triples
     traj_refs: list[str | None] = []
     for agent, node in zip(kg.agents, agent_refs, strict=True):
         base = node[1:-1]
         sensor, act = f"<{base}/lidar>", f"<{base}/perception>"
         pairs = [
-            f"a {T.EgoVehicle if agent.role == 'ego' else T.PartnerVehicle}, {T.CAV}",
             f"{T.agentId} {string(agent.agent_id)}",
             f"{T.x} {d(agent.pose.x_m)}",
             f"{T.y} {d(agent.pose.y_m)}",
@@ -173,7 +174,6 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
             f"{T.sensorRange} {d(agent.sensor_range_m)}",
             f"sosa:hosts {sensor}",
         ]
-        n += 1
         if agent.latency_s > 0:
             pairs.append(f"{T.latency} {d(agent.latency_s)}")
         if agent.velocity_mps is not None:
@@ -183,26 +183,22 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
         traj_refs.append(traj)
         if traj is not None:
             pairs.append(f"{T.hasPlannedTrajectory} {traj}")
-        block(node, pairs)
-        block(sensor, ["a sosa:Sensor"])
+        block(node, pairs, (T.EgoVehicle if agent.role == "ego" else T.PartnerVehicle, T.CAV))
+        block(sensor, [], ("sosa:Sensor",))
         block(
             act,
-            [
-                f"a {T.PerceptionActivity}, prov:Activity",
-                f"prov:wasAssociatedWith {node}",
-                f"sosa:madeBySensor {sensor}",
-            ],
+            [f"prov:wasAssociatedWith {node}", f"sosa:madeBySensor {sensor}"],
+            (T.PerceptionActivity, "prov:Activity"),
         )
-        n += 1
         if traj is not None:
             waypoints = agent.planned_trajectory.tolist()
             block(
                 traj,
                 [
-                    f"a {T.PlannedTrajectory}",
                     f"{T.timeStep} {d(agent.trajectory_dt_s)}",
                     *(f"{T.waypoint} <{base}/plan/{k}>" for k in range(len(waypoints))),
                 ],
+                (T.PlannedTrajectory,),
             )
             for k, (x, y) in enumerate(waypoints):
                 block(f"<{base}/plan/{k}>", [f"{T.index} {k}", f"{T.x} {d(x)}", f"{T.y} {d(y)}"])
@@ -214,7 +210,6 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
         obs_refs.append(node)
         agent_base = agent_refs[ai][1:-1]
         pairs = [
-            f"a {T.Detection}",
             f"{T.obsId} {string(o.obs_id)}",
             f"prov:wasAttributedTo {agent_refs[ai]}",
             f"prov:wasGeneratedBy <{agent_base}/perception>",
@@ -234,24 +229,17 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
         if o.track_id is not None:
             pairs.append(f"{T.trackId} {string(o.track_id)}")
         pairs.extend(f"{T.flag} {string(flag)}" for flag in o.flags)
-        block(node, pairs)
+        block(node, pairs, (T.Detection,))
 
     ego = next(i for i, a in enumerate(kg.agents) if a.role == "ego")
-    block(
-        "<association>",
-        [f"a {T.Association}, prov:Activity", "prov:qualifiedAssociation <association/qualified>"],
-    )
-    block(
-        "<association/qualified>",
-        ["a prov:Association", "prov:hadPlan <association/plan>",
-         f"prov:agent {agent_refs[ego]}"],
-    )
-    block(
-        "<association/plan>",
-        [f"a {T.AssociationPlan}, prov:Plan",
-         *(f"{T.usedGate} <association/plan/gate/{iri.seg(c)}>" for c in CLASSES)],
-    )
-    n += 2
+    block("<association>", ["prov:qualifiedAssociation <association/qualified>"],
+          (T.Association, "prov:Activity"))
+    block("<association/qualified>",
+          ["prov:hadPlan <association/plan>", f"prov:agent {agent_refs[ego]}"],
+          ("prov:Association",))
+    block("<association/plan>",
+          [f"{T.usedGate} <association/plan/gate/{iri.seg(c)}>" for c in CLASSES],
+          (T.AssociationPlan, "prov:Plan"))
     for c, cls in zip(CLASSES, classes, strict=True):
         block(
             f"<association/plan/gate/{iri.seg(c)}>",
@@ -335,8 +323,6 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
         hid = iri.hyp_id(k)
         support = h.support[k]
         pairs = [
-            f"a {T.ObjectHypothesis}, {T.CandidateHypothesis}" if cand
-            else f"a {T.ObjectHypothesis}",
             f'{T.hypId} "{hid}"',
             "prov:wasGeneratedBy <association>",
             *(f"prov:wasDerivedFrom {obs_refs[m]}" for m in support),
@@ -348,8 +334,6 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
             f"{T.width} {d(width)}",
             f"{T.yaw} {d(yaw)}",
         ]
-        if cand:
-            n += 1
         if not math.isnan(vx):
             pairs.append(f"{T.vx} {d(vx)}")
             pairs.append(f"{T.vy} {d(vy)}")
@@ -394,7 +378,8 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
                 if relevant[ai]:
                     pairs.append(f"{T.pathRelevant} {plan_ref}")
             block(view, view_pairs)
-        block(node, pairs)
+        block(node, pairs,
+              (T.ObjectHypothesis, T.CandidateHypothesis) if cand else (T.ObjectHypothesis,))
     return SceneText(graph=graph, prologue=f"{_PROLOGUE}BASE <{graph}/>\n", body="".join(out),
                      triples=n)
 
