@@ -233,10 +233,7 @@ class JournaledStore(OxigraphStore):
             start = os.lseek(self._fd, 0, os.SEEK_END)
             self._append(record)
             try:
-                if self.store.contains_named_graph(graph):
-                    self.store.update(text.replace_update())
-                else:
-                    self.store.load(trig, format=ox.RdfFormat.TRIG)
+                self._apply_put(graph, text, trig)
             except BaseException:
                 self._undo_last(start)
                 raise

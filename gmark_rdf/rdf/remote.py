@@ -25,7 +25,7 @@ import pyoxigraph as ox
 from gmark_rdf.errors import QueryError, QueryLimitError, StoreUnavailableError
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import SceneText
-from gmark_rdf.rdf.store import RawResult, Row, select_rows
+from gmark_rdf.rdf.store import RawResult, Row, checked_graph, select_rows
 
 _NT = "application/n-triples"
 _JSON = "application/sparql-results+json"
@@ -88,8 +88,7 @@ class RemoteStore:
 
     # -- writes
     def put_scene(self, scene_id: str, text: SceneText) -> int:
-        if text.graph != iri.scene_graph_iri(scene_id):
-            raise ValueError(f"the text is of graph <{text.graph}>, not of scene {scene_id!r}")
+        checked_graph(scene_id, text)
         resp = self._request(
             "PUT",
             self._store_url,

@@ -20,7 +20,7 @@ import multiprocessing.connection
 import os
 import pickle
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from gmark_rdf.errors import StoreUnavailableError
@@ -56,7 +56,7 @@ class _Worker:
     process: multiprocessing.process.BaseProcess
     conn: multiprocessing.connection.Connection
     task: asyncio.Future[tuple[bool, Any]] | None = None
-    attached: bool = field(default=False)
+    attached: bool = False
 
 
 class IngestWorkers:
