@@ -154,20 +154,15 @@ def test_a_second_writer_is_refused_but_a_reader_sees_the_data(tmp_path):
     s.close()
 
 
-def test_a_bad_update_is_refused_and_not_journaled(tmp_path):
+@pytest.mark.parametrize(("update", "error"), [
+    ("INSERT DATA { this is not sparql", QueryError),  # refused before journaling
+    ("DROP GRAPH <urn:missing>", RuntimeError),  # fails on the data: rolled back
+])
+def test_a_failed_update_leaves_nothing_in_the_journal(tmp_path, update, error):
     s = JournaledStore(tmp_path)
     size = (tmp_path / JOURNAL_NAME).stat().st_size
-    with pytest.raises(QueryError):
-        s.update_raw("INSERT DATA { this is not sparql")
-    assert (tmp_path / JOURNAL_NAME).stat().st_size == size
-    s.close()
-
-
-def test_an_update_that_fails_on_the_data_is_rolled_back_from_the_journal(tmp_path):
-    s = JournaledStore(tmp_path)
-    size = (tmp_path / JOURNAL_NAME).stat().st_size
-    with pytest.raises(RuntimeError):
-        s.update_raw("DROP GRAPH <urn:missing>")
+    with pytest.raises(error):
+        s.update_raw(update)
     assert (tmp_path / JOURNAL_NAME).stat().st_size == size
     s.close()
     JournaledStore(tmp_path).close()  # and the journal still opens

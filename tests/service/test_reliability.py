@@ -18,7 +18,7 @@ from fastapi.testclient import TestClient
 from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.service import Settings, create_app
 
-from .conftest import OxigraphServer, free_port, needs_oxigraph, wait_http
+from .conftest import OxigraphServer, alive, free_port, needs_oxigraph, wait_http
 from .scenes import make_scene
 
 
@@ -43,14 +43,6 @@ def _children(pid: int) -> list[int]:
         except (OSError, IndexError):
             continue
     return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 def _count(base: str, sid: str) -> int:
@@ -94,9 +86,9 @@ def test_sigkill_during_ingest_keeps_every_acknowledged_scene(tmp_path: Path, en
     os.kill(proc.pid, signal.SIGKILL)  # in the middle of ingest: both clients are still posting
     proc.wait()
     deadline = time.monotonic() + 15
-    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+    while any(alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not [w for w in workers if _alive(w)], "ingest workers outlived the killed server"
+    assert not [w for w in workers if alive(w)], "ingest workers outlived the killed server"
     for t in threads:
         t.join(timeout=30)
     assert len(acked) < len(scenes), "the kill came after the whole ingest; nothing was tested"

@@ -13,6 +13,7 @@ from gmark_rdf.errors import SceneError, StoreUnavailableError
 from gmark_rdf.service.operations import prepare_scene
 from gmark_rdf.service.workers import IngestWorkers
 
+from .conftest import alive
 from .scenes import make_scene
 
 
@@ -49,7 +50,7 @@ def test_results_errors_and_queueing(loop: str) -> None:
             asyncio.run(main())
     finally:
         workers.close()
-    assert all(not _alive(pid) for pid in workers.pids)
+    assert all(not alive(pid) for pid in workers.pids)
 
 
 def big_text(k: int) -> str:
@@ -73,15 +74,3 @@ def test_a_dying_worker_fails_its_call_and_is_replaced() -> None:
         assert workers.pids and workers.pids != [victim]
     finally:
         workers.close()
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return True
