@@ -172,8 +172,8 @@ class JournaledStore(OxigraphStore):
         if self._dead >= _COMPACT_MIN_BYTES and 2 * self._dead >= os.fstat(self._fd).st_size:
             self._compact()
 
-    def _append(self, record: bytes) -> None:
-        """Append one record, all of it or (on an error) nothing."""
+    def _append(self, record: bytes) -> int:
+        """Append one record, all of it or (on an error) nothing; return where it starts."""
         if self.read_only:
             raise StoreUnavailableError(f"the store at {self.journal_dir} is open read-only")
         start = os.lseek(self._fd, 0, os.SEEK_END)
@@ -186,9 +186,7 @@ class JournaledStore(OxigraphStore):
             raise StoreUnavailableError(f"cannot write the journal: {exc}") from exc
         if self.flush_each_write:
             self.flush()
-
-    def _undo_last(self, start: int) -> None:
-        os.ftruncate(self._fd, start)
+        return start
 
     def compact(self) -> None:
         """Rewrite the journal as one record of the current dataset (atomic file replace).
@@ -230,12 +228,11 @@ class JournaledStore(OxigraphStore):
         trig = text.trig()
         record = _frame(_PUT, graph.value.encode() + b"\n" + trig)
         with self._write_lock:
-            start = os.lseek(self._fd, 0, os.SEEK_END)
-            self._append(record)
+            start = self._append(record)
             try:
                 self._apply_put(graph, text, trig)
             except BaseException:
-                self._undo_last(start)
+                os.ftruncate(self._fd, start)  # the store did not take it
                 raise
             self._supersede(graph.value, len(record))
             self._compact_if_worth_it()
@@ -264,12 +261,11 @@ class JournaledStore(OxigraphStore):
             # on the real store, and the journal record is rolled back
             pass
         with self._write_lock:
-            start = os.lseek(self._fd, 0, os.SEEK_END)
-            self._append(_frame(_UPDATE, update.encode()))
+            start = self._append(_frame(_UPDATE, update.encode()))
             try:
                 self.store.update(update)
             except BaseException:
-                self._undo_last(start)
+                os.ftruncate(self._fd, start)  # the store did not take it
                 raise
 
     def flush(self) -> None:
