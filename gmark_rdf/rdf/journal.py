@@ -1,7 +1,7 @@
 """The journaled store: scene graphs served from memory, every write appended to a journal.
 
 ``JournaledStore(path)`` keeps the dataset in an in-memory pyoxigraph store and appends every
-write (put a scene's TriG text, delete a graph, a SPARQL update) as one framed record to
+write (put a scene's N-Triples text, delete a graph, a SPARQL update) as one framed record to
 ``path/journal.gmj`` before applying it; opening the folder replays the journal. Why: the
 on-disk RocksDB store costs ~8 ms of CPU per 600-triple scene on this kind of machine
 (~14 µs per quad, parallel writers do not help), the in-memory store + an append ~1.5 ms.
@@ -49,7 +49,8 @@ _MAGIC: Final = b"GMARK-JOURNAL-1\n"
 # record header: payload length, crc32 of the payload, kind, crc32 of the three fields before
 _FIELDS: Final = struct.Struct("<QIc")
 _HEAD_SIZE: Final = _FIELDS.size + 4
-_PUT, _DELETE, _UPDATE, _DATASET = b"P", b"D", b"U", b"Q"
+# a put is a graph IRI line then its N-Triples (journals before 2026-12-15 hold TriG puts, "P")
+_PUT, _PUT_TRIG, _DELETE, _UPDATE, _DATASET = b"T", b"P", b"D", b"U", b"Q"
 _COMPACT_MIN_BYTES: Final = 64 << 20  # and superseded records at least half the file
 
 
@@ -134,12 +135,16 @@ class JournaledStore(OxigraphStore):
                     break  # the last record, torn
                 raise JournalError(f"{self.journal_path} is damaged at byte {pos}")
             size = end + length - pos
-            if kind == _PUT:
-                graph, _, trig = payload.partition(b"\n")
+            if kind in (_PUT, _PUT_TRIG):
+                graph, _, text = payload.partition(b"\n")
                 node = ox.NamedNode(graph.decode())
                 if self.store.contains_named_graph(node):
                     self.store.remove_graph(node)
-                self.store.load(trig, format=ox.RdfFormat.TRIG)
+                if kind == _PUT:
+                    self.store.load(text, format=ox.RdfFormat.N_TRIPLES, to_graph=node,
+                                    lenient=True)
+                else:
+                    self.store.load(text, format=ox.RdfFormat.TRIG)
                 self._supersede(node.value, size)
             elif kind == _DELETE:
                 node = ox.NamedNode(payload.decode())
@@ -225,12 +230,11 @@ class JournaledStore(OxigraphStore):
     # the order the store saw)
     def put_scene(self, scene_id: str, text: SceneText) -> int:
         graph = checked_graph(scene_id, text)
-        trig = text.trig()
-        record = _frame(_PUT, graph.value.encode() + b"\n" + trig)
+        record = _frame(_PUT, graph.value.encode() + b"\n" + text.ntriples())
         with self._write_lock:
             start = self._append(record)
             try:
-                self._apply_put(graph, text, trig)
+                self._apply_put(graph, text)
             except BaseException:
                 os.ftruncate(self._fd, start)  # the store did not take it
                 raise

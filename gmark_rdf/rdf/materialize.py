@@ -1,4 +1,5 @@
-"""Materialization: an enriched KG as the TriG text of its scene's named graph (PROV-O / SOSA).
+"""Materialization: an enriched KG as the N-Triples text of its scene's named graph (PROV-O /
+SOSA).
 
 What is written, per scene graph ``g``:
 
@@ -21,10 +22,12 @@ gmark:occludedBy are not repeated on every node: they would double the graph on 
 Load ``ontology/gmark.ttl`` beside a scene (or use RDFS/OWL inference) to see them.
 
 Why text: building one pyoxigraph ``Quad`` from Python costs ~2.7 µs (argument conversion),
-more than Oxigraph needs to parse a compact Turtle triple and insert it. So the one writer
-emits TriG (prefixed names, IRIs relative to the scene's base, xsd:double literals in the
-canonical form Oxigraph stores); the store loads it directly and :func:`to_quads` parses it
-when terms are needed (exports, SHACL, rdflib).
+more than Oxigraph needs to parse a triple and insert it. Why N-Triples (absolute IRIs, one
+triple a line, xsd:double literals in the canonical form Oxigraph stores): the text is ours, so
+the store loads it without validating IRIs and literals again (``lenient``). Measured on
+1,560-triple scenes: N-Triples 2.4 ms to load, 1.7 ms lenient; the former prefixed TriG with
+relative IRIs (4x smaller) 2.5 ms, lenient or not — resolving its IRIs is the cost.
+Exports (Turtle, TriG, ...) are serialized from the parsed quads with prefixes.
 """
 
 from __future__ import annotations
@@ -44,7 +47,9 @@ from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.vocab import (
     CLASS_TERMS,
     GMARK,
+    NS,
     PROV_NS,
+    RDF_TYPE,
     SECTOR_TERMS,
     SOSA_NS,
     STATUS_TERMS,
@@ -53,51 +58,63 @@ from gmark_rdf.rdf.vocab import (
 )
 from gmark_rdf.scene.model import CLASSES
 
-_PROLOGUE: Final = (
-    f"PREFIX gmark: <{GMARK._NS}>\n"
-    f"PREFIX prov: <{PROV_NS}>\n"
-    f"PREFIX sosa: <{SOSA_NS}>\n"
-    f"PREFIX xsd: <{XSD_NS}>\n"
-)
-
 
 class _Terms:
-    """``gmark:`` prefixed names of the vocabulary, checked against :class:`GMARK` once."""
+    """``<ns name>`` IRIs of a namespace's terms; the gmark ones checked against :class:`GMARK`
+    once (a misspelt term raises)."""
+
+    def __init__(self, ns: str, check: bool = False) -> None:
+        self._ns, self._check = ns, check
 
     def __getattr__(self, name: str) -> str:
-        getattr(GMARK, name)  # raises for a term the ontology does not define
-        term = f"gmark:{name}"
+        if self._check:
+            getattr(GMARK, name)
+        term = f"<{self._ns}{name}>"
         setattr(self, name, term)
         return term
 
 
-T: Final = _Terms()
-_SEP: Final = " ;\n  "
+T: Final = _Terms(NS, check=True)
+P: Final = _Terms(PROV_NS)
+S: Final = _Terms(SOSA_NS)
+_TYPE: Final = f"<{RDF_TYPE}>"
+_DOUBLE: Final = f'"^^<{XSD_NS}double>'
+_INTEGER: Final = f'"^^<{XSD_NS}integer>'
+_TRUE: Final = f'"true"^^<{XSD_NS}boolean>'
+_FALSE: Final = f'"false"^^<{XSD_NS}boolean>'
 
 
 @dataclass(frozen=True, slots=True)
 class SceneText:
-    """One scene graph as text: ``prologue`` (prefixes, base), ``body`` (its triples in Turtle
-    syntax) and ``triples``, how many the body holds; ``graph`` is the graph's name."""
+    """One scene graph as text: ``body``, its triples as N-Triples (also valid Turtle, TriG
+    graph content and SPARQL ``INSERT DATA``), ``triples``, how many the body holds, and
+    ``graph``, the graph's name."""
 
     graph: str
-    prologue: str
     body: str
     triples: int
 
+    def ntriples(self) -> bytes:
+        return self.body.encode()
+
     def trig(self) -> bytes:
         """The named graph as TriG."""
-        return f"{self.prologue}<{self.graph}> {{\n{self.body}}}\n".encode()
+        return f"<{self.graph}> {{\n{self.body}}}\n".encode()
 
     def turtle(self) -> bytes:
         """The graph alone as Turtle (graph name dropped)."""
-        return f"{self.prologue}{self.body}".encode()
+        return self.ntriples()
 
     def replace_update(self) -> str:
         """SPARQL Update replacing the named graph by this text in one transaction."""
         g = f"<{self.graph}>"
-        return (f"{self.prologue}DROP SILENT GRAPH {g} ;\n"
-                f"INSERT DATA {{ GRAPH {g} {{\n{self.body}}} }}\n")
+        return f"DROP SILENT GRAPH {g} ;\nINSERT DATA {{ GRAPH {g} {{\n{self.body}}} }}\n"
+
+    def load_into(self, store: ox.Store) -> None:
+        """Add the triples to ``store`` in the graph (one transaction). The text is ours: its
+        IRIs and literals are not validated again, which halves the parsing cost."""
+        store.load(self.ntriples(), format=ox.RdfFormat.N_TRIPLES,
+                   to_graph=ox.NamedNode(self.graph), lenient=True)
 
     @classmethod
     def from_quads(cls, quads: Sequence[ox.Quad]) -> SceneText:
@@ -106,7 +123,7 @@ class SceneText:
         if len(graphs) != 1 or not isinstance(g := graphs.pop(), ox.NamedNode):
             raise ValueError("the quads must all be in one named graph")
         body = ox.serialize([q.triple for q in quads], format=ox.RdfFormat.N_TRIPLES) or b""
-        return cls(graph=g.value, prologue="", body=body.decode(), triples=len(quads))
+        return cls(graph=g.value, body=body.decode(), triples=len(quads))
 
 
 def dbl(value: float) -> str:
@@ -118,39 +135,47 @@ def dbl(value: float) -> str:
         r = ox.Literal(value).value
     elif r.endswith(".0"):
         r = r[:-2]
-    return f'"{r}"^^xsd:double'
+    return f'"{r}{_DOUBLE}'
+
+
+def integer(value: int) -> str:
+    return f'"{value}{_INTEGER}'
 
 
 @lru_cache(maxsize=1 << 16)
 def string(text: str) -> str:
-    """A Turtle string literal (JSON's escapes are a subset of Turtle's; text is valid Unicode)."""
+    """An N-Triples string literal (JSON's escapes are a subset of N-Triples'; text is valid
+    Unicode)."""
     return json.dumps(text, ensure_ascii=False)
 
 
 def _bool(value: bool) -> str:
-    return "true" if value else "false"
+    return _TRUE if value else _FALSE
 
 
 def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText:
-    """The scene's named graph as TriG."""
+    """The scene's named graph as N-Triples."""
     assoc = assoc or AssociationConfig()
     scene = kg.scene
     sid = scene.scene_id
     graph = iri.scene_graph_iri(sid)
+    root = f"{graph}/"
+    nl = "\n"
     out: list[str] = []
     n = 0
 
     def block(subject: str, pairs: list[str], types: tuple[str, ...] = ()) -> None:
-        """One subject with its ``rdf:type``s and (predicate object) pairs."""
+        """One subject with its ``rdf:type``s and (predicate object) pairs, a line each."""
         nonlocal n
-        n += len(types) + len(pairs)
         if types:
-            pairs = [f"a {', '.join(types)}", *pairs]
-        out.append(f"{subject} {_SEP.join(pairs)} .\n")
+            pairs = [*(f"{_TYPE} {t}" for t in types), *pairs]
+        if pairs:
+            n += len(pairs)
+            out.append(f"{subject} {f' .{nl}{subject} '.join(pairs)} .{nl}")
 
     d = dbl
-    classes = [f"gmark:{CLASS_TERMS[c]}" for c in CLASSES]
-    agent_refs = [f"<agent/{iri.seg(a.agent_id)}>" for a in kg.agents]
+    classes = [f"<{NS}{CLASS_TERMS[c]}>" for c in CLASSES]
+    agent_refs = [f"<{root}agent/{iri.seg(a.agent_id)}>" for a in kg.agents]
 
     block(
         f"<{graph}>",
@@ -160,7 +185,7 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
             f"{T.coordinates} {string(scene.coordinates)}",
             *(f"{T.hasAgent} {ref}" for ref in agent_refs),
         ],
-        (T.Scene, "prov:Bundle"),
+        (T.Scene, f"{P.Bundle}"),
     )
     traj_refs: list[str | None] = []
     for agent, node in zip(kg.agents, agent_refs, strict=True):
@@ -172,7 +197,7 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
             f"{T.y} {d(agent.pose.y_m)}",
             f"{T.yaw} {d(agent.pose.yaw_rad)}",
             f"{T.sensorRange} {d(agent.sensor_range_m)}",
-            f"sosa:hosts {sensor}",
+            f"{S.hosts} {sensor}",
         ]
         if agent.latency_s > 0:
             pairs.append(f"{T.latency} {d(agent.latency_s)}")
@@ -184,11 +209,11 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
         if traj is not None:
             pairs.append(f"{T.hasPlannedTrajectory} {traj}")
         block(node, pairs, (T.EgoVehicle if agent.role == "ego" else T.PartnerVehicle, T.CAV))
-        block(sensor, [], ("sosa:Sensor",))
+        block(sensor, [], (f"{S.Sensor}",))
         block(
             act,
-            [f"prov:wasAssociatedWith {node}", f"sosa:madeBySensor {sensor}"],
-            (T.PerceptionActivity, "prov:Activity"),
+            [f"{P.wasAssociatedWith} {node}", f"{S.madeBySensor} {sensor}"],
+            (T.PerceptionActivity, f"{P.Activity}"),
         )
         if traj is not None:
             waypoints = agent.planned_trajectory.tolist()
@@ -201,18 +226,19 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
                 (T.PlannedTrajectory,),
             )
             for k, (x, y) in enumerate(waypoints):
-                block(f"<{base}/plan/{k}>", [f"{T.index} {k}", f"{T.x} {d(x)}", f"{T.y} {d(y)}"])
+                block(f"<{base}/plan/{k}>",
+                      [f"{T.index} {integer(k)}", f"{T.x} {d(x)}", f"{T.y} {d(y)}"])
 
     ev = kg.evidence
     obs_refs = []
     for o, ai in zip(ev.observations, ev.agent_index.tolist(), strict=True):
-        node = f"<obs/{iri.seg(o.obs_id)}>"
+        node = f"<{root}obs/{iri.seg(o.obs_id)}>"
         obs_refs.append(node)
         agent_base = agent_refs[ai][1:-1]
         pairs = [
             f"{T.obsId} {string(o.obs_id)}",
-            f"prov:wasAttributedTo {agent_refs[ai]}",
-            f"prov:wasGeneratedBy <{agent_base}/perception>",
+            f"{P.wasAttributedTo} {agent_refs[ai]}",
+            f"{P.wasGeneratedBy} <{agent_base}/perception>",
             f"{T.objectClass} {classes[CLASSES.index(o.cls)]}",
             f"{T.x} {d(o.x_m)}",
             f"{T.y} {d(o.y_m)}",
@@ -232,27 +258,27 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
         block(node, pairs, (T.Detection,))
 
     ego = next(i for i, a in enumerate(kg.agents) if a.role == "ego")
-    block("<association>", ["prov:qualifiedAssociation <association/qualified>"],
-          (T.Association, "prov:Activity"))
-    block("<association/qualified>",
-          ["prov:hadPlan <association/plan>", f"prov:agent {agent_refs[ego]}"],
-          ("prov:Association",))
-    block("<association/plan>",
-          [f"{T.usedGate} <association/plan/gate/{iri.seg(c)}>" for c in CLASSES],
-          (T.AssociationPlan, "prov:Plan"))
+    block(f"<{root}association>", [f"{P.qualifiedAssociation} <{root}association/qualified>"],
+          (T.Association, f"{P.Activity}"))
+    block(f"<{root}association/qualified>",
+          [f"{P.hadPlan} <{root}association/plan>", f"{P.agent} {agent_refs[ego]}"],
+          (f"{P.Association}",))
+    block(f"<{root}association/plan>",
+          [f"{T.usedGate} <{root}association/plan/gate/{iri.seg(c)}>" for c in CLASSES],
+          (T.AssociationPlan, f"{P.Plan}"))
     for c, cls in zip(CLASSES, classes, strict=True):
         block(
-            f"<association/plan/gate/{iri.seg(c)}>",
+            f"<{root}association/plan/gate/{iri.seg(c)}>",
             [f"{T.objectClass} {cls}", f"{T.gate} {d(assoc.gate_m[c])}"],
         )
 
     h = kg.hypotheses
-    vis_terms = [f"gmark:{t}" for t in VISIBILITY_TERMS]
-    status_terms = [f"gmark:{t}" for t in STATUS_TERMS]
-    sector_terms = [f"gmark:{t}" for t in SECTOR_TERMS]
+    vis_terms = [f"<{NS}{t}>" for t in VISIBILITY_TERMS]
+    status_terms = [f"<{NS}{t}>" for t in STATUS_TERMS]
+    sector_terms = [f"<{NS}{t}>" for t in SECTOR_TERMS]
     occluded = int(Visibility.OCCLUDED)
     agent_segs = [iri.seg(a.agent_id) for a in kg.agents]
-    hyp_refs = [f"<hyp/{iri.hyp_id(k)}>" for k in range(len(h))]
+    hyp_refs = [f"<{root}hyp/{iri.hyp_id(k)}>" for k in range(len(h))]
     if hyp_refs:
         block(f"<{graph}>", [f"{T.hasHypothesis} {ref}" for ref in hyp_refs])
     # Python lists, not numpy scalars, in the loop: every value below becomes a literal.
@@ -324,8 +350,8 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
         support = h.support[k]
         pairs = [
             f'{T.hypId} "{hid}"',
-            "prov:wasGeneratedBy <association>",
-            *(f"prov:wasDerivedFrom {obs_refs[m]}" for m in support),
+            f"{P.wasGeneratedBy} <{root}association>",
+            *(f"{P.wasDerivedFrom} {obs_refs[m]}" for m in support),
             *(f"{T.provenanceAgent} {agent_refs[ai]}" for ai, s_ in enumerate(supported) if s_),
             f"{T.objectClass} {classes[cls]}",
             f"{T.x} {d(x)}",
@@ -345,14 +371,14 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
             f"{T.classConflict} {d(class_conflict)}",
             f"{T.freeSpaceConflict} {_bool(free_space)}",
             f"{T.relevance} {d(relevance)}",
-            f"{T.supportCount} {len(support)}",
-            f"{T.agentCount} {sum(supported)}",
+            f"{T.supportCount} {integer(len(support))}",
+            f"{T.agentCount} {integer(sum(supported))}",
             f"{T.evidenceStatus} {status_terms[status]}",
             f"{T.cooperativelySupported} {_bool(coop)}",
             f"{T.lowConflict} {_bool(low_conflict)}",
         ]
         for ai, agent_ref in enumerate(agent_refs):
-            view = f"<hyp/{hid}/view/{agent_segs[ai]}>"
+            view = f"<{root}hyp/{hid}/view/{agent_segs[ai]}>"
             pairs.append(f"{T.hasPerspective} {view}")
             pairs.append(f"{sector_terms[sector[ai]]} {agent_ref}")
             if near[ai]:
@@ -380,8 +406,7 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
             block(view, view_pairs)
         block(node, pairs,
               (T.ObjectHypothesis, T.CandidateHypothesis) if cand else (T.ObjectHypothesis,))
-    return SceneText(graph=graph, prologue=f"{_PROLOGUE}BASE <{graph}/>\n", body="".join(out),
-                     triples=n)
+    return SceneText(graph=graph, body="".join(out), triples=n)
 
 
 def to_quads(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> list[ox.Quad]:

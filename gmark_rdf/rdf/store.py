@@ -126,17 +126,17 @@ class OxigraphStore:
     # -- writes
     def put_scene(self, scene_id: str, text: SceneText) -> int:
         """Store ``text`` as the scene's graph, replacing any previous version atomically."""
-        self._apply_put(checked_graph(scene_id, text), text, text.trig())
+        self._apply_put(checked_graph(scene_id, text), text)
         if self.path is not None and self.flush_each_write:
             self.store.flush()
         return text.triples
 
-    def _apply_put(self, graph: ox.NamedNode, text: SceneText, trig: bytes) -> None:
-        """Put ``text`` (whose TriG is ``trig``) into the store: one transaction either way."""
+    def _apply_put(self, graph: ox.NamedNode, text: SceneText) -> None:
+        """Put ``text`` into the store: one transaction either way."""
         if self.store.contains_named_graph(graph):
             self.store.update(text.replace_update())
         else:
-            self.store.load(trig, format=ox.RdfFormat.TRIG)
+            text.load_into(self.store)
 
     def delete_scene(self, scene_id: str) -> bool:
         graph = ox.NamedNode(iri.scene_graph_iri(scene_id))

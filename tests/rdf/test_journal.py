@@ -81,6 +81,20 @@ def test_damage_before_the_last_record_refuses_to_open(tmp_path):
     assert path.read_bytes() == bytes(data)  # nothing dropped
 
 
+def test_a_journal_written_before_n_triples_puts_still_opens(tmp_path):
+    # puts were TriG records ("P") until 2026-12-15; a folder from then must keep working
+    a, b = scene_text(1, "a"), scene_text(2, "b")
+    records = [journal_module._frame(b"P", t.graph.encode() + b"\n" + t.trig()) for t in (a, b)]
+    (tmp_path / JOURNAL_NAME).write_bytes(journal_module._MAGIC + b"".join(records))
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(3, "a"))  # replaces the old record's graph
+    s.close()
+    again = JournaledStore(tmp_path)
+    assert again.scene_ids() == ["a", "b"]
+    assert again.triple_count("a") == scene_text(3, "a").triples
+    assert again.triple_count("b") == b.triples
+
+
 def test_not_a_journal(tmp_path):
     (tmp_path / JOURNAL_NAME).write_bytes(b"something else entirely\n")
     with pytest.raises(JournalError, match="not a gmark journal"):
@@ -104,7 +118,10 @@ def test_compaction_drops_superseded_versions_while_running_and_on_open(tmp_path
     for k in range(6):  # replacing crosses the line again: compacted while running
         again.put_scene("a", scene_text(20 + k, "a"))
         sizes.append((tmp_path / JOURNAL_NAME).stat().st_size)
-    assert max(sizes) < 3 * compacted
+    # a put record holds N-Triples, ~4x the compacted TriG of the same graph: the rule (dead
+    # records < half the file after each write) bounds the file by ~2 x (live + one record)
+    record = len(scene_text(20, "a").ntriples())
+    assert max(sizes) < 2 * (compacted + record)
     assert any(later < earlier for earlier, later in itertools.pairwise(sizes))
     again.put_scene("c", scene_text(10, "c"))
     assert again.delete_scene("b")

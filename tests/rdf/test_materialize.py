@@ -1,4 +1,4 @@
-"""The TriG writer: literal forms, escaping, IRIs relative to the scene base, triple counts."""
+"""The N-Triples writer: literal forms, escaping, IRIs that stay in their scene, triple counts."""
 
 import math
 import random
@@ -19,9 +19,7 @@ XSD_DOUBLE = "http://www.w3.org/2001/XMLSchema#double"
 
 
 def parsed_double(lexical: str) -> ox.Literal:
-    data = f'<http://s> <http://p> {lexical.replace("xsd:", "<" + XSD_DOUBLE[:-6])}'
-    data = data.replace('"^^<http://www.w3.org/2001/XMLSchema#double', '"^^<' + XSD_DOUBLE + ">")
-    (triple,) = ox.parse(data + " .", format=ox.RdfFormat.TURTLE)
+    (triple,) = ox.parse(f"<http://s> <http://p> {lexical} .", format=ox.RdfFormat.N_TRIPLES)
     return triple.object
 
 
@@ -40,7 +38,8 @@ def test_doubles_are_written_as_oxigraph_writes_them():
 @pytest.mark.parametrize("text", ['say "hi"', "back\\slash", "new\nline\ttab\r", "\x00\x01\x7f",
                                   "é ü 漢字 😀", "\u2028", "", "'single'"])
 def test_strings_round_trip(text):
-    (triple,) = ox.parse(f"<http://s> <http://p> {string(text)} .", format=ox.RdfFormat.TURTLE)
+    (triple,) = ox.parse(f"<http://s> <http://p> {string(text)} .",
+                         format=ox.RdfFormat.N_TRIPLES)
     assert triple.object == ox.Literal(text)
 
 
@@ -74,6 +73,17 @@ def test_triple_count_and_one_graph(seed):
     assert {q.graph_name for q in quads} == {ox.NamedNode(text.graph)}
     turtle = list(ox.parse(text.turtle(), format=ox.RdfFormat.TURTLE))
     assert {t.triple for t in turtle} == {q.triple for q in quads}
+
+
+@pytest.mark.parametrize("raw", [random_scene(3, 3, 12), odd_ids_scene()], ids=["random", "odd"])
+def test_the_text_is_strict_n_triples_so_loading_it_leniently_is_safe(raw):
+    text = to_text(build_kg_timed(parse_scene(raw))[0])
+    strict = {q.triple for q in ox.parse(text.ntriples(), format=ox.RdfFormat.N_TRIPLES)}
+    store = ox.Store()
+    text.load_into(store)  # lenient: no IRI or literal validation
+    loaded = list(store)
+    assert {q.graph_name for q in loaded} == {ox.NamedNode(text.graph)}
+    assert {q.triple for q in loaded} == strict and len(strict) == text.triples
 
 
 def test_replace_update_swaps_the_graph_in_one_update():
