@@ -292,5 +292,5 @@ def validate_text(text: SceneText, level: Level = "core", engine: str = "pyshacl
     """:func:`validate_quads` of a scene written by :func:`~gmark_rdf.rdf.materialize.to_text`
     (the ``shacl`` engine reads the text itself; the others get its quads)."""
     if resolve_engine(engine) == "shacl":
-        return _validate_shacl_rs(text.turtle().decode("utf-8"), "turtle", level)
+        return _validate_shacl_rs(text.body, "ntriples", level)
     return validate_quads(text_quads(text), level, engine)

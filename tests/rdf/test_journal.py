@@ -118,7 +118,7 @@ def test_compaction_drops_superseded_versions_while_running_and_on_open(tmp_path
     for k in range(6):  # replacing crosses the line again: compacted while running
         again.put_scene("a", scene_text(20 + k, "a"))
         sizes.append((tmp_path / JOURNAL_NAME).stat().st_size)
-    # a put record holds N-Triples, ~4x the compacted TriG of the same graph: the rule (dead
+    # a put record holds N-Triples, ~3x the compacted TriG of the same graph: the rule (dead
     # records < half the file after each write) bounds the file by ~2 x (live + one record)
     record = len(scene_text(20, "a").ntriples())
     assert max(sizes) < 2 * (compacted + record)
