@@ -32,15 +32,18 @@ def with_agent_state(
         )
     points: list[list[float]] = []
     for k, p in enumerate(plan or []):
-        ok = (
-            isinstance(p, Sequence)
-            and not isinstance(p, str)
-            and len(p) == 2
-            and all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                for v in p
+        try:
+            ok = (
+                isinstance(p, Sequence)
+                and not isinstance(p, str)
+                and len(p) == 2
+                and all(
+                    isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in p
+                )
             )
-        )
+        except OverflowError:  # an int beyond a double's range
+            ok = False
         if not ok:
             raise InputError(
                 "the planned trajectory is not a list of [x, y] points",

@@ -73,22 +73,21 @@ def _show(value: Any) -> str:
     return text if len(text) <= _MAX_FOUND_CHARS else text[: _MAX_FOUND_CHARS - 1] + "…"
 
 
-def _schema_problem(err: ValidationError) -> Problem:
+def _schema_problems(err: ValidationError) -> list[Problem]:
     path = list(err.absolute_path)
     kind = err.validator
     if kind == "required":
         missing = str(err.message).split("'")[1] if "'" in err.message else "?"
-        return Problem(
+        return [Problem(
             pointer=_pointer([*path, missing]), found="missing", expected="a value (required)"
-        )
-    if kind == "additionalProperties":
+        )]
+    if kind == "additionalProperties":  # one error for all the unknown fields of an object
         allowed = sorted(err.schema.get("properties", {}))
         extra = sorted(set(err.instance) - set(allowed)) if isinstance(err.instance, dict) else []
-        return Problem(
-            pointer=_pointer([*path, extra[0]]) if extra else _pointer(path),
-            found="unknown field" + (f" {extra[0]!r}" if extra else ""),
-            expected="only the fields " + ", ".join(allowed),
-        )
+        expected = "only the fields " + ", ".join(allowed)
+        return [Problem(pointer=_pointer([*path, name]), found=f"unknown field {name!r}",
+                        expected=expected) for name in extra] or [
+            Problem(pointer=_pointer(path), found="unknown field", expected=expected)]
     v = err.validator_value
     templates = {
         "type": "a value of type {v}",
@@ -108,7 +107,7 @@ def _schema_problem(err: ValidationError) -> Problem:
         expected = templates[str(kind)].format(v=v)
     else:
         expected = err.message
-    return Problem(pointer=_pointer(path), found=_show(err.instance), expected=expected)
+    return [Problem(pointer=_pointer(path), found=_show(err.instance), expected=expected)]
 
 
 def _unplain_values(value: Any, path: list[Any]) -> Iterator[Problem]:
@@ -149,7 +148,7 @@ def check_scene_json(raw: Any) -> list[Problem]:
     if _plain_json(raw) and _fast_validator().is_valid(raw):
         return _semantic_problems(raw)
     problems = list(_unplain_values(raw, []))
-    problems += [_schema_problem(e) for e in _validator().iter_errors(raw)]
+    problems += [p for e in _validator().iter_errors(raw) for p in _schema_problems(e)]
     if problems:
         return _dedupe(problems)
     return _semantic_problems(raw)
@@ -185,14 +184,15 @@ def _semantic_problems(raw: dict[str, Any]) -> list[Problem]:
                 )
             )
         previous = max(previous, t)
-        if frame.get("scene_id", raw["scene_id"]) != raw["scene_id"]:
-            problems.append(
-                Problem(
-                    pointer=f"/history/{i}/scene_id",
-                    found=_show(frame["scene_id"]),
-                    expected=f"the scene's own id {raw['scene_id']!r} (or no scene_id)",
+        for name in ("scene_id", "coordinates"):  # a frame is read in the scene's terms
+            if frame.get(name, raw[name]) != raw[name]:
+                problems.append(
+                    Problem(
+                        pointer=f"/history/{i}/{name}",
+                        found=_show(frame[name]),
+                        expected=f"the scene's own {name} {raw[name]!r} (or no {name})",
+                    )
                 )
-            )
     return problems
 
 
@@ -257,7 +257,10 @@ def _frame_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
 
 
 def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[Problem]:
+    """Positions (poses, observations, plans) more than 1 km from the frame's ego vehicle."""
     problems: list[Problem] = []
+    ego = next(a for a in frame["agents"] if a["role"] == "ego")["pose"]
+    origin = (ego["x_m"], ego["y_m"])  # poses are in the ego frame in both coordinate modes
     for i, agent in enumerate(frame["agents"]):
         pose = _pose(agent) if coordinates == "agent" else None
         points: list[tuple[str, tuple[float, float]]] = [
@@ -275,7 +278,7 @@ def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
             if pose is not None and k > 0:
                 with np.errstate(over="ignore", invalid="ignore"):  # huge values: refused below
                     xy = tuple(pose.to_ego(np.array([xy]))[0])
-            dist = math.hypot(*xy)
+            dist = _distance(xy, origin)
             if not dist <= MAX_RANGE_FROM_EGO_M:  # NaN (inf - inf after a transform) too
                 problems.append(
                     Problem(
@@ -285,6 +288,13 @@ def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
                     )
                 )
     return problems
+
+
+def _distance(xy: tuple[float, float], origin: tuple[float, float]) -> float:
+    try:
+        return math.hypot(xy[0] - origin[0], xy[1] - origin[1])
+    except OverflowError:  # an int beyond a double's range (the schema refuses those too)
+        return math.inf
 
 
 def _pose(agent: dict[str, Any]) -> Pose2D:
@@ -299,19 +309,51 @@ def parse_scene(raw: Any) -> Scene:
         raise SceneError(f"the scene is not valid ({len(problems)} problem(s))", problems)
     coordinates = raw["coordinates"]
     history = tuple(_build_frame(f, coordinates) for f in raw.get("history", []))
+    current = _build_frame(raw, coordinates)
+    problems = _compensated_range_problems("", current)
+    for i, frame in enumerate(history):
+        problems += _compensated_range_problems(f"/history/{i}", frame)
+    if problems:
+        raise SceneError(f"the scene is not valid ({len(problems)} problem(s))", problems)
     return Scene(
         scene_id=raw["scene_id"],
         coordinates=coordinates,
-        current=_build_frame(raw, coordinates),
+        current=current,
         history=history,
     )
+
+
+def _compensated_range_problems(base: str, frame: Frame) -> list[Problem]:
+    """Latency compensation moves positions by velocity x age: they must stay within 1 km of
+    the (compensated) ego too; the message time stamp is what to blame."""
+    problems = []
+    ego = frame.ego.pose
+    for i, agent in enumerate(frame.agents):
+        if not agent.latency_s:
+            continue
+        xy = [(agent.pose.x_m, agent.pose.y_m), *((o.x_m, o.y_m) for o in agent.observations),
+              *map(tuple, agent.planned_trajectory.tolist())]
+        far = [d for d in (_distance(p, (ego.x_m, ego.y_m)) for p in xy)
+               if not d <= MAX_RANGE_FROM_EGO_M]  # NaN too
+        if far:
+            problems.append(
+                Problem(
+                    pointer=f"{base}/agents/{i}/timestamp_s",
+                    found=f"a message {agent.latency_s:g} s older than its frame, which moves "
+                    f"positions to {max(far, key=lambda d: (d == d, d)):.6g} m from the ego "
+                    "vehicle (velocity x age)",
+                    expected="a message time whose latency compensation keeps every position "
+                    f"within {MAX_RANGE_FROM_EGO_M:.0f} m of the ego",
+                )
+            )
+    return problems
 
 
 def parse_scene_text(text: str | bytes) -> Scene:
     """Decode JSON text and parse it; malformed JSON is a :class:`SceneError` too."""
     try:
         raw = json.loads(text)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (ValueError, UnicodeDecodeError) as exc:  # ValueError: also ints past 4300 digits
         raise SceneError(
             "the scene is not valid JSON",
             [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON object (UTF-8)")],

@@ -17,7 +17,9 @@ MAX_OBSERVATIONS: Final = 10_000
 MAX_RANGE_FROM_EGO_M: Final = 1000.0
 SCENE_ID_PATTERN: Final = r"^[A-Za-z0-9._:/-]{1,128}$"
 
-_NUMBER: Final = {"type": "number"}
+# JSON allows integers of any size; beyond a double's range they cannot be used as numbers here
+_MAX_NUMBER: Final = 1.7976931348623157e308
+_NUMBER: Final = {"type": "number", "minimum": -_MAX_NUMBER, "maximum": _MAX_NUMBER}
 _VEC2: Final = {"type": "array", "items": _NUMBER, "minItems": 2, "maxItems": 2}
 _ID: Final = {"type": "string", "minLength": 1, "maxLength": 256}
 
@@ -33,9 +35,9 @@ _OBSERVATION: Final = {
         "x_m": _NUMBER,
         "y_m": _NUMBER,
         "z_m": _NUMBER,
-        "length_m": {"type": "number", "minimum": 0},
-        "width_m": {"type": "number", "minimum": 0},
-        "height_m": {"type": "number", "minimum": 0},
+        "length_m": {"type": "number", "minimum": 0, "maximum": _MAX_NUMBER},
+        "width_m": {"type": "number", "minimum": 0, "maximum": _MAX_NUMBER},
+        "height_m": {"type": "number", "minimum": 0, "maximum": _MAX_NUMBER},
         "yaw_rad": _NUMBER,
         "confidence": {"type": "number", "minimum": 0, "maximum": 1},
         "velocity_mps": _VEC2,
@@ -60,9 +62,9 @@ _AGENT: Final = {
         },
         "timestamp_s": _NUMBER,
         "velocity_mps": _VEC2,
-        "sensor_range_m": {"type": "number", "exclusiveMinimum": 0},
+        "sensor_range_m": {"type": "number", "exclusiveMinimum": 0, "maximum": _MAX_NUMBER},
         "planned_trajectory": {"type": "array", "items": _VEC2, "maxItems": 1000},
-        "trajectory_dt_s": {"type": "number", "exclusiveMinimum": 0},
+        "trajectory_dt_s": {"type": "number", "exclusiveMinimum": 0, "maximum": _MAX_NUMBER},
         "observations": {"type": "array", "items": _OBSERVATION},
     },
 }

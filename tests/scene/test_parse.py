@@ -74,6 +74,17 @@ def test_default_box_size_per_class():
             lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", 1500.0),
             "/agents/0/observations/0",
         ),
+        (  # JSON integers have no size limit; beyond a double's range they are refused
+            lambda r: r["agents"][0]["observations"][0].__setitem__("x_m", 10**400),
+            "/agents/0/observations/0/x_m",
+        ),
+        (lambda r: r["agents"][1].__setitem__("sensor_range_m", -(10**400)),
+         "/agents/1/sensor_range_m"),
+        (
+            lambda r: r.__setitem__("history", [{"timestamp_s": 11.0, "coordinates": "agent",
+                                                 "agents": r["agents"]}]),
+            "/history/0/coordinates",
+        ),
         (
             lambda r: r.__setitem__("history", [{"timestamp_s": 99.0, "agents": r["agents"]}]),
             "/history/0/timestamp_s",
@@ -93,7 +104,30 @@ def test_invalid_scenes_name_the_field(example, mutate, pointer):
 def test_every_problem_is_listed(example):
     example["agents"][0]["observations"][0]["confidence"] = 2
     example["agents"][1]["pose"]["x_m"] = "far"
-    assert pointers(example) == {"/agents/0/observations/0/confidence", "/agents/1/pose/x_m"}
+    example["colour"] = example["size"] = "x"  # two unknown fields of one object: both named
+    assert pointers(example) == {"/agents/0/observations/0/confidence", "/agents/1/pose/x_m",
+                                 "/colour", "/size"}
+
+
+def test_the_1_km_range_is_measured_from_the_ego():
+    # a history frame: the ego was 999 m back along x in the current ego frame
+    ego = agent("e", "ego", x=999.0, observations=[obs("near", 1500.0, 0.0)])
+    parse_scene(scene([ego]))
+    ego["observations"].append(obs("far", -999.0, 0.0))
+    assert pointers(scene([ego])) == {"/agents/0/observations/1"}
+
+
+def test_latency_compensation_that_leaves_the_range_blames_the_message_time():
+    partner = agent("p", x=10.0, timestamp_s=9.0, velocity_mps=[5.0, 0.0],
+                    observations=[obs("p/1", 20.0, 0.0, velocity_mps=[5.0, 0.0])])
+    moved = parse_scene(scene([agent("e", "ego"), partner]))  # 1 s old: moved 5 m
+    assert moved.agents[1].observations[0].x_m == pytest.approx(25.0)
+    partner["timestamp_s"] = -1.7e9  # epoch seconds against a frame at 10 s
+    with pytest.raises(SceneError) as err:
+        parse_scene(scene([agent("e", "ego"), partner]))
+    (problem,) = err.value.problems
+    assert problem.pointer == "/agents/1/timestamp_s"
+    assert "older than its frame" in problem.found and "1000 m" in problem.expected
 
 
 def test_too_many_observations():
