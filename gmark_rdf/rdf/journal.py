@@ -268,8 +268,10 @@ class JournaledStore(OxigraphStore):
             start = self._append(_frame(_UPDATE, update.encode()))
             try:
                 self.store.update(update)
-            except BaseException:
+            except BaseException as exc:
                 os.ftruncate(self._fd, start)  # the store did not take it
+                if isinstance(exc, RuntimeError):  # fails on the data: DROP of a missing graph, …
+                    raise QueryError(f"the update failed on the data: {exc}") from exc
                 raise
 
     def flush(self) -> None:

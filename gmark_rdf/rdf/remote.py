@@ -25,6 +25,7 @@ import pyoxigraph as ox
 from gmark_rdf.errors import QueryError, QueryLimitError, StoreUnavailableError
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import SceneText
+from gmark_rdf.rdf.sparql import invalid_query
 from gmark_rdf.rdf.store import RawResult, Row, checked_graph, select_rows
 
 _NT = "application/n-triples"
@@ -55,7 +56,8 @@ class RemoteStore:
         self.client = client or httpx.Client(timeout=httpx.Timeout(timeout_s), trust_env=False)
 
     # -- transport
-    def _request(self, method: str, url: str, *, query: bool = False, **kw: Any) -> httpx.Response:
+    def _request(self, method: str, url: str, *, query: bool = False, update: bool = False,
+                 **kw: Any) -> httpx.Response:
         try:
             resp = self.client.request(method, url, **kw)
         except httpx.TimeoutException as exc:
@@ -69,6 +71,8 @@ class RemoteStore:
                 f"the store at {self.base_url} cannot be reached ({type(exc).__name__}); "
                 "retry later"
             ) from exc
+        if resp.status_code == 500 and update:  # Oxigraph: an update that fails on the data
+            raise QueryError(f"the update failed on the data: {resp.text[:500]}")
         if resp.status_code >= 500 or resp.status_code in (408, 429):
             raise StoreUnavailableError(
                 f"the store at {self.base_url} answered {resp.status_code}; retry later"
@@ -237,6 +241,7 @@ class RemoteStore:
             "POST",
             self._update_url,
             query=True,
+            update=True,
             content=update.encode(),
             headers={"Content-Type": "application/sparql-update"},
         )
@@ -265,5 +270,5 @@ def _is_graph_query(query: str) -> bool:
     try:
         result = ox.Store().query(query)
     except SyntaxError as exc:
-        raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
+        raise invalid_query(exc, query) from exc
     return isinstance(result, ox.QueryTriples)

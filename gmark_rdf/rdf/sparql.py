@@ -47,6 +47,18 @@ def with_values(query: str, var: str, nodes: Iterable[ox.NamedNode]) -> str:
     return f"{query}\nVALUES ?{var} {{ {terms} }}\n"
 
 
+_UPDATE_START: Final = re.compile(
+    r"^\s*(?:(?:PREFIX\s+\S*:\s*<[^>]*>|BASE\s+<[^>]*>|#[^\n]*)\s*)*"
+    r"(INSERT|DELETE|DROP|CLEAR|LOAD|CREATE|ADD|MOVE|COPY|WITH)\b", re.IGNORECASE)
+
+
+def invalid_query(exc: SyntaxError, text: str) -> QueryError:
+    """The error for query text pyoxigraph cannot parse; says where an update belongs."""
+    hint = ("; it is an update: send it as application/sparql-update or a form's update= "
+            "field" if _UPDATE_START.match(text) else "")
+    return QueryError(f"the query is not valid SPARQL: {exc}{hint}")
+
+
 def check_user_query(text: str) -> None:
     """Refuse queries that would reach outside the store (SERVICE, LOAD) or do not parse."""
     bare = _STRINGS_AND_COMMENTS.sub(" ", text)

@@ -19,6 +19,7 @@ import pyoxigraph as ox
 from gmark_rdf.errors import QueryError
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import SceneText
+from gmark_rdf.rdf.sparql import invalid_query
 
 FORMATS: Final[dict[str, ox.RdfFormat]] = {
     "ttl": ox.RdfFormat.TURTLE,
@@ -91,7 +92,7 @@ def select_rows(
     try:
         result = store.query(query, substitutions=subs)
     except SyntaxError as exc:
-        raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
+        raise invalid_query(exc, query) from exc
     if not isinstance(result, ox.QuerySolutions):
         raise QueryError("select() runs SELECT queries only")
     names = [v.value for v in result.variables]
@@ -181,7 +182,7 @@ class OxigraphStore:
         try:
             return self.store.query(query)
         except SyntaxError as exc:
-            raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
+            raise invalid_query(exc, query) from exc
 
     def update_raw(self, update: str) -> None:
         """Run a SPARQL Update (one transaction), flushed to disk before returning."""
@@ -189,6 +190,8 @@ class OxigraphStore:
             self.store.update(update)
         except SyntaxError as exc:
             raise QueryError(f"the update is not valid SPARQL: {exc}") from exc
+        except RuntimeError as exc:  # fails on the data: DROP of a missing graph, …
+            raise QueryError(f"the update failed on the data: {exc}") from exc
         if self.path is not None and self.flush_each_write:
             self.store.flush()
 

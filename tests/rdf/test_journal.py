@@ -173,7 +173,7 @@ def test_a_second_writer_is_refused_but_a_reader_sees_the_data(tmp_path):
 
 @pytest.mark.parametrize(("update", "error"), [
     ("INSERT DATA { this is not sparql", QueryError),  # refused before journaling
-    ("DROP GRAPH <urn:missing>", RuntimeError),  # fails on the data: rolled back
+    ("DROP GRAPH <urn:missing>", QueryError),  # fails on the data: rolled back, 400
 ])
 def test_a_failed_update_leaves_nothing_in_the_journal(tmp_path, update, error):
     s = JournaledStore(tmp_path)
