@@ -86,16 +86,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def read_json(path: str) -> Any:
+    """Decode a JSON file (``-``: stdin). Bytes go to ``json.loads`` as they are: it takes
+    UTF-8/16/32 and ignores a UTF-8 byte order mark, as the HTTP API does."""
     try:
-        text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
+        data = sys.stdin.buffer.read() if path == "-" else Path(path).read_bytes()
     except OSError as exc:
         raise InputError(
             f"cannot read {path}: {exc.strerror}",
             [Problem(pointer="/", found=path, expected="a readable file")],
         ) from exc
     try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
+        return json.loads(data)
+    except ValueError as exc:  # bad JSON or text encoding, ints past Python's 4300 digits
         raise InputError(
             f"{path} is not valid JSON",
             [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON document")],
@@ -225,7 +227,13 @@ def parse_binding(text: str) -> tuple[str, Any]:
             ],
         )
     if value.startswith("<") and value.endswith(">"):
-        return name, ox.NamedNode(value[1:-1])
+        try:
+            return name, ox.NamedNode(value[1:-1])
+        except ValueError as exc:
+            raise InputError(
+                f"bad binding {text!r}: {exc}",
+                [Problem(pointer="/bind", found=repr(text), expected="NAME=<absolute IRI>")],
+            ) from exc
     if value in ("true", "false"):
         return name, ox.Literal(
             value, datatype=ox.NamedNode("http://www.w3.org/2001/XMLSchema#boolean")
@@ -245,9 +253,15 @@ def cmd_query(args: argparse.Namespace) -> int:
 
     from gmark_rdf.errors import QueryError
     from gmark_rdf.rdf.journal import open_store_folder
-    from gmark_rdf.rdf.sparql import check_user_query
+    from gmark_rdf.rdf.sparql import check_user_query, invalid_query
 
-    text = Path(args.query).read_text(encoding="utf-8")
+    try:
+        text = Path(args.query).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(
+            f"cannot read {args.query}: {getattr(exc, 'strerror', None) or exc}",
+            [Problem(pointer="/", found=args.query, expected="a readable UTF-8 SPARQL file")],
+        ) from exc
     check_user_query(text)
     bindings = dict(parse_binding(b) for b in args.bind)
     try:
@@ -257,7 +271,9 @@ def cmd_query(args: argparse.Namespace) -> int:
     try:
         result = store.query(text, substitutions={ox.Variable(k): v for k, v in bindings.items()})
     except SyntaxError as exc:
-        raise QueryError(f"the query is not valid SPARQL: {exc}") from exc
+        raise invalid_query(exc, text) from exc
+    except RuntimeError as exc:  # e.g. --bind of a variable the query does not project
+        raise QueryError(f"the query cannot run: {exc}") from exc
     if isinstance(result, ox.QueryTriples):
         sys.stdout.write((ox.serialize(result, format=ox.RdfFormat.TURTLE) or b"").decode())
         return 0
@@ -339,5 +355,10 @@ def cmd_schema(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from gmark_rdf.demo import run_demo
 
-    _print(run_demo(seed=args.seed, agents=args.agents, out_dir=Path(args.out)))
+    try:
+        _print(run_demo(seed=args.seed, agents=args.agents, out_dir=Path(args.out)))
+    except ValueError as exc:  # parameters the simulator cannot satisfy (e.g. --agents 0)
+        raise InputError(f"cannot run the demo: {exc}", [Problem(
+            pointer="/", found=f"--agents {args.agents}",
+            expected=f"parameters the simulator can satisfy ({exc})")]) from exc
     return 0

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("serve", help="run the HTTP API (POST /kg, /sparql, answers, traces)")
     p.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=None, help="port (default 8000)")
+    p.add_argument("--port", type=_port, default=None, help="port, 1-65535 (default 8000)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--data", metavar="DIR", help="embedded on-disk store folder (default)")
     p.add_argument("--store-engine", choices=("auto", "journal", "rocksdb"), default=None,
@@ -22,6 +23,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--env-file", help="read GMARK_* settings from this file too")
     p.add_argument("--log-level", default="warning")
     p.set_defaults(handler=cmd_serve)
+
+
+def _port(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port (1-65535)")
+    return int(text)
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -41,6 +48,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         overrides["store_url"] = args.store_url
     if args.store_engine:
         overrides["store_engine"] = args.store_engine
+    if args.env_file and not Path(args.env_file).is_file():
+        raise ConfigError(f"--env-file {args.env_file}: no such file")
     try:
         settings = Settings(_env_file=args.env_file, **overrides)  # type: ignore[call-arg]
     except ValidationError as exc:
@@ -49,5 +58,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise ConfigError(f"invalid setting(s): {bad}") from None
     store = open_store(settings)  # before uvicorn: a bad folder is a clear error, not a traceback
     uvicorn.run(create_app(settings, store), host=args.host or "127.0.0.1",
-                port=args.port or 8000, log_level=args.log_level, access_log=False)
+                port=8000 if args.port is None else args.port, log_level=args.log_level,
+                access_log=False)
     return 0

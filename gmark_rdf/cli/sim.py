@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gmark_rdf.errors import InputError
+from gmark_rdf.errors import InputError, Problem
 from gmark_rdf.scene.adapters.real_kit import (
     default_real_dir,
     iter_real_frames,
@@ -145,9 +145,14 @@ def run_plot(args: argparse.Namespace) -> int:
 
 
 def run_synth(args: argparse.Namespace) -> int:
-    scene = synth_scene(
-        agents=args.agents, seed=args.seed, history=args.history, profile=args.profile
-    )
+    try:
+        scene = synth_scene(
+            agents=args.agents, seed=args.seed, history=args.history, profile=args.profile
+        )
+    except ValueError as exc:  # parameters the simulator cannot satisfy
+        raise InputError(f"cannot synthesize this scene: {exc}", [Problem(
+            pointer="/", found=f"--agents {args.agents} --history {args.history}",
+            expected=f"parameters the simulator can satisfy ({exc})")]) from exc
     _write(json.dumps(scene, indent=1) + "\n", args.output)
     return 0
 

@@ -70,6 +70,33 @@ def test_not_json_is_a_clear_error(tmp_path, capsys):
     p.write_text("{not json")
     code, _, stderr = run(capsys, "build", str(p))
     assert code == 2 and "not valid JSON" in stderr
+    p.write_text('{"x": 1' + "0" * 5000 + "}")  # past Python's 4300-digit limit
+    code, _, stderr = run(capsys, "build", str(p))
+    assert code == 2 and "not valid JSON" in stderr
+    p.write_bytes(b"\xff\xfe\xfa")  # not text
+    code, _, stderr = run(capsys, "build", str(p))
+    assert code == 2 and "not valid JSON" in stderr
+
+
+def test_a_utf8_byte_order_mark_is_ignored_as_over_http(tmp_path, capsys):
+    p = tmp_path / "bom.json"
+    p.write_bytes(b"\xef\xbb\xbf" + json.dumps(random_scene(2)).encode())
+    assert run(capsys, "build", str(p))[0] == 0
+
+
+@pytest.mark.parametrize("argv", [["synth", "--agents", "0"], ["synth", "--agents", "64"],
+                                  ["demo", "--agents", "0"]])
+def test_simulator_parameters_it_cannot_satisfy_are_input_errors(tmp_path, capsys, argv):
+    code, _, stderr = run(capsys, *argv, *(["--out", str(tmp_path)] if argv[0] == "demo" else []))
+    assert code == 2 and "--agents" in json.loads(stderr)["problems"][0]["found"]
+
+
+def test_serve_refuses_a_port_out_of_range_and_a_missing_env_file(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["serve", "--memory", "--port", "99999"])
+    assert exit_.value.code == 2 and "not a TCP port" in capsys.readouterr().err
+    code, _, stderr = run(capsys, "serve", "--memory", "--env-file", "/nonexistent/x.env")
+    assert code == 1 and "no such file" in stderr
 
 
 def test_query_a_store_with_typed_bindings(tmp_path, capsys):
@@ -96,6 +123,16 @@ def test_query_a_store_with_typed_bindings(tmp_path, capsys):
     q.write_text("SELECT * WHERE { SERVICE <http://example.org/sparql> { ?s ?p ?o } }")
     code, _, stderr = run(capsys, "query", str(q), "--store", str(store))
     assert code == 2 and "SERVICE" in stderr
+    q.write_text("SELECT ?g WHERE { GRAPH ?g { ?s ?p ?o } } LIMIT 1")
+    for bad, says in [(["--bind", "g=<not an iri>"], "bad binding"),
+                      (["--bind", "nosuchvar=3"], "cannot run"),
+                      ([], "update")]:
+        if not bad:
+            q.write_text("DROP ALL")
+        code, _, stderr = run(capsys, "query", str(q), "--store", str(store), *bad)
+        assert code == 2 and says in stderr, stderr
+    code, _, stderr = run(capsys, "query", str(tmp_path / "missing.rq"), "--store", str(store))
+    assert code == 2 and "cannot read" in stderr
 
 
 def test_answer_all_tasks_both_engines_agree(tmp_path, capsys):
