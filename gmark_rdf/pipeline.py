@@ -14,7 +14,7 @@ import pyoxigraph as ox
 from gmark_rdf.kg import EnrichedKG, KGConfig, build_kg_timed
 from gmark_rdf.rdf.materialize import SceneText, text_quads, to_text
 from gmark_rdf.rdf.shacl import Level, ValidationReport, validate_text
-from gmark_rdf.scene import Scene, parse_scene
+from gmark_rdf.scene import Scene, parse_scene, parse_scene_text
 
 
 @dataclass(frozen=True, kw_only=True)  # no slots: quads is a cached_property
@@ -45,10 +45,16 @@ class SceneGraph:
 
 
 def build_scene_graph(raw: Any, cfg: KGConfig | None = None) -> SceneGraph:
-    """Parse (raw JSON or a :class:`Scene`), build the KG and materialize it, timing each stage."""
+    """Parse (decoded JSON, JSON text or a :class:`Scene`), build the KG and materialize it,
+    timing each stage."""
     cfg = cfg or KGConfig()
     t0 = time.perf_counter()
-    scene = raw if isinstance(raw, Scene) else parse_scene(raw)
+    if isinstance(raw, Scene):
+        scene = raw
+    elif isinstance(raw, bytes | str):
+        scene = parse_scene_text(raw)
+    else:
+        scene = parse_scene(raw)
     t1 = time.perf_counter()
     kg, stages = build_kg_timed(scene, cfg)
     t2 = time.perf_counter()

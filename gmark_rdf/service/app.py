@@ -65,7 +65,6 @@ def create_app(settings: Settings | None = None, store: SceneStore | None = None
             store.close()
 
     app = FastAPI(title="gmark-rdf", version="0.1.0", lifespan=lifespan,
-                  max_body_size=settings.max_body_bytes,
                   description="Provenance-aware cooperative knowledge graphs for connected "
                               "vehicles: scene graphs, SHACL validation, SPARQL, answers, traces.")
     app.state.settings = settings
@@ -74,6 +73,7 @@ def create_app(settings: Settings | None = None, store: SceneStore | None = None
     for module in (routes_kg, routes_sparql, routes_ops):
         app.include_router(module.router)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
+    app.add_middleware(problems.BodyLimit, max_bytes=settings.max_body_bytes)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["GET", "POST", "DELETE"], allow_headers=["*"])

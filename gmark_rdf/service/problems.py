@@ -8,6 +8,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from gmark_rdf.errors import (
     ConfigError,
@@ -59,6 +60,40 @@ def error_response(exc: GmarkError, retry_after_s: int) -> JSONResponse:
         extra["validation"] = exc.report
     headers = {"Retry-After": str(retry_after_s)} if status == 503 else None
     return problem(status, slug, title, str(exc), headers, **extra)
+
+
+class BodyLimit:
+    """Refuse request bodies over ``max_bytes`` with a 413 problem document: at once for a
+    declared Content-Length, while reading for a chunked body (Starlette's own limiter answers
+    the first case in plain text, before any handler)."""
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app, self.max_bytes = app, max_bytes
+
+    def _too_large(self, size: str) -> StarletteHTTPException:
+        return StarletteHTTPException(
+            413, f"the request body has {size} bytes; at most {self.max_bytes} are accepted")
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope["headers"]).get(b"content-length", b"").decode("latin-1")
+        if declared.isdigit() and int(declared) > self.max_bytes:
+            exc = self._too_large(declared)
+            await problem(413, "http-413", _HTTP_TITLES[413], str(exc.detail))(scope, receive, send)
+            return
+        seen = 0
+
+        async def counted() -> Message:
+            nonlocal seen
+            message = await receive()
+            seen += len(message.get("body", b""))
+            if seen > self.max_bytes:
+                raise self._too_large(f"more than {self.max_bytes}")
+            return message
+
+        await self.app(scope, counted, send)
 
 
 def install(app: FastAPI, retry_after_s: int) -> None:

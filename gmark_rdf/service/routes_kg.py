@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 from urllib.parse import quote
 
-from fastapi import APIRouter, Body, Query, Response
+from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse
 
 from gmark_rdf.service.deps import AcceptHeader, ServiceDep, SettingsDep
@@ -22,21 +22,43 @@ from gmark_rdf.service.schemas import (
 )
 
 router = APIRouter(tags=["kg"], responses=PROBLEM_RESPONSES)
-SceneBody = Annotated[dict[str, Any], Body(description="scene JSON, version 1 (SCENE_FORMAT.md)")]
 _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
 
 
 @router.post("/kg", status_code=201, response_model=IngestOut,
-             openapi_extra={"requestBody": scene_body_schema()})
-async def post_scene(scene: SceneBody, service: ServiceDep, settings: SettingsDep,
+             openapi_extra={"requestBody": scene_body_schema()},
+             responses={415: {"description": "the body is not sent as application/json"}})
+async def post_scene(request: Request, service: ServiceDep, settings: SettingsDep,
                validate: bool | None = None, answers: str | None = None,
                asker: str | None = None) -> JSONResponse:
-    """Build, validate (core shapes unless ``validate=false``), store durably, answer."""
+    """Build, validate (core shapes unless ``validate=false``), store durably, answer.
+
+    The body is read as it is and decoded in the ingest worker, with the scene contract's
+    problem list for JSON that does not parse (FastAPI's own body parsing answered that with
+    a bare 400 and decoded the JSON in the server process)."""
+    kind = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+    if kind != "application/json" and not kind.endswith("+json"):
+        raise HTTPException(415, f"send the scene as application/json, not {kind!r} (curl: "
+                                 "-H 'Content-Type: application/json' --data-binary @scene.json)")
     opts = IngestOptions(validate=settings.validate_default if validate is None else validate,
                          level=settings.validation_level, tasks=parse_tasks(answers), asker=asker)
-    out = await service.ingest_async(scene, opts)
-    location = "/kg/" + quote(out["scene_id"], safe="/:")
-    return JSONResponse(out, status_code=201, headers={"Location": location})
+    out = await service.ingest_async(await request.body(), opts)
+    return JSONResponse(out, status_code=201, headers={"Location": scene_path(out["scene_id"])})
+
+
+def scene_path(scene_id: str) -> str:
+    """``/kg/<id>``, segments percent-encoded; ``.`` and ``..`` as ``%2E`` (clients would
+    resolve them away)."""
+    return "/kg/" + "/".join(quote(part, safe=":") if part.strip(".") else "%2E" * len(part)
+                             for part in scene_id.split("/"))
+
+
+def _shadowed(service: ServiceDep, scene_id: str, rest: str) -> str | None:
+    """The scene id a sub-resource path spells when no scene ``scene_id`` is stored but the
+    whole path is a stored scene's id (ids may contain ``/validation``, ``/answers/q1``, …)."""
+    full = f"{scene_id}/{rest}"
+    has = service.store.has_scene
+    return full if has(full) and not has(scene_id) else None
 
 
 @router.get("/kg", response_model=SceneListOut)
@@ -52,6 +74,8 @@ def get_validation(scene_id: str, service: ServiceDep, settings: SettingsDep,
                    accept: AcceptHeader = None,
                    level: Literal["core", "full"] | None = None) -> Response:
     """The SHACL report of a stored scene: JSON summary, or the report graph as Turtle."""
+    if (full := _shadowed(service, scene_id, "validation")) is not None:
+        return get_scene(full, service, accept)
     fmt = require(accept, {"application/json": "json", "text/turtle": "ttl"})
     report = service.validate(scene_id, level or settings.validation_level)
     if fmt == "ttl":
@@ -60,15 +84,20 @@ def get_validation(scene_id: str, service: ServiceDep, settings: SettingsDep,
 
 
 @router.get("/kg/{scene_id:path}/answers/{task}", response_model=AnswerOut)
-def get_answer(scene_id: str, task: str, service: ServiceDep,
-               asker: str | None = None) -> dict[str, Any]:
+def get_answer(scene_id: str, task: str, service: ServiceDep, accept: AcceptHeader = None,
+               asker: str | None = None) -> Any:
     """Answer Q1–Q4 for ``asker`` (default: the ego): sentence plus traceable objects."""
+    if (full := _shadowed(service, scene_id, f"answers/{task}")) is not None:
+        return get_scene(full, service, accept)
     return service.answer(scene_id, task, asker)
 
 
 @router.get("/kg/{scene_id:path}/hypotheses/{hyp_id}", response_model=TraceOut)
-def get_hypothesis(scene_id: str, hyp_id: str, service: ServiceDep) -> dict[str, Any]:
+def get_hypothesis(scene_id: str, hyp_id: str, service: ServiceDep,
+                   accept: AcceptHeader = None) -> Any:
     """Provenance trace: supporting observations and agents, visibility per agent, scores."""
+    if (full := _shadowed(service, scene_id, f"hypotheses/{hyp_id}")) is not None:
+        return get_scene(full, service, accept)
     return service.trace(scene_id, hyp_id)
 
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from collections.abc import Iterable
+from typing import Annotated, Any, Final
 from urllib.parse import parse_qs
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
@@ -27,10 +28,25 @@ async def _answer(runner: QueryRunner, text: str, accept: str | None) -> Respons
     return Response(out.body, media_type=out.media_type)
 
 
+_DATASET_PARAMS: Final = ("default-graph-uri", "named-graph-uri", "using-graph-uri",
+                          "using-named-graph-uri")
+
+
+def _refuse_dataset_params(*params: Iterable[str]) -> None:
+    """The protocol's dataset parameters are not supported: refused, never silently ignored."""
+    given = sorted({k for names in params for k in names if k in _DATASET_PARAMS})
+    if given:
+        raise HTTPException(400, f"{', '.join(given)} is not supported: every scene graph is a "
+                                 "named graph of the dataset; name graphs in the query (GRAPH "
+                                 "<...>, FROM, FROM NAMED) instead")
+
+
 @router.get("/sparql", response_class=Response, responses={200: {"content": _RESULTS}})
-async def sparql_get(runner: RunnerDep, query: Annotated[str, Query(min_length=1)],
+async def sparql_get(request: Request, runner: RunnerDep,
+                     query: Annotated[str, Query(min_length=1)],
                      accept: AcceptHeader = None) -> Response:
     """Run a read-only query over every scene graph (each a named graph)."""
+    _refuse_dataset_params(request.query_params.keys())
     return await _answer(runner, query, accept)
 
 
@@ -43,8 +59,10 @@ async def sparql_post(request: Request, runner: RunnerDep, settings: SettingsDep
     """Query (``application/sparql-query`` or form ``query=``) or update (token required)."""
     media = (content_type or "").split(";")[0].strip().lower()
     body = (await request.body()).decode("utf-8", errors="replace")
+    _refuse_dataset_params(request.query_params.keys())
     if media == "application/x-www-form-urlencoded":
         form = parse_qs(body, keep_blank_values=True)
+        _refuse_dataset_params(form.keys())
         if "update" in form:
             media, body = "application/sparql-update", form["update"][0]
         elif "query" in form:

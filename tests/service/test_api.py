@@ -88,6 +88,27 @@ def test_bad_scene_is_422_with_problems_and_not_stored(client: TestClient) -> No
 def test_not_json_is_422_problem(client: TestClient) -> None:
     r = client.post("/kg", content=b"{not json", headers={"Content-Type": "application/json"})
     assert r.status_code == 422 and r.headers["content-type"].startswith(PROBLEM)
+    assert r.json()["problems"][0]["pointer"] == "/"
+    # an integer past Python's 4300-digit limit, and one past a double's range: named problems
+    huge = json.dumps(make_scene("h")).replace('"x_m": ', '"x_m": 1' + "0" * 5000 + ", \"z\": ", 1)
+    r = client.post("/kg", content=huge, headers={"Content-Type": "application/json"})
+    assert r.status_code == 422 and "invalid JSON" in r.json()["problems"][0]["found"]
+    raw = make_scene("h")
+    raw["agents"][0]["observations"][0]["x_m"] = 10**400
+    r = client.post("/kg", content=json.dumps(raw), headers={"Content-Type": "application/json"})
+    assert r.status_code == 422
+    assert r.json()["problems"][0]["pointer"] == "/agents/0/observations/0/x_m"
+    assert client.get("/kg").json()["total"] == 0
+
+
+def test_the_body_must_be_sent_as_json_and_may_start_with_a_bom(client: TestClient) -> None:
+    body = json.dumps(make_scene("bom")).encode()
+    r = client.post("/kg", content=body, headers={"Content-Type": "text/plain"})
+    assert r.status_code == 415 and r.headers["content-type"].startswith(PROBLEM)
+    assert "application/json" in r.json()["detail"]
+    r = client.post("/kg", content=b"\xef\xbb\xbf" + body,
+                    headers={"Content-Type": "application/json; charset=utf-8"})
+    assert r.status_code == 201, r.text
 
 
 @pytest.mark.parametrize(("accept", "fmt", "media"), [
@@ -151,6 +172,31 @@ def test_validation_report_sees_a_broken_graph(client: TestClient) -> None:
     report = client.get("/kg/v/validation").json()
     assert report["conforms"] is False
     assert any(v["focus"] == obs for v in report["violations"])
+
+
+def test_sparql_dataset_parameters_are_refused_and_updates_sent_as_queries_explained(
+        client: TestClient) -> None:
+    q = "SELECT * WHERE { GRAPH ?g { ?s ?p ?o } } LIMIT 1"
+    for params in ({"query": q, "default-graph-uri": "urn:a"},
+                   {"query": q, "named-graph-uri": "urn:a"}):
+        r = client.get("/sparql", params=params)
+        assert r.status_code == 400 and "not supported" in r.json()["detail"], r.text
+    r = client.post("/sparql", data={"query": q, "named-graph-uri": "urn:a"})
+    assert r.status_code == 400 and "named-graph-uri" in r.json()["detail"]
+    r = client.get("/sparql", params={"query": "DROP ALL"})
+    assert r.status_code == 400 and "application/sparql-update" in r.json()["detail"]
+
+
+def test_an_update_that_fails_on_the_data_is_400_and_changes_nothing(client: TestClient) -> None:
+    post(client, make_scene("u", objects=3))
+    before = client.get("/kg/u", headers={"Accept": "application/n-triples"}).text
+    g = iri.scene_graph_iri("u")
+    update = f"DROP GRAPH <{g}> ; CLEAR GRAPH <urn:no-such-graph>"
+    r = client.post("/sparql", content=update, headers={
+        "Content-Type": "application/sparql-update", "Authorization": "Bearer s3cret"})
+    assert r.status_code == 400 and r.json()["type"].endswith("/query-refused"), r.text
+    assert "does not exist" in r.json()["detail"]
+    assert client.get("/kg/u", headers={"Accept": "application/n-triples"}).text == before
 
 
 @pytest.mark.parametrize("task", ["q1", "q2", "q3", "q4"])
@@ -320,10 +366,28 @@ def test_time_limit_cuts_off_and_others_are_served(make_client: Any) -> None:
     assert c.get("/healthz").json()["status"] == "ok"
 
 
+def test_scene_ids_that_spell_a_sub_resource_or_dots_stay_reachable(client: TestClient) -> None:
+    for sid in ("a/b/validation", "a/b/answers/q1", "a/hypotheses/h0", "..", "x/./y"):
+        r = client.post("/kg", json=make_scene(sid, objects=2))
+        assert r.status_code == 201, r.text
+        location = r.headers["location"]
+        assert ".." not in location.split("/") and "." not in location.split("/")
+        got = client.get(location, headers={"Accept": "application/n-triples"})
+        assert got.status_code == 200, (sid, location, got.text)
+        assert iri.scene_graph_iri(sid) in got.text
+    post(client, make_scene("a/b", objects=2))  # both exist: the sub-resource wins
+    assert client.get("/kg/a/b/validation").json()["conforms"] is True
+
+
 def test_body_cap_413(make_client: Any) -> None:
     c = make_client(max_body_bytes=4096)
     r = c.post("/kg", json=make_scene("big", objects=60))
-    assert r.status_code == 413
+    assert r.status_code == 413 and r.headers["content-type"].startswith(PROBLEM)
+    body = json.dumps(make_scene("big", objects=60)).encode()
+    r = c.post("/kg", content=(body[k:k + 1000] for k in range(0, len(body), 1000)),
+               headers={"Content-Type": "application/json"})  # chunked: no Content-Length
+    assert r.status_code == 413 and r.headers["content-type"].startswith(PROBLEM)
+    assert c.get("/kg").json()["total"] == 0
 
 
 def test_health_and_metrics(client: TestClient, backend: str) -> None:
