@@ -56,5 +56,10 @@ class StoreUnavailableError(GmarkError):
     """The triple store cannot be reached now; retry later. Nothing was lost."""
 
 
+class StoredGraphError(GmarkError):
+    """A stored scene graph does not follow the gmark model (e.g. a SPARQL update changed it),
+    so it cannot be answered from; its validation report says what is wrong."""
+
+
 class ConfigError(GmarkError):
     """A configuration value is out of its accepted range."""

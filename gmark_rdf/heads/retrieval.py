@@ -15,7 +15,7 @@ from urllib.parse import unquote
 
 import pyoxigraph as ox
 
-from gmark_rdf.errors import InputError, NotFoundError, Problem
+from gmark_rdf.errors import InputError, NotFoundError, Problem, StoredGraphError
 from gmark_rdf.kg.model import VISIBILITY_NAMES, EnrichedKG, Visibility
 from gmark_rdf.qa.text import answer_nq1, answer_nq2, answer_nq3, answer_nq4
 from gmark_rdf.rdf import iri
@@ -323,10 +323,16 @@ def answer_all_from_store(
     support = _support(store, graph, found)
     answers = []
     for task in checked:
-        objects = tuple(
-            _store_object(r["o"] if task == "q2" else r["h"], r, support)
-            for r in rows_by_task[task]
-        )
+        try:
+            objects = tuple(
+                _store_object(r["o"] if task == "q2" else r["h"], r, support)
+                for r in rows_by_task[task]
+            )
+        except (ValueError, KeyError) as exc:  # a literal or term the model does not allow
+            raise StoredGraphError(
+                f"the stored graph of scene {scene_id!r} does not follow the gmark model "
+                f"({type(exc).__name__}: {exc}); GET /kg/{scene_id}/validation says what "
+                "is wrong") from exc
         answers.append(
             Answer(
                 task=task,
@@ -377,6 +383,9 @@ def _check_asker(
         "?scene <https://w3id.org/gmark/ns#hasAgent> ?a } }",
         {"scene": graph},
     )
+    if not known:
+        raise NotFoundError(f"scene {scene_id!r} has no CAVs in the store: its graph is not a "
+                            "gmark scene graph")
     if all(r["a"] != asker for r in known):
         ids = sorted(unquote(r["a"].value.rsplit("/", 1)[-1]) for r in known)
         raise InputError(

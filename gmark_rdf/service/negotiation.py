@@ -19,12 +19,14 @@ class NotAcceptableError(GmarkError):
     """None of the media types the client accepts can be produced (HTTP 406)."""
 
 
-def accept_problem(is_graph: bool) -> str:
-    from gmark_rdf.service.userquery import GRAPH_TYPES, SOLUTION_TYPES
+def accept_problem(kind: str) -> str:
+    """Why a query's result (``graph``, ``solutions`` or ``boolean``) cannot be sent (406)."""
+    from gmark_rdf.service.userquery import BOOLEAN_TYPES, GRAPH_TYPES, SOLUTION_TYPES
 
-    offered = GRAPH_TYPES if is_graph else SOLUTION_TYPES
-    kind = "graph" if is_graph else "solutions"
-    return f"this query returns {kind}; acceptable media types: {', '.join(offered)}"
+    by_kind: dict[str, Mapping[str, object]] = {
+        "graph": GRAPH_TYPES, "solutions": SOLUTION_TYPES, "boolean": BOOLEAN_TYPES}
+    what = "a boolean" if kind == "boolean" else kind
+    return f"this query returns {what}; acceptable media types: {', '.join(by_kind[kind])}"
 
 
 def _parse(accept: str) -> list[tuple[str, float, int]]:

@@ -18,6 +18,7 @@ from gmark_rdf.errors import (
     QueryError,
     QueryLimitError,
     SceneError,
+    StoredGraphError,
     StoreUnavailableError,
 )
 from gmark_rdf.service.negotiation import NotAcceptableError
@@ -36,6 +37,7 @@ _TABLE: Final[tuple[tuple[type[GmarkError], int, str, str], ...]] = (
     (NotAcceptableError, 406, "not-acceptable", "Not acceptable"),
     (QueryLimitError, 422, "query-limit", "Query cut off by a limit"),
     (StoreUnavailableError, 503, "store-unavailable", "Store unavailable"),
+    (StoredGraphError, 409, "stored-graph-invalid", "Stored scene graph breaks the model"),
     (ConfigError, 500, "config", "Configuration error"),
     (GmarkError, 500, "internal", "Internal error"),
 )

@@ -11,7 +11,12 @@ from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from gmark_rdf.service.deps import AcceptHeader, RunnerDep, SettingsDep, check_update_allowed
 from gmark_rdf.service.negotiation import negotiate
 from gmark_rdf.service.schemas import PROBLEM_RESPONSES
-from gmark_rdf.service.userquery import GRAPH_TYPES, SOLUTION_TYPES, QueryRunner
+from gmark_rdf.service.userquery import (
+    BOOLEAN_TYPES,
+    GRAPH_TYPES,
+    SOLUTION_TYPES,
+    QueryRunner,
+)
 
 router = APIRouter(tags=["sparql"], responses=PROBLEM_RESPONSES)
 _RESULTS = {m: {"schema": {"type": "string"}} for m in (*SOLUTION_TYPES, *GRAPH_TYPES)}
@@ -24,7 +29,7 @@ _POST_BODY: dict[str, Any] = {"requestBody": {"content": {
 
 async def _answer(runner: QueryRunner, text: str, accept: str | None) -> Response:
     out = await runner.query(text, negotiate(accept, SOLUTION_TYPES),
-                             negotiate(accept, GRAPH_TYPES))
+                             negotiate(accept, GRAPH_TYPES), negotiate(accept, BOOLEAN_TYPES))
     return Response(out.body, media_type=out.media_type)
 
 

@@ -45,6 +45,7 @@ GRAPH_TYPES: Final = {
     "text/turtle": ox.RdfFormat.TURTLE, "application/n-triples": ox.RdfFormat.N_TRIPLES,
     "application/ld+json": ox.RdfFormat.JSON_LD,
 }
+BOOLEAN_TYPES: Final = {m: f for m, f in SOLUTION_TYPES.items() if f in ("json", "xml")}
 _MEDIA: Final = {"json": "application/sparql-results+json",
                  "xml": "application/sparql-results+xml", "csv": "text/csv; charset=utf-8",
                  "tsv": "text/tab-separated-values; charset=utf-8"}
@@ -70,11 +71,13 @@ class QueryRunner:
         self._slots = threading.BoundedSemaphore(workers)
         self.cut_off = 0
 
-    async def query(self, text: str, solution_fmt: str | None,
-                    graph_fmt: ox.RdfFormat | None) -> QueryOutput:
+    async def query(self, text: str, solution_fmt: str | None, graph_fmt: ox.RdfFormat | None,
+                    boolean_fmt: str | None = "json") -> QueryOutput:
+        """Run a read-only query; the formats are the client's choice for each kind of result
+        (``None``: nothing acceptable, 406 if the query returns that kind)."""
         check_user_query(text)
         out: QueryOutput = await self._submit(
-            lambda deadline, cancel: self._run_query(text, solution_fmt, graph_fmt,
+            lambda deadline, cancel: self._run_query(text, solution_fmt, graph_fmt, boolean_fmt,
                                                      deadline=deadline, cancel=cancel))
         return out
 
@@ -111,28 +114,32 @@ class QueryRunner:
                 "narrow it (GRAPH, LIMIT, more selective patterns)") from None
 
     def _run_query(self, text: str, solution_fmt: str | None, graph_fmt: ox.RdfFormat | None,
+                   boolean_fmt: str | None,
                    *, deadline: float, cancel: threading.Event) -> QueryOutput:
         result: Any = self.store.query_raw(text)
         try:
-            return self._serialize(result, solution_fmt, graph_fmt, deadline, cancel)
+            return self._serialize(result, solution_fmt, graph_fmt, boolean_fmt, deadline,
+                                   cancel)
         except Exception as exc:  # drop the frames that hold pyoxigraph objects with it
             raise exc.with_traceback(None) from None
         finally:
             result = None  # pyoxigraph results must be dropped on the thread that made them
 
     def _serialize(self, result: Any, solution_fmt: str | None, graph_fmt: ox.RdfFormat | None,
-                   deadline: float, cancel: threading.Event) -> QueryOutput:
-        if isinstance(result, ox.QueryBoolean):
-            fmt = solution_fmt if solution_fmt in ("json", "xml") else "json"
-            return QueryOutput(serialize_boolean(bool(result), fmt), _MEDIA[fmt])
+                   boolean_fmt: str | None, deadline: float, cancel: threading.Event
+                   ) -> QueryOutput:
+        if isinstance(result, ox.QueryBoolean):  # SPARQL's CSV/TSV formats have no booleans
+            if boolean_fmt is None:
+                raise NotAcceptableError(accept_problem("boolean"))
+            return QueryOutput(serialize_boolean(bool(result), boolean_fmt), _MEDIA[boolean_fmt])
         if isinstance(result, ox.QuerySolutions) or hasattr(result, "variables"):
             if solution_fmt is None:
-                raise NotAcceptableError(accept_problem(is_graph=False))
+                raise NotAcceptableError(accept_problem("solutions"))
             names = [v.value for v in result.variables]
             rows = [[sol[n] for n in names] for sol in self._capped(result, deadline, cancel)]
             return QueryOutput(serialize_solutions(names, rows, solution_fmt), _MEDIA[solution_fmt])
         if graph_fmt is None:
-            raise NotAcceptableError(accept_problem(is_graph=True))
+            raise NotAcceptableError(accept_problem("graph"))
         triples = list(self._capped(result, deadline, cancel))
         body = ox.serialize(triples, format=graph_fmt) or b""
         return QueryOutput(bytes(body), graph_fmt.media_type)

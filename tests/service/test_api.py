@@ -19,6 +19,8 @@ from gmark_rdf.rdf.shacl import resolve_engine
 
 from .scenes import make_scene
 
+GMARK = "https://w3id.org/gmark/ns#"
+
 PROBLEM = "application/problem+json"
 
 
@@ -185,6 +187,31 @@ def test_sparql_dataset_parameters_are_refused_and_updates_sent_as_queries_expla
     assert r.status_code == 400 and "named-graph-uri" in r.json()["detail"]
     r = client.get("/sparql", params={"query": "DROP ALL"})
     assert r.status_code == 400 and "application/sparql-update" in r.json()["detail"]
+
+
+def test_answers_from_a_graph_an_update_broke_are_409_not_500(client: TestClient) -> None:
+    post(client, make_scene("m", objects=4))
+    g, h = iri.scene_graph_iri("m"), iri.hypothesis_iri("m", "h0")
+    bare = iri.scene_graph_iri("bare")
+    for update in (f'INSERT DATA {{ GRAPH <{g}> {{ <{h}> <{GMARK}x> "abc" }} }}',
+                   f"INSERT DATA {{ GRAPH <{bare}> {{ <urn:a> <urn:b> 1 }} }}"):
+        r = client.post("/sparql", content=update, headers={
+            "Content-Type": "application/sparql-update", "Authorization": "Bearer s3cret"})
+        assert r.status_code == 204, r.text
+    codes = {t: client.get(f"/kg/m/answers/{t}") for t in ("q1", "q2", "q3", "q4")}
+    assert {r.status_code for r in codes.values()} == {200, 409}  # the ones that report h0
+    bad = next(r.json() for r in codes.values() if r.status_code == 409)
+    assert bad["type"].endswith("/stored-graph-invalid") and "validation" in bad["detail"]
+    r = client.get("/kg/bare/answers/q1", params={"asker": "ego"})
+    assert r.status_code == 404 and "not a gmark scene graph" in r.json()["detail"]
+
+
+def test_ask_has_no_csv_form(client: TestClient) -> None:
+    ask = {"query": "ASK { GRAPH ?g { ?s ?p ?o } }"}
+    r = client.get("/sparql", params=ask, headers={"Accept": "text/csv"})
+    assert r.status_code == 406 and "boolean" in r.json()["detail"]
+    r = client.get("/sparql", params=ask, headers={"Accept": "text/csv, */*;q=0.1"})
+    assert r.status_code == 200 and r.json() == {"head": {}, "boolean": False}
 
 
 def test_an_update_that_fails_on_the_data_is_400_and_changes_nothing(client: TestClient) -> None:
