@@ -36,6 +36,7 @@ as in ``LLaVA/scripts/eval_v2v4real_3d_grounding.py``:
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -265,6 +266,22 @@ def _match(questions: Sequence[QARecord], answers: Iterable[AnswerRecord]) -> li
         else:
             out.append(None)
     return out
+
+
+def answer_file_issues(questions: Sequence[QARecord], answers: Sequence[AnswerRecord]
+                       ) -> dict[str, int]:
+    """What :func:`evaluate` passes over silently, counted: answers repeating a question
+    (the first one is scored), answers matching no question, and answers naming no node whose
+    id several nodes' questions share (not scored)."""
+    keys = {q.key for q in questions}
+    id_count = Counter(q.id for q in questions)
+    seen = Counter((a.node, a.id) for a in answers)
+    return {
+        "repeated": sum(n - 1 for n in seen.values()),
+        "unmatched": sum(n for (node, i), n in seen.items()
+                         if ((node, i) not in keys if node is not None else i not in id_count)),
+        "ambiguous": sum(n for (node, i), n in seen.items() if node is None and id_count[i] > 1),
+    }
 
 
 def evaluate(

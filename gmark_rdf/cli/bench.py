@@ -31,7 +31,7 @@ from pathlib import Path
 
 from gmark_rdf.bench.assets import load_v2vgot_assets, save_v2vgot_assets, to_scene_dict
 from gmark_rdf.bench.baselines import METHODS
-from gmark_rdf.bench.evaluate import evaluate, format_report_table
+from gmark_rdf.bench.evaluate import answer_file_issues, evaluate, format_report_table
 from gmark_rdf.bench.generate import generate_question_set
 from gmark_rdf.bench.kit import load_kit_frames
 from gmark_rdf.bench.make import make_benchmark
@@ -69,6 +69,12 @@ def _questions(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     questions = load_questions(args.questions)
     answers = load_answers(args.answers)
+    issues = answer_file_issues(questions, answers)
+    if any(issues.values()):
+        print(f"warning: {args.answers}: {issues['repeated']} answer(s) repeat a question (the "
+              f"first is scored), {issues['unmatched']} match no question of {args.questions}, "
+              f"{issues['ambiguous']} name no node and share their id across nodes (not scored)",
+              file=sys.stderr)
     kit = load_kit_frames(args.kit) if args.kit else None
     report = evaluate(questions, answers, kit_frames=kit)
     if args.out:

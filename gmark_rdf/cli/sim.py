@@ -74,6 +74,9 @@ def run_generate(args: argparse.Namespace) -> int:
         "seconds": round(time.perf_counter() - start, 2),
         "files": manifest["files"],
     }
+    if "val" not in manifest["files"]:
+        print(f"note: --val-fraction {args.val_fraction:g} of {args.scenes} scene(s) leaves no "
+              "scene for a val split: only train was written", file=sys.stderr)
     print(json.dumps(summary, indent=2))
     return 0
 

@@ -7,7 +7,12 @@ import random
 import pytest
 from bench_kits import moving_kit, scenario_kit
 
-from gmark_rdf.bench.evaluate import answers_from_outputs, evaluate, format_report_table
+from gmark_rdf.bench.evaluate import (
+    answer_file_issues,
+    answers_from_outputs,
+    evaluate,
+    format_report_table,
+)
 from gmark_rdf.bench.generate import generate_questions
 from gmark_rdf.bench.records import AnswerRecord, QARecord
 from gmark_rdf.qa import text as T
@@ -165,6 +170,11 @@ def test_matching_by_node_and_id_and_missing_answers() -> None:
     rep = evaluate(qs, answers).to_dict()
     assert rep["nq1"]["n_missing_answers"] == 1 and rep["nq1"]["f1@4"] == 0.0
     assert rep["nq4"]["n_missing_answers"] == 0 and rep["nq4"]["f1@0.5"] == 1.0
+    assert answer_file_issues(qs, answers) == {"repeated": 0, "unmatched": 0, "ambiguous": 1}
+    more = [*answers, answers[0], AnswerRecord(id=7, node=4, output="no such question"),
+            AnswerRecord(id=9, node=None, output="nor this")]
+    assert answer_file_issues(qs, more) == {"repeated": 1, "unmatched": 2, "ambiguous": 1}
+    assert evaluate(qs, more).to_dict() == rep  # the first answer is scored, the rest ignored
 
 
 @pytest.mark.parametrize("rules", ["official", "corrected"])
