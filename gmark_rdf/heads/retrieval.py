@@ -323,24 +323,20 @@ def answer_all_from_store(
     support = _support(store, graph, found)
     answers = []
     for task in checked:
-        try:
+        try:  # the rows come from a graph SPARQL updates may have changed
             objects = tuple(
                 _store_object(r["o"] if task == "q2" else r["h"], r, support)
                 for r in rows_by_task[task]
             )
-        except (ValueError, KeyError) as exc:  # a literal or term the model does not allow
+            sentence = _sentence(task, objects)
+        except (ValueError, KeyError) as exc:  # a literal the model does not allow (NaN, text)
             raise StoredGraphError(
                 f"the stored graph of scene {scene_id!r} does not follow the gmark model "
                 f"({type(exc).__name__}: {exc}); GET /kg/{scene_id}/validation says what "
                 "is wrong") from exc
         answers.append(
-            Answer(
-                task=task,
-                scene_id=scene_id,
-                asker_id=asker_id,
-                objects=objects,
-                sentence=_sentence(task, objects),
-            )
+            Answer(task=task, scene_id=scene_id, asker_id=asker_id, objects=objects,
+                   sentence=sentence)
         )
     return answers
 

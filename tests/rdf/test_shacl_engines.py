@@ -65,15 +65,17 @@ def keys(report: ValidationReport) -> set[tuple[str, str | None]]:
     return {(v.focus, v.path) for v in report.violations}
 
 
-def assert_agree(quads: list, level: str, engine: str) -> ValidationReport:
+def assert_agree(quads: list, level: str, engine: str, same_count: bool = True
+                 ) -> ValidationReport:
     ref = validate_quads(quads, level, engine="pyshacl")
     fast = validate_quads(quads, level, engine=engine)
     assert fast.engine == engine
     assert fast.conforms == ref.conforms
     assert keys(fast) == reference_keys(ref)
-    assert len(fast.violations) == len(ref.violations)
-    assert sorted(v.severity for v in fast.violations) == sorted(
-        v.severity for v in ref.violations)
+    if same_count:
+        assert len(fast.violations) == len(ref.violations)
+        assert sorted(v.severity for v in fast.violations) == sorted(
+            v.severity for v in ref.violations)
     return fast
 
 
@@ -87,7 +89,9 @@ def test_conforming_fixture_agrees(engine: str, level: str) -> None:
 @pytest.mark.parametrize("engine", ENGINE_PARAMS)
 @pytest.mark.parametrize("name", sorted(VIOLATIONS))
 def test_core_violations_agree(engine: str, name: str) -> None:
-    report = assert_agree(VIOLATIONS[name](base_quads()), "core", engine)
+    # a NaN breaks both bounds of a range; pyshacl reports the first only, the others both
+    report = assert_agree(VIOLATIONS[name](base_quads()), "core", engine,
+                          same_count=not name.endswith("not a number"))
     assert not report.conforms and report.violations
     for v in report.violations:
         assert v.focus.startswith("https://w3id.org/gmark/scene/shapes")

@@ -56,7 +56,7 @@ def add(quads, s, p, o):
 
 
 def dbl(v):
-    return ox.Literal(repr(v), datatype=G("http://www.w3.org/2001/XMLSchema#double"))
+    return ox.Literal(v)  # xsd:double (NaN, INF, -INF included)
 
 
 def view(h, a):
@@ -88,6 +88,16 @@ VIOLATIONS = {
     "no ego vehicle": lambda q: drop(q, EGO, None, G(NS + "EgoVehicle")),
     "uncertainty out of range": lambda q: add(
         drop(q, H0, G(NS + "uncertainty")), H0, G(NS + "uncertainty"), dbl(-0.1)
+    ),
+    # NaN compares false to every bound: bounds are doubles (pyshacl raised on NaN vs decimal)
+    "hypothesis position not a number": lambda q: add(
+        drop(q, H0, G(NS + "x")), H0, G(NS + "x"), dbl(float("nan"))
+    ),
+    "detection position infinite": lambda q: add(
+        drop(q, E1, G(NS + "y")), E1, G(NS + "y"), dbl(float("-inf"))
+    ),
+    "confidence not a number": lambda q: add(
+        drop(q, E1, G(NS + "confidence")), E1, G(NS + "confidence"), dbl(float("nan"))
     ),
 }
 SPARQL_VIOLATIONS = {
