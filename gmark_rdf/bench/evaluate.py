@@ -169,6 +169,10 @@ def _score_nq4(pairs: Sequence[tuple[QARecord, str | None]]) -> dict[str, float]
             f"recall@{lab}": prf.recall,
             f"f1@{lab}": prf.f1,
         }
+    if not both and g_ex.any():  # objects to localise, none localised: 0, not compute_prf's
+        # "nothing predicted, nothing to find" 1.0 (a system answering "There is no ..."
+        # everywhere would score localisation F1 = 1)
+        out_m |= {k: 0.0 for k in out_m if k.split("@")[0] in ("precision", "recall", "f1")}
     out_m["n_localized_samples"] = float(len(both))
     return out_m
 

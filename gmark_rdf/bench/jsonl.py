@@ -18,7 +18,7 @@ def iter_json_lines(path: Path, *, what: str) -> Iterator[tuple[int, Any]]:
     """
     opener = gzip.open if path.name.endswith(".gz") else open
     try:
-        with opener(path, "rt", encoding="utf-8") as fh:
+        with opener(path, "rt", encoding="utf-8-sig") as fh:
             for i, line in enumerate(fh):
                 if not line.strip():
                     continue

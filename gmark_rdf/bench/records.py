@@ -21,6 +21,7 @@ in the same frame, so the collision rate can be computed without the kit.
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 from collections.abc import Iterable, Sequence
@@ -117,10 +118,12 @@ class _Reader:
             Problem(pointer=self.ptr(key), found=repr(found)[:80], expected=expected)
         )
 
-    def int_(self, key: str, *, required: bool = True) -> int | None:
+    def int_(self, key: str, *, required: bool = True, digits_ok: bool = False) -> int | None:
         v = self.d.get(key)
         if v is None and not required:
             return None
+        if digits_ok and isinstance(v, str) and v.strip().isdigit():
+            return int(v.strip())  # ids released as strings ("12")
         if isinstance(v, bool) or not isinstance(v, int):
             if isinstance(v, float) and v.is_integer():
                 return int(v)
@@ -210,7 +213,18 @@ def _node_of(r: _Reader, question: str) -> int | None:
             return qt - QA_TYPE_OFFSET
         r.fail("qa_type_id", qt, "an integer 11..19 (NQ1..NQ9)")
         return None
-    return infer_node(question)
+    return _refine_nq5(infer_node(question), r.d)
+
+
+_NQ7_ONLY_FIELDS = ("has_nearby_cav", "another_cav_is_notable_object")
+
+
+def _refine_nq5(node: int | None, d: dict[str, Any]) -> int | None:
+    """NQ5 and NQ7 share a body; the NQ7-only record fields (BENCHMARK.md §2) decide when the
+    context (a prediction at test time) carries no NQ6 sentence."""
+    if node == 5 and any(d.get(k) is not None for k in _NQ7_ONLY_FIELDS):
+        return 7
+    return node
 
 
 def _qa_sub_type(r: _Reader) -> int | tuple[int | float, ...] | None:
@@ -273,7 +287,7 @@ def record_from_dict(d: object, index: int) -> QARecord:
     node = _node_of(r, question)
     if node is None and not r.problems:
         r.fail("qa_type_id", None, "qa_type_id 11..19, or a question text of a known node")
-    rid = r.int_("id")
+    rid = r.int_("id", digits_ok=True)
     scen = r.int_("scenario_index")
     local = r.int_("local_timestamp_index")
     glob = r.int_("global_timestamp_index")
@@ -362,16 +376,39 @@ def record_to_dict(rec: QARecord) -> dict[str, object]:
 # --- files --------------------------------------------------------------------------------------
 
 
-def _read_json(path: Path) -> object:
+def _read_text(path: Path) -> str:
+    """UTF-8 text (a BOM is dropped), gunzipped when the file is gzip (by its magic bytes)."""
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
+        raw = Path(path).read_bytes()
+        if raw[:2] == b"\x1f\x8b":
+            raw = gzip.decompress(raw)
+        return raw.decode("utf-8-sig")
     except FileNotFoundError as exc:
         raise InputError(f"{path}: no such file; pass an existing questions file") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (OSError, EOFError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path} cannot be read as UTF-8 JSON ({exc})") from exc
+
+
+def _read_json(path: Path) -> object:
+    """A JSON document; a JSON Lines file (one record per line) is read as the array of its
+    lines."""
+    text = _read_text(path)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        if exc.msg == "Extra data":
+            try:
+                return [json.loads(line) for line in text.splitlines() if line.strip()]
+            except json.JSONDecodeError:
+                pass
         raise InputError(
             f"{path} is not valid JSON",
             [Problem(pointer="", found=str(exc)[:120], expected="a JSON array of records")],
         ) from exc
+
+
+def _in_file(path: str | Path, exc: InputError) -> InputError:
+    return InputError(f"{path}: {exc}", exc.problems)
 
 
 def load_questions(path: str | Path) -> list[QARecord]:
@@ -382,7 +419,10 @@ def load_questions(path: str | Path) -> list[QARecord]:
             f"{path} must hold a JSON array of records",
             [Problem(pointer="", found=type(data).__name__, expected="array")],
         )
-    records = [record_from_dict(d, i) for i, d in enumerate(data)]
+    try:
+        records = [record_from_dict(d, i) for i, d in enumerate(data)]
+    except InputError as exc:
+        raise _in_file(path, exc) from exc
     seen: dict[tuple[int, int], int] = {}
     for i, rec in enumerate(records):
         if rec.key in seen:
@@ -418,7 +458,7 @@ def _answer_from_dict(d: object, index: int) -> AnswerRecord:
             ],
         )
     r = _Reader(d, index, "answer")
-    rid = r.int_("id")
+    rid = r.int_("id", digits_ok=True)
     node: int | None = None
     qt = d.get("qa_type_id")
     if qt is not None:
@@ -427,7 +467,7 @@ def _answer_from_dict(d: object, index: int) -> AnswerRecord:
         conv = d.get("conversations")
         if isinstance(conv, list) and conv and isinstance(conv[0], dict):
             q = conv[0].get("value")
-            node = infer_node(q) if isinstance(q, str) else None
+            node = _refine_nq5(infer_node(q), d) if isinstance(q, str) else None
     if r.problems:
         raise InputError(f"answer line {index + 1} is malformed", r.problems)
     out = d.get("outputs")
@@ -435,11 +475,23 @@ def _answer_from_dict(d: object, index: int) -> AnswerRecord:
 
 
 def load_answers(path: str | Path) -> list[AnswerRecord]:
-    """JSON Lines; blank lines are skipped; a line that is not JSON is an InputError."""
-    return [
-        _answer_from_dict(d, i)
-        for i, d in iter_json_lines(Path(path), what="one JSON object per line")
-    ]
+    """JSON Lines (plain or gzip); blank lines are skipped; a line that is not JSON is an
+    InputError. A file holding one JSON array of answer objects is read as well."""
+    p = Path(path)
+    try:
+        head = _read_text(p).lstrip()[:1] if p.is_file() else ""
+        if head == "[":
+            data = _read_json(p)
+            if isinstance(data, list) and all(isinstance(d, dict) for d in data):
+                return [_answer_from_dict(d, i) for i, d in enumerate(data)]
+        return [
+            _answer_from_dict(d, i)
+            for i, d in iter_json_lines(p, what="one JSON object per line")
+        ]
+    except InputError as exc:
+        if str(exc).startswith(str(p)):
+            raise
+        raise _in_file(p, exc) from exc
 
 
 def save_answers(records: Sequence[QARecord], outputs: Sequence[str], path: str | Path) -> None:

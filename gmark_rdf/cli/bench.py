@@ -77,7 +77,12 @@ def _eval(args: argparse.Namespace) -> int:
               file=sys.stderr)
     kit = load_kit_frames(args.kit) if args.kit else None
     report = evaluate(questions, answers, kit_frames=kit)
+    missing = sum(int(r.get("n_missing_answers")) for r in report.nodes)
+    if missing:
+        print(f"warning: {args.answers}: {missing} of {len(questions)} question(s) have no "
+              f"answer with text in 'outputs' (scored as empty answers)", file=sys.stderr)
     if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(report.to_dict(), indent=2), encoding="utf-8")
     print(format_report_table(report))
     return 0

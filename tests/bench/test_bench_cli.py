@@ -53,11 +53,17 @@ def test_questions_then_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         )
         == 0
     )
-    table = capsys.readouterr().out
+    captured = capsys.readouterr()
+    table = captured.out
     assert "NQ1  n=12" in table and "collision_rate=" in table
     rep = json.loads(report.read_text())
     assert rep["nq1"]["f1@0.5"] == 1.0 and rep["nq9"]["l2_avg"] == 0.0
     assert rep["nq2"]["n_missing_answers"] == 12 and rep["nq2"]["recall@4"] == 0.0
+    assert "12 of 108 question(s) have no answer" in captured.err
+    nested = tmp_path / "new" / "folder" / "r.json"  # --out makes its folder
+    assert cli.main(["bench", "eval", "--questions", str(q), "--answers", str(a),
+                     "--out", str(nested)]) == 0
+    assert json.loads(nested.read_text())["nq1"]["f1@0.5"] == 1.0
 
 
 def test_eval_with_kit_supplies_collision_boxes(

@@ -177,6 +177,15 @@ def test_matching_by_node_and_id_and_missing_answers() -> None:
     assert evaluate(qs, more).to_dict() == rep  # the first answer is scored, the rest ignored
 
 
+def test_nq4_localisation_is_zero_when_objects_were_there_but_none_asserted() -> None:
+    qs = [rec(4, 0, T.answer_nq4([(2.0, 2.0)])), rec(4, 1, T.answer_nq4([]))]
+    silent = score(qs, [T.answer_nq4([]), T.answer_nq4([])])["nq4"]
+    assert silent["n_localized_samples"] == 0 and silent["f1@0.5"] == 0.0
+    assert silent["recall@4"] == 0.0 and silent["existence_recall"] == 0.0
+    nothing_there = [rec(4, 0, T.answer_nq4([])), rec(4, 1, T.answer_nq4([]))]
+    assert score(nothing_there, [T.answer_nq4([])] * 2)["nq4"]["f1@0.5"] == 1.0
+
+
 @pytest.mark.parametrize("rules", ["official", "corrected"])
 def test_reference_answers_score_perfectly(rules: str) -> None:
     qs = generate_questions(

@@ -17,6 +17,7 @@ from gmark_rdf.bench.records import (
     save_questions,
 )
 from gmark_rdf.errors import InputError
+from gmark_rdf.qa.text import infer_node
 
 
 def test_round_trip_keeps_every_field(tmp_path: Path) -> None:
@@ -89,3 +90,53 @@ def test_answers_jsonl(tmp_path: Path) -> None:
     with pytest.raises(InputError) as err:
         load_answers(tmp_path / "d.jsonl")
     assert err.value.problems[0].pointer == "/0/id"
+
+
+def test_release_layout_variants_are_read(tmp_path: Path) -> None:
+    """What a real release plausibly ships: JSON Lines questions, gzip, a BOM, string ids,
+    answers as one JSON array; all read as the plain layout."""
+    import gzip
+
+    qs = generate_questions(scenario_kit())[:4]
+    dicts = [record_to_dict(q) for q in qs]
+    variants = {
+        "lines.json": "".join(json.dumps(d) + "\n" for d in dicts).encode(),
+        "q.json.gz": gzip.compress(json.dumps(dicts).encode()),
+        "bom.json": b"\xef\xbb\xbf" + json.dumps(dicts).encode(),
+        "strid.json": json.dumps([dict(d, id=str(d["id"])) for d in dicts]).encode(),
+    }
+    for name, data in variants.items():
+        (tmp_path / name).write_bytes(data)
+        assert load_questions(tmp_path / name) == qs, name
+    answers = [{"id": str(q.id), "qa_type_id": 10 + q.node, "outputs": q.answer} for q in qs]
+    (tmp_path / "a.json").write_text(json.dumps(answers, indent=1))
+    (tmp_path / "a_bom.jsonl").write_bytes(
+        b"\xef\xbb\xbf" + "".join(json.dumps(a) + "\n" for a in answers).encode())
+    for name in ("a.json", "a_bom.jsonl"):
+        got = load_answers(tmp_path / name)
+        assert [(a.id, a.node, a.output) for a in got] == [(q.id, q.node, q.answer) for q in qs]
+
+
+def test_errors_name_the_file(tmp_path: Path) -> None:
+    bad = dict(record_to_dict(generate_questions(scenario_kit())[0]), scenario_index="x")
+    (tmp_path / "q.json").write_text(json.dumps([bad]))
+    with pytest.raises(InputError, match=r"q\.json: question record 0"):
+        load_questions(tmp_path / "q.json")
+    with pytest.raises(InputError, match="cannot be read"):
+        load_questions(tmp_path)  # a folder
+    (tmp_path / "a.jsonl").write_text('{"outputs": "x"}\n')
+    with pytest.raises(InputError, match=r"a\.jsonl: answer line 1"):
+        load_answers(tmp_path / "a.jsonl")
+
+
+def test_nq7_fields_tell_nq7_from_nq5_when_the_context_is_a_prediction(tmp_path: Path) -> None:
+    qs = generate_questions(scenario_kit())
+    nq7 = record_to_dict(next(q for q in qs if q.node == 7))
+    del nq7["qa_type_id"]
+    turn = nq7["conversations"][0]
+    # the NQ6 sentence of the context is the model's prediction: here it is missing
+    turn["value"] = turn["value"].replace(" is a not notable object", "").replace(
+        " is a notable object", "")
+    assert infer_node(turn["value"]) == 5  # the text alone says NQ5
+    (tmp_path / "q.json").write_text(json.dumps([nq7]))
+    assert load_questions(tmp_path / "q.json")[0].node == 7
