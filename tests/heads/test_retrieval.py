@@ -121,9 +121,12 @@ def test_answering_all_tasks_at_once_equals_one_by_one(seed):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_line_of_sight_rule_is_the_same_in_both_engines(seed):
-    cfg = RetrievalConfig(visibility="line-of-sight")
-    raw = random_scene(200 + seed, n_agents=2 + seed % 2, n_objects=20)
+@pytest.mark.parametrize(("first_seed", "cfg"), [
+    (200, RetrievalConfig(visibility="line-of-sight")),
+    (300, RetrievalConfig(occluders="nearest-unobstructed")),
+], ids=["line-of-sight", "nearest-unobstructed"])
+def test_the_alternative_rules_are_the_same_in_both_engines(first_seed, cfg, seed):
+    raw = random_scene(first_seed + seed, n_agents=2 + seed % 2, n_objects=20)
     sg, store = stored(raw)
     for asker in [a["agent_id"] for a in raw["agents"]]:
         assert answer_all_from_store(store, raw["scene_id"], asker, cfg=cfg) == answer_all_from_kg(
@@ -149,17 +152,6 @@ def test_line_of_sight_counts_an_undetected_object_in_clear_view_as_visible():
     assert by_los["q3"] == "There is no notable object invisible to you."
     with pytest.raises(ValueError, match="visibility"):
         RetrievalConfig(visibility="psychic")
-
-
-@pytest.mark.parametrize("seed", range(8))
-def test_nearest_unobstructed_occluders_are_the_same_in_both_engines(seed):
-    cfg = RetrievalConfig(occluders="nearest-unobstructed")
-    raw = random_scene(300 + seed, n_agents=2 + seed % 2, n_objects=20)
-    sg, store = stored(raw)
-    for asker in [a["agent_id"] for a in raw["agents"]]:
-        assert answer_all_from_store(store, raw["scene_id"], asker, cfg=cfg) == answer_all_from_kg(
-            sg.kg, asker, cfg=cfg
-        )
 
 
 def test_nearest_unobstructed_picks_the_nearest_boxes_in_clear_view(road):

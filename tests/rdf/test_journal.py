@@ -67,14 +67,25 @@ def test_a_torn_last_record_is_cut_off_and_writing_goes_on(tmp_path):
         path.write_bytes(data)
 
 
-def test_damage_before_the_last_record_refuses_to_open(tmp_path):
+def _flip_inside_the_first_record(data: bytearray) -> None:
+    data[200] ^= 0xFF
+
+
+def _corrupt_the_first_length(data: bytearray) -> None:
+    data[len(journal_module._MAGIC) + 5] = 0x7F  # now points past the end of the file
+
+
+@pytest.mark.parametrize("damage", [_flip_inside_the_first_record, _corrupt_the_first_length],
+                         ids=["payload", "length"])
+def test_damage_before_the_last_record_refuses_to_open(tmp_path, damage):
+    # a corrupt length is damage too, not a torn tail to cut off
     s = JournaledStore(tmp_path)
     s.put_scene("a", scene_text(1, "a"))
     s.put_scene("b", scene_text(2, "b"))
     s.close()
     path = tmp_path / JOURNAL_NAME
     data = bytearray(path.read_bytes())
-    data[200] ^= 0xFF  # inside the first record
+    damage(data)
     path.write_bytes(bytes(data))
     with pytest.raises(JournalError, match="damaged at byte"):
         JournaledStore(tmp_path)
@@ -131,20 +142,6 @@ def test_compaction_drops_superseded_versions_while_running_and_on_open(tmp_path
     assert snapshot(third) == after and sorted(after) == ["a", "c"]
     assert third.select("SELECT ?o WHERE { GRAPH <urn:notes> { <urn:x> <urn:p> ?o } }")
     third.close()
-
-
-def test_a_corrupt_length_is_damage_not_a_torn_tail(tmp_path):
-    s = JournaledStore(tmp_path)
-    s.put_scene("a", scene_text(1, "a"))
-    s.put_scene("b", scene_text(2, "b"))
-    s.close()
-    path = tmp_path / JOURNAL_NAME
-    data = bytearray(path.read_bytes())
-    first = len(b"GMARK-JOURNAL-1\n")
-    data[first + 5] = 0x7F  # the first record's length now points past the end of the file
-    path.write_bytes(bytes(data))
-    with pytest.raises(JournalError, match="damaged at byte"):
-        JournaledStore(tmp_path)
 
 
 def test_a_zero_filled_tail_is_cut_off(tmp_path):
