@@ -21,7 +21,6 @@ in the same frame, so the collision rate can be computed without the kit.
 
 from __future__ import annotations
 
-import gzip
 import json
 import math
 from collections.abc import Iterable, Sequence
@@ -29,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gmark_rdf.bench.jsonl import iter_json_lines
+from gmark_rdf.bench.jsonl import json_lines, read_text
 from gmark_rdf.errors import InputError, Problem
 from gmark_rdf.qa.text import infer_node
 
@@ -376,23 +375,10 @@ def record_to_dict(rec: QARecord) -> dict[str, object]:
 # --- files --------------------------------------------------------------------------------------
 
 
-def _read_text(path: Path) -> str:
-    """UTF-8 text (a BOM is dropped), gunzipped when the file is gzip (by its magic bytes)."""
-    try:
-        raw = Path(path).read_bytes()
-        if raw[:2] == b"\x1f\x8b":
-            raw = gzip.decompress(raw)
-        return raw.decode("utf-8-sig")
-    except FileNotFoundError as exc:
-        raise InputError(f"{path}: no such file; pass an existing questions file") from exc
-    except (OSError, EOFError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path} cannot be read as UTF-8 JSON ({exc})") from exc
-
-
 def _read_json(path: Path) -> object:
     """A JSON document; a JSON Lines file (one record per line) is read as the array of its
     lines."""
-    text = _read_text(path)
+    text = read_text(path, what="questions file (UTF-8 JSON)")
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -478,20 +464,24 @@ def load_answers(path: str | Path) -> list[AnswerRecord]:
     """JSON Lines (plain or gzip); blank lines are skipped; a line that is not JSON is an
     InputError. A file holding one JSON array of answer objects is read as well."""
     p = Path(path)
-    try:
-        head = _read_text(p).lstrip()[:1] if p.is_file() else ""
-        if head == "[":
-            data = _read_json(p)
-            if isinstance(data, list) and all(isinstance(d, dict) for d in data):
-                return [_answer_from_dict(d, i) for i, d in enumerate(data)]
-        return [
-            _answer_from_dict(d, i)
-            for i, d in iter_json_lines(p, what="one JSON object per line")
-        ]
-    except InputError as exc:
-        if str(exc).startswith(str(p)):
-            raise
-        raise _in_file(p, exc) from exc
+    text = read_text(p, what="answers file (UTF-8 JSON Lines)")
+    data: Any = None
+    if text.lstrip().startswith("["):
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError:
+            data = None  # not one array: lines
+    if isinstance(data, list) and all(isinstance(d, dict) for d in data):
+        rows: Iterable[tuple[int, Any]] = enumerate(data)
+    else:
+        rows = json_lines(text.splitlines(), p, what="one JSON object per line")
+    answers = []
+    for i, d in rows:  # a line that is not JSON raises here, naming the file already
+        try:
+            answers.append(_answer_from_dict(d, i))
+        except InputError as exc:
+            raise _in_file(p, exc) from exc
+    return answers
 
 
 def save_answers(records: Sequence[QARecord], outputs: Sequence[str], path: str | Path) -> None:
