@@ -353,12 +353,11 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from gmark_rdf.cli.sim import unsatisfiable
     from gmark_rdf.demo import run_demo
 
     try:
         _print(run_demo(seed=args.seed, agents=args.agents, out_dir=Path(args.out)))
-    except ValueError as exc:  # parameters the simulator cannot satisfy (e.g. --agents 0)
-        raise InputError(f"cannot run the demo: {exc}", [Problem(
-            pointer="/", found=f"--agents {args.agents}",
-            expected=f"parameters the simulator can satisfy ({exc})")]) from exc
+    except ValueError as exc:
+        raise unsatisfiable("run the demo", exc, f"--agents {args.agents}") from exc
     return 0

@@ -147,15 +147,21 @@ def run_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def unsatisfiable(what: str, exc: ValueError, options: str) -> InputError:
+    """The input error for command-line options the simulator cannot satisfy (its
+    ``ValueError``, e.g. ``--agents 0`` or more partners than it can place)."""
+    return InputError(f"cannot {what}: {exc}", [Problem(
+        pointer="/", found=options, expected=f"parameters the simulator can satisfy ({exc})")])
+
+
 def run_synth(args: argparse.Namespace) -> int:
     try:
         scene = synth_scene(
             agents=args.agents, seed=args.seed, history=args.history, profile=args.profile
         )
-    except ValueError as exc:  # parameters the simulator cannot satisfy
-        raise InputError(f"cannot synthesize this scene: {exc}", [Problem(
-            pointer="/", found=f"--agents {args.agents} --history {args.history}",
-            expected=f"parameters the simulator can satisfy ({exc})")]) from exc
+    except ValueError as exc:
+        raise unsatisfiable("synthesize this scene", exc,
+                            f"--agents {args.agents} --history {args.history}") from exc
     _write(json.dumps(scene, indent=1) + "\n", args.output)
     return 0
 
