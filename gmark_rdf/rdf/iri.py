@@ -10,13 +10,14 @@ BASE: Final = "https://w3id.org/gmark/scene/"
 
 
 @lru_cache(maxsize=1 << 16)
-def seg(text: str) -> str:
-    """One percent-encoded path segment (cached: ids repeat within and across scenes).
+def seg(text: str, safe: str = "") -> str:
+    """One percent-encoded path segment, ``safe`` characters kept (cached: ids repeat within
+    and across scenes).
 
     A segment of dots only (``.``, ``..``) is encoded too (``%2E``): IRI resolution and
     normalization would otherwise remove it, so relative references could not name it.
     """
-    s = quote(text, safe="")
+    s = quote(text, safe=safe)
     return s.replace(".", "%2E") if not s.strip(".") else s
 
 

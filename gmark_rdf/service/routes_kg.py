@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
-from urllib.parse import quote
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse
 
+from gmark_rdf.rdf import iri
 from gmark_rdf.service.deps import AcceptHeader, ServiceDep, SettingsDep
 from gmark_rdf.service.negotiation import GRAPH_MEDIA, require
 from gmark_rdf.service.operations import IngestOptions, parse_tasks
@@ -49,8 +49,7 @@ async def post_scene(request: Request, service: ServiceDep, settings: SettingsDe
 def scene_path(scene_id: str) -> str:
     """``/kg/<id>``, segments percent-encoded; ``.`` and ``..`` as ``%2E`` (clients would
     resolve them away)."""
-    return "/kg/" + "/".join(quote(part, safe=":") if part.strip(".") else "%2E" * len(part)
-                             for part in scene_id.split("/"))
+    return "/kg/" + "/".join(iri.seg(part, ":") for part in scene_id.split("/"))
 
 
 def _shadowed(service: ServiceDep, scene_id: str, rest: str) -> str | None:
