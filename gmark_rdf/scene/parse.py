@@ -293,7 +293,7 @@ def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
 def _distance(xy: tuple[float, float], origin: tuple[float, float]) -> float:
     try:
         return math.hypot(xy[0] - origin[0], xy[1] - origin[1])
-    except OverflowError:  # an int beyond a double's range (the schema refuses those too)
+    except OverflowError:  # the difference of two huge JSON integers exceeds a double
         return math.inf
 
 

@@ -64,6 +64,12 @@ def error_response(exc: GmarkError, retry_after_s: int) -> JSONResponse:
     return problem(status, slug, title, str(exc), headers, **extra)
 
 
+def http_problem(exc: StarletteHTTPException) -> JSONResponse:
+    return problem(exc.status_code, f"http-{exc.status_code}",
+                   _HTTP_TITLES.get(exc.status_code, "HTTP error"), str(exc.detail),
+                   dict(exc.headers or {}))
+
+
 class BodyLimit:
     """Refuse request bodies over ``max_bytes`` with a 413 problem document: at once for a
     declared Content-Length, while reading for a chunked body (Starlette's own limiter answers
@@ -82,8 +88,7 @@ class BodyLimit:
             return
         declared = dict(scope["headers"]).get(b"content-length", b"").decode("latin-1")
         if declared.isdigit() and int(declared) > self.max_bytes:
-            exc = self._too_large(declared)
-            await problem(413, "http-413", _HTTP_TITLES[413], str(exc.detail))(scope, receive, send)
+            await http_problem(self._too_large(declared))(scope, receive, send)
             return
         seen = 0
 
@@ -116,9 +121,7 @@ def install(app: FastAPI, retry_after_s: int) -> None:
 
     async def on_http(_request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)
-        return problem(exc.status_code, f"http-{exc.status_code}",
-                       _HTTP_TITLES.get(exc.status_code, "HTTP error"), str(exc.detail),
-                       dict(exc.headers or {}))
+        return http_problem(exc)
 
     app.add_exception_handler(GmarkError, on_domain)
     app.add_exception_handler(RequestValidationError, on_validation)

@@ -37,9 +37,9 @@ _DATASET_PARAMS: Final = ("default-graph-uri", "named-graph-uri", "using-graph-u
                           "using-named-graph-uri")
 
 
-def _refuse_dataset_params(*params: Iterable[str]) -> None:
+def _refuse_dataset_params(names: Iterable[str]) -> None:
     """The protocol's dataset parameters are not supported: refused, never silently ignored."""
-    given = sorted({k for names in params for k in names if k in _DATASET_PARAMS})
+    given = sorted(set(names) & set(_DATASET_PARAMS))
     if given:
         raise HTTPException(400, f"{', '.join(given)} is not supported: every scene graph is a "
                                  "named graph of the dataset; name graphs in the query (GRAPH "
