@@ -324,7 +324,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
 def _parse_trajectory(text: str) -> list[list[float]]:
     try:
         value = json.loads(text)
-    except json.JSONDecodeError as exc:
+    except ValueError as exc:  # bad JSON, or an int past Python's 4300 digits
         raise InputError(
             "--trajectory is not JSON",
             [

@@ -175,6 +175,7 @@ def test_answer_for_another_planned_trajectory(tmp_path, capsys):
     turn = "[[5,5],[10,15],[15,25]]"  # a right turn toward the car at (15, 30)
     code, stdout, _ = run(capsys, "answer", str(path), "--task", "q4", "--trajectory", turn)
     assert code == 0 and json.loads(stdout)["answer"] == "There is a car at (15.0,30.0). "
-    for bad in ("[[5,5],[1]]", "not json", "[]", '[["a","b"]]', "[[5000,0]]"):
+    for bad in ("[[5,5],[1]]", "not json", "[]", '[["a","b"]]', "[[5000,0]]",
+                "[[1" + "0" * 5000 + ",0]]", "[[1" + "0" * 400 + ",0]]"):
         code, _, stderr = run(capsys, "answer", str(path), "--task", "q4", "--trajectory", bad)
         assert code == 2 and json.loads(stderr)["problems"], bad
