@@ -1,12 +1,11 @@
 """Pure numpy geometry of the V2V-GoT-QA generator (BENCHMARK.md §3-4).
 
 All positions are BEV (x, y) in metres in CAV_EGO's LiDAR frame of the current frame (x forward,
-y > 0 to the right). Shapes are given in the docstrings.
+y > 0 to the right). Shapes are given in the docstrings. The speed/steering classifier and the
+action rule, which the heads share, are in ``gmark_rdf.qa.classes``.
 
     compute_relative_pose(pose_a, pose_b)      inv(P_b)·P_a in float32 (frame a -> frame b)
     compute_box_corners_bev(boxes)             (N, 4, 2) corners of (N, ≥5) [x, y, l, w, yaw]
-    compute_speed_steering(start, traj30)      SpeedSteering (official classifier)
-    compute_action(current, future30)          action index into ACTION_CLASSES
     compute_notable_objects(...)               list[Notable] in sentence order
     compute_occluders(...)                     box indices, nearest first
     compute_boxes_overlap(a, b)                oriented-rectangle overlap test (SAT)
@@ -55,62 +54,6 @@ def compute_box_corners_bev(boxes: np.ndarray) -> np.ndarray:
     dy = local[None, :, 1] * w[:, None]
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     return np.stack([x[:, None] + c * dx - s * dy, y[:, None] + s * dx + c * dy], axis=2)
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class SpeedSteering:
-    speed_idx: int
-    steering_idx: int
-    dist: float
-    angle_deg: float
-
-
-def compute_speed_steering(start: np.ndarray, traj30: np.ndarray) -> SpeedSteering:
-    """Official classifier: W = traj at 4, 9, …, 29; m = (W5 − start)/6; thresholds of §4."""
-    t = np.asarray(traj30, dtype=np.float64)
-    w = t[[4, 9, 14, 19, 24, 29]]
-    diffs = np.diff(np.concatenate([np.asarray(start, np.float64)[None], w]), axis=0)
-    m = diffs.mean(axis=0)
-    dist = float(np.linalg.norm(m))
-    angle = float(np.arctan2(m[1], m[0]) * (180.0 / np.pi))
-    if dist > 8:
-        speed = 0
-    elif dist > 4:
-        speed = 1
-    elif dist > 2:
-        speed = 2
-    elif dist > 0.1:
-        speed = 3
-    else:
-        speed = 4
-    if dist < 0.5 or -5 <= angle <= 5:
-        steer = 2
-    elif angle <= -15:
-        steer = 0
-    elif -15 < angle < -5:
-        steer = 1
-    elif 5 < angle < 15:
-        steer = 3
-    elif angle >= 15:
-        steer = 4
-    else:  # NaN angle
-        steer = 2
-    return SpeedSteering(speed_idx=speed, steering_idx=steer, dist=dist, angle_deg=angle)
-
-
-def compute_action(current: np.ndarray, future30: np.ndarray) -> int:
-    """0 moving forward, 1 turning left, 2 turning right, 3 staying at the same location."""
-    cur = np.asarray(current, dtype=np.float64)
-    fut = np.asarray(future30, dtype=np.float64)
-    if compute_speed_steering(cur, fut).speed_idx == 4:
-        return 3
-    vel = np.diff(np.concatenate([cur[None], fut]), axis=0)
-    steer = compute_speed_steering(vel[0], vel).steering_idx
-    if steer in (0, 1):
-        return 1
-    if steer in (3, 4):
-        return 2
-    return 0
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -10,7 +10,7 @@ ahead on its path.
    would come within the gap on the path.
 4. The (adjusted) plan is turned into the asker's own frame with its heading (from the scene:
    the CAV's reported pose) and classified by the official speed/steering classifier
-   (``gmark_rdf.bench.geometry.compute_speed_steering``, which reads only the six 0.5 s
+   (``gmark_rdf.qa.classes.compute_speed_steering``, which reads only the six 0.5 s
    waypoints).
 """
 
@@ -21,11 +21,11 @@ import re
 
 import numpy as np
 
-from gmark_rdf.bench.geometry import compute_speed_steering
 from gmark_rdf.heads.motion import answer_part, context_of
 from gmark_rdf.heads.objects import ASKER_BODY_M, ObjectTable
 from gmark_rdf.heads.trajectory import WAYPOINT_STEPS, GapConfig, compute_gap_plan
 from gmark_rdf.qa import text as T
+from gmark_rdf.qa.classes import compute_speed_steering
 from gmark_rdf.scene.model import FloatArray
 
 _TE6_RE = re.compile(r"my planned future trajectory (?:is )?(\[[^\]]*\])")

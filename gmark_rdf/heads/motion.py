@@ -16,7 +16,7 @@ Per object row of an :class:`~gmark_rdf.heads.objects.ObjectTable`:
   CAV's planned trajectory instead — V2V messages carry plans, and the benchmark's reference
   future of that object *is* the CAV's plan.
 
-The action is the official classifier (``gmark_rdf.bench.geometry.compute_action``) run on the
+The action is the official classifier (``gmark_rdf.qa.classes.compute_action``) run on the
 predicted 30-step future, so "staying", "moving forward" and "turning" mean what the labels mean.
 
 NQ5 answers for the objects its context (the *predicted* NQ4 answer) lists, each matched to the
@@ -34,9 +34,9 @@ from typing import Literal
 
 import numpy as np
 
-from gmark_rdf.bench.geometry import compute_action
 from gmark_rdf.heads.objects import CavState, ObjectTable
 from gmark_rdf.qa import text as T
+from gmark_rdf.qa.classes import compute_action
 from gmark_rdf.scene.model import FloatArray
 
 HORIZON_STEPS = 30

@@ -25,11 +25,11 @@ from typing import Literal
 
 import numpy as np
 
-from gmark_rdf.bench.geometry import compute_action
 from gmark_rdf.heads.motion import answer_part, compute_plan_future, context_of
 from gmark_rdf.heads.objects import CavState, ObjectTable, compute_notable_rows
 from gmark_rdf.heads.retrieval import RetrievalConfig
 from gmark_rdf.qa import text as T
+from gmark_rdf.qa.classes import compute_action
 
 _PHRASE_RE = re.compile(
     r"(CAV_EGO|CAV_1) is at \(([-\d.eE+]+),([-\d.eE+]+)\)\. Its planned future trajectory is "
