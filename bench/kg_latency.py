@@ -41,7 +41,7 @@ from gmark_rdf.scene.random import random_scene
 def sim_scenes(
     seed: int, n_scenes: int = 4, n_frames: int = 120, step: int = 4
 ) -> list[dict[str, Any]]:
-    from gmark_rdf.sim.detection import get_profile
+    from gmark_rdf.perception.detection import get_profile
     from gmark_rdf.sim.kit import generate_kit, iter_kit_records
     from gmark_rdf.sim.to_scene import frame_to_scene
 
@@ -59,8 +59,8 @@ def sim_scenes(
 
 def real_scenes(step: int = 25) -> list[dict[str, Any]]:
     from gmark_rdf.errors import InputError
+    from gmark_rdf.perception.detection import get_profile
     from gmark_rdf.scene.adapters.real_kit import iter_real_frames, real_frame_to_scene
-    from gmark_rdf.sim.detection import get_profile
 
     out = []
     try:

@@ -30,7 +30,7 @@ from gmark_rdf.bench.generate import generate_question_set
 from gmark_rdf.bench.kit import load_kit_frames
 from gmark_rdf.bench.records import save_questions
 from gmark_rdf.errors import InputError
-from gmark_rdf.sim.detection import get_profile
+from gmark_rdf.perception.detection import get_profile
 from gmark_rdf.sim.to_scene import frame_to_scene
 
 MANIFEST_VERSION = "bench-1"

@@ -47,7 +47,7 @@ from gmark_rdf.bench.run import (
     run_label,
 )
 from gmark_rdf.heads.retrieval import RetrievalConfig
-from gmark_rdf.sim.detection import PROFILES
+from gmark_rdf.perception.detection import PROFILES
 
 
 def _questions(args: argparse.Namespace) -> int:

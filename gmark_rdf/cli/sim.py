@@ -11,12 +11,12 @@ from pathlib import Path
 from typing import Any
 
 from gmark_rdf.errors import InputError, Problem
+from gmark_rdf.perception.detection import PROFILES, get_profile
 from gmark_rdf.scene.adapters.real_kit import (
     default_real_dir,
     iter_real_frames,
     real_frame_to_scene,
 )
-from gmark_rdf.sim.detection import PROFILES, get_profile
 from gmark_rdf.sim.kit import generate_kit, iter_kit_records, load_kit_scene
 from gmark_rdf.sim.plot import render_frame_png
 from gmark_rdf.sim.stats import compute_kit_stats, format_stats_table

@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gmark_rdf.perception.detection import CLASSES as CLASSES  # what a detector reports
 from gmark_rdf.sim.geometry import FloatArray
 
-CLASSES: tuple[str, ...] = ("car", "truck", "bus", "motorcycle", "bicycle", "pedestrian")
 CLASS_INDEX: dict[str, int] = {name: i for i, name in enumerate(CLASSES)}
 
 # Car length quantiles (probability, metres) fitted to the V2V4Real train ground truth

@@ -208,7 +208,7 @@ def generate_kit(
     Kits hold ground truth and ray-cast visibility; ``profile`` (a detection profile name) is
     recorded with its parameters as the default for turning frames into scene JSON.
     """
-    from gmark_rdf.sim.detection import get_profile
+    from gmark_rdf.perception.detection import get_profile
 
     det = dataclasses.asdict(get_profile(profile))
     cfg = cfg or SimConfig()

@@ -6,8 +6,8 @@ import json
 from dataclasses import replace
 from typing import Any
 
+from gmark_rdf.perception.detection import get_profile
 from gmark_rdf.sim.config import SimConfig
-from gmark_rdf.sim.detection import get_profile
 from gmark_rdf.sim.kit import build_frame_record
 from gmark_rdf.sim.to_scene import TRAJECTORY_STEPS, frame_to_scene
 from gmark_rdf.sim.world import WorldConfig, simulate_scene

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from gmark_rdf.errors import InputError
-from gmark_rdf.sim.detection import DetectionProfile, detect_objects
+from gmark_rdf.perception.detection import DetectionProfile, detect_objects
 from gmark_rdf.sim.geometry import (
     FloatArray,
     compute_relative_pose,

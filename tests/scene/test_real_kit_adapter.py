@@ -3,9 +3,9 @@ import math
 import pytest
 
 from gmark_rdf.errors import InputError
+from gmark_rdf.perception.detection import ORACLE, REALISTIC
 from gmark_rdf.scene.adapters import real_kit as v2v4real
 from gmark_rdf.scene.parse import check_scene_json
-from gmark_rdf.sim.detection import ORACLE, REALISTIC
 
 
 def _record(**over):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gmark_rdf.errors import InputError
-from gmark_rdf.sim.detection import ORACLE, REALISTIC
+from gmark_rdf.perception.detection import ORACLE, REALISTIC
 from gmark_rdf.sim.to_scene import frame_to_scene
 
 

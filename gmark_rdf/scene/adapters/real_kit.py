@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from gmark_rdf.errors import InputError
-from gmark_rdf.sim.detection import DetectionProfile, detect_objects
+from gmark_rdf.perception.detection import DetectionProfile, detect_objects
 
 ENV_VAR = "GMARK_V2V4REAL_DIR"
 UNAVAILABLE = "unavailable"
