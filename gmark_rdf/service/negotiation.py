@@ -19,16 +19,6 @@ class NotAcceptableError(GmarkError):
     """None of the media types the client accepts can be produced (HTTP 406)."""
 
 
-def accept_problem(kind: str) -> str:
-    """Why a query's result (``graph``, ``solutions`` or ``boolean``) cannot be sent (406)."""
-    from gmark_rdf.service.userquery import BOOLEAN_TYPES, GRAPH_TYPES, SOLUTION_TYPES
-
-    by_kind: dict[str, Mapping[str, object]] = {
-        "graph": GRAPH_TYPES, "solutions": SOLUTION_TYPES, "boolean": BOOLEAN_TYPES}
-    what = "a boolean" if kind == "boolean" else kind
-    return f"this query returns {what}; acceptable media types: {', '.join(by_kind[kind])}"
-
-
 def _parse(accept: str) -> list[tuple[str, float, int]]:
     out = []
     for i, part in enumerate(accept.split(",")):

@@ -22,7 +22,7 @@ import io
 import json
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Final
@@ -33,7 +33,7 @@ import pyoxigraph as ox
 from gmark_rdf.errors import QueryLimitError, StoreUnavailableError
 from gmark_rdf.rdf.sparql import check_user_query
 from gmark_rdf.rdf.store import SceneStore
-from gmark_rdf.service.negotiation import NotAcceptableError, accept_problem
+from gmark_rdf.service.negotiation import NotAcceptableError
 
 XSD_STRING: Final = "http://www.w3.org/2001/XMLSchema#string"
 SOLUTION_TYPES: Final = {
@@ -46,6 +46,16 @@ GRAPH_TYPES: Final = {
     "application/ld+json": ox.RdfFormat.JSON_LD,
 }
 BOOLEAN_TYPES: Final = {m: f for m, f in SOLUTION_TYPES.items() if f in ("json", "xml")}
+
+
+def accept_problem(kind: str) -> str:
+    """Why a query's result (``graph``, ``solutions`` or ``boolean``) cannot be sent (406)."""
+    by_kind: dict[str, Mapping[str, object]] = {
+        "graph": GRAPH_TYPES, "solutions": SOLUTION_TYPES, "boolean": BOOLEAN_TYPES}
+    what = "a boolean" if kind == "boolean" else kind
+    return f"this query returns {what}; acceptable media types: {', '.join(by_kind[kind])}"
+
+
 _MEDIA: Final = {"json": "application/sparql-results+json",
                  "xml": "application/sparql-results+xml", "csv": "text/csv; charset=utf-8",
                  "tsv": "text/tab-separated-values; charset=utf-8"}
