@@ -37,7 +37,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Final
+from typing import Any, Final
 
 import pyoxigraph as ox
 
@@ -113,8 +113,12 @@ class SceneText:
     def load_into(self, store: ox.Store) -> None:
         """Add the triples to ``store`` in the graph (one transaction). The text is ours: its
         IRIs and literals are not validated again, which halves the parsing cost."""
-        store.load(self.ntriples(), format=ox.RdfFormat.N_TRIPLES,
-                   to_graph=ox.NamedNode(self.graph), lenient=True)
+        store.load(
+            self.ntriples(),
+            format=ox.RdfFormat.N_TRIPLES,
+            to_graph=ox.NamedNode(self.graph),
+            lenient=True,
+        )
 
     @classmethod
     def from_quads(cls, quads: Sequence[ox.Quad]) -> SceneText:
@@ -155,67 +159,85 @@ def _bool(value: bool) -> str:
 
 def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText:
     """The scene's named graph as N-Triples."""
-    assoc = assoc or AssociationConfig()
-    scene = kg.scene
-    sid = scene.scene_id
-    graph = iri.scene_graph_iri(sid)
-    root = f"{graph}/"
-    nl = "\n"
-    out: list[str] = []
-    n = 0
+    w = _Writer(kg)
+    w.scene()
+    w.agents()
+    w.observations()
+    w.association(assoc or AssociationConfig())
+    w.hypotheses()
+    return SceneText(graph=w.graph, body="".join(w.out), triples=w.n)
 
-    def block(subject: str, pairs: list[str], types: tuple[str, ...] = ()) -> None:
+
+class _Writer:
+    """The N-Triples of one scene graph, written node kind by node kind (``to_text``)."""
+
+    def __init__(self, kg: EnrichedKG) -> None:
+        self.kg = kg
+        self.graph = iri.scene_graph_iri(kg.scene.scene_id)
+        self.root = f"{self.graph}/"
+        self.out: list[str] = []
+        self.n = 0
+        self.classes = [f"<{NS}{CLASS_TERMS[c]}>" for c in CLASSES]
+        self.agent_refs = [f"<{self.root}agent/{iri.seg(a.agent_id)}>" for a in kg.agents]
+        self.traj_refs: list[str | None] = [
+            f"<{ref[1:-1]}/plan>" if len(a.planned_trajectory) else None
+            for a, ref in zip(kg.agents, self.agent_refs, strict=True)
+        ]
+        self.obs_refs = [f"<{self.root}obs/{iri.seg(o.obs_id)}>" for o in kg.evidence.observations]
+        self.hyp_refs = [f"<{self.root}hyp/{iri.hyp_id(k)}>" for k in range(len(kg.hypotheses))]
+        self.agent_segs = [iri.seg(a.agent_id) for a in kg.agents]
+
+    def block(self, subject: str, pairs: list[str], types: tuple[str, ...] = ()) -> None:
         """One subject with its ``rdf:type``s and (predicate object) pairs, a line each."""
-        nonlocal n
         if types:
             pairs = [*(f"{_TYPE} {t}" for t in types), *pairs]
         if pairs:
-            n += len(pairs)
-            out.append(f"{subject} {f' .{nl}{subject} '.join(pairs)} .{nl}")
+            self.n += len(pairs)
+            self.out.append(f"{subject} {f' .{_NL}{subject} '.join(pairs)} .{_NL}")
 
-    d = dbl
-    classes = [f"<{NS}{CLASS_TERMS[c]}>" for c in CLASSES]
-    agent_refs = [f"<{root}agent/{iri.seg(a.agent_id)}>" for a in kg.agents]
-
-    block(
-        f"<{graph}>",
-        [
-            f"{T.sceneId} {string(sid)}",
-            f"{T.timestamp} {d(scene.timestamp_s)}",
-            f"{T.coordinates} {string(scene.coordinates)}",
-            *(f"{T.hasAgent} {ref}" for ref in agent_refs),
-        ],
-        (T.Scene, f"{P.Bundle}"),
-    )
-    traj_refs: list[str | None] = []
-    for agent, node in zip(kg.agents, agent_refs, strict=True):
-        base = node[1:-1]
-        sensor, act = f"<{base}/lidar>", f"<{base}/perception>"
-        pairs = [
-            f"{T.agentId} {string(agent.agent_id)}",
-            f"{T.x} {d(agent.pose.x_m)}",
-            f"{T.y} {d(agent.pose.y_m)}",
-            f"{T.yaw} {d(agent.pose.yaw_rad)}",
-            f"{T.sensorRange} {d(agent.sensor_range_m)}",
-            f"{S.hosts} {sensor}",
-        ]
-        if agent.latency_s > 0:
-            pairs.append(f"{T.latency} {d(agent.latency_s)}")
-        if agent.velocity_mps is not None:
-            pairs.append(f"{T.vx} {d(agent.velocity_mps[0])}")
-            pairs.append(f"{T.vy} {d(agent.velocity_mps[1])}")
-        traj = f"<{base}/plan>" if len(agent.planned_trajectory) else None
-        traj_refs.append(traj)
-        if traj is not None:
-            pairs.append(f"{T.hasPlannedTrajectory} {traj}")
-        block(node, pairs, (T.EgoVehicle if agent.role == "ego" else T.PartnerVehicle, T.CAV))
-        block(sensor, [], (f"{S.Sensor}",))
-        block(
-            act,
-            [f"{P.wasAssociatedWith} {node}", f"{S.madeBySensor} {sensor}"],
-            (T.PerceptionActivity, f"{P.Activity}"),
+    def scene(self) -> None:
+        scene, d = self.kg.scene, dbl
+        self.block(
+            f"<{self.graph}>",
+            [
+                f"{T.sceneId} {string(scene.scene_id)}",
+                f"{T.timestamp} {d(scene.timestamp_s)}",
+                f"{T.coordinates} {string(scene.coordinates)}",
+                *(f"{T.hasAgent} {ref}" for ref in self.agent_refs),
+            ],
+            (T.Scene, f"{P.Bundle}"),
         )
-        if traj is not None:
+
+    def agents(self) -> None:
+        """Per CAV: the vehicle, its LiDAR, its perception activity and its planned path."""
+        d, block = dbl, self.block
+        for agent, node, traj in zip(self.kg.agents, self.agent_refs, self.traj_refs, strict=True):
+            base = node[1:-1]
+            sensor, act = f"<{base}/lidar>", f"<{base}/perception>"
+            pairs = [
+                f"{T.agentId} {string(agent.agent_id)}",
+                f"{T.x} {d(agent.pose.x_m)}",
+                f"{T.y} {d(agent.pose.y_m)}",
+                f"{T.yaw} {d(agent.pose.yaw_rad)}",
+                f"{T.sensorRange} {d(agent.sensor_range_m)}",
+                f"{S.hosts} {sensor}",
+            ]
+            if agent.latency_s > 0:
+                pairs.append(f"{T.latency} {d(agent.latency_s)}")
+            if agent.velocity_mps is not None:
+                pairs.append(f"{T.vx} {d(agent.velocity_mps[0])}")
+                pairs.append(f"{T.vy} {d(agent.velocity_mps[1])}")
+            if traj is not None:
+                pairs.append(f"{T.hasPlannedTrajectory} {traj}")
+            block(node, pairs, (T.EgoVehicle if agent.role == "ego" else T.PartnerVehicle, T.CAV))
+            block(sensor, [], (f"{S.Sensor}",))
+            block(
+                act,
+                [f"{P.wasAssociatedWith} {node}", f"{S.madeBySensor} {sensor}"],
+                (T.PerceptionActivity, f"{P.Activity}"),
+            )
+            if traj is None:
+                continue
             waypoints = agent.planned_trajectory.tolist()
             block(
                 traj,
@@ -226,134 +248,146 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
                 (T.PlannedTrajectory,),
             )
             for k, (x, y) in enumerate(waypoints):
-                block(f"<{base}/plan/{k}>",
-                      [f"{T.index} {integer(k)}", f"{T.x} {d(x)}", f"{T.y} {d(y)}"])
+                block(
+                    f"<{base}/plan/{k}>",
+                    [f"{T.index} {integer(k)}", f"{T.x} {d(x)}", f"{T.y} {d(y)}"],
+                )
 
-    ev = kg.evidence
-    obs_refs = []
-    for o, ai in zip(ev.observations, ev.agent_index.tolist(), strict=True):
-        node = f"<{root}obs/{iri.seg(o.obs_id)}>"
-        obs_refs.append(node)
-        agent_base = agent_refs[ai][1:-1]
-        pairs = [
-            f"{T.obsId} {string(o.obs_id)}",
-            f"{P.wasAttributedTo} {agent_refs[ai]}",
-            f"{P.wasGeneratedBy} <{agent_base}/perception>",
-            f"{T.objectClass} {classes[CLASSES.index(o.cls)]}",
-            f"{T.x} {d(o.x_m)}",
-            f"{T.y} {d(o.y_m)}",
-            f"{T.z} {d(o.z_m)}",
-            f"{T.length} {d(o.length_m)}",
-            f"{T.width} {d(o.width_m)}",
-            f"{T.height} {d(o.height_m)}",
-            f"{T.yaw} {d(o.yaw_rad)}",
-            f"{T.confidence} {d(o.confidence)}",
-        ]
-        if o.velocity_mps is not None:
-            pairs.append(f"{T.vx} {d(o.velocity_mps[0])}")
-            pairs.append(f"{T.vy} {d(o.velocity_mps[1])}")
-        if o.track_id is not None:
-            pairs.append(f"{T.trackId} {string(o.track_id)}")
-        pairs.extend(f"{T.flag} {string(flag)}" for flag in o.flags)
-        block(node, pairs, (T.Detection,))
+    def observations(self) -> None:
+        """Per detection: a prov:Entity attributed to its CAV, generated by its perception."""
+        d, ev, refs = dbl, self.kg.evidence, self.agent_refs
+        for o, ai, node in zip(
+            ev.observations, ev.agent_index.tolist(), self.obs_refs, strict=True
+        ):
+            pairs = [
+                f"{T.obsId} {string(o.obs_id)}",
+                f"{P.wasAttributedTo} {refs[ai]}",
+                f"{P.wasGeneratedBy} <{refs[ai][1:-1]}/perception>",
+                f"{T.objectClass} {self.classes[CLASSES.index(o.cls)]}",
+                f"{T.x} {d(o.x_m)}",
+                f"{T.y} {d(o.y_m)}",
+                f"{T.z} {d(o.z_m)}",
+                f"{T.length} {d(o.length_m)}",
+                f"{T.width} {d(o.width_m)}",
+                f"{T.height} {d(o.height_m)}",
+                f"{T.yaw} {d(o.yaw_rad)}",
+                f"{T.confidence} {d(o.confidence)}",
+            ]
+            if o.velocity_mps is not None:
+                pairs.append(f"{T.vx} {d(o.velocity_mps[0])}")
+                pairs.append(f"{T.vy} {d(o.velocity_mps[1])}")
+            if o.track_id is not None:
+                pairs.append(f"{T.trackId} {string(o.track_id)}")
+            pairs.extend(f"{T.flag} {string(flag)}" for flag in o.flags)
+            self.block(node, pairs, (T.Detection,))
 
-    ego = next(i for i, a in enumerate(kg.agents) if a.role == "ego")
-    block(f"<{root}association>", [f"{P.qualifiedAssociation} <{root}association/qualified>"],
-          (T.Association, f"{P.Activity}"))
-    block(f"<{root}association/qualified>",
-          [f"{P.hadPlan} <{root}association/plan>", f"{P.agent} {agent_refs[ego]}"],
-          (f"{P.Association}",))
-    block(f"<{root}association/plan>",
-          [f"{T.usedGate} <{root}association/plan/gate/{iri.seg(c)}>" for c in CLASSES],
-          (T.AssociationPlan, f"{P.Plan}"))
-    for c, cls in zip(CLASSES, classes, strict=True):
+    def association(self, assoc: AssociationConfig) -> None:
+        """The association activity, qualified by the ego, with its plan of class gates."""
+        root, block = self.root, self.block
+        ego = next(i for i, a in enumerate(self.kg.agents) if a.role == "ego")
         block(
-            f"<{root}association/plan/gate/{iri.seg(c)}>",
-            [f"{T.objectClass} {cls}", f"{T.gate} {d(assoc.gate_m[c])}"],
+            f"<{root}association>",
+            [f"{P.qualifiedAssociation} <{root}association/qualified>"],
+            (T.Association, f"{P.Activity}"),
         )
+        block(
+            f"<{root}association/qualified>",
+            [f"{P.hadPlan} <{root}association/plan>", f"{P.agent} {self.agent_refs[ego]}"],
+            (f"{P.Association}",),
+        )
+        block(
+            f"<{root}association/plan>",
+            [f"{T.usedGate} <{root}association/plan/gate/{iri.seg(c)}>" for c in CLASSES],
+            (T.AssociationPlan, f"{P.Plan}"),
+        )
+        for c, cls in zip(CLASSES, self.classes, strict=True):
+            block(
+                f"<{root}association/plan/gate/{iri.seg(c)}>",
+                [f"{T.objectClass} {cls}", f"{T.gate} {dbl(assoc.gate_m[c])}"],
+            )
 
-    h = kg.hypotheses
-    vis_terms = [f"<{NS}{t}>" for t in VISIBILITY_TERMS]
-    status_terms = [f"<{NS}{t}>" for t in STATUS_TERMS]
-    sector_terms = [f"<{NS}{t}>" for t in SECTOR_TERMS]
-    occluded = int(Visibility.OCCLUDED)
-    agent_segs = [iri.seg(a.agent_id) for a in kg.agents]
-    hyp_refs = [f"<{root}hyp/{iri.hyp_id(k)}>" for k in range(len(h))]
-    if hyp_refs:
-        block(f"<{graph}>", [f"{T.hasHypothesis} {ref}" for ref in hyp_refs])
-    # Python lists, not numpy scalars, in the loop: every value below becomes a literal.
-    rows = zip(
-        h.xy.tolist(),
-        h.size_m.tolist(),
-        h.yaw_rad.tolist(),
-        kg.velocity_mps.tolist(),
-        h.confidence.tolist(),
-        kg.uncertainty.tolist(),
-        kg.disagreement.tolist(),
-        h.spread_m.tolist(),
-        kg.class_conflict.tolist(),
-        kg.free_space_conflict.tolist(),
-        kg.relevance.tolist(),
-        kg.status.tolist(),
-        kg.cooperative.tolist(),
-        kg.low_conflict.tolist(),
-        h.is_candidate.tolist(),
-        h.class_index.tolist(),
-        kg.supported_by.tolist(),
-        kg.visibility.tolist(),
-        kg.occluder.tolist(),
-        kg.distance_m.tolist(),
-        kg.longitudinal_m.tolist(),
-        kg.lateral_m.tolist(),
-        kg.sector.tolist(),
-        kg.near.tolist(),
-        kg.coincides.tolist(),
-        kg.path_distance_m.tolist(),
-        kg.path_time_s.tolist(),
-        kg.near_trajectory.tolist(),
-        kg.path_relevant.tolist(),
-        strict=True,
-    )
-    for k, (
-        (x, y),
-        (length, width),
-        yaw,
-        (vx, vy),
-        conf,
-        unc,
-        dis,
-        spread,
-        class_conflict,
-        free_space,
-        relevance,
-        status,
-        coop,
-        low_conflict,
-        cand,
-        cls,
-        supported,
-        vis,
-        occl,
-        dist,
-        lon,
-        lat,
-        sector,
-        near,
-        coincides,
-        path_d,
-        path_t,
-        near_traj,
-        relevant,
-    ) in enumerate(rows):
-        node = hyp_refs[k]
-        hid = iri.hyp_id(k)
-        support = h.support[k]
+    def hypotheses(self) -> None:
+        """Per hypothesis: its node (``_hypothesis_pairs``) and one perspective per CAV."""
+        kg, h = self.kg, self.kg.hypotheses
+        if self.hyp_refs:
+            self.block(f"<{self.graph}>", [f"{T.hasHypothesis} {ref}" for ref in self.hyp_refs])
+        # Python lists, not numpy scalars, in the loop: every value below becomes a literal.
+        per_h = zip(
+            h.xy.tolist(),
+            h.size_m.tolist(),
+            h.yaw_rad.tolist(),
+            kg.velocity_mps.tolist(),
+            h.confidence.tolist(),
+            kg.uncertainty.tolist(),
+            kg.disagreement.tolist(),
+            h.spread_m.tolist(),
+            kg.class_conflict.tolist(),
+            kg.free_space_conflict.tolist(),
+            kg.relevance.tolist(),
+            kg.status.tolist(),
+            kg.cooperative.tolist(),
+            kg.low_conflict.tolist(),
+            h.class_index.tolist(),
+            kg.supported_by.tolist(),
+            strict=True,
+        )
+        per_view = zip(
+            kg.visibility.tolist(),
+            kg.occluder.tolist(),
+            kg.distance_m.tolist(),
+            kg.longitudinal_m.tolist(),
+            kg.lateral_m.tolist(),
+            kg.sector.tolist(),
+            kg.near.tolist(),
+            kg.coincides.tolist(),
+            kg.path_distance_m.tolist(),
+            kg.path_time_s.tolist(),
+            kg.near_trajectory.tolist(),
+            kg.path_relevant.tolist(),
+            strict=True,
+        )
+        candidate = h.is_candidate.tolist()
+        for k, (row, views) in enumerate(zip(per_h, per_view, strict=True)):
+            pairs = self._hypothesis_pairs(k, row)
+            self._perspectives(k, views, pairs)
+            types = (
+                (T.ObjectHypothesis, T.CandidateHypothesis)
+                if candidate[k]
+                else (T.ObjectHypothesis,)
+            )
+            self.block(self.hyp_refs[k], pairs, types)
+
+    def _hypothesis_pairs(self, k: int, row: tuple[Any, ...]) -> list[str]:
+        """The fused state, π_h, u_h, γ_h, r_h, status and evidence relations of hypothesis k."""
+        (
+            (x, y),
+            (length, width),
+            yaw,
+            (vx, vy),
+            conf,
+            unc,
+            dis,
+            spread,
+            class_conflict,
+            free_space,
+            relevance,
+            status,
+            coop,
+            low_conflict,
+            cls,
+            supported,
+        ) = row
+        d, support = dbl, self.kg.hypotheses.support[k]
         pairs = [
-            f'{T.hypId} "{hid}"',
-            f"{P.wasGeneratedBy} <{root}association>",
-            *(f"{P.wasDerivedFrom} {obs_refs[m]}" for m in support),
-            *(f"{T.provenanceAgent} {agent_refs[ai]}" for ai, s_ in enumerate(supported) if s_),
-            f"{T.objectClass} {classes[cls]}",
+            f'{T.hypId} "{iri.hyp_id(k)}"',
+            f"{P.wasGeneratedBy} <{self.root}association>",
+            *(f"{P.wasDerivedFrom} {self.obs_refs[m]}" for m in support),
+            *(
+                f"{T.provenanceAgent} {self.agent_refs[ai]}"
+                for ai, s_ in enumerate(supported)
+                if s_
+            ),
+            f"{T.objectClass} {self.classes[cls]}",
             f"{T.x} {d(x)}",
             f"{T.y} {d(y)}",
             f"{T.length} {d(length)}",
@@ -373,29 +407,39 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
             f"{T.relevance} {d(relevance)}",
             f"{T.supportCount} {integer(len(support))}",
             f"{T.agentCount} {integer(sum(supported))}",
-            f"{T.evidenceStatus} {status_terms[status]}",
+            f"{T.evidenceStatus} {_STATUS_TERMS[status]}",
             f"{T.cooperativelySupported} {_bool(coop)}",
             f"{T.lowConflict} {_bool(low_conflict)}",
         ]
-        for ai, agent_ref in enumerate(agent_refs):
-            view = f"<{root}hyp/{hid}/view/{agent_segs[ai]}>"
+        return pairs
+
+    def _perspectives(self, k: int, views: tuple[Any, ...], pairs: list[str]) -> None:
+        """vis(h, a) nodes of hypothesis k, and its per-CAV spatial and planning relations."""
+        vis, occl, dist, lon, lat, sector, near, coincides, path_d, path_t, near_traj, relevant = (
+            views
+        )
+        d, hid, hyp_refs = dbl, iri.hyp_id(k), self.hyp_refs
+        for ai, agent_ref in enumerate(self.agent_refs):
+            view = f"<{self.root}hyp/{hid}/view/{self.agent_segs[ai]}>"
             pairs.append(f"{T.hasPerspective} {view}")
-            pairs.append(f"{sector_terms[sector[ai]]} {agent_ref}")
+            pairs.append(f"{_SECTOR_TERMS[sector[ai]]} {agent_ref}")
             if near[ai]:
                 pairs.append(f"{T.near} {agent_ref}")
             if coincides[ai]:
                 pairs.append(f"{T.coincidesWith} {agent_ref}")
             view_pairs = [
                 f"{T.forAgent} {agent_ref}",
-                f"{T.visibility} {vis_terms[vis[ai]]}",
+                f"{T.visibility} {_VIS_TERMS[vis[ai]]}",
                 f"{T.distance} {d(dist[ai])}",
                 f"{T.longitudinal} {d(lon[ai])}",
                 f"{T.lateral} {d(lat[ai])}",
             ]
-            if vis[ai] == occluded:
+            if vis[ai] == _OCCLUDED:
                 o = occl[ai]
-                view_pairs.append(f"{T.occludedBy} {hyp_refs[o] if o >= 0 else agent_refs[-2 - o]}")
-            plan_ref = traj_refs[ai]
+                view_pairs.append(
+                    f"{T.occludedBy} {hyp_refs[o] if o >= 0 else self.agent_refs[-2 - o]}"
+                )
+            plan_ref = self.traj_refs[ai]
             if plan_ref is not None:
                 view_pairs.append(f"{T.pathDistance} {d(path_d[ai])}")
                 view_pairs.append(f"{T.pathTime} {d(path_t[ai])}")
@@ -403,10 +447,14 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
                     pairs.append(f"{T.nearTrajectory} {plan_ref}")
                 if relevant[ai]:
                     pairs.append(f"{T.pathRelevant} {plan_ref}")
-            block(view, view_pairs)
-        block(node, pairs,
-              (T.ObjectHypothesis, T.CandidateHypothesis) if cand else (T.ObjectHypothesis,))
-    return SceneText(graph=graph, body="".join(out), triples=n)
+            self.block(view, view_pairs)
+
+
+_NL: Final = "\n"
+_VIS_TERMS: Final = [f"<{NS}{t}>" for t in VISIBILITY_TERMS]
+_STATUS_TERMS: Final = [f"<{NS}{t}>" for t in STATUS_TERMS]
+_SECTOR_TERMS: Final = [f"<{NS}{t}>" for t in SECTOR_TERMS]
+_OCCLUDED: Final = int(Visibility.OCCLUDED)
 
 
 def to_quads(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> list[ox.Quad]:
