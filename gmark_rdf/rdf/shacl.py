@@ -230,7 +230,7 @@ def _shacl_rs_shapes(level: Level) -> Any:
 def _turbo_shapes(level: Level) -> Any:
     import pyshacl_turbo
 
-    return pyshacl_turbo.compile_shapes(  # type: ignore[no-untyped-call]
+    return pyshacl_turbo.compile_shapes(
         shapes_graph(level), advanced=True)
 
 
