@@ -23,20 +23,19 @@ from typing import Any
 
 import numpy as np
 
-from gmark_rdf.bench.geometry import (
+from gmark_rdf.bench.geometry import compute_relative_pose, compute_transform_points
+from gmark_rdf.bench.kit import JsonDict, KitFrame, parse_kit_frame
+from gmark_rdf.bench.records import ASKERS, FutureGroundTruth, QARecord
+from gmark_rdf.qa import text as T
+from gmark_rdf.qa.classes import compute_action, compute_speed_steering
+from gmark_rdf.qa.geometry import (
     OTHER_CAV_MATCH_M,
     Notable,
     compute_box_corners_bev,
     compute_notable_objects,
     compute_occluders,
-    compute_relative_pose,
-    compute_transform_points,
 )
-from gmark_rdf.bench.kit import JsonDict, KitFrame, parse_kit_frame
-from gmark_rdf.bench.records import ASKERS, FutureGroundTruth, QARecord
-from gmark_rdf.bench.rules import Rules, get_rules
-from gmark_rdf.qa import text as T
-from gmark_rdf.qa.classes import compute_action, compute_speed_steering
+from gmark_rdf.qa.rules import Rules, get_rules
 
 HORIZON_STEPS = 30
 NEARBY_CAV_RADII_M: tuple[int, ...] = (10, 20, 30, 40, 50)

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gmark_rdf.bench.constants import EGO_BOX_LENGTH_M, EGO_BOX_WIDTH_M, L2_HORIZONS
-from gmark_rdf.bench.geometry import compute_box_corners_bev, compute_boxes_overlap
+from gmark_rdf.bench.geometry import compute_boxes_overlap
+from gmark_rdf.qa.geometry import compute_box_corners_bev
 
 
 def _ratio(num: float, den: float) -> float:

@@ -36,7 +36,6 @@ from gmark_rdf.bench.generate import generate_question_set
 from gmark_rdf.bench.kit import load_kit_frames
 from gmark_rdf.bench.make import make_benchmark
 from gmark_rdf.bench.records import load_answers, load_questions, save_answers, save_questions
-from gmark_rdf.bench.rules import RULE_SETS
 from gmark_rdf.bench.run import (
     RunConfig,
     compute_table_values,
@@ -48,6 +47,7 @@ from gmark_rdf.bench.run import (
 )
 from gmark_rdf.heads.retrieval import RetrievalConfig
 from gmark_rdf.perception.detection import PROFILES
+from gmark_rdf.qa.rules import RULE_SETS
 
 
 def _questions(args: argparse.Namespace) -> int:

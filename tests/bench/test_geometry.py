@@ -5,15 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gmark_rdf.bench.geometry import (
+from gmark_rdf.bench.geometry import compute_boxes_overlap, compute_relative_pose
+from gmark_rdf.qa.classes import compute_action, compute_speed_steering
+from gmark_rdf.qa.geometry import (
     compute_box_corners_bev,
-    compute_boxes_overlap,
     compute_notable_objects,
     compute_occluders,
-    compute_relative_pose,
 )
-from gmark_rdf.bench.rules import CORRECTED, OFFICIAL, get_rules
-from gmark_rdf.qa.classes import compute_action, compute_speed_steering
+from gmark_rdf.qa.rules import CORRECTED, OFFICIAL, get_rules
 
 
 def _pose(x: float, y: float, yaw: float = 0.0) -> np.ndarray:
