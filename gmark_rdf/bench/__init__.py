@@ -12,7 +12,8 @@ Library entry points (see each module's docstring):
     gmark_rdf.bench.records    QARecord, AnswerRecord, load/save_questions, load/save_answers
     gmark_rdf.bench.assets     load_v2vgot_assets(root), save_v2vgot_assets(frames, root),
                                to_scene_dict(frame)
-    gmark_rdf.qa.rules      OFFICIAL, CORRECTED, get_rules(name)  (differences: RULES.md)
-    gmark_rdf.bench.geometry   pure numpy geometry; gmark_rdf.bench.metrics: pure numpy metrics
+    gmark_rdf.bench.geometry   pose arithmetic; gmark_rdf.bench.metrics: pure numpy metrics
+    gmark_rdf.qa.rules         OFFICIAL, CORRECTED, get_rules(name)  (differences: RULES.md)
+    gmark_rdf.qa.geometry      notable objects and occluders (the label definitions)
     gmark_rdf.qa.text          format_* / answer_nq1..9 / question_text / parse_*
 """

@@ -11,7 +11,6 @@ y > 0 to the right). ``rules`` (``gmark_rdf.qa.rules``) switches every official 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,41 +55,63 @@ def compute_notable_objects(
     *,
     rules: Rules,
     asker_heading: np.ndarray | None = None,
+    radius_m: float = NOTABLE_RADIUS_M,
+    limit: int = MAX_ANSWER_OBJECTS,
 ) -> list[Notable]:
     """Notable objects near a 30-step future ``te30`` (30, 2) among ``centers`` (N, 2).
 
-    Per step s, boxes by ascending distance to te30[s] (stable), stop at the first d ≥ 10 m; skip
-    boxes within 2 m of the asker (official quirk test) and behind it; keep per id the minimum d
-    (replaced only if strictly smaller). Keep the 3 smallest, ordered by x² + y².
+    Per step s, boxes by ascending distance to te30[s], up to the first d ≥ 10 m; skip boxes
+    within 2 m of the asker (official quirk test) and behind it; keep per id the minimum d and
+    the first step reaching it (the official per-step loop replaces an id's entry only when
+    strictly smaller). Keep the ``limit`` smallest (stable), ordered by x² + y² (sentence
+    order). ``radius_m`` / ``limit`` other than 10 m / 3 list wider candidate sets (the heads).
     """
+    ranked = compute_notable_ranking(
+        te30, centers, ids, asker_xy, rules=rules, asker_heading=asker_heading, radius_m=radius_m
+    )[:limit]
     cen = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
+    return sorted(ranked, key=lambda n: cen[n.index, 0] ** 2 + cen[n.index, 1] ** 2)
+
+
+def compute_notable_ranking(
+    te30: np.ndarray,
+    centers: np.ndarray,
+    ids: np.ndarray,
+    asker_xy: np.ndarray,
+    *,
+    rules: Rules,
+    asker_heading: np.ndarray | None = None,
+    radius_m: float = NOTABLE_RADIUS_M,
+) -> list[Notable]:
+    """Every box passing the notable tests of ``compute_notable_objects`` (min distance to a
+    step < ``radius_m``, not the asker, not behind), one per id, by ascending min distance."""
+    cen = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
+    te = np.asarray(te30, dtype=np.float64).reshape(-1, 2)
+    if len(cen) == 0 or len(te) == 0:
+        return []
     ax, ay = float(asker_xy[0]), float(asker_xy[1])
+    d = np.linalg.norm(cen[:, None, :] - te[None, :, :], axis=2)  # (N, S)
+    step = d.argmin(axis=1)
+    dmin = d[np.arange(len(cen)), step]
+    gx, gy = cen[:, 0], cen[:, 1]
+    if rules.asker_exclusion_quirk:
+        near = np.hypot(gx - ax - ay, gy - ay) < ASKER_EXCLUSION_M
+    else:
+        near = np.hypot(gx - ax, gy - ay) < ASKER_EXCLUSION_M
+    if rules.behind_along_ego_x or asker_heading is None:
+        behind = gx < ax
+    else:
+        behind = (gx - ax) * asker_heading[0] + (gy - ay) * asker_heading[1] < 0
+    ok = (dmin < radius_m) & ~near & ~behind
     best: dict[int, Notable] = {}
-    for s in range(len(te30)):
-        d = np.linalg.norm(cen - np.asarray(te30[s], np.float64), axis=1)
-        for i in np.argsort(d, kind="stable"):
-            di = float(d[i])
-            if not di < NOTABLE_RADIUS_M:
-                break
-            gx, gy = cen[i]
-            if rules.asker_exclusion_quirk:
-                near = math.hypot(gx - ax - ay, gy - ay) < ASKER_EXCLUSION_M
-            else:
-                near = math.hypot(gx - ax, gy - ay) < ASKER_EXCLUSION_M
-            if near:
-                continue
-            if rules.behind_along_ego_x or asker_heading is None:
-                behind = gx < ax
-            else:
-                behind = float((gx - ax) * asker_heading[0] + (gy - ay) * asker_heading[1]) < 0
-            if behind:
-                continue
-            oid = int(ids[i])
-            if oid in best and di >= best[oid].distance_m:
-                continue
-            best[oid] = Notable(index=int(i), object_id=oid, distance_m=di, step=s)
-    kept = sorted(best.values(), key=lambda n: n.distance_m)[:MAX_ANSWER_OBJECTS]
-    return sorted(kept, key=lambda n: cen[n.index, 0] ** 2 + cen[n.index, 1] ** 2)
+    # by (first step reaching the min, distance): the order the official loop inserts ids in
+    for i in sorted(np.flatnonzero(ok).tolist(), key=lambda i: (int(step[i]), float(dmin[i]))):
+        oid = int(ids[i])
+        if oid not in best or float(dmin[i]) < best[oid].distance_m:
+            best[oid] = Notable(
+                index=i, object_id=oid, distance_m=float(dmin[i]), step=int(step[i])
+            )
+    return sorted(best.values(), key=lambda n: n.distance_m)
 
 
 def _normalize(angles: np.ndarray) -> np.ndarray:
@@ -128,8 +149,10 @@ def compute_occluders(
     corners: np.ndarray,
     *,
     rules: Rules,
+    limit: int = MAX_ANSWER_OBJECTS,
 ) -> list[int]:
-    """Occluder indices, nearest first, at most 3 (BEV ``centers`` (N, 2), ``corners`` (N, 4, 2)).
+    """Occluder indices, nearest first, at most ``limit`` (BEV ``centers`` (N, 2), ``corners``
+    (N, 4, 2)).
 
     Boxes by centre distance to the viewpoint, skipping < 3 m; the next box not yet shadowed
     becomes an occluder; its corner sector shadows every box whose centre angle lies inside it
@@ -153,6 +176,6 @@ def compute_occluders(
         if not rules.view_angle_not_normalized:
             a = _normalize(a)
         shadowed |= (a >= lo) & (a <= hi) & (dist > dmin)
-        if len(occluders) == MAX_ANSWER_OBJECTS:
+        if len(occluders) == limit:
             break
     return occluders
