@@ -27,7 +27,7 @@ from typing import Any
 import pyoxigraph as ox
 import rdflib
 
-from gmark_rdf.heads.retrieval import QUERY_FILES, TASKS, answer_all_from_kg, answer_all_from_store
+from gmark_rdf.heads.retrieval import TASKS, answer_all_from_kg, answer_all_from_store
 from gmark_rdf.kg import build_kg_timed
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import text_quads, to_text
@@ -112,7 +112,8 @@ def measure(raw: dict[str, Any]) -> dict[str, float]:
 
 
 def query_ratio(raw: dict[str, Any]) -> tuple[float, float]:
-    """Q1–Q4 SPARQL time (ms) on pyoxigraph vs rdflib for one scene graph, same query files."""
+    """Time (ms) of the Q1–Q4 heads' SPARQL queries (boxes, agents) on pyoxigraph vs rdflib
+    for one scene graph, same query files."""
     scene = parse_scene(raw)
     kg, _ = build_kg_timed(scene)
     quads = text_quads(to_text(kg))
@@ -126,14 +127,13 @@ def query_ratio(raw: dict[str, Any]) -> tuple[float, float]:
     ox_b = {
         "scene": ox.NamedNode(iri.scene_graph_iri(sid)),
         "asker": ox.NamedNode(iri.agent_iri(sid, ego)),
-        "radius": ox.Literal(10.0),
         "minConfidence": ox.Literal(0.3),
     }
     rl_b = {
         k: rdflib.URIRef(v.value) if isinstance(v, ox.NamedNode) else rdflib.Literal(float(v.value))
         for k, v in ox_b.items()
     }
-    texts = [load_query(QUERY_FILES[t]) for t in TASKS]
+    texts = [load_query(name) for name in ("boxes", "agents")]
     t0 = time.perf_counter()
     ox_rows = [
         len(

@@ -11,9 +11,10 @@ distance_to_waypoint, future_time, suggested_*, dist, angle, qa_sub_type, the fu
 …). The NQ8 context phrase states the asker's plan; it is taken from the question's own text,
 not from ``future_trajectory_str_in_ego`` (which equals the NQ9 reference).
 
-Heads per node: Q1–Q4 the core KG head (``heads.retrieval.answer_from_kg``) for KG methods, the
-same geometric rules on the object table otherwise (``heads.objects``); a reported object at
-another CAV's shared location takes that location (as the benchmark names a CAV by its pose);
+Heads per node: Q1–Q4 the label rules on each method's object table (``heads.retrieval``
+``select_rows``, the KG's hypotheses for KG methods), under ``RunConfig.retrieval.semantics``
+(``official`` by default); a reported object at another CAV's shared location takes that
+location (as the benchmark names a CAV by its pose);
 NQ5/NQ7 ``heads.motion``; NQ6 ``heads.notability``; NQ8 ``heads.control``; NQ9
 ``heads.trajectory``. The method (``bench.baselines``) only decides what evidence the heads see.
 """
@@ -37,8 +38,7 @@ from gmark_rdf.errors import InputError
 from gmark_rdf.heads import control, motion, notability, trajectory
 from gmark_rdf.heads.motion import MotionConfig
 from gmark_rdf.heads.notability import NotabilityConfig
-from gmark_rdf.heads.objects import answer_retrieval_from_table
-from gmark_rdf.heads.retrieval import RetrievalConfig, answer_from_kg
+from gmark_rdf.heads.retrieval import RetrievalConfig, answer_points, select_rows
 from gmark_rdf.heads.trajectory import GapConfig
 from gmark_rdf.qa import text as T
 
@@ -54,6 +54,7 @@ PARENTS: Mapping[int, tuple[int, ...]] = {
     9: (8,),
 }
 ASKER_AGENT: Mapping[str, str] = {"ego": "ego", "1": "cav1"}
+OFFICIAL = "official"
 _RETRIEVAL_FORMAT: Mapping[str, Callable[[Sequence[Sequence[float]]], str]] = {
     "q1": T.answer_nq1,
     "q2": T.answer_nq2,
@@ -66,11 +67,13 @@ _RETRIEVAL_FORMAT: Mapping[str, Callable[[Sequence[Sequence[float]]], str]] = {
 class RunConfig:
     """Configuration of every head (alternatives live here, not in extra heads)."""
 
-    retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
+    retrieval: RetrievalConfig = field(default_factory=lambda: RetrievalConfig(semantics=OFFICIAL))
     motion: MotionConfig = field(default_factory=MotionConfig)
-    notability: NotabilityConfig = field(default_factory=NotabilityConfig)
     gap: GapConfig = field(default_factory=GapConfig)
-    cav_snap_m: float = 2.0  # a Q1–Q4 object this close to another CAV is that CAV
+
+    @property
+    def notability(self) -> NotabilityConfig:
+        return NotabilityConfig(retrieval=self.retrieval)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -85,30 +88,17 @@ class MethodRun:
 # --- one question ---------------------------------------------------------------------------
 
 
-def _snap(points: list[tuple[float, float]], view: MethodView, radius_m: float) -> list[Any]:
-    out = []
-    for p in points:
-        cav = motion.matching_cav(view.table, np.asarray(p), radius_m)
-        out.append((float(cav.xy[0]), float(cav.xy[1])) if cav is not None else p)
-    return out
-
-
-def _retrieval(node: int, view: MethodView, asker_id: str, cfg: RunConfig) -> str:
+def _retrieval(node: int, view: MethodView, cfg: RunConfig) -> str:
     task = f"q{node}"
-    if view.kg is not None:
-        ans = answer_from_kg(view.kg, task, asker_id, cfg.retrieval)
-        pts = [(o.x_m, o.y_m) for o in ans.objects]
-    else:
-        rows, _ = answer_retrieval_from_table(view.table, task, cfg.retrieval)
-        pts = [(float(view.table.xy[k, 0]), float(view.table.xy[k, 1])) for k in rows]
-    return _RETRIEVAL_FORMAT[task](_snap(pts, view, cfg.cav_snap_m))
+    rows = select_rows(view.table, (task,), cfg.retrieval)[task]
+    return _RETRIEVAL_FORMAT[task]([xy for xy, _ in answer_points(view.table, rows, cfg.retrieval)])
 
 
 def answer_node(record: QARecord, view: MethodView, cfg: RunConfig) -> str:
     """The output text of one (context-rebuilt) question."""
     node, q, table = record.node, record.question, view.table
     if node <= 4:
-        return _retrieval(node, view, ASKER_AGENT[record.asker_cav_id], cfg)
+        return _retrieval(node, view, cfg)
     if node == 5:
         return motion.answer_nq5(table, q, cfg.motion)
     if node == 6:
@@ -268,12 +258,8 @@ def run_label(
         "late-fusion": "late fusion (flat fused list)",
         "flat": "flat (every detection)",
     }[method]
-    rc = retrieval or RetrievalConfig()
-    vis = ""
-    if method in ("gmark", "ego-only") and rc.visibility != "observed":
-        vis += f", Q1/Q3 visibility {rc.visibility}"
-    if method in ("gmark", "ego-only") and rc.occluders != "hidden":
-        vis += f", Q2 occluders {rc.occluders}"
+    rc = retrieval or RetrievalConfig(semantics=OFFICIAL)
+    vis = f", {rc.semantics} answer semantics"
     return (
         f"{name} — simulated {manifest['profile']} detections, {manifest['rules']} rules, "
         f"seed {manifest['seed']}, deterministic heads{vis}"

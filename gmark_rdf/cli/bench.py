@@ -45,7 +45,7 @@ from gmark_rdf.bench.run import (
     run_benchmark,
     run_label,
 )
-from gmark_rdf.heads.retrieval import RetrievalConfig
+from gmark_rdf.heads.retrieval import SEMANTICS, RetrievalConfig
 from gmark_rdf.perception.detection import PROFILES
 from gmark_rdf.qa.rules import RULE_SETS
 
@@ -126,7 +126,7 @@ def _run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     manifest = load_manifest(args.bench)
     runs = []
-    retrieval = RetrievalConfig(visibility=args.visibility, occluders=args.occluders)
+    retrieval = RetrievalConfig(semantics=args.semantics)
     cfg = RunConfig(retrieval=retrieval)
     for method in args.method:
         run = run_benchmark(args.bench, method, cfg)
@@ -190,18 +190,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     r.add_argument("--method", required=True, nargs="+", choices=METHODS)
     r.add_argument("--out", type=Path, help="folder for answers and results (default: --bench)")
     r.add_argument(
-        "--visibility",
-        choices=("observed", "line-of-sight"),
-        default="observed",
-        help="Q1/Q3 rule of KG methods: the asker observed it, or it is in the asker's sensor "
-        "range with a clear line of sight (sensor coverage, the meaning of V2V-GoT's labels)",
-    )
-    r.add_argument(
-        "--occluders",
-        choices=("hidden", "nearest-unobstructed"),
-        default="hidden",
-        help="Q2 rule of KG methods: the boxes hiding hypotheses the asker cannot see, or the "
-        "nearest boxes nothing shadows (V2V-GoT's greedy sweep on the KG's geometry)",
+        "--semantics",
+        choices=SEMANTICS,
+        default="official",
+        help="answer semantics of the heads: official (what the benchmark's labels mean, quirks "
+        "included) or corrected (what a vehicle should be told); see gmark_rdf/heads/candidates.py",
     )
     r.set_defaults(handler=_run)
 

@@ -59,16 +59,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--trajectory-dt", type=float, help="seconds between its waypoints")
     p.add_argument(
-        "--visibility",
-        choices=("observed", "line-of-sight"),
-        default="observed",
-        help="Q1/Q3 rule (see README)",
-    )
-    p.add_argument(
-        "--occluders",
-        choices=("hidden", "nearest-unobstructed"),
-        default="hidden",
-        help="Q2 rule (see README)",
+        "--semantics",
+        choices=("corrected", "official"),
+        default="corrected",
+        help="corrected: what the asker should be told (default); official: what the "
+        "V2V-GoT-QA labels mean, quirks included (see README)",
     )
     p.set_defaults(handler=cmd_answer)
 
@@ -302,7 +297,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
     from gmark_rdf.scene.edit import with_agent_state
 
     tasks = tuple(TASKS) if args.task.lower() == "all" else (check_task(args.task),)
-    cfg = RetrievalConfig(visibility=args.visibility, occluders=args.occluders)
+    cfg = RetrievalConfig(semantics=args.semantics)
     scene = parse_scene(read_json(args.scene))
     asker = args.asker or scene.ego.agent_id
     if args.trajectory is not None:

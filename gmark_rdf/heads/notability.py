@@ -3,31 +3,26 @@
 The question's context gives the other CAV's location and 6-waypoint plan (``CAV_k is at L. Its
 planned future trajectory is TE6. Notable object context: <predicted NQ4>``). The answer
 repeats the location, the official action classifier on the plan (interpolated linearly to
-0.1 s steps from the location), and the plan's 3 s waypoint. Notability, configurable:
+0.1 s steps from the location), and the plan's 3 s waypoint.
 
-* ``rule="position"`` (default): the notable-object rule of Q4 run over the asker's object table
-  with the other CAV added at its stated location (objects within ``cav_match_m`` of it are that
-  CAV): it is notable iff it lies within ``radius_m`` of the asker's planned path, not behind the
-  asker, and ranks among the 3 objects nearest to the path. This is how the benchmark defines
-  the label (the CAV's *current* box among the asker's notable objects, BENCHMARK.md §4).
-* ``rule="context"``: notable iff the predicted NQ4 answer in the context lists an object within
-  ``cav_match_m`` of the CAV's location (the graph-of-thoughts reading).
-* ``rule="plan"``: notable iff the CAV's planned positions come within ``radius_m`` of the
-  asker's planned positions at the same times (0.5 … 3 s) — a plan-versus-plan conflict test;
-  it does not match the benchmark's label definition and is offered for comparison.
+Notability is the label's definition (BENCHMARK.md §4: the other CAV's *current* box among the
+asker's notable objects): the Q4 rule (``heads.retrieval.select_rows``, under the retrieval
+config's semantics) run over the asker's object table with the other CAV added at its stated
+location (rows within ``cav_match_m`` of it are that CAV's body); notable iff that row is in
+the Q4 answer. The official generator only has the CAV's box when the asker annotated it; the
+rule adds it whether or not a detection shows it (the learned head weighs that evidence).
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field, replace
-from typing import Literal
 
 import numpy as np
 
-from gmark_rdf.heads.motion import answer_part, compute_plan_future, context_of
-from gmark_rdf.heads.objects import CavState, ObjectTable, compute_notable_rows
-from gmark_rdf.heads.retrieval import RetrievalConfig
+from gmark_rdf.heads.motion import compute_plan_future, context_of
+from gmark_rdf.heads.objects import CavState, ObjectTable
+from gmark_rdf.heads.retrieval import RetrievalConfig, select_rows
 from gmark_rdf.qa import text as T
 from gmark_rdf.qa.classes import compute_action
 
@@ -40,13 +35,10 @@ _NAME_TO_ASKER = {"CAV_EGO": "ego", "CAV_1": "1"}
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class NotabilityConfig:
-    rule: Literal["position", "context", "plan"] = "position"
     cav_match_m: float = 2.0
     retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
 
     def __post_init__(self) -> None:
-        if self.rule not in ("position", "context", "plan"):
-            raise ValueError(f"rule must be position, context or plan; got {self.rule!r}")
         if not self.cav_match_m > 0:
             raise ValueError("cav_match_m must be > 0 metres")
 
@@ -72,23 +64,11 @@ def parse_other_cav(question: str) -> OtherCav | None:
     )
 
 
-def compute_is_notable(
-    table: ObjectTable, other: OtherCav, question: str, cfg: NotabilityConfig
-) -> bool:
-    if cfg.rule == "context":
-        ctx = answer_part(context_of(question).split("Notable object context: ", 1)[-1])
-        locs = [o.location for o in T.parse_answer_objects(ctx, with_future=False)]
-        return any(float(np.hypot(*(np.asarray(p) - other.xy))) < cfg.cav_match_m for p in locs)
-    if cfg.rule == "plan":
-        a = table.asker
-        n = min(len(a.plan_xy), len(other.plan_xy))
-        if n == 0:
-            return False
-        gap = np.linalg.norm(a.plan_xy[:n] - other.plan_xy[:n], axis=1)
-        return bool(gap.min() < cfg.retrieval.radius_m)
-    keep = np.linalg.norm(table.xy - other.xy, axis=1) >= cfg.cav_match_m
-    n = int(keep.sum())
-    with_cav = replace(
+def with_other_cav(table: ObjectTable, other: OtherCav, cav_match_m: float) -> ObjectTable:
+    """The table with the other CAV's body as its last row (rows within ``cav_match_m`` of the
+    CAV's location are that body and are dropped)."""
+    keep = np.linalg.norm(table.xy - other.xy, axis=1) >= cav_match_m
+    return replace(
         table,
         xy=np.vstack([table.xy[keep], other.xy]),
         velocity_mps=np.vstack([table.velocity_mps[keep], [[np.nan, np.nan]]]),
@@ -99,7 +79,11 @@ def compute_is_notable(
         history=(*(h for h, k in zip(table.history, keep, strict=True) if k), np.empty((0, 3))),
         labels=(),
     )
-    return n in compute_notable_rows(with_cav, cfg.retrieval)
+
+
+def compute_is_notable(table: ObjectTable, other: OtherCav, cfg: NotabilityConfig) -> bool:
+    with_cav = with_other_cav(table, other, cfg.cav_match_m)
+    return len(with_cav) - 1 in select_rows(with_cav, ("q4",), cfg.retrieval)["q4"]
 
 
 def answer_nq6(table: ObjectTable, question: str, cfg: NotabilityConfig | None = None) -> str:
@@ -127,5 +111,5 @@ def answer_nq6(table: ObjectTable, question: str, cfg: NotabilityConfig | None =
         location=(float(other.xy[0]), float(other.xy[1])),
         action=compute_action(other.xy, fut),
         future=(float(fut[-1, 0]), float(fut[-1, 1])),
-        is_notable=compute_is_notable(table, other, question, cfg),
+        is_notable=compute_is_notable(table, other, cfg),
     )

@@ -41,6 +41,7 @@ class AnswerOut(_Open):
     task: str
     scene_id: str
     asker: str
+    semantics: str  # "corrected" (what the asker should be told) or "official" (the labels')
     answer: str
     objects: list[dict[str, Any]]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gmark_rdf.heads.control import answer_nq8, compute_speed_steering_of_plan
-from gmark_rdf.heads.notability import NotabilityConfig, answer_nq6
+from gmark_rdf.heads.notability import answer_nq6
 from gmark_rdf.heads.trajectory import GapConfig, answer_nq9, compute_gap_plan
 from tests.heads.tables import make_table
 
@@ -120,7 +120,6 @@ def test_nq6_not_notable_when_three_closer_objects_crowd_it_out():
     rows = [(10.0, 0.0, 0, 0), (20.0, 0.0, 0, 0), (30.0, 0.5, 0, 0)]
     out = answer_nq6(table(rows), nq6_question((40.0, 4.0), [(40.0, 4.0)] * 6))
     assert "not notable" in out
-    ctx = answer_nq6(
-        table(rows), nq6_question((40.0, 4.0), [(40.0, 4.0)] * 6), NotabilityConfig(rule="context")
-    )
-    assert "not notable" in ctx  # the context lists no object there either
+    # with one of the three gone it is among the asker's three nearest to the path
+    fewer = answer_nq6(table(rows[:2]), nq6_question((40.0, 4.0), [(40.0, 4.0)] * 6))
+    assert "CAV_1 is a notable object" in fewer

@@ -58,12 +58,69 @@ def test_q1_to_q4_on_a_hand_made_scene(road):
         "There is a car at (30.0,-0.4) invisible to you. "
         "There is a car at (45.0,3.0) invisible to you. "
     )
-    assert ans["q2"].sentence == "There is a car at (15.1,0.2) obstructing your view. "
+    # the greedy sweep from the ego: the car behind it (8 m), the car ahead (15 m), then the
+    # one off the path (32 m); the cars at 30 m and 45 m ahead are in the 15 m car's shadow
+    assert ans["q2"].sentence == (
+        "There is a car at (-8.0,0.0) obstructing your view. "
+        "There is a car at (15.1,0.2) obstructing your view. "
+        "There is a car at (20.0,25.0) obstructing your view. "
+    )
+    assert {a.semantics for a in ans.values()} == {"corrected"}
     first = ans["q1"].objects[0]
     assert first.supporting_agents == ("cav1", "ego")
     assert first.supporting_observations == ("c1", "e1")
     assert first.iri.endswith("/road/hyp/h0")
     assert ans["q3"].objects[0].visibility == "occluded"
+
+
+def test_official_semantics_reproduce_the_label_quirks(road):
+    sg, store = stored(road)
+    official = RetrievalConfig(semantics="official")
+    # Q2 looks from CAV_1's location (60, 3.5) for every asker: the car at 45 m first, then the
+    # one at 30 m (just outside the first one's sector), the cars at 15 m and -8 m are shadowed
+    q2 = answer_from_store(store, "road", "q2", "ego", official)
+    assert [(round(o.x_m), round(o.y_m)) for o in q2.objects] == [(45, 3), (30, 0), (20, 25)]
+    # "behind" is x < the asker's x along the ego's axis: CAV_1 drives toward -x, so every car
+    # ahead of it is "behind" and it has nothing to be aware of
+    assert answer_from_store(store, "road", "q4", "cav1", official).objects == ()
+    assert answer_from_kg(sg.kg, "q4", "cav1", official).objects == ()
+    assert answer_from_store(store, "road", "q4", "ego", official).sentence == (
+        answer_from_store(store, "road", "q4", "ego").sentence
+    )
+
+
+def test_the_askers_own_body_seen_by_another_cav_is_notable_only_officially():
+    # the ego reports CAV_1's body 0.2 m ahead of its LiDAR (x >= its x: not "behind")
+    raw = scene(
+        [
+            agent("ego", "ego", observations=[obs("e1", -39.8, 3.4)]),
+            agent("cav1", x=-40.0, y=3.5, planned_trajectory=[[-35, 3.5], [-30, 3.5]]),
+        ],
+        scene_id="body",
+    )
+    sg, store = stored(raw)
+    official = RetrievalConfig(semantics="official")
+    for cfg, expected in ((official, [(-39.8, 3.4)]), (RetrievalConfig(), [])):
+        q3 = answer_from_store(store, "body", "q3", "cav1", cfg)
+        assert [(o.x_m, o.y_m) for o in q3.objects] == expected
+        assert answer_from_kg(sg.kg, "q3", "cav1", cfg) == q3
+
+
+def test_an_object_at_another_cav_is_reported_at_that_cavs_location():
+    # CAV_1 sees a car 1.5 m from the ego: corrected (2 m) names it the ego, official (1 m) not
+    raw = scene(
+        [
+            agent("ego", "ego", planned_trajectory=[[5, 0], [10, 0]]),
+            agent("cav1", x=-30.0, y=0.0, planned_trajectory=[[-25, 0], [-20, 0], [-15, 0],
+                  [-10, 0], [-5, 0], [0, 0]], observations=[obs("c1", 1.5, 0.0)]),
+        ],
+        scene_id="at",
+    )
+    _sg, store = stored(raw)
+    corrected = answer_from_store(store, "at", "q4", "cav1")
+    assert [(o.x_m, o.y_m, o.located_at_agent) for o in corrected.objects] == [(0.0, 0.0, "ego")]
+    official = answer_from_store(store, "at", "q4", "cav1", RetrievalConfig(semantics="official"))
+    assert [(o.x_m, o.y_m, o.located_at_agent) for o in official.objects] == [(1.5, 0.0, None)]
 
 
 def test_partner_asker(road):
@@ -121,45 +178,14 @@ def test_answering_all_tasks_at_once_equals_one_by_one(seed):
 
 
 @pytest.mark.parametrize("seed", range(8))
-@pytest.mark.parametrize(("first_seed", "cfg"), [
-    (200, RetrievalConfig(visibility="line-of-sight")),
-    (300, RetrievalConfig(occluders="nearest-unobstructed")),
-], ids=["line-of-sight", "nearest-unobstructed"])
-def test_the_alternative_rules_are_the_same_in_both_engines(first_seed, cfg, seed):
-    raw = random_scene(first_seed + seed, n_agents=2 + seed % 2, n_objects=20)
+@pytest.mark.parametrize("semantics", ["official", "corrected"])
+def test_both_semantics_are_the_same_in_both_engines(semantics, seed):
+    raw = random_scene(200 + seed, n_agents=2 + seed % 2, n_objects=20)
     sg, store = stored(raw)
+    cfg = RetrievalConfig(semantics=semantics)
     for asker in [a["agent_id"] for a in raw["agents"]]:
         assert answer_all_from_store(store, raw["scene_id"], asker, cfg=cfg) == answer_all_from_kg(
             sg.kg, asker, cfg=cfg
         )
-
-
-def test_line_of_sight_counts_an_undetected_object_in_clear_view_as_visible():
-    # only the partner reports the car at 20 m; the ego has a clear line of sight to it
-    raw = scene(
-        [
-            agent("ego", "ego", planned_trajectory=[[10, 0], [20, 0], [30, 0]]),
-            agent("cav1", x=50.0, y=3.5, observations=[obs("c1", 20.0, 0.5)]),
-        ],
-        scene_id="los",
-    )
-    _sg, store = stored(raw)
-    observed = {a.task: a.sentence for a in answer_all_from_store(store, "los", "ego")}
-    assert observed["q3"] == "There is a car at (20.0,0.5) invisible to you. "
-    los = RetrievalConfig(visibility="line-of-sight")
-    by_los = {a.task: a.sentence for a in answer_all_from_store(store, "los", "ego", cfg=los)}
-    assert by_los["q1"] == "There is a car at (20.0,0.5) visible to you. "
-    assert by_los["q3"] == "There is no notable object invisible to you."
-    with pytest.raises(ValueError, match="visibility"):
-        RetrievalConfig(visibility="psychic")
-
-
-def test_nearest_unobstructed_picks_the_nearest_boxes_in_clear_view(road):
-    _sg, store = stored(road)
-    cfg = RetrievalConfig(occluders="nearest-unobstructed")
-    q2 = answer_from_store(store, "road", "q2", "ego", cfg)
-    # the car behind the ego (8 m), the car ahead (15 m), the one off the path (32 m); the car
-    # at 30 m straight ahead is shadowed by the one at 15 m
-    assert [round(o.x_m) for o in q2.objects] == [-8, 15, 20]
-    with pytest.raises(ValueError, match="occluders"):
-        RetrievalConfig(occluders="all")
+    with pytest.raises(ValueError, match="semantics"):
+        RetrievalConfig(semantics="psychic")

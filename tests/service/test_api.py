@@ -199,7 +199,8 @@ def test_answers_from_a_graph_an_update_broke_are_409_not_500(client: TestClient
             "Content-Type": "application/sparql-update", "Authorization": "Bearer s3cret"})
         assert r.status_code == 204, r.text
     codes = {t: client.get(f"/kg/m/answers/{t}") for t in ("q1", "q2", "q3", "q4")}
-    assert {r.status_code for r in codes.values()} == {200, 409}  # the ones that report h0
+    # every task reads the scene's boxes (the candidates), h0's broken x among them
+    assert {r.status_code for r in codes.values()} == {409}
     bad = next(r.json() for r in codes.values() if r.status_code == 409)
     assert bad["type"].endswith("/stored-graph-invalid") and "validation" in bad["detail"]
     r = client.get("/kg/bare/answers/q1", params={"asker": "ego"})
