@@ -75,9 +75,39 @@ class EnrichmentConfig:
             raise ValueError("front_half_angle_deg must be in (0, 90)")
 
 
+#: s_max per class (m/s): how far an object may move between frames with no velocity known
+DEFAULT_MAX_SPEED_MPS: dict[str, float] = {
+    "car": 40.0,
+    "truck": 35.0,
+    "bus": 30.0,
+    "motorcycle": 40.0,
+    "bicycle": 12.0,
+    "pedestrian": 4.0,
+    "unknown": 20.0,
+}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TemporalConfig:
+    max_speed_mps: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_MAX_SPEED_MPS))
+    fit_points: int = 5  # chain positions (besides the current one) the velocity is fitted on
+    min_heading_speed_mps: float = 0.5  # below this the heading is the box yaw
+    min_turn_displacement_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        missing = [c for c in CLASSES if c not in self.max_speed_mps]
+        if missing:
+            raise ValueError(f"max_speed_mps needs every class; missing: {missing}")
+        if self.fit_points < 1:
+            raise ValueError("fit_points must be >= 1")
+        if self.min_heading_speed_mps < 0 or self.min_turn_displacement_m < 0:
+            raise ValueError("min_heading_speed_mps and min_turn_displacement_m must be >= 0")
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class KGConfig:
     """One pipeline configuration composing the stage configurations."""
 
     association: AssociationConfig = field(default_factory=AssociationConfig)
     enrichment: EnrichmentConfig = field(default_factory=EnrichmentConfig)
+    temporal: TemporalConfig = field(default_factory=TemporalConfig)

@@ -26,7 +26,6 @@ from scipy.spatial import cKDTree
 
 from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
-from gmark_rdf.kg.evidence import collect_track_history
 from gmark_rdf.kg.geometry import (
     compute_box_outline,
     compute_occluder_sectors,
@@ -42,8 +41,10 @@ from gmark_rdf.kg.model import (
     LocalEvidence,
     Sector,
     Status,
+    TemporalLinks,
     Visibility,
 )
+from gmark_rdf.kg.temporal import link_history
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, FloatArray
 
 COINCIDE_M = 2.0
@@ -65,7 +66,6 @@ _FRONT, _BEHIND, _LEFT, _RIGHT = (
     int(Sector.RIGHT),
 )
 FREE_SPACE_WEIGHT = 0.5
-_HISTORY_FIT_POINTS = 5
 
 
 def _filled(shape: tuple[int, ...], value: float, dtype: type = np.float64) -> np.ndarray:
@@ -80,9 +80,13 @@ def enrich(
     hyps: Hypotheses,
     cfg: EnrichmentConfig | None = None,
     assoc: AssociationConfig | None = None,
+    temporal: TemporalLinks | None = None,
 ) -> EnrichedKG:
+    """``temporal``: the links of ``hyps`` into the scene's history (``kg.temporal``), made here
+    when not given."""
     cfg = cfg or EnrichmentConfig()
     assoc = assoc or AssociationConfig()
+    temporal = temporal or link_history(ev.scene, hyps, ev, assoc=assoc)
     n_h, n_a = len(hyps), len(ev.agents)
     supported = np.zeros((n_h, n_a), dtype=bool)
     supported[hyps.cluster_of, ev.agent_index] = True
@@ -129,7 +133,7 @@ def enrich(
     uncertainty = 1.0 - hyps.confidence * (1.0 - geo) * (
         1.0 - cfg.candidate_uncertainty * hyps.is_candidate
     )
-    velocity, history = _motion(ev, hyps)
+    velocity = _velocity(ev, hyps, temporal)
     relevance = np.maximum(0.0, 1.0 - path_d[:, ego] / cfg.relevance_radius_m)
 
     return EnrichedKG(
@@ -157,7 +161,8 @@ def enrich(
         cooperative=n_agents >= 2,
         low_conflict=disagreement < cfg.low_conflict_max,
         velocity_mps=velocity,
-        history_xy=history,
+        history_xy=temporal.track_xy,
+        temporal=temporal,
     )
 
 
@@ -279,13 +284,13 @@ def _count_other_class_tree(
     return n_other
 
 
-def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[FloatArray, ...]]:
-    """Velocity per hypothesis (reported, else fitted on its track history) and the track."""
+def _velocity(ev: LocalEvidence, hyps: Hypotheses, temporal: TemporalLinks) -> FloatArray:
+    """Velocity per hypothesis: the confidence-weighted mean of its support's reported
+    velocities, else its temporal chain's (NaN when neither exists)."""
     n_h = len(hyps)
     reported = ~np.isnan(ev.velocity_mps[:, 0])
-    velocity = _filled((n_h, 2), np.nan)
-    den: FloatArray = np.zeros(n_h)
-    if reported.any():  # confidence-weighted mean of the reported velocities of the support
+    velocity = temporal.track_velocity_mps.copy()
+    if reported.any():
         w = np.where(reported, np.maximum(ev.confidence, 1e-6), 0.0)
         den = np.bincount(hyps.cluster_of, weights=w, minlength=n_h).astype(np.float64, copy=False)
         some = den > 0
@@ -293,24 +298,4 @@ def _motion(ev: LocalEvidence, hyps: Hypotheses) -> tuple[FloatArray, tuple[Floa
         for axis in (0, 1):
             num = np.bincount(hyps.cluster_of, weights=wv[:, axis], minlength=n_h)
             np.divide(num, den, out=velocity[:, axis], where=some)
-    empty = np.empty((0, 3))
-    scene = ev.scene
-    if not scene.history:
-        return velocity, (empty,) * n_h
-    tracks = collect_track_history(scene)
-    history: list[FloatArray] = []
-    t_now = scene.timestamp_s
-    for k, members in enumerate(hyps.support):
-        track = empty
-        for m in sorted(members, key=lambda m: -ev.confidence[m]):
-            o = ev.observations[m]
-            if o.track_id is not None and (o.agent_id, o.track_id) in tracks:
-                track = np.array(tracks[(o.agent_id, o.track_id)])
-                break
-        history.append(track)
-        if den[k] == 0 and len(track):
-            pts = np.vstack([track[-_HISTORY_FIT_POINTS:], [[t_now, *hyps.xy[k]]]])
-            t = pts[:, 0] - t_now
-            if np.ptp(t) > 0:
-                velocity[k] = np.polyfit(t, pts[:, 1:], 1)[0]
-    return velocity, tuple(history)
+    return velocity

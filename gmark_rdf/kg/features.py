@@ -1,4 +1,5 @@
-"""Feature bank ψ(h) = state ⊕ φ_prov ⊕ φ_vis ⊕ φ_unc ⊕ φ_dis ⊕ φ_plan, with named columns.
+"""Feature bank ψ(h) = state ⊕ motion ⊕ φ_temporal ⊕ φ_prov ⊕ φ_vis ⊕ φ_unc ⊕ φ_dis ⊕ φ_plan,
+with named columns.
 
 Visibility and planning features are relative to an *asker* (the agent whose question is being
 answered), so the bank is computed per (scene, asker). Three views select columns:
@@ -30,6 +31,15 @@ STATE: Final = (
     *(f"class_{c}" for c in CLASSES),
 )
 MOTION: Final = ("vx_mps", "vy_mps", "speed_mps", "has_velocity", "history_len")
+TEMPORAL: Final = (
+    "track_age_s",
+    "track_vx_mps",
+    "track_vy_mps",
+    "track_speed_mps",
+    "cos_heading",
+    "sin_heading",
+    "turn_rate_rad_s",
+)
 PROV: Final = (
     "n_support",
     "n_agents",
@@ -60,10 +70,10 @@ PLAN: Final = (
     "relevance",
     "asker_coincides",
 )
-COLUMNS: Final = STATE + MOTION + PROV + VIS + UNC + DIS + PLAN
+COLUMNS: Final = STATE + MOTION + TEMPORAL + PROV + VIS + UNC + DIS + PLAN
 VIEWS: Final[dict[str, tuple[str, ...]]] = {
     "retrieval": COLUMNS,
-    "motion": STATE + MOTION + UNC + PLAN,
+    "motion": STATE + MOTION + TEMPORAL + UNC + PLAN,
 }
 SCENE_ACTION: Final = (
     "n_hypotheses",
@@ -115,6 +125,8 @@ def compute_features(
     has_vel = ~np.isnan(kg.velocity_mps[:, 0])
     max_conf = np.array([ev.confidence[list(m)].max() for m in h.support]) if n else np.empty(0)
     path_d = np.where(np.isfinite(kg.path_distance_m[:, a]), kg.path_distance_m[:, a], _NO_PATH_M)
+    tl = kg.temporal
+    track_v = np.nan_to_num(tl.track_velocity_mps)
     cols = [
         h.xy[:, 0],
         h.xy[:, 1],
@@ -129,6 +141,13 @@ def compute_features(
         np.linalg.norm(vel, axis=1),
         has_vel,
         np.array([len(t) for t in kg.history_xy], dtype=float),
+        tl.age_s,
+        track_v[:, 0],
+        track_v[:, 1],
+        np.hypot(track_v[:, 0], track_v[:, 1]),
+        np.cos(tl.heading_rad),
+        np.sin(tl.heading_rad),
+        tl.turn_rate_rad_s,
         np.array([len(m) for m in h.support], dtype=float),
         kg.supported_by.sum(axis=1),
         kg.status != Status.PARTNER_ONLY,

@@ -82,6 +82,49 @@ class Hypotheses:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class FrameHypotheses:
+    """The hypotheses of one history frame: where they were, and their predecessors."""
+
+    t_s: float
+    xy: FloatArray  # (Hf, 2) ego frame of the current frame
+    class_index: IntArray  # (Hf,)
+    predecessor: IntArray  # (Hf,) index into the previous history frame, -1 if none
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TemporalLinks:
+    """Predecessors of the current hypotheses and the motion of their chains (H rows)."""
+
+    frames: tuple[FrameHypotheses, ...]  # history frames, oldest first
+    predecessor: IntArray  # (H,) index into frames[-1], -1 if none
+    track_xy: tuple[
+        FloatArray, ...
+    ]  # per hypothesis (M, 3) chain rows (t_s, x_m, y_m), oldest first
+    age_s: FloatArray  # (H,)
+    track_velocity_mps: FloatArray  # (H, 2), NaN without a predecessor
+    heading_rad: FloatArray  # (H,)
+    turn_rate_rad_s: FloatArray  # (H,)
+
+    def chain(self, k: int) -> list[tuple[int, int]]:
+        """(frame index, hypothesis index) of hypothesis k's predecessors, newest first."""
+        return chain_back(self.frames, int(self.predecessor[k]))
+
+
+def chain_back(
+    frames: tuple[FrameHypotheses, ...] | list[FrameHypotheses], j: int
+) -> list[tuple[int, int]]:
+    """(frame, index) of the chain that ends at hypothesis ``j`` of the newest history frame,
+    newest first (empty for j = -1)."""
+    out: list[tuple[int, int]] = []
+    f = len(frames) - 1
+    while j >= 0 and f >= 0:
+        out.append((f, j))
+        j = int(frames[f].predecessor[j])
+        f -= 1
+    return out
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class EnrichedKG:
     """Stage 3: hypotheses with provenance, visibility, uncertainty, conflict and relations."""
 
@@ -110,8 +153,9 @@ class EnrichedKG:
     free_space_conflict: BoolArray  # (H,) partner-only claim in the ego's unobstructed range
     cooperative: BoolArray  # (H,) supported by >= 2 agents
     low_conflict: BoolArray  # (H,)
-    velocity_mps: FloatArray  # (H, 2) NaN where no motion cue exists
-    history_xy: tuple[FloatArray, ...]  # per hypothesis (M, 3) rows (t_s, x_m, y_m), oldest first
+    velocity_mps: FloatArray  # (H, 2) reported, else from the temporal chain; NaN if neither
+    history_xy: tuple[FloatArray, ...]  # per hypothesis (M, 3) chain (t_s, x_m, y_m), oldest first
+    temporal: TemporalLinks  # predecessors in the history and the chains' motion (kg.temporal)
 
     @property
     def scene(self) -> Scene:

@@ -65,6 +65,11 @@ def perspective_iri(scene_id: str, hyp_id: str, agent_id: str) -> str:
     return f"{hypothesis_iri(scene_id, hyp_id)}/view/{seg(agent_id)}"
 
 
+def track_state_iri(scene_id: str, frame: int, index: int) -> str:
+    """Hypothesis ``index`` of history frame ``frame`` (0 = the oldest) on a temporal chain."""
+    return f"{scene_graph_iri(scene_id)}/track/{frame}/{index}"
+
+
 def association_iri(scene_id: str) -> str:
     return f"{scene_graph_iri(scene_id)}/association"
 

@@ -165,6 +165,7 @@ def to_text(kg: EnrichedKG, assoc: AssociationConfig | None = None) -> SceneText
     w.observations()
     w.association(assoc or AssociationConfig())
     w.hypotheses()
+    w.track_states()
     return SceneText(graph=w.graph, body="".join(w.out), triples=w.n)
 
 
@@ -350,6 +351,7 @@ class _Writer:
         for k, (row, views) in enumerate(zip(per_h, per_view, strict=True)):
             pairs = self._hypothesis_pairs(k, row)
             self._perspectives(k, views, pairs)
+            self._temporal(k, pairs)
             types = (
                 (T.ObjectHypothesis, T.CandidateHypothesis)
                 if candidate[k]
@@ -412,6 +414,36 @@ class _Writer:
             f"{T.lowConflict} {_bool(low_conflict)}",
         ]
         return pairs
+
+    def _temporal(self, k: int, pairs: list[str]) -> None:
+        """Hypothesis k's predecessor and the motion of its temporal chain, if it has one."""
+        links = self.kg.temporal
+        j = int(links.predecessor[k])
+        if j < 0:
+            return
+        d = dbl
+        pairs += [
+            f"{T.hasPredecessor} {self._track_ref(len(links.frames) - 1, j)}",
+            f"{T.trackAge} {d(float(links.age_s[k]))}",
+            f"{T.heading} {d(float(links.heading_rad[k]))}",
+            f"{T.turnRate} {d(float(links.turn_rate_rad_s[k]))}",
+        ]
+
+    def _track_ref(self, frame: int, index: int) -> str:
+        return f"<{self.root}track/{frame}/{index}>"
+
+    def track_states(self) -> None:
+        """One gmark:TrackState per history hypothesis on some current hypothesis's chain."""
+        links, d = self.kg.temporal, dbl
+        on_chain = sorted({fj for k in range(len(self.hyp_refs)) for fj in links.chain(k)})
+        for f, j in on_chain:
+            frame = links.frames[f]
+            x, y = frame.xy[j].tolist()
+            pairs = [f"{T.timestamp} {d(frame.t_s)}", f"{T.x} {d(x)}", f"{T.y} {d(y)}"]
+            p = int(frame.predecessor[j])
+            if p >= 0 and f > 0:
+                pairs.append(f"{T.hasPredecessor} {self._track_ref(f - 1, p)}")
+            self.block(self._track_ref(f, j), pairs, (T.TrackState,))
 
     def _perspectives(self, k: int, views: tuple[Any, ...], pairs: list[str]) -> None:
         """vis(h, a) nodes of hypothesis k, and its per-CAV spatial and planning relations."""

@@ -42,6 +42,7 @@ class GMARK(DefinedNamespace):
     ObjectClass: URIRef
     VisibilityState: URIRef
     EvidenceStatus: URIRef
+    TrackState: URIRef
     # individuals
     Car: URIRef
     Truck: URIRef
@@ -118,6 +119,10 @@ class GMARK(DefinedNamespace):
     index: URIRef
     timeOffset: URIRef
     timeStep: URIRef
+    hasPredecessor: URIRef
+    trackAge: URIRef
+    heading: URIRef
+    turnRate: URIRef
 
 
 CLASS_TERMS: Final = {

@@ -25,14 +25,17 @@ from tests.rdf.test_shapes import (
     E1,
     H0,
     H1,
+    HISTORY_VIOLATIONS,
     NS,
     PROV,
+    SPARQL_HISTORY_VIOLATIONS,
     SPARQL_VIOLATIONS,
     VIOLATIONS,
     G,
     add,
     base_quads,
     drop,
+    history_quads,
     view,
 )
 
@@ -142,6 +145,20 @@ def test_sparql_violations_agree(engine: str, name: str) -> None:
     assert validate_quads(quads, "core", engine=engine).conforms  # only a SPARQL shape breaks
     report = assert_agree(quads, "full", engine)
     assert not report.conforms
+
+
+@pytest.mark.parametrize("engine", ENGINE_PARAMS)
+@pytest.mark.parametrize("name", sorted(HISTORY_VIOLATIONS))
+def test_temporal_link_violations_agree(engine: str, name: str) -> None:
+    assert not assert_agree(HISTORY_VIOLATIONS[name](history_quads()), "core", engine).conforms
+
+
+@pytest.mark.parametrize("engine", ENGINE_PARAMS)
+@pytest.mark.parametrize("name", sorted(SPARQL_HISTORY_VIOLATIONS))
+def test_temporal_order_violations_agree(engine: str, name: str) -> None:
+    quads = SPARQL_HISTORY_VIOLATIONS[name](history_quads())
+    assert assert_agree(quads, "core", engine).conforms
+    assert not assert_agree(quads, "full", engine).conforms
 
 
 @pytest.mark.parametrize("engine", ENGINE_PARAMS)

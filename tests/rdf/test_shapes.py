@@ -29,6 +29,22 @@ def base_quads():
     return build_scene_graph(raw).quads
 
 
+def history_quads():
+    """A scene whose hypothesis h0 (ego track t1) has a predecessor one frame earlier."""
+    past = {
+        "timestamp_s": 9.9,
+        "coordinates": "ego",
+        "agents": [agent("ego", "ego", observations=[obs("e1", 9.0, 0.0, track_id="t1")])],
+    }
+    raw = scene(
+        [agent("ego", "ego", observations=[obs("e1", 10.0, 0.0, track_id="t1"),
+                                           obs("e2", 30.0, 0.0)])],
+        scene_id="shapes",
+        history=[past],
+    )
+    return build_scene_graph(raw).quads
+
+
 def node(kind, name):
     return G(f"https://w3id.org/gmark/scene/shapes/{kind}/{name}")
 
@@ -100,6 +116,23 @@ VIOLATIONS = {
         drop(q, E1, G(NS + "confidence")), E1, G(NS + "confidence"), dbl(float("nan"))
     ),
 }
+TS = node("track", "0/0")
+HISTORY_VIOLATIONS = {
+    "two predecessors": lambda q: add(q, H0, G(NS + "hasPredecessor"), node("track", "0/1")),
+    "predecessor not a track state": lambda q: add(
+        drop(q, H0, G(NS + "hasPredecessor")), H0, G(NS + "hasPredecessor"), H1
+    ),
+    "track state without timestamp": lambda q: drop(q, TS, G(NS + "timestamp")),
+    "two successors of one track state": lambda q: add(q, H1, G(NS + "hasPredecessor"), TS),
+    "negative track age": lambda q: add(
+        drop(q, H0, G(NS + "trackAge")), H0, G(NS + "trackAge"), dbl(-0.1)
+    ),
+}
+SPARQL_HISTORY_VIOLATIONS = {
+    "predecessor not older than the scene": lambda q: add(
+        drop(q, TS, G(NS + "timestamp")), TS, G(NS + "timestamp"), dbl(10.0)
+    ),
+}
 SPARQL_VIOLATIONS = {
     "missing perspective for one agent": lambda q: drop(
         drop(q, H0, G(NS + "hasPerspective"), view(H0, "p")), view(H0, "p")
@@ -120,9 +153,27 @@ SPARQL_VIOLATIONS = {
 
 
 def test_built_scene_conforms_to_all_shapes():
-    for level in ("core", "full"):
-        report = validate_quads(base_quads(), level)
-        assert report.conforms, report.to_dict()
+    for quads in (base_quads(), history_quads()):
+        for level in ("core", "full"):
+            report = validate_quads(quads, level)
+            assert report.conforms, report.to_dict()
+
+
+def test_the_history_fixture_has_a_temporal_link():
+    hp = [q for q in history_quads() if q.predicate == G(NS + "hasPredecessor")]
+    assert [(q.subject, q.object) for q in hp] == [(H0, TS)]
+
+
+@pytest.mark.parametrize("name", sorted(HISTORY_VIOLATIONS))
+def test_temporal_link_violations_are_found(name):
+    assert not validate_quads(HISTORY_VIOLATIONS[name](history_quads()), "core").conforms
+
+
+@pytest.mark.parametrize("name", sorted(SPARQL_HISTORY_VIOLATIONS))
+def test_temporal_order_violations_are_found(name):
+    quads = SPARQL_HISTORY_VIOLATIONS[name](history_quads())
+    assert validate_quads(quads, "core").conforms  # only SHACL-SPARQL can compare the times
+    assert not validate_quads(quads, "full").conforms
 
 
 @pytest.mark.parametrize("name", sorted(VIOLATIONS))

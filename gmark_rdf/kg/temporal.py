@@ -1,0 +1,234 @@
+"""Stage 2b, temporal links: every hypothesis of the current frame linked to its predecessor in
+the scene's history, and the motion its chain of predecessors implies.
+
+Each history frame (oldest first) is associated exactly as the current frame is
+(``kg.associate``), giving that frame's hypotheses. The hypotheses of frame f are linked to those
+of frame f − 1, one-to-one:
+
+1. **by track id** where detections carry one: h and p share an (agent, track id) among their
+   supporting detections (most shared ids first, then the nearer pair) — each agent's own
+   tracker already decided these are one object;
+2. **gated** otherwise: same class and ‖x_h − (x_p + v_p Δt)‖ < ε(class) + s_max(class) Δt,
+   greedy by distance (v_p: p's own chain velocity when it has one, else zero, so the
+   allowance s_max Δt covers what p may have moved; s_max = ``max_speed_mps``).
+
+A chain is followed back from each current hypothesis through its predecessors. Its motion, all
+in the ego frame of the current frame (the history is expressed in it, SCENE_FORMAT.md):
+
+* ``age_s`` = t_now − t of the oldest chain member (0 without a predecessor);
+* ``track_velocity_mps`` = least-squares slope of the last ``fit_points`` chain positions and the
+  current one (NaN without a predecessor);
+* ``heading_rad`` = direction of that velocity when the speed is at least ``min_heading_speed_mps``,
+  else the hypothesis' box yaw;
+* ``turn_rate_rad_s`` = heading change between the displacement over the older and over the
+  newer half of the chain, divided by the time between their midpoints (long baselines keep
+  decimetre position noise small against the displacement); 0 with fewer than 3 positions or
+  less than 1 m of displacement in either half.
+
+Nothing here looks at future frames: a scene's history is, by the contract, strictly older.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gmark_rdf.kg.associate import associate, gate_array
+from gmark_rdf.kg.config import AssociationConfig, TemporalConfig
+from gmark_rdf.kg.evidence import build_local_evidence
+from gmark_rdf.kg.model import (
+    FrameHypotheses,
+    Hypotheses,
+    IntArray,
+    LocalEvidence,
+    TemporalLinks,
+    chain_back,
+)
+from gmark_rdf.scene.model import CLASSES, FloatArray, Scene
+
+_EMPTY = np.empty((0, 3))
+
+
+def link_history(
+    scene: Scene,
+    hyps: Hypotheses,
+    ev: LocalEvidence,
+    cfg: TemporalConfig | None = None,
+    assoc: AssociationConfig | None = None,
+) -> TemporalLinks:
+    """Temporal links of the current hypotheses ``hyps`` (of evidence ``ev``) into the history."""
+    cfg = cfg or _DEFAULT
+    assoc = assoc or AssociationConfig()
+    n_h = len(hyps)
+    if not scene.history:
+        return TemporalLinks(
+            frames=(),
+            predecessor=np.full(n_h, -1, dtype=np.int64),
+            track_xy=(_EMPTY,) * n_h,
+            age_s=np.zeros(n_h),
+            track_velocity_mps=np.full((n_h, 2), np.nan),
+            heading_rad=hyps.yaw_rad.copy(),
+            turn_rate_rad_s=np.zeros(n_h),
+        )
+    gates = gate_array(assoc)
+    slack = np.array([cfg.max_speed_mps[c] for c in CLASSES])
+    frames: list[FrameHypotheses] = []
+    prev: _Frame | None = None
+    for hist in scene.history:
+        past_ev = build_local_evidence(
+            Scene(scene_id=scene.scene_id, coordinates=scene.coordinates, current=hist)
+        )
+        cur = _Frame.of(past_ev, associate(past_ev, assoc), hist.timestamp_s)
+        pred = _link(prev, cur, gates, slack)
+        frames.append(
+            FrameHypotheses(t_s=cur.t_s, xy=cur.xy, class_index=cur.cls, predecessor=pred)
+        )
+        cur.velocity = _chain_velocity(frames, pred, cur)
+        prev = cur
+    now = _Frame.of(ev, hyps, scene.timestamp_s)
+    predecessor = _link(prev, now, gates, slack)
+    tracks = []
+    age, heading, turn = np.zeros(n_h), hyps.yaw_rad.copy(), np.zeros(n_h)
+    velocity = np.full((n_h, 2), np.nan)
+    for k in range(n_h):
+        rows = [
+            (frames[f].t_s, *frames[f].xy[j])
+            for f, j in reversed(chain_back(frames, int(predecessor[k])))
+        ]
+        track = np.array(rows, dtype=np.float64).reshape(-1, 3)
+        tracks.append(track)
+        if len(track):
+            m = compute_chain_motion(track, (scene.timestamp_s, *hyps.xy[k]), cfg)
+            age[k], velocity[k], turn[k] = m.age_s, m.velocity_mps, m.turn_rate_rad_s
+            if m.heading_rad is not None:
+                heading[k] = m.heading_rad
+    return TemporalLinks(
+        frames=tuple(frames),
+        predecessor=predecessor,
+        track_xy=tuple(tracks),
+        age_s=age,
+        track_velocity_mps=velocity,
+        heading_rad=heading,
+        turn_rate_rad_s=turn,
+    )
+
+
+_DEFAULT = TemporalConfig()
+
+
+@dataclass(slots=True)
+class _Frame:
+    """One frame's hypotheses as the linker needs them."""
+
+    t_s: float
+    xy: FloatArray
+    cls: IntArray
+    tracks: list[set[tuple[str, str]]]  # (agent id, track id) of each hypothesis' support
+    velocity: FloatArray  # (Hf, 2) chain velocity known at this frame, zero if none
+
+    @classmethod
+    def of(cls, ev: LocalEvidence, hyps: Hypotheses, t_s: float) -> _Frame:
+        obs = ev.observations
+        tracks = [
+            {(obs[m].agent_id, t) for m in members if (t := obs[m].track_id) is not None}
+            for members in hyps.support
+        ]
+        return cls(
+            t_s=t_s,
+            xy=hyps.xy,
+            cls=hyps.class_index,
+            tracks=tracks,
+            velocity=np.zeros((len(hyps), 2)),
+        )
+
+
+def _link(prev: _Frame | None, cur: _Frame, gates: FloatArray, slack: FloatArray) -> IntArray:
+    """Predecessor in ``prev`` of every hypothesis of ``cur`` (-1 if none), one-to-one."""
+    out = np.full(len(cur.xy), -1, dtype=np.int64)
+    if prev is None or len(prev.xy) == 0 or len(cur.xy) == 0:
+        return out
+    taken: set[int] = set()
+    # 1. shared track ids: most shared first, then nearest
+    pairs: list[tuple[int, float, int, int]] = []
+    for i, ti in enumerate(cur.tracks):
+        if not ti:
+            continue
+        for j, tj in enumerate(prev.tracks):
+            shared = len(ti & tj)
+            if shared and cur.cls[i] == prev.cls[j]:
+                gap = float(np.hypot(*(cur.xy[i] - prev.xy[j])))
+                pairs.append((-shared, gap, i, j))
+    for _, _, i, j in sorted(pairs):
+        if out[i] < 0 and j not in taken:
+            out[i] = j
+            taken.add(j)
+    # 2. gated by position, the predecessor brought forward by its chain velocity
+    dt = cur.t_s - prev.t_s
+    predicted = prev.xy + prev.velocity * dt
+    d = np.hypot(cur.xy[:, None, 0] - predicted[:, 0], cur.xy[:, None, 1] - predicted[:, 1])
+    limit = gates[cur.cls] + slack[cur.cls] * dt
+    ok = (cur.cls[:, None] == prev.cls) & (d < limit[:, None])
+    for i, j in sorted(zip(*ok.nonzero(), strict=True), key=lambda p: (d[p], p)):
+        if out[i] < 0 and int(j) not in taken:
+            out[i] = j
+            taken.add(int(j))
+    return out
+
+
+def _chain_velocity(frames: list[FrameHypotheses], pred: IntArray, cur: _Frame) -> FloatArray:
+    """Velocity of each hypothesis of the newest history frame from its predecessor (zero if
+    none): what the next frame's gate brings it forward by."""
+    v = np.zeros((len(cur.xy), 2))
+    if len(frames) < 2:
+        return v
+    dt = frames[-1].t_s - frames[-2].t_s
+    has = pred >= 0
+    if dt > 0 and has.any():
+        v[has] = (cur.xy[has] - frames[-2].xy[pred[has]]) / dt
+    return v
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ChainMotion:
+    age_s: float
+    velocity_mps: FloatArray  # (2,), NaN when the chain spans no time
+    heading_rad: float | None  # None: too slow to tell (the box yaw stands)
+    turn_rate_rad_s: float
+
+
+def compute_chain_motion(
+    track: FloatArray, now: tuple[float, float, float], cfg: TemporalConfig | None = None
+) -> ChainMotion:
+    """Age, velocity, heading and turn rate of a chain ``track`` (M, 3) ending at ``now``
+    (t_s, x_m, y_m); see the module docstring."""
+    cfg = cfg or _DEFAULT
+    pts = np.vstack([track[-cfg.fit_points :], [now]])
+    t = pts[:, 0] - now[0]
+    velocity = np.full(2, np.nan)
+    heading = None
+    if np.ptp(t) > 0:
+        velocity = np.polyfit(t, pts[:, 1:], 1)[0]
+        if math.hypot(velocity[0], velocity[1]) >= cfg.min_heading_speed_mps:
+            heading = math.atan2(velocity[1], velocity[0])
+    return ChainMotion(
+        age_s=now[0] - float(track[0, 0]) if len(track) else 0.0,
+        velocity_mps=velocity,
+        heading_rad=heading,
+        turn_rate_rad_s=_turn_rate(np.vstack([track, [now]]), cfg),
+    )
+
+
+def _turn_rate(full: FloatArray, cfg: TemporalConfig) -> float:
+    if len(full) < 3:
+        return 0.0
+    mid = len(full) // 2
+    d_old = full[mid, 1:] - full[0, 1:]
+    d_new = full[-1, 1:] - full[mid, 1:]
+    if min(math.hypot(*d_old), math.hypot(*d_new)) < cfg.min_turn_displacement_m:
+        return 0.0
+    turn = math.atan2(d_new[1], d_new[0]) - math.atan2(d_old[1], d_old[0])
+    turn = (turn + math.pi) % (2 * math.pi) - math.pi
+    span = ((full[-1, 0] + full[mid, 0]) - (full[mid, 0] + full[0, 0])) / 2
+    return turn / span if span > 0 else 0.0
