@@ -1,11 +1,20 @@
 """Kit frame -> scene JSON (SCENE_FORMAT.md, version 1) with a detection profile applied.
 
-Works on simulated kit records (they carry poses). Each CAV's observations are its detections
-(``detection.detect_objects``) of the boxes in its ``visible_to`` list, with the visible fraction
-re-cast from the kit's boxes. Partner messages are ``partner_latency_frames`` old and their pose
+Works on kit records with CAV poses: simulated kits, and the frames of a real kit that carry
+poses. Each CAV's observations are its detections (``detection.detect_objects``) of the boxes in
+its ``visible_to`` list, with the visible fraction re-cast from the kit's boxes (a CAV's own body,
+``cav_object_ids`` in simulated kits, else the box centred within 2 m of its LiDAR, is
+transparent to its own rays). Partner messages are ``partner_latency_frames`` old and their pose
 carries the profile's pose error; in ``coordinates="ego"`` the partner's detections are mapped
 into the ego frame with that (erroneous) reported pose, as a receiver would. ``history`` frames
 use the same model and are expressed in the current ego frame (oldest first).
+
+Everything a frame draws from its neighbours (history, partner latency, finite-difference
+velocities, planned trajectories) stays inside its *pose run*: the consecutive frames around it
+(by ``frame`` number) that all carry poses (``compute_pose_run``). The edge of a run is treated
+exactly like the start or end of a scene: shorter history, the partner message no older than the
+run's first frame, a forward difference for velocities on the first frame, fewer waypoints at
+the end. A frame is never asked for a neighbour's missing pose.
 """
 
 from __future__ import annotations
@@ -32,6 +41,38 @@ TRAJECTORY_STEPS = (5, 10, 15, 20, 25, 30)
 TRAJECTORY_DT_S = 0.5
 FRAME_DT_S = 0.1
 COORDINATES = ("ego", "agent")
+OWN_BOX_RADIUS_M = 2.0  # a box centred this close to a CAV's LiDAR is its own body (official)
+
+
+def has_poses(record: dict[str, Any]) -> bool:
+    """The record carries a LiDAR pose for CAV_EGO, CAV_1 and every further CAV it names."""
+    poses = record.get("poses")
+    if not isinstance(poses, dict):
+        return False
+    keys = [k for k in poses if k.endswith("_lidar_to_world")]
+    return {"ego_lidar_to_world", "cav1_lidar_to_world"} <= set(keys) and all(
+        poses[k] is not None for k in keys
+    )
+
+
+def compute_pose_run(records: Sequence[dict[str, Any]], t: int) -> tuple[int, int]:
+    """(first, last) indices of the pose run around index ``t``: consecutive frame numbers, every
+    one with poses. ``records[t]`` must have poses."""
+    lo = t
+    while (
+        lo > 0
+        and has_poses(records[lo - 1])
+        and int(records[lo - 1]["frame"]) == int(records[lo]["frame"]) - 1
+    ):
+        lo -= 1
+    hi = t
+    while (
+        hi + 1 < len(records)
+        and has_poses(records[hi + 1])
+        and int(records[hi + 1]["frame"]) == int(records[hi]["frame"]) + 1
+    ):
+        hi += 1
+    return lo, hi
 
 
 def _pose(record: dict[str, Any], k: int) -> FloatArray:
@@ -55,10 +96,21 @@ def _world_boxes(record: dict[str, Any]) -> tuple[FloatArray, np.ndarray, list[s
     return world, ids, [o.get("class", "car") for o in objs]
 
 
-def _velocities(records: Sequence[dict[str, Any]], t: int) -> dict[int, FloatArray]:
-    """World velocity per object id by finite difference (t-1 -> t, or t -> t+1 at the start)."""
-    a, b = (t - 1, t) if t > 0 else (t, t + 1)
-    if b >= len(records):
+def _neighbours(t: int, run: tuple[int, int]) -> tuple[int, int]:
+    """Frame pair of the finite difference at ``t``: (t-1, t), or (t, t+1) on a run's first frame;
+    (t, t) when the run is that one frame."""
+    lo, hi = run
+    if t > lo:
+        return t - 1, t
+    return t, min(t + 1, hi)
+
+
+def _velocities(
+    records: Sequence[dict[str, Any]], t: int, run: tuple[int, int]
+) -> dict[int, FloatArray]:
+    """World velocity per object id by finite difference inside the pose run."""
+    a, b = _neighbours(t, run)
+    if a == b:
         return {}
     wa, ia, _ = _world_boxes(records[a])
     wb, ib, _ = _world_boxes(records[b])
@@ -70,11 +122,29 @@ def _velocities(records: Sequence[dict[str, Any]], t: int) -> dict[int, FloatArr
     }
 
 
-def _cav_velocity(records: Sequence[dict[str, Any]], t: int, k: int) -> FloatArray:
-    a, b = (t - 1, t) if t > 0 else (t, min(t + 1, len(records) - 1))
+def _cav_velocity(
+    records: Sequence[dict[str, Any]], t: int, k: int, run: tuple[int, int]
+) -> FloatArray:
+    a, b = _neighbours(t, run)
     if a == b:
         return np.zeros(2)
     return (_pose(records[b], k)[:2, 3] - _pose(records[a], k)[:2, 3]) / FRAME_DT_S
+
+
+def _own_box(
+    rec: dict[str, Any], agent_id: str, ids: np.ndarray, pose_w: FloatArray, world: FloatArray
+) -> int | None:
+    """Index of the CAV's own body: ``cav_object_ids`` (simulated kits), else the box centred
+    within ``OWN_BOX_RADIUS_M`` of its LiDAR (real kits list a CAV's body when the other CAV
+    annotated it), else None."""
+    own = rec.get("cav_object_ids", {}).get(agent_id)
+    if own is not None:
+        return next((j for j, i in enumerate(ids) if int(i) == own), None)
+    if not len(world):
+        return None
+    d = np.hypot(world[:, 0] - pose_w[0, 3], world[:, 1] - pose_w[1, 3])
+    j = int(np.argmin(d))
+    return j if d[j] < OWN_BOX_RADIUS_M else None
 
 
 def _r(v: float) -> float:
@@ -92,15 +162,16 @@ def _agent(
     coordinates: str,
     sensor: SensorConfig,
     seed: int,
+    run: tuple[int, int],
 ) -> dict[str, Any]:
     agent_id = cav_key(k)
-    tk = max(0, t - (profile.partner_latency_frames if k > 0 else 0))
+    tk = max(run[0], t - (profile.partner_latency_frames if k > 0 else 0))
     rec = records[tk]
+    frame = int(rec["frame"])
     pose_w = _pose(rec, k)
     world, ids, classes = _world_boxes(rec)
-    vel_w = _velocities(records, tk)
-    own = rec.get("cav_object_ids", {}).get(agent_id)
-    own_idx = next((j for j, i in enumerate(ids) if int(i) == own), None)
+    vel_w = _velocities(records, tk, run)
+    own_idx = _own_box(rec, agent_id, ids, pose_w, world)
     reading = compute_sensor_reading(
         pose_w,
         world,
@@ -114,7 +185,7 @@ def _agent(
     local = to_local_boxes(world, pose_w)
     rot_w2l = pose_w[:2, :2].T
     vel_local = np.array([rot_w2l @ vel_w.get(int(i), np.zeros(2)) for i in ids]).reshape(-1, 2)
-    rng = np.random.default_rng([seed, int(rec["scene_index"]), tk, k])
+    rng = np.random.default_rng([seed, int(rec["scene_index"]), frame, k])
     det = detect_objects(
         profile=profile,
         agent_id=agent_id,
@@ -127,7 +198,7 @@ def _agent(
         range_m=sensor.range_for(k),
         rng=rng,
         seed=seed,
-        frame=tk,
+        frame=frame,
     )
     rel = compute_relative_pose(pose_w, ref_pose)  # agent (at tk) in the reference ego frame
     if k > 0 and (profile.partner_pose_sigma_m > 0 or profile.partner_yaw_sigma_rad > 0):
@@ -140,8 +211,8 @@ def _agent(
             rel[2, 3],
         )
     out_boxes, out_vel = det.boxes, det.velocities_mps
-    cav_v = rot_w2l @ _cav_velocity(records, tk, k)
-    future = [tk + s for s in TRAJECTORY_STEPS if tk + s < len(records)]
+    cav_v = rot_w2l @ _cav_velocity(records, tk, k, run)
+    future = [tk + s for s in TRAJECTORY_STEPS if tk + s <= run[1]]
     traj_frame = pose_w if coordinates == "agent" else ref_pose
     traj = [compute_relative_pose(_pose(records[f], k), traj_frame)[:2, 3] for f in future]
     if coordinates == "ego":
@@ -173,7 +244,7 @@ def _agent(
         "agent_id": agent_id,
         "role": "ego" if k == 0 else "partner",
         "pose": {"x_m": _r(x), "y_m": _r(y), "yaw_rad": _r(yaw)},
-        "timestamp_s": _r(tk * FRAME_DT_S),
+        "timestamp_s": _r(frame * FRAME_DT_S),
         "velocity_mps": [_r(cav_v[0]), _r(cav_v[1])],
         "sensor_range_m": sensor.range_for(k),
         "observations": obs,
@@ -195,19 +266,21 @@ def frame_to_scene(
     sensor: SensorConfig | None = None,
     scene_id: str | None = None,
 ) -> dict[str, Any]:
-    """Scene JSON of frame ``t`` of one simulated scene (``records`` ordered by frame)."""
+    """Scene JSON of ``records[t]`` (``records``: one scene's kit records ordered by frame)."""
     if coordinates not in COORDINATES:
         raise InputError(f"coordinates must be one of {COORDINATES}, not {coordinates!r}")
     if not 0 <= t < len(records):
         raise InputError(f"frame {t} is outside the scene (0..{len(records) - 1})")
-    if not records[t].get("poses"):
+    if not has_poses(records[t]):
         raise InputError(
-            "this kit has no CAV poses (e.g. the real train split); use "
-            "gmark_rdf.scene.adapters.real_kit for real frames"
+            f"frame {records[t].get('frame')} of scene {records[t].get('scene_index')} has no CAV "
+            "poses (the real train split has none); use gmark_rdf.scene.adapters.real_kit for "
+            "real frames without poses"
         )
     sensor = sensor or SensorConfig()
     n_cavs = sum(1 for key in records[t]["poses"] if key.endswith("_lidar_to_world"))
     ref = _pose(records[t], 0)
+    run = compute_pose_run(records, t)
 
     def agents_at(f: int) -> list[dict[str, Any]]:
         return [
@@ -220,26 +293,28 @@ def frame_to_scene(
                 coordinates=coordinates,
                 sensor=sensor,
                 seed=seed,
+                run=run,
             )
             for k in range(n_cavs)
         ]
 
-    sid = scene_id or f"{records[t]['scene_name']}:{t}"
+    frame = int(records[t]["frame"])
+    name = records[t].get("scene_name") or f"scene{records[t].get('scene_index')}"
+    sid = scene_id or f"{name}:{frame}"
     scene: dict[str, Any] = {
         "version": 1,
         "scene_id": sid,
-        "timestamp_s": _r(t * FRAME_DT_S),
+        "timestamp_s": _r(frame * FRAME_DT_S),
         "coordinates": coordinates,
         "agents": agents_at(t),
     }
-    past = [f for f in range(t - history, t) if f >= 0]
     scene["history"] = [
         {
             "scene_id": sid,
-            "timestamp_s": _r(f * FRAME_DT_S),
+            "timestamp_s": _r(int(records[f]["frame"]) * FRAME_DT_S),
             "coordinates": coordinates,
             "agents": agents_at(f),
         }
-        for f in past
+        for f in range(max(run[0], t - history), t)
     ]
     return scene

@@ -78,3 +78,55 @@ def test_refusals(small_scene_records):
     no_pose = [dict(r, poses=None) for r in small_scene_records]
     with pytest.raises(InputError):
         frame_to_scene(no_pose, 0, profile=ORACLE)
+
+
+def _without_poses(records, frames):
+    return [dict(r, poses=None) if r["frame"] in frames else r for r in records]
+
+
+def test_a_frame_after_a_pose_gap_is_built_like_a_scene_start(small_scene_records):
+    """Real kits have poses on some frames only: a frame never asks a neighbour without poses
+    (history, partner latency, velocities, planned trajectory stay inside its pose run)."""
+    records = _without_poses(small_scene_records, set(range(20)) | set(range(33, 45)))
+    first = frame_to_scene(records, 20, profile=REALISTIC, history=3)
+    assert first["history"] == []
+    assert first["agents"][1]["timestamp_s"] == pytest.approx(2.0)  # latency clamped to the run
+    assert any(o["velocity_mps"] != [0.0, 0.0] for o in first["agents"][0]["observations"])
+    later = frame_to_scene(records, 22, profile=REALISTIC, history=3)
+    assert [h["timestamp_s"] for h in later["history"]] == [2.0, 2.1]
+    end = frame_to_scene(records, 25, profile=ORACLE)
+    assert [len(a["planned_trajectory"]) for a in end["agents"]] == [1, 1]  # frame 30 only
+
+
+def test_frame_numbers_not_list_positions_name_the_scene(small_scene_records):
+    cut = small_scene_records[10:]  # a kit that starts at frame 10
+    scene = frame_to_scene(cut, 0, profile=ORACLE)
+    assert scene["timestamp_s"] == pytest.approx(1.0)
+    assert scene["scene_id"].endswith(":10")
+    # one frame later the cut kit has everything the full one uses (frame 10 has no frame 9 for a
+    # backward difference, so its velocities differ)
+    assert frame_to_scene(cut, 1, profile=ORACLE) == frame_to_scene(
+        small_scene_records, 11, profile=ORACLE
+    )
+
+
+def test_own_body_is_found_by_position_without_cav_object_ids(small_scene_records):
+    """Real kits have no ``cav_object_ids``; CAV_1 lists CAV_EGO's body, which then surrounds
+    CAV_EGO's LiDAR. Make that body taller than the LiDAR: it must stay transparent to its own
+    rays (found as the box centred within 2 m), as it is with ``cav_object_ids``."""
+    t = next(
+        i
+        for i, r in enumerate(small_scene_records)
+        if r["cav_object_ids"]["ego"] in {o["id"] for o in r["objects"]}
+    )
+
+    def tall_ego_body(r):
+        own = r["cav_object_ids"]["ego"]
+        objs = [dict(o, h=4.0, z=0.0) if o["id"] == own else o for o in r["objects"]]
+        return dict(r, objects=objs)
+
+    sim = [tall_ego_body(r) for r in small_scene_records]
+    real_like = [{k: v for k, v in r.items() if k != "cav_object_ids"} for r in sim]
+    want = frame_to_scene(sim, t, profile=REALISTIC, seed=2)
+    assert len(want["agents"][0]["observations"]) > 0
+    assert frame_to_scene(real_like, t, profile=REALISTIC, seed=2) == want
