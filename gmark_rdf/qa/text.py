@@ -53,6 +53,15 @@ def format_number(value: float) -> str:
     return repr(rounded)
 
 
+def round_float32(value: float) -> float:
+    """``round(np.float32(value), 1)`` as a Python float: how the official generator rounds a
+    number it holds as a float32 scalar (CAV locations, NQ2 box centres) — ``value * 10``,
+    ``rint`` and ``/ 10`` in float32 arithmetic, the sign of a zero kept. ``format_number`` of the
+    result prints what ``str`` of that float32 prints (the nearest one-decimal number); it differs
+    from float64 rounding only where ``value * 10`` rounds to a half in float32."""
+    return float(np.round(np.float32(value), 1))
+
+
 def format_point(x: float, y: float) -> str:
     return f"({format_number(x)},{format_number(y)})"
 

@@ -120,3 +120,25 @@ def write_kit(frames: list[dict[str, object]], path: Path) -> Path:
         for f in frames:
             fh.write(json.dumps(f) + "\n")
     return path
+
+
+def move_world(frames: list[dict[str, object]], x: float, y: float, yaw: float) -> list[dict]:
+    """The same kit in another world frame: every pose left-multiplied by one rigid transform
+    (boxes are in the ego frame, so they do not change). Far from the origin and turned, the
+    float32 products inv(P)·P are no longer exact, as on real poses."""
+    world = np.asarray(make_pose(x, y, yaw)).reshape(4, 4)
+    out = []
+    for f in frames:
+        poses = f["poses"]
+        if isinstance(poses, dict):
+            poses = dict(poses)
+            for key in ("ego_lidar_to_world", "cav1_lidar_to_world"):
+                if poses.get(key) is not None:
+                    poses[key] = (world @ np.asarray(poses[key]).reshape(4, 4)).ravel().tolist()
+        out.append(dict(f, poses=poses))
+    return out
+
+
+def with_poses_only(frames: list[dict[str, object]], keep: range) -> list[dict[str, object]]:
+    """The kit with ``poses`` set to null outside the frames in ``keep`` (as in a real kit)."""
+    return [f if f["frame"] in keep else dict(f, poses=None) for f in frames]

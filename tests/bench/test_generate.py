@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bench_kits import car, make_frame, make_pose, scenario_kit
+from bench_kits import car, make_frame, make_pose, move_world, moving_kit, scenario_kit
 
 from gmark_rdf.bench.generate import (
+    SKIP_NO_FUTURE,
+    SKIP_NO_POSE,
     chain_context,
     future_boxes_from_kit,
     generate_question_set,
     generate_questions,
 )
+from gmark_rdf.bench.geometry import compute_relative_pose
 from gmark_rdf.bench.records import QARecord
+from gmark_rdf.qa.text import format_point, round_float32
 
 TE_EGO = "[(5.0,0.0),(10.0,0.0),(15.0,0.0),(20.0,0.0),(25.0,0.0),(30.0,0.0)]"
 TE_CAV1 = "[(27.5,3.0),(30.0,3.0),(32.5,3.0),(35.0,3.0),(37.5,3.0),(40.0,3.0)]"
@@ -38,6 +42,11 @@ def test_frames_without_a_3s_future_with_poses_are_skipped_and_counted() -> None
     # short
     assert (qs.n_frames, qs.n_frames_used, qs.n_frames_skipped) == (37, 1, 36)
     assert len(qs.records) == 18
+    # frame 31 of scene 0 has no CAV_1 pose; frames 1..30 and all of scene 1 lack a 3 s future
+    assert qs.skipped_by_reason() == {SKIP_NO_POSE: 1, SKIP_NO_FUTURE: 35}
+    assert [(s.scenario_index, s.frame) for s in qs.skipped if s.reason == SKIP_NO_POSE] == [
+        (0, 31)
+    ]
 
 
 def test_a_kit_without_poses_yields_no_questions() -> None:
@@ -263,3 +272,46 @@ def test_future_ego_heading_is_stored_for_the_collision_box() -> None:
     # mapped back into ego(t) the static car is at (30, 5) with yaw 0 in every future frame
     for boxes in nq9.future_boxes_bev:
         assert boxes[0] == pytest.approx((30.0, 5.0, 4.5, 2.0, 0.0), abs=1e-4)
+
+
+def test_cav_locations_are_the_float32_pose_products_signed_zero_included() -> None:
+    """CAV_EGO's location is inv(P_e)·P_e in float32, not a hard 0: far from the world origin it
+    is a round-off that prints ``-0.0`` where it is negative (as in the released records)."""
+    frames = move_world(moving_kit(40), -111.6, 831.9, 1.4659)
+    records = generate_questions(frames)
+    by_frame = {f["frame"]: f for f in frames}
+    shown = set()
+    for r in records:
+        if r.node != 1:
+            continue
+        poses = by_frame[r.local_timestamp_index]["poses"]
+        p_e = poses["ego_lidar_to_world"]
+        p_c = p_e if r.asker_cav_id == "ego" else poses["cav1_lidar_to_world"]
+        x, y = compute_relative_pose(np.asarray(p_c), np.asarray(p_e))[:2, 3]
+        name = "CAV_EGO" if r.asker_cav_id == "ego" else "CAV_1"
+        want = f"I am {name} at {format_point(round_float32(x), round_float32(y))}. "
+        assert r.question.startswith(want)
+        if r.asker_cav_id == "ego":
+            shown.add(want)
+    assert "I am CAV_EGO at (-0.0,0.0). " in shown  # the round-off is not exactly zero
+    # CAV_1's NQ6 answer names CAV_EGO at the same location as CAV_EGO's own question
+    ego_at = {
+        r.local_timestamp_index: r.question.split(". ")[0][len("I am CAV_EGO at ") :]
+        for r in records
+        if r.node == 6 and r.asker_cav_id == "ego"
+    }
+    for r in records:
+        if r.node == 6 and r.asker_cav_id == "1":
+            assert r.answer.startswith(f"CAV_EGO is at {ego_at[r.local_timestamp_index]} ")
+
+
+def test_local_timestamp_index_is_the_frame_index_when_a_kit_starts_later() -> None:
+    frames = [f for f in moving_kit(80) if f["frame"] >= 40]  # a cut-out window: frames 40..79
+    qs = generate_question_set(frames)
+    assert sorted({r.local_timestamp_index for r in qs.records}) == list(range(40, 50))
+    assert {r.global_timestamp_index - r.local_timestamp_index for r in qs.records} == {0}
+    nq9 = [r for r in qs.records if r.node == 9]
+    got = future_boxes_from_kit(frames, nq9)
+    assert set(got) == {r.key for r in nq9}
+    for r in nq9:
+        assert np.allclose(np.asarray(got[r.key][0][5]), np.asarray(r.future_boxes_bev[5]))

@@ -218,3 +218,20 @@ def test_format_number_matches_numpy_on_many_values():
     values += [k / 20 for k in range(-4000, 4000)] + [-0.0, 0.0, -0.04, 1e-9, -1e-9, 123456.75]
     for v in values:
         assert format_number(v) == str(np.float64(np.round(np.float64(v), 1))), v
+
+
+def test_round_float32_rounds_in_float32_like_numpy_scalars():
+    import numpy as np
+
+    from gmark_rdf.qa.text import format_number, round_float32
+
+    # float32(-19.15) * 10 is exactly -191.5 in float32 (half to even: -192), -191.4999961 in
+    # float64: the official generator holds CAV locations as float32 scalars and prints -19.2.
+    v = float(np.float32(-19.15))
+    assert format_number(v) == "-19.1"
+    assert format_number(round_float32(v)) == "-19.2"
+    assert format_number(round_float32(-1.5258789e-05)) == "-0.0"
+    rng = np.random.default_rng(0)
+    values = [*rng.uniform(-120, 120, 20000).astype(np.float32).tolist(), -0.0, 0.0, -4e-6]
+    for x in values:
+        assert format_number(round_float32(x)) == str(np.round(np.float32(x), 1)), x
