@@ -4,14 +4,16 @@ A kit is gzip JSON Lines, one frame per line (``scene_index, frame, global_frame
 visible_to, poses``). ``load_kit_frames(path)`` accepts one ``.jsonl.gz`` (or plain ``.jsonl``)
 file or a directory holding several; frames come back as the dicts read, ordered by
 (scene_index, frame). ``parse_kit_frame(d)`` turns one dict into a typed ``KitFrame`` (numpy
-arrays, poses as float32 4×4 or None).
+arrays, poses as float32 4×4 or None). ``compute_kit_source(frames)`` says whether a kit is real
+V2V4Real data or simulated, from what its frames declare; ``describe_kit_inputs`` words it for
+result tables.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -166,3 +168,84 @@ def parse_kit_frame(d: JsonDict, index: int = 0) -> KitFrame:
 
 def parse_kit_frames(frames: Iterable[JsonDict]) -> list[KitFrame]:
     return [parse_kit_frame(d, i) for i, d in enumerate(frames)]
+
+
+# --- where a kit comes from ---------------------------------------------------------------------
+
+KIT_SOURCE_REAL = "real"
+KIT_SOURCE_SIMULATED = "simulated"
+KIT_SOURCE_UNKNOWN = "unknown"
+#: ``v`` of the V2V4Real GT kit converter (``shared/data/v2v4real_gt/README.md``).
+REAL_KIT_VERSIONS: frozenset[str] = frozenset({"1.0.0"})
+#: ``v`` prefix of every kit ``gmark sim`` writes (``gmark_rdf/sim/KIT_FORMAT.md``).
+SIM_KIT_VERSION_PREFIX = "sim-"
+SIM_VISIBILITY_METHOD = "sim_raycast"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class KitSource:
+    """Where a kit's frames come from. ``kind``: ``real`` (V2V4Real ground truth), ``simulated``
+    (``gmark sim``) or ``unknown``; ``split``: the one split its frames name, else None;
+    ``evidence``: the frame fields that decided it."""
+
+    kind: str
+    split: str | None
+    kit_versions: tuple[str, ...]
+    evidence: str
+
+    def to_dict(self) -> dict[str, object]:
+        d = asdict(self)
+        d["kit_versions"] = list(self.kit_versions)
+        return d
+
+
+def compute_kit_source(frames: Sequence[JsonDict]) -> KitSource:
+    """Real or simulated, from the frames themselves (never from the file name).
+
+    Simulated: every frame's ``v`` starts with ``sim-`` (what ``gmark sim`` writes). Real: every
+    ``v`` is a V2V4Real GT kit version (``1.0.0``) and every frame names a ``visibility_method``
+    other than the simulator's ray cast (the V2V4Real converter always writes one). Anything
+    else — mixed versions, frames without ``v`` or ``visibility_method`` — is ``unknown``.
+    """
+    versions = tuple(sorted({str(f.get("v")) for f in frames}))
+    splits = {f.get("split") for f in frames}
+    split = next(iter(splits)) if len(splits) == 1 and isinstance(next(iter(splits)), str) else None
+    methods = {f.get("visibility_method") for f in frames}
+
+    def source(kind: str, evidence: str) -> KitSource:
+        return KitSource(kind=kind, split=split, kit_versions=versions, evidence=evidence)
+
+    if not frames:
+        return source(KIT_SOURCE_UNKNOWN, "the kit has no frames")
+    if all(str(f.get("v", "")).startswith(SIM_KIT_VERSION_PREFIX) for f in frames):
+        return source(KIT_SOURCE_SIMULATED, f"kit version {', '.join(versions)} (gmark sim)")
+    if (
+        set(versions) <= REAL_KIT_VERSIONS
+        and None not in methods
+        and SIM_VISIBILITY_METHOD not in methods
+    ):
+        return source(
+            KIT_SOURCE_REAL,
+            f"kit version {', '.join(versions)} with visibility from "
+            f"{', '.join(sorted(str(m) for m in methods))}",
+        )
+    return source(
+        KIT_SOURCE_UNKNOWN,
+        f"kit versions {', '.join(versions)}, visibility methods "
+        f"{', '.join(sorted(str(m) for m in methods))}: neither all gmark sim nor all V2V4Real",
+    )
+
+
+def describe_kit_inputs(manifest: Mapping[str, object]) -> str:
+    """The inputs of a bench folder in words: ``simulated <profile> detections`` or
+    ``real V2V4Real <split> frames, <profile> detections`` (from the manifest's kit source)."""
+    kit = manifest.get("kit")
+    src = kit.get("source") if isinstance(kit, Mapping) else None
+    kind = src.get("kind") if isinstance(src, Mapping) else None
+    profile = manifest.get("profile")
+    if kind == KIT_SOURCE_SIMULATED:
+        return f"simulated {profile} detections"
+    if kind == KIT_SOURCE_REAL:
+        split = src.get("split") if isinstance(src, Mapping) else None
+        return f"real V2V4Real {split or 'mixed-split'} frames, {profile} detections"
+    return f"{profile} detections on a kit of unrecorded origin"

@@ -33,6 +33,7 @@ import numpy as np
 from gmark_rdf.bench.baselines import METHODS, MethodView, RawScene, build_method_view
 from gmark_rdf.bench.evaluate import Report, answers_from_outputs, evaluate
 from gmark_rdf.bench.generate import chain_context
+from gmark_rdf.bench.kit import describe_kit_inputs
 from gmark_rdf.bench.records import QARecord, load_questions
 from gmark_rdf.errors import InputError
 from gmark_rdf.heads import control, motion, notability, trajectory
@@ -261,7 +262,7 @@ def run_label(
     rc = retrieval or RetrievalConfig(semantics=OFFICIAL)
     vis = f", {rc.semantics} answer semantics"
     return (
-        f"{name} — simulated {manifest['profile']} detections, {manifest['rules']} rules, "
+        f"{name} — {describe_kit_inputs(manifest)}, {manifest['rules']} rules, "
         f"seed {manifest['seed']}, deterministic heads{vis}"
     )
 

@@ -5,7 +5,7 @@
     gmark bench assets-import --assets NPY_DIR --out KIT.jsonl.gz [--scenes-dir DIR]
     gmark bench assets-export --kit KIT --out NPY_DIR
     gmark bench make --kit KIT --profile realistic|oracle [--rules official|corrected]
-                     [--seed S] [--history H] --out DIR
+                     [--seed S] [--history H] [--min-history M] --out DIR
     gmark bench run --bench DIR --method gmark|ego-only|late-fusion|flat [...] [--out DIR]
 
 ``eval`` prints one table line per node and, with ``--out``, writes the JSON report. The NQ9
@@ -60,6 +60,7 @@ def _questions(args: argparse.Namespace) -> int:
         "n_frames": qs.n_frames,
         "n_frames_used": qs.n_frames_used,
         "n_frames_skipped": qs.n_frames_skipped,
+        "skipped": qs.skipped_by_reason(),
         "per_node": {f"nq{n}": c for n, c in sorted(Counter(r.node for r in qs.records).items())},
     }
     print(json.dumps(summary, indent=2))
@@ -116,8 +117,10 @@ def _make(args: argparse.Namespace) -> int:
         rules=args.rules,
         seed=args.seed,
         history=args.history,
+        min_history=args.min_history,
     )
-    print(json.dumps({"out": str(args.out), **manifest["counts"]}, indent=2))
+    summary = {"out": str(args.out), "kit_source": manifest["kit"]["source"]["kind"]}
+    print(json.dumps(summary | manifest["counts"], indent=2))
     return 0
 
 
@@ -182,6 +185,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     m.add_argument("--rules", choices=sorted(RULE_SETS), default="official")
     m.add_argument("--seed", type=int, default=0, help="seed of the detection model")
     m.add_argument("--history", type=int, default=5, help="earlier frames per scene (10 Hz)")
+    m.add_argument(
+        "--min-history",
+        type=int,
+        default=0,
+        help="skip frames with fewer earlier frames with poses (default 0: build every frame, "
+        "with the history available)",
+    )
     m.add_argument("--out", required=True, type=Path)
     m.set_defaults(handler=_make)
 

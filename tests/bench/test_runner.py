@@ -50,6 +50,7 @@ def test_make_writes_scenes_questions_manifest(bench_dir: Path) -> None:
     assert c["questions"] == len(questions) == 30 * 2 * 9
     assert len(manifest["scenes"]) == 30 and len(manifest["skipped_frames"]) == 30
     assert manifest["profile"] == "realistic" and manifest["rules"] == "official"
+    assert manifest["kit"]["source"]["kind"] == "simulated"  # a gmark sim kit says so
     assert len(manifest["kit"]["sha256"]) == 64
     scene = json.loads((bench_dir / manifest["scenes"][-1]["file"]).read_text())
     assert {a["agent_id"] for a in scene["agents"]} == {"ego", "cav1"}
