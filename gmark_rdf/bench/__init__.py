@@ -3,10 +3,14 @@
 Library entry points (see each module's docstring):
 
     gmark_rdf.bench.kit        load_kit_frames(path) -> list[dict]; parse_kit_frame(d) -> KitFrame
+                               compute_kit_source(frames) -> KitSource (real / simulated)
     gmark_rdf.bench.generate   generate_questions(frames, *, rules) -> list[QARecord]
                                generate_question_set(...) -> QuestionSet (records + frame counts)
                                chain_context(record, parent_texts) -> QARecord
                                future_boxes_from_kit(frames, records)
+    gmark_rdf.bench.frame_state compute_frame_state(window, rules): the official arithmetic
+    gmark_rdf.bench.compare    compare_records(generated, reference) -> Comparison
+    gmark_rdf.bench.make       make_benchmark(kit, out, ...) -> manifest
     gmark_rdf.bench.evaluate   evaluate(questions, answers, *, kit_frames=None) -> Report
                                answers_from_outputs(questions, outputs); format_report_table(r)
     gmark_rdf.bench.records    QARecord, AnswerRecord, load/save_questions, load/save_answers

@@ -2,6 +2,7 @@
 
     gmark bench questions --kit KIT [--rules official|corrected] --out Q.json
     gmark bench eval --questions Q.json --answers A.jsonl [--out REPORT.json] [--kit KIT]
+    gmark bench compare --questions Q.json --records R.jsonl [R2.jsonl ...] [--out REPORT.json]
     gmark bench assets-import --assets NPY_DIR --out KIT.jsonl.gz [--scenes-dir DIR]
     gmark bench assets-export --kit KIT --out NPY_DIR
     gmark bench make --kit KIT --profile realistic|oracle [--rules official|corrected]
@@ -12,6 +13,9 @@
 collision rate needs the ground-truth boxes of future frames: questions written by
 ``bench questions`` carry them (``gmark_future_gt_boxes_bev``); for other question files pass
 ``--kit``; without either the collision keys are left out of the report.
+
+``compare`` classes generated answers and question texts (up to the first ``?``) against released
+records as exact / within one rounding step / other (``gmark_rdf.bench.compare``).
 
 ``make`` writes scene JSON files, questions and a manifest (``gmark_rdf.bench.make``); ``run``
 answers every question with each method given (``gmark_rdf.bench.run``), writes
@@ -31,6 +35,7 @@ from pathlib import Path
 
 from gmark_rdf.bench.assets import load_v2vgot_assets, save_v2vgot_assets, to_scene_dict
 from gmark_rdf.bench.baselines import METHODS
+from gmark_rdf.bench.compare import compare_records, format_comparison
 from gmark_rdf.bench.evaluate import answer_file_issues, evaluate, format_report_table
 from gmark_rdf.bench.generate import generate_question_set
 from gmark_rdf.bench.kit import load_kit_frames
@@ -86,6 +91,16 @@ def _eval(args: argparse.Namespace) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(report.to_dict(), indent=2), encoding="utf-8")
     print(format_report_table(report))
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    reference = [r for path in args.records for r in load_questions(path)]
+    comparison = compare_records(load_questions(args.questions), reference)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(comparison.to_dict(), indent=2), encoding="utf-8")
+    print(format_comparison(comparison, show=args.show))
     return 0
 
 
@@ -167,6 +182,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     e.add_argument("--out", type=Path, help="JSON report to write")
     e.add_argument("--kit", type=Path, help="kit for NQ9 collision boxes missing from questions")
     e.set_defaults(handler=_eval)
+
+    c = sub.add_parser("compare", help="generated questions vs released records, text by text")
+    c.add_argument("--questions", required=True, type=Path, help="generated questions")
+    c.add_argument("--records", required=True, type=Path, nargs="+", help="released records")
+    c.add_argument("--out", type=Path, help="JSON report to write (every difference)")
+    c.add_argument("--show", type=int, default=10, help="differences to print (default 10)")
+    c.set_defaults(handler=_compare)
 
     i = sub.add_parser("assets-import", help="official V2V-GoT npy folder -> kit .jsonl.gz")
     i.add_argument("--assets", required=True, type=Path)
