@@ -48,14 +48,21 @@ def to_local_xy(points_xy: FloatArray, frame_pose: FloatArray) -> FloatArray:
 
 
 def to_local_boxes(boxes: FloatArray, frame_pose: FloatArray) -> FloatArray:
-    """(N, 7) boxes [x, y, z, l, w, h, yaw] in the parent frame -> same in the local frame."""
+    """(N, 7) boxes [x, y, z, l, w, h, yaw] in the parent frame -> same in the local frame.
+
+    Centres go through the full 4x4 inverse (a real LiDAR pose has pitch and roll: its xy block
+    alone misplaces a box by z · sin(pitch), decimetres for V2V4Real's poses); yaw is relative
+    to the frame's heading in BEV."""
+    return transform_boxes(boxes, np.linalg.inv(frame_pose))
+
+
+def transform_boxes(boxes: FloatArray, transform: FloatArray) -> FloatArray:
+    """(N, 7) boxes mapped by a 4x4 ``transform`` (centres in 3D, yaw by its BEV heading)."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
     out = boxes.copy()
-    inv = np.linalg.inv(frame_pose)
-    out[:, 0:2] = boxes[:, 0:2] @ inv[:2, :2].T + inv[:2, 3]
-    out[:, 2] = boxes[:, 2] + inv[2, 3]
-    _, _, frame_yaw = pose_to_xy_yaw(frame_pose)
-    out[:, 6] = wrap_angle(boxes[:, 6] - frame_yaw)
+    out[:, 0:3] = boxes[:, 0:3] @ transform[:3, :3].T + transform[:3, 3]
+    _, _, yaw = pose_to_xy_yaw(transform)
+    out[:, 6] = wrap_angle(boxes[:, 6] + yaw)
     return out
 
 

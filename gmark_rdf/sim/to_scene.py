@@ -32,7 +32,7 @@ from gmark_rdf.sim.geometry import (
     pose_matrix,
     pose_to_xy_yaw,
     to_local_boxes,
-    wrap_angle,
+    transform_boxes,
 )
 from gmark_rdf.sim.kit import cav_key
 from gmark_rdf.sim.sensor import SensorConfig, compute_sensor_reading
@@ -87,11 +87,7 @@ def _world_boxes(record: dict[str, Any]) -> tuple[FloatArray, np.ndarray, list[s
         [[o["x"], o["y"], o["z"], o["l"], o["w"], o["h"], o["yaw_rad"]] for o in objs],
         dtype=np.float64,
     ).reshape(-1, 7)
-    ego = _pose(record, 0)
-    world = local.copy()
-    world[:, 0:2] = local[:, 0:2] @ ego[:2, :2].T + ego[:2, 3]
-    world[:, 2] = local[:, 2] + ego[2, 3]
-    world[:, 6] = wrap_angle(local[:, 6] + pose_to_xy_yaw(ego)[2])
+    world = transform_boxes(local, _pose(record, 0))
     ids = np.array([o["id"] for o in objs], dtype=np.int64)
     return world, ids, [o.get("class", "car") for o in objs]
 
@@ -202,14 +198,12 @@ def _agent(
     )
     rel = compute_relative_pose(pose_w, ref_pose)  # agent (at tk) in the reference ego frame
     if k > 0 and (profile.partner_pose_sigma_m > 0 or profile.partner_yaw_sigma_rad > 0):
-        x, y, yaw = pose_to_xy_yaw(rel)
+        # the reported pose is off by a BEV shift and a turn about the CAV's own position
         noise = rng.normal(0.0, 1.0, 3)
-        rel = pose_matrix(
-            x + profile.partner_pose_sigma_m * noise[0],
-            y + profile.partner_pose_sigma_m * noise[1],
-            yaw + profile.partner_yaw_sigma_rad * noise[2],
-            rel[2, 3],
-        )
+        turn = pose_matrix(0.0, 0.0, profile.partner_yaw_sigma_rad * noise[2])
+        rel = rel @ turn
+        rel[0, 3] += profile.partner_pose_sigma_m * noise[0]
+        rel[1, 3] += profile.partner_pose_sigma_m * noise[1]
     out_boxes, out_vel = det.boxes, det.velocities_mps
     cav_v = rot_w2l @ _cav_velocity(records, tk, k, run)
     future = [tk + s for s in TRAJECTORY_STEPS if tk + s <= run[1]]
@@ -217,9 +211,7 @@ def _agent(
     traj = [compute_relative_pose(_pose(records[f], k), traj_frame)[:2, 3] for f in future]
     if coordinates == "ego":
         rot = rel[:2, :2]
-        out_boxes = out_boxes.copy()
-        out_boxes[:, 0:2] = det.boxes[:, 0:2] @ rot.T + rel[:2, 3]
-        out_boxes[:, 6] = wrap_angle(det.boxes[:, 6] + pose_to_xy_yaw(rel)[2])
+        out_boxes = transform_boxes(det.boxes, rel)
         out_vel = det.velocities_mps @ rot.T
         cav_v = rot @ cav_v
     x, y, yaw = pose_to_xy_yaw(rel)

@@ -130,3 +130,36 @@ def test_own_body_is_found_by_position_without_cav_object_ids(small_scene_record
     want = frame_to_scene(sim, t, profile=REALISTIC, seed=2)
     assert len(want["agents"][0]["observations"]) > 0
     assert frame_to_scene(real_like, t, profile=REALISTIC, seed=2) == want
+
+
+def _tilted(pose: list[float], pitch: float, roll: float) -> list[float]:
+    """A flat LiDAR pose tilted by pitch and roll about its own origin, raised 7 m."""
+    p = np.asarray(pose, dtype=np.float64).reshape(4, 4)
+    cp, sp, cr, sr = math.cos(pitch), math.sin(pitch), math.cos(roll), math.sin(roll)
+    tilt = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]]) @ np.array(
+        [[1, 0, 0], [0, cr, -sr], [0, sr, cr]]
+    )
+    p[:3, :3] = p[:3, :3] @ tilt
+    p[2, 3] += 7.0
+    return p.ravel().tolist()
+
+
+def test_oracle_boxes_are_exact_under_pitched_and_rolled_poses(small_scene_records):
+    """Real LiDAR poses have pitch and roll (V2V4Real's ~3°): kit boxes are in CAV_EGO's 3D
+    LiDAR frame, so the ego's oracle detections must be the kit's boxes exactly, and CAV_1's,
+    mapped back by its exact relative pose, too (the xy block of the poses alone was off by
+    z · sin(pitch), decimetres)."""
+    records = [dict(r) for r in small_scene_records]
+    for r in records:
+        r["poses"] = {
+            "ego_lidar_to_world": _tilted(r["poses"]["ego_lidar_to_world"], 0.05, -0.03),
+            "cav1_lidar_to_world": _tilted(r["poses"]["cav1_lidar_to_world"], -0.02, 0.04),
+        }
+    t = 12
+    rec = records[t]
+    scene = frame_to_scene(records, t, profile=ORACLE, coordinates="ego")
+    gt = {o["id"]: o for o in rec["objects"]}
+    for k, key in enumerate(("ego", "cav1")):
+        got = sorted((o["x_m"], o["y_m"]) for o in scene["agents"][k]["observations"])
+        want = sorted((round(gt[i]["x"], 3), round(gt[i]["y"], 3)) for i in rec["visible_to"][key])
+        assert np.allclose(got, want, atol=1.5e-3), key
