@@ -13,8 +13,8 @@ Everything a frame draws from its neighbours (history, partner latency, finite-d
 velocities, planned trajectories) stays inside its *pose run*: the consecutive frames around it
 (by ``frame`` number) that all carry poses (``compute_pose_run``). The edge of a run is treated
 exactly like the start or end of a scene: shorter history, the partner message no older than the
-run's first frame, a forward difference for velocities on the first frame, fewer waypoints at
-the end. A frame is never asked for a neighbour's missing pose.
+run's first frame, no velocities on the first frame (a forward difference would read the future
+frame), fewer waypoints at the end. A frame is never asked for a neighbour's missing pose.
 """
 
 from __future__ import annotations
@@ -93,12 +93,10 @@ def _world_boxes(record: dict[str, Any]) -> tuple[FloatArray, np.ndarray, list[s
 
 
 def _neighbours(t: int, run: tuple[int, int]) -> tuple[int, int]:
-    """Frame pair of the finite difference at ``t``: (t-1, t), or (t, t+1) on a run's first frame;
-    (t, t) when the run is that one frame."""
-    lo, hi = run
-    if t > lo:
-        return t - 1, t
-    return t, min(t + 1, hi)
+    """Frame pair of the backward difference at ``t``: (t-1, t); (t, t) — no velocity — on a
+    run's first frame, which has no earlier frame (a forward difference would read the
+    future)."""
+    return (t - 1, t) if t > run[0] else (t, t)
 
 
 def _velocities(
@@ -123,7 +121,7 @@ def _cav_velocity(
 ) -> FloatArray:
     a, b = _neighbours(t, run)
     if a == b:
-        return np.zeros(2)
+        return np.full(2, np.nan)
     return (_pose(records[b], k)[:2, 3] - _pose(records[a], k)[:2, 3]) / FRAME_DT_S
 
 
@@ -146,6 +144,11 @@ def _own_box(
 def _r(v: float) -> float:
     x = round(float(v), 3)
     return 0.0 if x == 0 else x
+
+
+def _velocity_field(v: FloatArray) -> dict[str, list[float]]:
+    """``velocity_mps`` when known (finite), else nothing (the scene contract's optional field)."""
+    return {"velocity_mps": [_r(v[0]), _r(v[1])]} if np.isfinite(v).all() else {}
 
 
 def _agent(
@@ -180,7 +183,8 @@ def _agent(
     reachable = np.isin(ids, np.asarray(rec["visible_to"].get(agent_id, []), dtype=np.int64))
     local = to_local_boxes(world, pose_w)
     rot_w2l = pose_w[:2, :2].T
-    vel_local = np.array([rot_w2l @ vel_w.get(int(i), np.zeros(2)) for i in ids]).reshape(-1, 2)
+    unknown = np.full(2, np.nan)  # a velocity the frame's neighbours cannot tell: not reported
+    vel_local = np.array([rot_w2l @ vel_w.get(int(i), unknown) for i in ids]).reshape(-1, 2)
     rng = np.random.default_rng([seed, int(rec["scene_index"]), frame, k])
     det = detect_objects(
         profile=profile,
@@ -227,7 +231,7 @@ def _agent(
             "height_m": _r(b[5]),
             "yaw_rad": _r(b[6]),
             "confidence": _r(det.confidence[j]),
-            "velocity_mps": [_r(out_vel[j, 0]), _r(out_vel[j, 1])],
+            **_velocity_field(out_vel[j]),
             "track_id": det.track_ids[j],
         }
         for j, b in enumerate(out_boxes)
@@ -237,7 +241,7 @@ def _agent(
         "role": "ego" if k == 0 else "partner",
         "pose": {"x_m": _r(x), "y_m": _r(y), "yaw_rad": _r(yaw)},
         "timestamp_s": _r(frame * FRAME_DT_S),
-        "velocity_mps": [_r(cav_v[0]), _r(cav_v[1])],
+        **_velocity_field(cav_v),
         "sensor_range_m": sensor.range_for(k),
         "observations": obs,
     }

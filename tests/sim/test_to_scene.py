@@ -91,9 +91,12 @@ def test_a_frame_after_a_pose_gap_is_built_like_a_scene_start(small_scene_record
     first = frame_to_scene(records, 20, profile=REALISTIC, history=3)
     assert first["history"] == []
     assert first["agents"][1]["timestamp_s"] == pytest.approx(2.0)  # latency clamped to the run
-    assert any(o["velocity_mps"] != [0.0, 0.0] for o in first["agents"][0]["observations"])
+    # no earlier frame: no velocities (a forward difference would read the next frame)
+    assert all("velocity_mps" not in o for o in first["agents"][0]["observations"])
+    assert all("velocity_mps" not in a for a in first["agents"])
     later = frame_to_scene(records, 22, profile=REALISTIC, history=3)
     assert [h["timestamp_s"] for h in later["history"]] == [2.0, 2.1]
+    assert all("velocity_mps" in o for o in later["agents"][0]["observations"])
     end = frame_to_scene(records, 25, profile=ORACLE)
     assert [len(a["planned_trajectory"]) for a in end["agents"]] == [1, 1]  # frame 30 only
 
@@ -163,3 +166,17 @@ def test_oracle_boxes_are_exact_under_pitched_and_rolled_poses(small_scene_recor
         got = sorted((o["x_m"], o["y_m"]) for o in scene["agents"][k]["observations"])
         want = sorted((round(gt[i]["x"], 3), round(gt[i]["y"], 3)) for i in rec["visible_to"][key])
         assert np.allclose(got, want, atol=1.5e-3), key
+
+
+@pytest.mark.parametrize("t", [0, 1, 12])
+def test_no_future_frame_reaches_a_scene_but_the_planned_trajectories(small_scene_records, t):
+    """Only the CAVs' own future poses (their planned trajectories, which the questions state
+    anyway) may come from frames after t: moving every object of every later frame changes
+    nothing else."""
+    later = [dict(r) for r in small_scene_records]
+    for r in later[t + 1 :]:
+        r["objects"] = [{**o, "x": o["x"] + 7.0, "y": o["y"] - 3.0} for o in r["objects"]]
+    for profile in (ORACLE, REALISTIC):
+        a = frame_to_scene(small_scene_records, t, profile=profile, history=3, seed=2)
+        b = frame_to_scene(later, t, profile=profile, history=3, seed=2)
+        assert a == b
