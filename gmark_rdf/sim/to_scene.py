@@ -92,37 +92,52 @@ def _world_boxes(record: dict[str, Any]) -> tuple[FloatArray, np.ndarray, list[s
     return world, ids, [o.get("class", "car") for o in objs]
 
 
-def _neighbours(t: int, run: tuple[int, int]) -> tuple[int, int]:
-    """Frame pair of the backward difference at ``t``: (t-1, t); (t, t) — no velocity — on a
-    run's first frame, which has no earlier frame (a forward difference would read the
-    future)."""
-    return (t - 1, t) if t > run[0] else (t, t)
+#: frames (t - 5 … t, 0.5 s) a velocity is fitted on, as a tracker smooths over its history;
+#: one-frame differences of real V2V4Real boxes carry 1-5 m/s of annotation and pose jitter
+VELOCITY_WINDOW_FRAMES = 5
+
+
+def _window(t: int, run: tuple[int, int]) -> range:
+    """Frames the velocity at ``t`` is fitted on: backward only (never a future frame), inside
+    the pose run; a run's first frame has none before it, so no velocity there."""
+    return range(max(run[0], t - VELOCITY_WINDOW_FRAMES), t + 1)
+
+
+def _fit_velocity(times: FloatArray, xy: FloatArray) -> FloatArray:
+    """(2,) least-squares slope of positions over times (at least two distinct times)."""
+    tc = times - times.mean()
+    out: FloatArray = (tc @ (xy - xy.mean(axis=0))) / float(tc @ tc)
+    return out
 
 
 def _velocities(
     records: Sequence[dict[str, Any]], t: int, run: tuple[int, int]
 ) -> dict[int, FloatArray]:
-    """World velocity per object id by finite difference inside the pose run."""
-    a, b = _neighbours(t, run)
-    if a == b:
+    """World velocity per object id of frame ``t``: the least-squares fit of its centre over the
+    window's frames in which it appears (at least two)."""
+    frames = _window(t, run)
+    if len(frames) < 2:
         return {}
-    wa, ia, _ = _world_boxes(records[a])
-    wb, ib, _ = _world_boxes(records[b])
-    pos_a = {int(i): wa[j, 0:2] for j, i in enumerate(ia)}
-    return {
-        int(i): (wb[j, 0:2] - pos_a[int(i)]) / FRAME_DT_S
-        for j, i in enumerate(ib)
-        if int(i) in pos_a
-    }
+    tracks: dict[int, list[tuple[float, FloatArray]]] = {}
+    for f in frames:
+        world, ids, _ = _world_boxes(records[f])
+        for j, i in enumerate(ids.tolist()):
+            tracks.setdefault(i, []).append((f * FRAME_DT_S, world[j, 0:2]))
+    out = {}
+    for i, pts in tracks.items():
+        if len(pts) >= 2 and pts[-1][0] == t * FRAME_DT_S:
+            out[i] = _fit_velocity(np.array([p[0] for p in pts]), np.array([p[1] for p in pts]))
+    return out
 
 
 def _cav_velocity(
     records: Sequence[dict[str, Any]], t: int, k: int, run: tuple[int, int]
 ) -> FloatArray:
-    a, b = _neighbours(t, run)
-    if a == b:
+    frames = _window(t, run)
+    if len(frames) < 2:
         return np.full(2, np.nan)
-    return (_pose(records[b], k)[:2, 3] - _pose(records[a], k)[:2, 3]) / FRAME_DT_S
+    times = np.array([f * FRAME_DT_S for f in frames])
+    return _fit_velocity(times, np.array([_pose(records[f], k)[:2, 3] for f in frames]))
 
 
 def _own_box(

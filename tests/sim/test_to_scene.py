@@ -106,10 +106,13 @@ def test_frame_numbers_not_list_positions_name_the_scene(small_scene_records):
     scene = frame_to_scene(cut, 0, profile=ORACLE)
     assert scene["timestamp_s"] == pytest.approx(1.0)
     assert scene["scene_id"].endswith(":10")
-    # one frame later the cut kit has everything the full one uses (frame 10 has no frame 9 for a
-    # backward difference, so its velocities differ)
-    assert frame_to_scene(cut, 1, profile=ORACLE) == frame_to_scene(
-        small_scene_records, 11, profile=ORACLE
+    # five frames later the cut kit has everything the full one uses (velocities are fitted on
+    # the 0.5 s before a frame, which the cut kit lacks for frames 10-14)
+    assert frame_to_scene(cut, 5, profile=ORACLE) == frame_to_scene(
+        small_scene_records, 15, profile=ORACLE
+    )
+    assert frame_to_scene(cut, 4, profile=ORACLE) != frame_to_scene(
+        small_scene_records, 14, profile=ORACLE
     )
 
 
@@ -180,3 +183,30 @@ def test_no_future_frame_reaches_a_scene_but_the_planned_trajectories(small_scen
         a = frame_to_scene(small_scene_records, t, profile=profile, history=3, seed=2)
         b = frame_to_scene(later, t, profile=profile, history=3, seed=2)
         assert a == b
+
+
+def test_velocities_are_fitted_over_half_a_second_as_a_tracker_would(small_scene_records):
+    """Real boxes jitter by decimetres from frame to frame: a one-frame difference would report
+    ±6 m/s here, the 0.5 s least-squares fit stays within 1 m/s of the truth."""
+    records = [dict(r) for r in small_scene_records]
+    t = 12
+    rec = records[t]
+    oid = rec["visible_to"]["ego"][0]
+    jitter = {f: 0.3 * (-1) ** f for f in range(len(records))}
+    truth = next(o for o in rec["objects"] if o["id"] == oid)
+    for f, r in enumerate(records):
+        r["objects"] = [
+            {**o, "y": o["y"] + jitter[f]} if o["id"] == oid else o for o in r["objects"]
+        ]
+    plain = frame_to_scene(small_scene_records, t, profile=ORACLE)
+    noisy = frame_to_scene(records, t, profile=ORACLE)
+
+    def velocity(scene):
+        ego = scene["agents"][0]
+        o = min(
+            ego["observations"],
+            key=lambda o: math.hypot(o["x_m"] - truth["x"], o["y_m"] - truth["y"]),
+        )
+        return np.asarray(o["velocity_mps"])
+
+    assert np.linalg.norm(velocity(noisy) - velocity(plain)) < 1.0
