@@ -1,4 +1,5 @@
-"""``/kg``: ingest, list, read (content negotiation), delete, validate, answer, trace."""
+"""``/kg``: ingest, list, read (content negotiation), delete, validate, answer, trace,
+overview."""
 
 from __future__ import annotations
 
@@ -11,10 +12,12 @@ from gmark_rdf.rdf import iri
 from gmark_rdf.service.deps import AcceptHeader, ServiceDep, SettingsDep
 from gmark_rdf.service.negotiation import GRAPH_MEDIA, require
 from gmark_rdf.service.operations import IngestOptions, parse_tasks
+from gmark_rdf.service.overview import scene_overview
 from gmark_rdf.service.schemas import (
     PROBLEM_RESPONSES,
     AnswerOut,
     IngestOut,
+    OverviewOut,
     SceneListOut,
     TraceOut,
     ValidationOut,
@@ -89,6 +92,15 @@ def get_answer(scene_id: str, task: str, service: ServiceDep, accept: AcceptHead
     if (full := _shadowed(service, scene_id, f"answers/{task}")) is not None:
         return get_scene(full, service, accept)
     return service.answer(scene_id, task, asker)
+
+
+@router.get("/kg/{scene_id:path}/overview", response_model=OverviewOut)
+def get_overview(scene_id: str, service: ServiceDep, accept: AcceptHeader = None) -> Any:
+    """The scene as the viewer draws it: CAVs (pose, range, plan) and hypotheses (box,
+    scores, provenance, visibility per CAV, relations per CAV)."""
+    if (full := _shadowed(service, scene_id, "overview")) is not None:
+        return get_scene(full, service, accept)
+    return scene_overview(service.store, scene_id)
 
 
 @router.get("/kg/{scene_id:path}/hypotheses/{hyp_id}", response_model=TraceOut)

@@ -60,6 +60,16 @@ class TraceOut(_Open):
     properties: dict[str, Any]
 
 
+class OverviewOut(_Open):
+    scene_id: str
+    graph: str
+    timestamp_s: float
+    ego: str | None
+    relation_kinds: dict[str, list[str]]
+    agents: list[dict[str, Any]]
+    hypotheses: list[dict[str, Any]]
+
+
 class HealthOut(_Open):
     status: str
     backend: str
