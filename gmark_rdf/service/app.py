@@ -7,11 +7,12 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
 
 from gmark_rdf.rdf.journal import open_store_folder
 from gmark_rdf.rdf.shacl import resolve_engine
 from gmark_rdf.rdf.store import OxigraphStore, SceneStore
-from gmark_rdf.service import problems, routes_kg, routes_ops, routes_sparql
+from gmark_rdf.service import pages, problems, routes_kg, routes_ops, routes_sparql, routes_view
 from gmark_rdf.service.metrics import Metrics, MetricsMiddleware
 from gmark_rdf.service.operations import SceneService, warm_up
 from gmark_rdf.service.settings import Settings
@@ -70,8 +71,9 @@ def create_app(settings: Settings | None = None, store: SceneStore | None = None
     app.state.settings = settings
     app.state.metrics = metrics
     problems.install(app, settings.retry_after_s)
-    for module in (routes_kg, routes_sparql, routes_ops):
+    for module in (routes_kg, routes_sparql, routes_ops, routes_view):
         app.include_router(module.router)
+    app.mount("/static", StaticFiles(directory=pages.STATIC_DIR), name="static")
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.add_middleware(problems.BodyLimit, max_bytes=settings.max_body_bytes)
     if settings.cors_origins:

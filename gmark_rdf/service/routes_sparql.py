@@ -7,7 +7,9 @@ from typing import Annotated, Any, Final
 from urllib.parse import parse_qs
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
 
+from gmark_rdf.service import pages
 from gmark_rdf.service.deps import AcceptHeader, RunnerDep, SettingsDep, check_update_allowed
 from gmark_rdf.service.negotiation import negotiate
 from gmark_rdf.service.schemas import PROBLEM_RESPONSES
@@ -46,12 +48,27 @@ def _refuse_dataset_params(names: Iterable[str]) -> None:
                                  "<...>, FROM, FROM NAMED) instead")
 
 
-@router.get("/sparql", response_class=Response, responses={200: {"content": _RESULTS}})
+def wants_page(accept: str | None) -> bool:
+    """Whether ``accept`` asks for HTML (a browser) before any result format: ``text/html``
+    named with a q-value no lower than the best result type's; ``*/*`` alone is not HTML."""
+    return negotiate(accept, {**{m: "results" for m in (*SOLUTION_TYPES, *GRAPH_TYPES)},
+                              "text/html": "page", "application/xhtml+xml": "page"}) == "page"
+
+
+@router.get("/sparql", response_class=Response,
+            responses={200: {"content": {**_RESULTS, "text/html": {"schema": {"type": "string"}}}}})
 async def sparql_get(request: Request, runner: RunnerDep,
-                     query: Annotated[str, Query(min_length=1)],
+                     query: Annotated[str | None, Query(min_length=1)] = None,
                      accept: AcceptHeader = None) -> Response:
-    """Run a read-only query over every scene graph (each a named graph)."""
+    """Run a read-only query over every scene graph (each a named graph). Asked for
+    ``text/html`` (a browser), the SPARQL editor (YASGUI) over this endpoint instead, with
+    ``query`` (if given) in the editor; ``query`` is required otherwise."""
     _refuse_dataset_params(request.query_params.keys())
+    if wants_page(accept):
+        return pages.sparql_page(query)
+    if query is None:
+        raise RequestValidationError([{"type": "missing", "loc": ("query", "query"),
+                                       "msg": "Field required", "input": None}])
     return await _answer(runner, query, accept)
 
 
