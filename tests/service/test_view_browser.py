@@ -1,0 +1,327 @@
+"""The scene viewer and the SPARQL editor in a real browser: headless Chromium (Debian's
+``chromium``) driven by Playwright, against a real ``gmark serve`` on 127.0.0.1 started here
+and stopped by PID.
+
+What the pages show is checked against the API and SPARQL, never against the page's own
+data: the drawn ``data-hypothesis`` set against the scene's ``gmark:hasHypothesis`` IRIs, the
+highlighted boxes against ``/answers/q3?asker=cav1``, the occlusion marks against the
+perspectives, the trace panel against ``/hypotheses/{h}``, the query page's rows against
+``/sparql``. No request may leave 127.0.0.1 and no console error may occur (the pages' CSP
+makes a CDN load one). Skipped, with the reason, when no Chromium is found — except under CI
+(``CI`` set), where that is a failure: ``.ci/run`` installs it.
+
+Screenshots go to ``$GMARK_SCREENSHOT_DIR`` (else the test's tmp dir); the README's
+``docs/viewer.png`` is the real-frame one: ``GMARK_SCREENSHOT_DIR=docs python -m pytest -q
+tests/service/test_view_browser.py -k real_frame`` (then renamed, see the README).
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from gmark_rdf.heads.retrieval import answer_from_kg
+from gmark_rdf.pipeline import build_scene_graph
+from gmark_rdf.rdf.sparql import load_query
+from gmark_rdf.scene.random import random_scene
+
+from .conftest import free_port, wait_http
+
+pytestmark = [pytest.mark.browser, pytest.mark.integration]
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync"]
+REAL_DEV = (Path(__file__).resolve().parents[2].parent / "shared" / "data" / "v2vgot_real_dev"
+            / "test_dev.jsonl.gz")
+GMARK = "https://w3id.org/gmark/ns#"
+BROWSER_ACCEPT = "text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8"
+
+
+def _unavailable(reason: str) -> None:
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason}; CI must run the browser test (.ci/run installs chromium)")
+    pytest.skip(reason)
+
+
+def chromium_path() -> str:
+    found = os.environ.get("GMARK_CHROMIUM") or shutil.which("chromium") \
+        or shutil.which("chromium-browser")
+    if found is None:
+        _unavailable("no Chromium found (apt-get install -y chromium, or set GMARK_CHROMIUM)")
+    return str(found)
+
+
+class GmarkServer:
+    """``gmark serve --memory`` on a free 127.0.0.1 port, stopped by PID."""
+
+    def __init__(self) -> None:
+        exe = Path(sys.executable).with_name("gmark")
+        cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "gmark_rdf.cli.main"]
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.proc = subprocess.Popen([*cmd, "serve", "--memory", "--port", str(self.port)],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        wait_http(self.url + "/healthz", proc=self.proc)
+
+    def post(self, scene: dict[str, Any]) -> str:
+        r = httpx.post(self.url + "/kg", json=scene, trust_env=False, timeout=30)
+        assert r.status_code == 201, r.text
+        return str(r.json()["scene_id"])
+
+    def get(self, path: str, **kw: Any) -> Any:
+        r = httpx.get(self.url + path, trust_env=False, timeout=30, **kw)
+        return r
+
+    def select(self, query: str) -> list[dict[str, str]]:
+        r = httpx.post(self.url + "/sparql", content=query.encode(), trust_env=False,
+                       headers={"Content-Type": "application/sparql-query",
+                                "Accept": "application/sparql-results+json"}, timeout=30)
+        assert r.status_code == 200, r.text
+        return [{k: v["value"] for k, v in b.items()} for b in r.json()["results"]["bindings"]]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.kill(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[GmarkServer]:
+    s = GmarkServer()
+    yield s
+    s.stop()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    executable = chromium_path()
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _unavailable("the playwright package is not installed (pip install -e '.[test]')")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=executable, args=CHROMIUM_FLAGS)
+        yield b
+        b.close()
+
+
+class Watched:
+    """A page with what it asked outside 127.0.0.1 and the console errors it logged."""
+
+    def __init__(self, browser: Any, base: str) -> None:
+        self.context = browser.new_context(viewport={"width": 1400, "height": 900})
+        self.page = self.context.new_page()
+        self.outside: list[str] = []
+        self.errors: list[str] = []
+        self.page.on("request", lambda r: None if r.url.startswith(base + "/") or
+                     r.url.startswith("data:") else self.outside.append(r.url))
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error"
+                     else None)
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+
+    def check_clean(self) -> None:
+        assert self.outside == [], f"requests left the server: {self.outside}"
+        assert self.errors == [], f"console errors: {self.errors}"
+
+
+@pytest.fixture
+def watched(browser: Any, server: GmarkServer) -> Iterator[Watched]:
+    w = Watched(browser, server.url)
+    yield w
+    w.context.close()
+
+
+def screenshot_dir(tmp_path: Path) -> Path:
+    out = Path(os.environ.get("GMARK_SCREENSHOT_DIR") or tmp_path)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def q3_scene() -> dict[str, Any]:
+    """A seeded random scene where Q3 for cav1 names at least two objects (so the highlight
+    check compares real sets), found with the in-memory head."""
+    for seed in range(50):
+        raw = random_scene(seed, 2, 25)
+        raw["scene_id"] = f"viewer-{seed}"
+        if len(answer_from_kg(build_scene_graph(raw).kg, "q3", "cav1").objects) >= 2:
+            return raw
+    raise AssertionError("no seed in 0..49 gives Q3 for cav1 two objects")
+
+
+def hypotheses_by_sparql(server: GmarkServer, scene_id: str) -> set[str]:
+    graph = server.get("/kg/" + scene_id + "/overview").json()["graph"]
+    rows = server.select(f"SELECT ?h WHERE {{ GRAPH <{graph}> {{ <{graph}> <{GMARK}"
+                         "hasHypothesis> ?h } }")
+    return {r["h"] for r in rows}
+
+
+def drawn(page: Any, selector: str = "[data-hypothesis]") -> list[str]:
+    return list(page.eval_on_selector_all(
+        selector, "els => els.map(e => e.getAttribute('data-hypothesis'))"))
+
+
+def open_view(w: Watched, server: GmarkServer, scene_id: str, query: str = "") -> None:
+    w.page.goto(f"{server.url}/view/{scene_id}{'?' + query if query else ''}")
+    w.page.wait_for_selector("body[data-state=ready]", timeout=20_000)
+
+
+def test_viewer_draws_the_graph_answers_and_traces(server: GmarkServer, watched: Watched,
+                                                    tmp_path: Path) -> None:
+    sid = server.post(q3_scene())
+    page = watched.page
+    open_view(watched, server, sid)
+    boxes = drawn(page)
+    assert len(boxes) == len(set(boxes)) and set(boxes) == hypotheses_by_sparql(server, sid)
+
+    page.select_option("#asker", "cav1")
+    page.select_option("#task", "q3")
+    page.wait_for_selector("body[data-answer=shown]")
+    answer = server.get(f"/kg/{sid}/answers/q3", params={"asker": "cav1"}).json()
+    want = {o["iri"] for o in answer["objects"] if o["kind"] == "hypothesis"}
+    assert len(want) >= 2 and set(drawn(page, ".hyp.answer")) == want
+    assert page.text_content("#answer .sentence") == answer["answer"]
+
+    occluded = server.select(
+        f"SELECT ?h WHERE {{ GRAPH ?g {{ ?g <{GMARK}hasHypothesis> ?h . ?h <{GMARK}"
+        f"hasPerspective> ?v . ?v <{GMARK}forAgent> ?a ; <{GMARK}visibility> <{GMARK}Occluded> ."
+        f" ?a <{GMARK}agentId> \"cav1\" . ?g <{GMARK}sceneId> \"{sid}\" }} }}")
+    assert set(drawn(page, ".hyp.occluded")) == {r["h"] for r in occluded}
+
+    target = answer["objects"][0]["iri"]
+    page.locator(f'[data-hypothesis="{target}"]').click(force=True)
+    page.wait_for_selector("body[data-trace=shown]")
+    trace = server.get(f"/kg/{sid}/hypotheses/{target.rsplit('/', 1)[1]}").json()
+    shown_obs = page.eval_on_selector_all(".trace-observations tbody tr",
+                                          "rs => rs.map(r => r.cells[0].textContent)")
+    assert shown_obs == [o["obs_id"] for o in trace["observations"]]
+    shown_vis = page.eval_on_selector_all(
+        ".trace-visibility tbody tr", "rs => rs.map(r => [r.cells[0].textContent, "
+        "r.cells[1].textContent])")
+    assert shown_vis == [[a, v["visibility"]] for a, v in trace["visibility"].items()]
+    assert "task=q3" in page.url and "asker=cav1" in page.url
+
+    page.check("#show-spatial")  # one line per hypothesis with a spatial relation to cav1
+    related = server.select(
+        f"SELECT DISTINCT ?h WHERE {{ GRAPH ?g {{ ?g <{GMARK}sceneId> \"{sid}\" ; <{GMARK}"
+        f"hasHypothesis> ?h . ?h ?rel ?a . ?a <{GMARK}agentId> \"cav1\" . VALUES ?rel {{ "
+        + " ".join(f"<{GMARK}{r}>" for r in ("frontOf", "behind", "leftOf", "rightOf", "near",
+                                              "coincidesWith")) + " } } }")
+    lines = page.eval_on_selector_all("line.relation", "ls => ls.map(l => l.dataset.from)")
+    assert sorted(lines) == sorted(r["h"] for r in related)
+    out = screenshot_dir(tmp_path) / "viewer-synthetic.png"
+    page.uncheck("#show-spatial")
+    page.screenshot(path=str(out))
+    print(f"\nviewer screenshot: {out}")
+    watched.check_clean()
+
+
+def test_viewer_is_keyboard_reachable_and_says_when_a_task_is_not_served(
+        server: GmarkServer, watched: Watched) -> None:
+    sid = server.post(q3_scene())
+    page = watched.page
+    open_view(watched, server, sid)
+    for _ in range(40):  # Tab from the top of the page to the first box
+        page.keyboard.press("Tab")
+        if page.evaluate("document.activeElement.hasAttribute('data-hypothesis')"):
+            break
+    else:
+        raise AssertionError("Tab never reached a hypothesis")
+    focused = page.evaluate("document.activeElement.dataset.id")
+    label = page.evaluate("document.activeElement.getAttribute('aria-label')")
+    assert focused in label and "confidence" in label
+    page.keyboard.press("Enter")
+    page.wait_for_selector("body[data-trace=shown]")
+    assert page.inner_text("#trace h2") == f"Provenance trace: {focused}"
+
+    for task in ("q5", "q9"):  # served or not, the page says what the API says
+        status = server.get(f"/kg/{sid}/answers/{task}").status_code
+        page.select_option("#task", task)
+        page.wait_for_selector("body[data-answer=shown], body[data-answer=error]")
+        if 400 <= status < 500:
+            text = page.inner_text("#answer .error")
+            assert f"{task.upper()} is not answered by this server" in text and str(status) in text
+        else:
+            assert status == 200 and page.get_attribute("body", "data-answer") == "shown"
+    assert [e for e in watched.errors if "404" not in e] == []  # the 4xx is the only error
+    assert watched.outside == []
+
+
+def test_viewer_draws_200_objects(server: GmarkServer, watched: Watched) -> None:
+    raw = random_scene(11, 3, 220)
+    raw["scene_id"] = "viewer-200"
+    sid = server.post(raw)
+    open_view(watched, server, sid)
+    n = len(drawn(watched.page))
+    assert n >= 200 and n == len(hypotheses_by_sparql(server, sid))
+    ms = watched.page.evaluate("window.gmarkView.drawMs")
+    print(f"\n{n} hypotheses + 3 CAVs drawn in {ms:.1f} ms (SVG built and laid out, Chromium "
+          "headless)")
+    watched.check_clean()
+
+
+def test_query_page_runs_support_rq(server: GmarkServer, watched: Watched) -> None:
+    server.post(q3_scene())
+    page = watched.page
+    page.goto(server.url + "/sparql", wait_until="load")
+    page.wait_for_selector("body[data-state=ready]")
+    page.select_option("#example", "support")
+    assert page.evaluate("window.gmarkQuery.yasqe.getValue()") == load_query("support")
+    page.click(".yasqe_queryButton")
+    page.wait_for_selector("body[data-state=answered]")
+    page.wait_for_selector(".yasr table tbody tr")
+    rows = server.select(load_query("support"))
+    summary = page.inner_text(".yasr_response_chip")
+    assert summary.startswith(f"{len(rows)} result"), summary
+    shown = page.eval_on_selector_all(".yasr table tbody tr", "rs => rs.map(r => "
+                                      "Array.from(r.cells).map(c => c.textContent.trim()))")
+    header = page.eval_on_selector_all(".yasr table thead th", "hs => hs.map(h => "
+                                       "h.textContent.trim())")
+    col = header.index("obsId")
+    assert len(shown) == min(len(rows), 50)  # YASR's first page
+    assert {r[col] for r in shown} <= {r["obsId"] for r in rows}
+    watched.check_clean()
+
+
+@pytest.mark.shared_data
+def test_real_frame_with_an_answer(server: GmarkServer, watched: Watched,
+                                   tmp_path: Path) -> None:
+    """A real V2V4Real frame (test split, scene 3, frame 46, realistic detections, seed 0)
+    with Q3 for the ego highlighted: the README's screenshot."""
+    if not REAL_DEV.is_file():
+        pytest.skip(f"the real V2V-GoT-QA dev sample is absent at {REAL_DEV}")
+    from gmark_rdf.perception.detection import PROFILES
+    from gmark_rdf.sim.to_scene import frame_to_scene
+
+    with gzip.open(REAL_DEV, "rt") as f:
+        records = sorted((r for r in map(json.loads, f) if r["scene_index"] == 3),
+                         key=lambda r: r["frame"])
+    raw = frame_to_scene(records, 46, profile=PROFILES["realistic"], seed=0)
+    sid = server.post(raw)
+    page = watched.page
+    open_view(watched, server, sid, "asker=ego&task=q3")
+    page.wait_for_selector("body[data-answer=shown]")
+    answer = server.get(f"/kg/{sid}/answers/q3", params={"asker": "ego"}).json()
+    assert answer["objects"] and set(drawn(page, ".hyp.answer")) == {
+        o["iri"] for o in answer["objects"]}
+    assert set(drawn(page)) == hypotheses_by_sparql(server, sid)
+    page.locator(f'[data-hypothesis="{answer["objects"][0]["iri"]}"]').click(force=True)
+    page.wait_for_selector("body[data-trace=shown]")
+    out = screenshot_dir(tmp_path) / "viewer-real-frame.png"
+    page.screenshot(path=str(out))
+    print(f"\nreal-frame screenshot: {out}")
+    watched.check_clean()
