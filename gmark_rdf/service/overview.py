@@ -1,7 +1,7 @@
 """What the scene viewer draws, read from a stored scene graph: the JSON behind ``GET /view``.
 
-Two reads, both over any :class:`SceneStore` with the ``queries/view_*.rq`` files (values
-bound as typed terms):
+Two reads, both over any :class:`SceneStore` with ``queries/view_*.rq`` and ``agents.rq``
+(values bound as typed terms):
 
 * :func:`recent_scenes` — the stored scenes, newest first by the scene's own timestamp (the
   store keeps no ingest time; ties by id), a page at a time, with their CAV and hypothesis
@@ -56,21 +56,25 @@ def recent_scenes(store: SceneStore, offset: int, limit: int) -> dict[str, Any]:
 
 
 def _agents(rows: list[Row]) -> list[dict[str, Any]]:
+    """The CAVs from ``agents.rq`` rows (one per waypoint), ego first, then by id."""
     agents: dict[str, dict[str, Any]] = {}
+    plans: dict[str, dict[int, list[float]]] = {}
     for r in rows:
-        a = agents.get(r["agent"].value)
-        if a is None:
+        key = r["a"].value
+        if key not in agents:
             vx, vy = _num(r["vx"]), _num(r["vy"])
-            a = agents[r["agent"].value] = {
-                "iri": r["agent"].value, "id": r["agentId"].value,
-                "role": "ego" if _bool(r["ego"]) else "partner",
+            agents[key] = {
+                "iri": key, "id": r["agentId"].value,
+                "role": "ego" if r["type"].value == GMARK + "EgoVehicle" else "partner",
                 "x_m": float(r["x"].value), "y_m": float(r["y"].value),
-                "yaw_rad": float(r["yaw"].value), "sensor_range_m": _num(r["range"]),
+                "yaw_rad": float(r["yaw"].value), "sensor_range_m": float(r["range"].value),
                 "velocity_mps": None if vx is None or vy is None else [vx, vy],
-                "latency_s": _num(r["latency"]) or 0.0,
-                "trajectory_dt_s": _num(r["dt"]), "planned_trajectory": []}
-        if r["index"] is not None:
-            a["planned_trajectory"].append([float(r["wx"].value), float(r["wy"].value)])
+                "latency_s": _num(r["latency"]) or 0.0, "trajectory_dt_s": _num(r["dt"])}
+            plans[key] = {}
+        if r["k"] is not None:
+            plans[key][int(r["k"].value)] = [float(r["wx"].value), float(r["wy"].value)]
+    for key, a in agents.items():
+        a["planned_trajectory"] = [plans[key][k] for k in sorted(plans[key])]
     return sorted(agents.values(), key=lambda a: (a["role"] != "ego", a["id"]))
 
 
@@ -118,14 +122,14 @@ def _hyp_order(hyp_id: str) -> tuple[int, str]:
 def scene_overview(store: SceneStore, scene_id: str) -> dict[str, Any]:
     """One stored scene as the viewer draws it (see the module docstring)."""
     bind = {"scene": ox.NamedNode(iri.scene_graph_iri(scene_id))}
-    agent_rows = store.select(load_query("view_agents"), bind)
-    if not agent_rows:
+    scene = store.select(load_query("view_scenes"), bind)
+    if not scene:
         raise NotFoundError(f"no scene {scene_id!r} in the store (POST it to /kg first)")
-    agents = _agents(agent_rows)
+    agents = _agents(store.select(load_query("agents"), bind))
     hyps = _hypotheses(store.select(load_query("view_hypotheses"), bind),
                        store.select(load_query("view_links"), bind), [a["id"] for a in agents])
     ego = next((a["id"] for a in agents if a["role"] == "ego"), None)
     return {"scene_id": scene_id, "graph": bind["scene"].value,
-            "timestamp_s": float(agent_rows[0]["t"].value), "ego": ego,
+            "timestamp_s": float(scene[0]["t"].value), "ego": ego,
             "relation_kinds": {"spatial": list(SPATIAL), "planning": list(PLANNING)},
             "agents": agents, "hypotheses": hyps}

@@ -57,11 +57,22 @@ def _template(name: str) -> Template:
     return Template((HERE / "templates" / name).read_text(encoding="utf-8"))
 
 
-def render(name: str, status: int = 200, **values: str) -> HTMLResponse:
-    """``templates/<name>`` with ``values`` (already escaped) and the page's security headers."""
-    return HTMLResponse(_template(name).substitute(values), status_code=status, headers={
+def render(name: str, *, title: str, heading: str, status: int = 200, head: str = "",
+           body_class: str = "page", links: str = "", **values: str) -> HTMLResponse:
+    """``templates/<name>`` with ``values`` inside the common ``page.html`` (all values already
+    escaped), with the pages' security headers."""
+    content = _template(name).substitute(values)
+    text = _template("page.html").substitute(title=title, heading=heading, head=head,
+                                              body_class=body_class, links=links,
+                                              content=content)
+    return HTMLResponse(text, status_code=status, headers={
         "Content-Security-Policy": CSP, "X-Content-Type-Options": "nosniff",
         "Cache-Control": "no-store"})
+
+
+def _message(title: str, status: int, text: str, pager: str = "") -> HTMLResponse:
+    return render("scenes.html", title=title, heading=f"gmark-rdf · {title.lower()}",
+                  status=status, summary=text, table="", pager=pager)
 
 
 def missing_vendor_files() -> list[str]:
@@ -95,7 +106,8 @@ def scene_list_page(listing: dict[str, Any], link: Callable[[str], str]) -> HTML
     if offset + limit < total:
         links.append(f'<a rel="next" href="/view?offset={offset + limit}&amp;limit={limit}">'
                      "older →</a>")
-    return render("scenes.html", summary=summary, table=table, pager=" ".join(links))
+    return render("scenes.html", title="Stored scenes", heading="gmark-rdf · stored scenes",
+                  summary=summary, table=table, pager=" ".join(links))
 
 
 def viewer_page(scene_id: str, api: str) -> HTMLResponse:
@@ -104,13 +116,15 @@ def viewer_page(scene_id: str, api: str) -> HTMLResponse:
     options = "".join(f'<option value="{t}">{t.upper()} — {esc(q)}</option>'
                       for t, q in TASK_QUESTIONS)
     config = {"scene_id": scene_id, "api": api, "tasks": [t for t, _ in TASK_QUESTIONS]}
-    return render("view.html", title=esc(scene_id), graph_link=esc(api),
-                  config=json_block(config), task_options=options)
+    head = (f'<script type="application/json" id="gmark-config">{json_block(config)}</script>\n'
+            '<script src="/static/view.js" defer></script>\n')
+    return render("view.html", title=esc(scene_id), heading=f"Scene <code>{esc(scene_id)}</code>",
+                  head=head, body_class="viewer", links=f'<a href="{esc(api)}">Turtle</a> ',
+                  task_options=options)
 
 
 def not_found_page(what: str) -> HTMLResponse:
-    return render("scenes.html", status=404, summary=esc(what), table="",
-                  pager='<a href="/view">all stored scenes</a>')
+    return _message("Not found", 404, esc(what), '<a href="/view">all stored scenes</a>')
 
 
 @cache
@@ -128,7 +142,7 @@ def sparql_page(query: str | None) -> HTMLResponse:
     """YASGUI over this server's ``/sparql``, with the project's prefixes and examples."""
     missing = missing_vendor_files()
     if missing:
-        return render("scenes.html", status=503, table="", pager="", summary=esc(
+        return _message("SPARQL", 503, esc(
             f"The SPARQL editor's files are not built ({', '.join(missing)} missing under "
             f"{STATIC_DIR}): reinstall the package (pip install -e . — the build runs npm ci "
             "and needs npm); the SPARQL Protocol itself works (ask with Accept: "
@@ -137,4 +151,9 @@ def sparql_page(query: str | None) -> HTMLResponse:
     default = next((e for e in examples if e["name"] == "support"), examples[0])
     config = {"endpoint": "/sparql", "prefixes": PREFIXES, "examples": list(examples),
               "query": query, "default_example": default["name"]}
-    return render("sparql.html", config=json_block(config))
+    head = ('<link rel="stylesheet" href="/static/vendor/yasgui.min.css">\n'
+            f'<script type="application/json" id="gmark-config">{json_block(config)}</script>\n'
+            '<script src="/static/vendor/yasgui.min.js" defer></script>\n'
+            '<script src="/static/query.js" defer></script>\n')
+    return render("sparql.html", title="SPARQL", heading="gmark-rdf · SPARQL", head=head,
+                  body_class="page query")

@@ -57,6 +57,17 @@ def wait_http(url: str, timeout_s: float = 20.0,
     raise RuntimeError(f"nothing answered at {url} within {timeout_s} s")
 
 
+def stop_process(proc: subprocess.Popen[bytes]) -> None:
+    """SIGTERM the process by its PID, SIGKILL it after 10 s, and reap it."""
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
 class OxigraphServer:
     """``oxigraph serve --location DIR --bind 127.0.0.1:PORT``, stoppable and restartable."""
 
@@ -75,13 +86,8 @@ class OxigraphServer:
         wait_http(self.url + "/query?query=ASK%7B%7D", proc=self.proc)
 
     def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            os.kill(self.proc.pid, signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
+        if self.proc is not None:
+            stop_process(self.proc)
         self.proc = None
 
     def clear(self) -> None:

@@ -21,7 +21,6 @@ import gzip
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -36,7 +35,7 @@ from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.scene.random import random_scene
 
-from .conftest import free_port, wait_http
+from .conftest import free_port, stop_process, wait_http
 
 pytestmark = [pytest.mark.browser, pytest.mark.integration]
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -71,7 +70,7 @@ class GmarkServer:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.proc = subprocess.Popen([*cmd, "serve", "--memory", "--port", str(self.port)],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         wait_http(self.url + "/healthz", proc=self.proc)
 
     def post(self, scene: dict[str, Any]) -> str:
@@ -79,9 +78,8 @@ class GmarkServer:
         assert r.status_code == 201, r.text
         return str(r.json()["scene_id"])
 
-    def get(self, path: str, **kw: Any) -> Any:
-        r = httpx.get(self.url + path, trust_env=False, timeout=30, **kw)
-        return r
+    def get(self, path: str, **kw: Any) -> httpx.Response:
+        return httpx.get(self.url + path, trust_env=False, timeout=30, **kw)
 
     def select(self, query: str) -> list[dict[str, str]]:
         r = httpx.post(self.url + "/sparql", content=query.encode(), trust_env=False,
@@ -91,13 +89,7 @@ class GmarkServer:
         return [{k: v["value"] for k, v in b.items()} for b in r.json()["results"]["bindings"]]
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            os.kill(self.proc.pid, signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
+        stop_process(self.proc)
 
 
 @pytest.fixture(scope="module")
@@ -268,9 +260,10 @@ def test_viewer_draws_200_objects(server: GmarkServer, watched: Watched) -> None
     open_view(watched, server, sid)
     n = len(drawn(watched.page))
     assert n >= 200 and n == len(hypotheses_by_sparql(server, sid))
-    ms = watched.page.evaluate("window.gmarkView.drawMs")
-    print(f"\n{n} hypotheses + 3 CAVs drawn in {ms:.1f} ms (SVG built and laid out, Chromium "
-          "headless)")
+    ms, ready = watched.page.evaluate("[window.gmarkView.drawMs, window.gmarkView.readyMs]")
+    print(f"\n{n} hypotheses + 3 CAVs drawn in {ms:.1f} ms (SVG built and laid out; "
+          f"{ready:.0f} ms from navigation to a drawn page, overview fetch included; "
+          "headless Chromium)")
     watched.check_clean()
 
 

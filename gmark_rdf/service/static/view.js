@@ -454,6 +454,7 @@
       Object.entries(counts).map(([k, n]) => `${n} ${k}`).join(", ") +
       `; ${candidates} of them candidates` +
       `), ${ov.agents.length} CAVs, t = ${fmt(ov.timestamp_s)} s · drawn in ${fmt(drawMs, 1)} ms`);
+    state.readyMs = performance.now();  // since navigation: page, script, overview, drawing
     document.body.dataset.state = "ready";
     const h = params.get("h");
     const hit = h && ov.hypotheses.find((x) => x.id === h);
