@@ -53,7 +53,7 @@ def to_local_boxes(boxes: FloatArray, frame_pose: FloatArray) -> FloatArray:
     Centres go through the full 4x4 inverse (a real LiDAR pose has pitch and roll: its xy block
     alone misplaces a box by z · sin(pitch), decimetres for V2V4Real's poses); yaw is relative
     to the frame's heading in BEV."""
-    return transform_boxes(boxes, np.linalg.inv(frame_pose))
+    return transform_boxes(boxes, np.linalg.inv(np.asarray(frame_pose, dtype=np.float64)))
 
 
 def transform_boxes(boxes: FloatArray, transform: FloatArray) -> FloatArray:
