@@ -27,11 +27,14 @@ from scipy.spatial import cKDTree
 from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
 from gmark_rdf.kg.geometry import (
+    compute_box_axes,
     compute_box_outline,
+    compute_frame_offsets,
+    OccluderSectors,
     compute_occluder_sectors,
-    compute_polylines_distance,
+    compute_points_outside_boxes,
     compute_shadow_hits,
-    points_in_boxes_cs,
+    compute_vertices_distance,
 )
 from gmark_rdf.kg.model import (
     BoolArray,
@@ -75,6 +78,11 @@ def _filled(shape: tuple[int, ...], value: float, dtype: type = np.float64) -> n
     return out
 
 
+_DEFAULT_ENRICHMENT = EnrichmentConfig()
+_DEFAULT_ASSOCIATION = AssociationConfig()
+_BODY_SIZE_M = np.array(AGENT_BODY_SIZE_M)[:, None]  # (2, 1) length, width
+
+
 def enrich(
     ev: LocalEvidence,
     hyps: Hypotheses,
@@ -84,31 +92,26 @@ def enrich(
 ) -> EnrichedKG:
     """``temporal``: the links of ``hyps`` into the scene's history (``kg.temporal``), made here
     when not given."""
-    cfg = cfg or EnrichmentConfig()
-    assoc = assoc or AssociationConfig()
+    cfg = cfg or _DEFAULT_ENRICHMENT
+    assoc = assoc or _DEFAULT_ASSOCIATION
     temporal = temporal or link_history(ev.scene, hyps, ev, assoc=assoc)
-    n_h, n_a = len(hyps), len(ev.agents)
+    agents = ev.agents
+    n_h, n_a = len(hyps), len(agents)
     supported = np.zeros((n_h, n_a), dtype=bool)
     supported[hyps.cluster_of, ev.agent_index] = True
-    ego = next(i for i, a in enumerate(ev.agents) if a.role == "ego")
-    n_agents = np.add.reduce(supported, axis=1)
-    status = np.where(
-        supported[:, ego],
-        np.where(n_agents > 1, _COOPERATIVE, _EGO_ONLY),
-        _PARTNER_ONLY,
-    )
+    ego = next(i for i, a in enumerate(agents) if a.role == "ego")
+    cooperative = np.add.reduce(supported, axis=1) >= 2
+    ego_supported = supported[:, ego]
+    status = np.where(ego_supported, np.where(cooperative, _COOPERATIVE, _EGO_ONLY), _PARTNER_ONLY)
 
-    # (A, 4): x, y, yaw, sensor range of each agent
-    agent_rows = np.array(
-        [(a.pose.x_m, a.pose.y_m, a.pose.yaw_rad, a.sensor_range_m) for a in ev.agents]
-    ).reshape(n_a, 4)
-    pos, yaw = agent_rows[:, 0:2], agent_rows[:, 2]
-    rel_x = hyps.xy[:, 0:1] - pos[:, 0]  # (H, A)
-    rel_y = hyps.xy[:, 1:2] - pos[:, 1]
-    distance = np.hypot(rel_x, rel_y)
-    c, s = np.cos(yaw), np.sin(yaw)
-    lon = rel_x * c + rel_y * s
-    lat = -rel_x * s + rel_y * c
+    # (4, A): x, y, yaw, sensor range of each agent
+    agent_t = np.array(
+        [(a.pose.x_m, a.pose.y_m, a.pose.yaw_rad, a.sensor_range_m) for a in agents]
+    ).reshape(n_a, 4).T
+    agent_axes = compute_box_axes(agent_t[2])
+    offsets = hyps.xy.T[:, :, None] - agent_t[0:2, None, :]  # (2, H, A)
+    distance = np.hypot(offsets[0], offsets[1])
+    lat, lon = compute_frame_offsets(offsets, agent_axes)
     abs_theta = np.abs(np.degrees(np.arctan2(lat, lon)))
     front = cfg.front_half_angle_deg
     sector = np.where(
@@ -117,15 +120,16 @@ def enrich(
         np.where(abs_theta >= 180.0 - front, _BEHIND, np.where(lat > 0, _RIGHT, _LEFT)),
     )
 
-    visibility, occluder = _visibility(hyps, supported, agent_rows, distance)
-    path_d, path_t = _paths(ev, hyps, pos)
+    visibility, occluder = _visibility(hyps, supported, agent_t, distance)
+    path_d, path_t = _paths(ev, hyps, agent_t)
 
     eps = gate_array(assoc)[hyps.class_index]
     geo = np.minimum(1.0, hyps.spread_m / eps)
     class_conflict = _class_conflict(ev, hyps, eps, supported)
-    ego_range = ev.agents[ego].sensor_range_m
     free_space = (
-        (~supported[:, ego]) & (visibility[:, ego] == _UNCERTAIN) & (distance[:, ego] <= ego_range)
+        ~ego_supported
+        & (visibility[:, ego] == _UNCERTAIN)
+        & (distance[:, ego] <= agents[ego].sensor_range_m)
     )
     disagreement = 1.0 - (1.0 - geo) * (1.0 - class_conflict) * (
         1.0 - FREE_SPACE_WEIGHT * free_space
@@ -158,7 +162,7 @@ def enrich(
         disagreement=disagreement,
         class_conflict=class_conflict,
         free_space_conflict=free_space,
-        cooperative=n_agents >= 2,
+        cooperative=cooperative,
         low_conflict=disagreement < cfg.low_conflict_max,
         velocity_mps=velocity,
         history_xy=temporal.track_xy,
@@ -166,68 +170,118 @@ def enrich(
     )
 
 
-def _paths(ev: LocalEvidence, hyps: Hypotheses, pos: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _paths(
+    ev: LocalEvidence, hyps: Hypotheses, agent_t: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """(H, A) distance to each agent's planned path (inf without one) and time along it (NaN)."""
     n_h, n_a = len(hyps), len(ev.agents)
-    planners = [i for i, a in enumerate(ev.agents) if len(a.planned_trajectory)] if n_h else []
-    if planners:
-        polylines = [
-            np.concatenate((pos[i : i + 1], ev.agents[i].planned_trajectory)) for i in planners
-        ]
-        d, along = compute_polylines_distance(hyps.xy, polylines)
-        t = along * np.array([ev.agents[i].trajectory_dt_s for i in planners])
-        if len(planners) == n_a:  # every agent has a plan (the usual case)
+    plans = [(i, a.planned_trajectory) for i, a in enumerate(ev.agents) if len(a.planned_trajectory)]
+    if plans and n_h:
+        # each path is the polyline from the agent's position through its waypoints
+        n_seg = [len(p) for _, p in plans]
+        vertices = np.zeros((2, len(plans), max(n_seg) + 1))
+        for k, (i, plan) in enumerate(plans):
+            vertices[:, k, 0] = agent_t[0:2, i]
+            vertices[:, k, 1 : len(plan) + 1] = plan.T
+        d, along = compute_vertices_distance(hyps.xy, vertices, n_seg)
+        t = along * np.array([ev.agents[i].trajectory_dt_s for i, _ in plans])
+        if len(plans) == n_a:  # every agent has a plan (the usual case)
             return d, t
     path_d = _filled((n_h, n_a), np.inf)
     path_t = _filled((n_h, n_a), np.nan)
-    if planners:
+    if plans and n_h:
+        planners = [i for i, _ in plans]
         path_d[:, planners] = d
         path_t[:, planners] = t
     return path_d, path_t
 
 
 def _visibility(
-    hyps: Hypotheses, supported: BoolArray, agent_rows: FloatArray, distance: FloatArray
+    hyps: Hypotheses, supported: BoolArray, agent_t: FloatArray, distance: FloatArray
 ) -> tuple[IntArray, IntArray]:
     """vis(h, a) codes and the nearest occluder (hypothesis index, or -2-k for agent k's body).
 
-    ``agent_rows`` (A, 4) holds each agent's x, y, yaw and sensor range. Only the (h, a) pairs
-    an agent did not observe but could have (inside its sensor range) are tested for shadows.
+    ``agent_t`` (4, A) holds each agent's x, y, yaw and sensor range. Only the (h, a) pairs an
+    agent did not observe but could have (inside its sensor range) are tested for shadows.
     """
     n_h, n_a = supported.shape
     visibility = np.where(supported, _VISIBLE, _UNCERTAIN)
     occluder = _filled((n_h, n_a), -1, np.int64)
-    tested = ~supported & (distance <= agent_rows[:, 3])
+    tested = ~supported & (distance <= agent_t[3])
     ta, th = tested.T.nonzero()  # tested (agent, hypothesis) pairs
     if len(ta) == 0:
         return visibility, occluder
-    pos = agent_rows[:, 0:2]
-    # the boxes: hypotheses, then the agents' own bodies; (O, 5) x, y, length, width, yaw
-    boxes = np.empty((n_h + n_a, 5))
-    boxes[:n_h, 0:2] = hyps.xy
-    boxes[:n_h, 2:4] = hyps.size_m
-    boxes[:n_h, 4] = hyps.yaw_rad
-    boxes[n_h:, 0:2] = pos
-    boxes[n_h:, 2:4] = AGENT_BODY_SIZE_M
-    boxes[n_h:, 4] = agent_rows[:, 2]
-    centres, length, width = boxes[:, 0:2], boxes[:, 2], boxes[:, 3]
-    c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
-    outline = compute_box_outline(centres, length, width, c, s)
+    pos = agent_t[0:2].T
+    # the boxes: hypotheses, then the agents' own bodies; rows x, y, half length, half width, yaw
+    boxes = np.empty((5, n_h + n_a))
+    boxes[0:2, :n_h] = hyps.xy.T
+    boxes[2:4, :n_h] = hyps.size_m.T
+    boxes[4, :n_h] = hyps.yaw_rad
+    boxes[0:2, n_h:] = agent_t[0:2]
+    boxes[4, n_h:] = agent_t[2]
+    boxes[2:4, n_h:] = _BODY_SIZE_M
+    boxes[2:4] /= 2.0
+    centres, half_length, half_width = boxes[0:2].T, boxes[2], boxes[3]
+    axes = compute_box_axes(boxes[4])
+    outline = compute_box_outline(centres, half_length, half_width, axes)
     # boxes holding the viewpoint cast no shadow (an agent's own body, centred on it, among
     # them), nor do the hypotheses that coincide with the agent
-    blockers = ~points_in_boxes_cs(pos, centres, length, width, c, s, margin_m=0.5)  # (A, O)
+    blockers = compute_points_outside_boxes(pos, centres, half_length, half_width, axes, 0.5)
     blockers[:, :n_h] &= (distance >= COINCIDE_M).T
     sectors = compute_occluder_sectors(pos, outline, blockers)
-    rows = sectors.take(ta)  # (K, O): the tested pairs' viewpoints
-    hit = compute_shadow_hits(rows, sectors.bearing[ta, th], sectors.distance[ta, th])
-    k = np.arange(len(ta))
-    hit[k, th] = False  # no box shadows itself
-    best = np.where(hit, rows.distance, np.inf).argmin(axis=1)
-    found = hit[k, best]
-    h, a, o = th[found], ta[found], best[found]
+    if len(ta) * (n_h + n_a) <= LOOP_SHADOW_TESTS:
+        h, a, o = _nearest_shadows_loop(sectors, ta, th)
+    else:
+        h, a, o = _nearest_shadows_array(sectors, ta, th)
     visibility[h, a] = _OCCLUDED
     occluder[h, a] = np.where(o < n_h, o, n_h - 2 - o)  # box n_h + j is agent j's body: -2-j
     return visibility, occluder
+
+
+# Up to this many (tested pair, box) tests, the shadow test runs as a loop over Python lists:
+# numpy's per-call overhead, not arithmetic, is what those few hundred comparisons cost. Above
+# it, on (K, O) arrays. Both evaluate the same expressions in the same order (tests hold them
+# equal on random scenes).
+LOOP_SHADOW_TESTS = 1024
+
+
+def _nearest_shadows_array(
+    sectors: OccluderSectors, ta: IntArray, th: IntArray
+) -> tuple[IntArray, IntArray, IntArray]:
+    """(hypothesis, agent, box) of each tested pair that a box shadows, with its nearest such
+    box (the first on equal distances); a box never shadows itself."""
+    rows = sectors.take(ta)  # (k, K, O): the tested pairs' viewpoints
+    hit = compute_shadow_hits(rows, sectors.centre[:, ta, th])
+    shadow = np.where(hit, rows.centre[1], np.inf)
+    k = np.arange(len(ta))
+    shadow[k, th] = np.inf  # no box shadows itself
+    best = shadow.argmin(axis=1)
+    found = shadow[k, best] < np.inf
+    return th[found], ta[found], best[found]
+
+
+def _nearest_shadows_loop(
+    sectors: OccluderSectors, ta: IntArray, th: IntArray
+) -> tuple[IntArray, IntArray, IntArray]:
+    """:func:`_nearest_shadows_array` as a loop: the same hit test (the target farther than the
+    box's farthest corner, its wrapped bearing offset inside the box's corner sector)."""
+    bearing, centre_d = sectors.centre.tolist()
+    lo, hi, far = sectors.sector.tolist()
+    pi, two_pi = np.pi, 2.0 * np.pi
+    found: list[tuple[int, int, int]] = []
+    for a, h in zip(ta.tolist(), th.tolist()):
+        b_a, d_a, lo_a, hi_a = bearing[a], centre_d[a], lo[a], hi[a]
+        tb, td = b_a[h], d_a[h]
+        best, best_o = np.inf, -1
+        for o, f in enumerate(far[a]):
+            if td > f and o != h:
+                dt = (tb - b_a[o] + pi) % two_pi - pi
+                if lo_a[o] <= dt <= hi_a[o] and d_a[o] < best:
+                    best, best_o = d_a[o], o
+        if best_o >= 0:
+            found.append((h, a, best_o))
+    out = np.array(found, dtype=np.int64).reshape(len(found), 3).T
+    return out[0], out[1], out[2]
 
 
 # Below this many (hypothesis, observation) pairs, class conflict compares all pairs directly;

@@ -4,8 +4,10 @@ Arrays: positions (N, 2) in metres; yaw (N,) radians; corners (N, 4, 2).
 
 The scenes are small (tens of boxes), so each function is written as few numpy calls as it
 can be, on arrays whose innermost axis is the long one (boxes, points): per-call and per-row
-overhead, not arithmetic, is what they cost. Helpers taking ``cos``/``sin`` let a caller share
-the trigonometry of one set of boxes between corners and containment.
+overhead, not arithmetic, is what they cost. A box's orientation travels as its *axes*
+(:func:`compute_box_axes`), computed once per set of boxes and shared by corners,
+containment and frame offsets; quantities that are used together are stacked on a leading
+axis so that one indexing call selects all of them.
 """
 
 from __future__ import annotations
@@ -19,40 +21,65 @@ from gmark_rdf.scene.model import FloatArray
 BoolArray = np.ndarray
 IntArray = np.ndarray
 
-# corner k = centre + SL[k] * half-length axis + SW[k] * half-width axis, counter-clockwise
+# the outline's corner rows (front-left, front-right, rear-right, rear-left) counter-clockwise
 # from front-left
-_SIGN_LENGTH = np.array([1.0, -1.0, -1.0, 1.0])
-_SIGN_WIDTH = np.array([1.0, 1.0, -1.0, -1.0])
+_COUNTER_CLOCKWISE = [0, 3, 2, 1]
+
+
+def compute_box_axes(yaw_rad: FloatArray) -> FloatArray:
+    """(3, N) rows -sin, cos, sin of each yaw: rows 1:3 are each box's unit length axis
+    (cos, sin), rows 0:2 its unit width axis (-sin, cos), which points to its left."""
+    axes = np.empty((3, len(yaw_rad)))
+    np.sin(yaw_rad, out=axes[2])
+    np.cos(yaw_rad, out=axes[1])
+    np.negative(axes[2], out=axes[0])
+    return axes
 
 
 def compute_box_corners(
     xy: FloatArray, length_m: FloatArray, width_m: FloatArray, yaw_rad: FloatArray
 ) -> FloatArray:
     """(N, 4, 2) corners of oriented boxes, counter-clockwise from front-left."""
-    outline = compute_box_outline(xy, length_m, width_m, np.cos(yaw_rad), np.sin(yaw_rad))
-    corners: FloatArray = outline[:, :4].transpose(2, 1, 0)
+    outline = compute_box_outline(xy, length_m / 2.0, width_m / 2.0, compute_box_axes(yaw_rad))
+    corners: FloatArray = outline[:, _COUNTER_CLOCKWISE].transpose(2, 1, 0)
     return corners
 
 
 def compute_box_outline(
-    xy: FloatArray, length_m: FloatArray, width_m: FloatArray, cos: FloatArray, sin: FloatArray
+    xy: FloatArray, half_length_m: FloatArray, half_width_m: FloatArray, axes: FloatArray
 ) -> FloatArray:
-    """(2, 5, N) x and y of each box's four corners (as :func:`compute_box_corners`) and, as
-    row 4, of its centre: the layout :func:`compute_occluder_sectors` works in, the boxes
-    innermost. Takes the cosine and sine of the yaw."""
-    half_l = _SIGN_LENGTH[:, None] * (length_m / 2.0)  # (4, N) signed half lengths
-    half_w = _SIGN_WIDTH[:, None] * (width_m / 2.0)
+    """(2, 5, N) x and y of each box's four corners and, as row 4, of its centre: the layout
+    :func:`compute_occluder_sectors` works in, the boxes innermost. Takes half sizes and the
+    :func:`compute_box_axes` of the yaw. Corner = (±half length·length axis ± half width·width
+    axis) + centre; rows 0-3 are the front-left, front-right, rear-right and rear-left corners
+    (:func:`compute_box_corners` reorders them counter-clockwise)."""
+    ms, c, s = axes
+    hlc, hls = half_length_m * c, half_length_m * s
+    hws, hwc = half_width_m * ms, half_width_m * c  # hws = -(half width · sin)
     out = np.empty((2, 5, len(xy)))
-    x, y = xy[:, 0], xy[:, 1]
-    np.add(half_l * cos - half_w * sin, x, out=out[0, :4])
-    np.add(half_l * sin + half_w * cos, y, out=out[1, :4])
-    out[0, 4], out[1, 4] = x, y
+    x, y = out
+    np.add(hlc, hws, out=x[0])  # front-left: hl·c - hw·s
+    np.subtract(hlc, hws, out=x[1])  # front-right: hl·c + hw·s
+    np.add(hls, hwc, out=y[0])
+    np.subtract(hls, hwc, out=y[1])
+    np.negative(out[:, 0:2], out=out[:, 2:4])  # the rear corners mirror the front ones
+    xy_t = xy.T
+    out[:, 0:4] += xy_t[:, None]
+    out[:, 4] = xy_t
     return out
 
 
 def wrap_angle(a: FloatArray) -> FloatArray:
     """Angles wrapped to [-pi, pi)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def compute_frame_offsets(offsets: FloatArray, axes: FloatArray) -> FloatArray:
+    """(2, P, N) lateral and longitudinal components of (2, P, N) offsets (x, y) from N boxes,
+    in each box's frame (:func:`compute_box_axes`): ``lat = dx·(-sin) + dy·cos``,
+    ``lon = dx·cos + dy·sin``."""
+    local: FloatArray = offsets[0] * axes[0:2, None] + offsets[1] * axes[1:3, None]
+    return local
 
 
 def compute_points_in_boxes(
@@ -64,29 +91,26 @@ def compute_points_in_boxes(
     margin_m: float = 0.0,
 ) -> BoolArray:
     """(P, N) whether point p lies inside box n grown by ``margin_m`` on every side."""
-    return points_in_boxes_cs(
-        points, xy, length_m, width_m, np.cos(yaw_rad), np.sin(yaw_rad), margin_m
+    return ~compute_points_outside_boxes(
+        points, xy, length_m / 2.0, width_m / 2.0, compute_box_axes(yaw_rad), margin_m
     )
 
 
-def points_in_boxes_cs(
+def compute_points_outside_boxes(
     points: FloatArray,
     xy: FloatArray,
-    length_m: FloatArray,
-    width_m: FloatArray,
-    cos: FloatArray,
-    sin: FloatArray,
+    half_length_m: FloatArray,
+    half_width_m: FloatArray,
+    axes: FloatArray,
     margin_m: float = 0.0,
 ) -> BoolArray:
-    """:func:`compute_points_in_boxes` from the cosine and sine of the yaw."""
-    dx = points[:, 0:1] - xy[:, 0]  # (P, N)
-    dy = points[:, 1:2] - xy[:, 1]
-    lon = dx * cos + dy * sin
-    lat = dy * cos - dx * sin  # exactly -dx * sin + dy * cos
-    inside: BoolArray = (np.abs(lon) <= length_m / 2 + margin_m) & (
-        np.abs(lat) <= width_m / 2 + margin_m
+    """(P, N) whether point p lies outside box n grown by ``margin_m`` on every side, from half
+    sizes and :func:`compute_box_axes` (the negation of :func:`compute_points_in_boxes`)."""
+    lat, lon = compute_frame_offsets(points.T[:, :, None] - xy.T[:, None, :], axes)
+    outside: BoolArray = (np.abs(lat) > half_width_m + margin_m) | (
+        np.abs(lon) > half_length_m + margin_m
     )
-    return inside
+    return outside
 
 
 def compute_polyline_distance(
@@ -110,40 +134,47 @@ def compute_polylines_distance(
     """:func:`compute_polyline_distance` to each of M polylines of >= 2 vertices at once:
     ``(distance_m (P, M), along (P, M))``. Shorter polylines are padded with segments that
     never win."""
-    m = len(polylines)
     n_seg = [len(p) - 1 for p in polylines]
-    s_max = max(n_seg)
-    vertices = np.zeros((m, s_max + 1, 2))
+    vertices = np.zeros((2, len(polylines), max(n_seg) + 1))
     for k, p in enumerate(polylines):
-        vertices[k, : len(p)] = p
-    a = vertices[:, :-1]  # segment starts
-    ab = vertices[:, 1:] - a  # segment vectors
-    # (M, S, 1) segment terms against (P,) point coordinates: (M, S, P), points innermost
-    ax, ay, abx, aby = a[..., 0, None], a[..., 1, None], ab[..., 0, None], ab[..., 1, None]
-    len2 = abx * abx + aby * aby
-    px, py = points[:, 0], points[:, 1]
-    t = ((px - ax) * abx + (py - ay) * aby) / np.where(len2 > 0, len2, 1.0)
+        vertices[:, k, : len(p)] = p.T
+    return compute_vertices_distance(points, vertices, n_seg)
+
+
+def compute_vertices_distance(
+    points: FloatArray, vertices: FloatArray, n_seg: list[int]
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`compute_polylines_distance` from the polylines' (2, M, S + 1) vertex x and y,
+    polyline m using its first ``n_seg[m]`` >= 1 segments (the rest is padding)."""
+    a = vertices[:, :, :-1, None]  # segment starts, (2, M, S, 1)
+    ab = vertices[:, :, 1:, None] - a  # segment vectors
+    # against the (2, P) point coordinates: (M, S, P), points innermost
+    rel = points.T[:, None, None] - a
+    len2 = ab[0] * ab[0] + ab[1] * ab[1]
+    t = (rel[0] * ab[0] + rel[1] * ab[1]) / np.where(len2 > 0, len2, 1.0)
     t = np.minimum(np.maximum(t, 0.0), 1.0)
-    dist = np.hypot(px - (ax + t * abx), py - (ay + t * aby))
+    foot = points.T[:, None, None] - (a + t * ab)  # point minus its foot on each segment
+    dist = np.hypot(foot[0], foot[1])
+    s_max = vertices.shape[2] - 1
     if min(n_seg) < s_max:
         dist[np.arange(s_max) >= np.array(n_seg)[:, None]] = np.inf  # the padding
     seg = dist.argmin(axis=1)  # (M, P)
-    lines, cols = np.arange(m)[:, None], np.arange(len(points))
-    return dist[lines, seg, cols].T, (seg + t[lines, seg, cols]).T
+    lines, cols = np.arange(len(n_seg))[:, None], np.arange(len(points))
+    return np.minimum.reduce(dist, axis=1).T, (seg + t[lines, seg, cols]).T
 
 
 class OccluderSectors(NamedTuple):
-    """How each box looks from each viewpoint: (A, O) arrays, or rows of them (:meth:`take`)."""
+    """How each box looks from each viewpoint, as two stacked (k, A, O) arrays so that one
+    indexing call selects every quantity (e.g. one row per tested (viewpoint, target))."""
 
-    bearing: FloatArray  # angle of the box centre, radians
-    distance: FloatArray  # centre distance, metres
-    lo: FloatArray  # angular sector of the four corners, relative to ``bearing``; inf: no shadow
-    hi: FloatArray
-    far: FloatArray  # distance of the farthest corner
+    centre: FloatArray  # (2, A, O) bearing (radians) and distance (metres) of the box centre
+    sector: FloatArray  # (3, A, O) lo, hi: angular sector of the four corners relative to the
+    # bearing (lo = inf: the box casts no shadow); far: distance of the farthest corner
 
     def take(self, index: Any) -> OccluderSectors:
-        """The same index applied to every array, e.g. one row per tested (viewpoint, target)."""
-        return OccluderSectors(*(f[index] for f in self))
+        """``index`` applied to the (A, O) axes of both arrays, e.g. ``ta`` or ``np.s_[:, None]``."""
+        key = (slice(None), *index) if isinstance(index, tuple) else (slice(None), index)
+        return OccluderSectors(self.centre[key], self.sector[key])
 
 
 def compute_occluder_sectors(
@@ -153,29 +184,26 @@ def compute_occluder_sectors(
     :func:`compute_box_outline`) seen from (A, 2) viewpoints; boxes that may not block a
     viewpoint (``blockers`` (A, O) false) get an empty sector (``lo`` = inf)."""
     rel = outline[:, None] - viewpoints.T[:, :, None, None]  # (2, A, 5, O)
-    angle = np.arctan2(rel[1], rel[0])  # (A, 5, O)
-    dist = np.hypot(rel[0], rel[1])
-    bearing = angle[:, 4]
-    delta = wrap_angle(angle[:, :4] - bearing[:, None])  # (A, 4, O)
-    return OccluderSectors(
-        bearing=bearing,
-        distance=dist[:, 4],
-        lo=np.where(blockers, np.minimum.reduce(delta, axis=1), np.inf),
-        hi=np.maximum.reduce(delta, axis=1),
-        far=np.maximum.reduce(dist[:, :4], axis=1),
-    )
+    polar = np.empty(rel.shape)  # angle, distance
+    angle, dist = polar
+    np.arctan2(rel[1], rel[0], out=angle)
+    np.hypot(rel[0], rel[1], out=dist)
+    delta = wrap_angle(angle[:, :4] - angle[:, 4:5])  # (A, 4, O)
+    sector = np.empty((3, *blockers.shape))
+    np.minimum.reduce(delta, axis=1, out=sector[0], initial=np.inf, where=blockers[:, None])
+    np.maximum.reduce(delta, axis=1, out=sector[1])
+    np.maximum.reduce(dist[:, :4], axis=1, out=sector[2])
+    return OccluderSectors(polar[:, :, 4], sector)
 
 
-def compute_shadow_hits(
-    sectors: OccluderSectors, target_bearing: FloatArray, target_distance: FloatArray
-) -> BoolArray:
+def compute_shadow_hits(sectors: OccluderSectors, target: FloatArray) -> BoolArray:
     """Whether box o shadows a target: the target's bearing lies inside o's corner sector and it
-    is farther than o's farthest corner. ``sectors`` arrays (..., O) broadcast against the
-    targets' (...) arrays with a trailing occluder axis, giving (..., O)."""
-    dt = wrap_angle(target_bearing[..., None] - sectors.bearing)
-    hit: BoolArray = (
-        (dt >= sectors.lo) & (dt <= sectors.hi) & (target_distance[..., None] > sectors.far)
-    )
+    is farther than o's farthest corner. ``target`` (2, ...) holds the targets' bearings and
+    distances; ``sectors`` arrays (k, ..., O) broadcast against them with a trailing occluder
+    axis, giving (..., O)."""
+    dt = wrap_angle(target[0][..., None] - sectors.centre[0])
+    lo, hi, far = sectors.sector
+    hit: BoolArray = (dt >= lo) & (dt <= hi) & (target[1][..., None] > far)
     return hit
 
 
@@ -199,10 +227,7 @@ def compute_shadowing(
     outline[:, :4] = corners.transpose(2, 1, 0)
     outline[:, 4] = centres.T
     sectors = compute_occluder_sectors(viewpoints, outline, blockers)
-    rel_t = targets[None] - viewpoints[:, None, :]  # (A, T, 2)
-    hit = compute_shadow_hits(
-        sectors.take(np.s_[:, None, :]),
-        np.arctan2(rel_t[..., 1], rel_t[..., 0]),
-        np.hypot(rel_t[..., 0], rel_t[..., 1]),
-    )
-    return np.where(hit, sectors.distance[:, None, :], np.inf)
+    rel_t = targets.T[:, None] - viewpoints.T[:, :, None]  # (2, A, T)
+    target = np.stack((np.arctan2(rel_t[1], rel_t[0]), np.hypot(rel_t[0], rel_t[1])))
+    hit = compute_shadow_hits(sectors.take(np.s_[:, None, :]), target)
+    return np.where(hit, sectors.centre[1][:, None, :], np.inf)
