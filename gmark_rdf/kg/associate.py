@@ -21,7 +21,8 @@ Fused position: confidence-weighted mean; confidence: noisy-or c_h = 1 − Π(1 
 
 from __future__ import annotations
 
-from itertools import accumulate
+from functools import lru_cache
+from itertools import accumulate, chain
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -66,20 +67,26 @@ def compute_gated_pairs(ev: LocalEvidence, cfg: AssociationConfig) -> tuple[np.n
     return _gated_pairs_tree(ev, gates)
 
 
+@lru_cache(maxsize=BRUTE_FORCE_OBSERVATIONS + 1)
+def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """All (i, j), i < j < n, in lexicographic order, as two read-only index arrays."""
+    i, j = np.triu_indices(n, 1)
+    return _frozen(i), _frozen(j)
+
+
 def _gated_pairs_brute(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """All (n, n) distances at once: for small n, cheaper than building a tree."""
+    """Every pair's distance at once: for small n, cheaper than building a tree."""
+    i, j = _upper_pairs(len(ev.observations))
     x, y = ev.xy[:, 0], ev.xy[:, 1]
-    d = np.hypot(x[:, None] - x, y[:, None] - y)
-    eps = gates[ev.class_index]
-    idx = np.arange(len(x))
-    ok = (
-        (d < eps[:, None])
-        & (ev.class_index[:, None] == ev.class_index)
-        & (ev.agent_index[:, None] != ev.agent_index)
-        & (idx[:, None] < idx)
-    )
-    i, j = ok.nonzero()  # (i, j) in lexicographic order
-    return np.array((i, j), dtype=np.int64).T, 1.0 - d[i, j] / eps[i]
+    d = np.hypot(x[i] - x[j], y[i] - y[j])
+    cls, agent = ev.class_index, ev.agent_index
+    eps = gates[cls[i]]
+    ok = (d < eps) & (cls[i] == cls[j]) & (agent[i] != agent[j])
+    keep = ok.nonzero()[0]
+    pairs = np.empty((len(keep), 2), dtype=np.int64)
+    pairs[:, 0] = i[keep]
+    pairs[:, 1] = j[keep]
+    return pairs, 1.0 - d[keep] / eps[keep]
 
 
 def _gated_pairs_tree(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,22 +171,23 @@ def _fuse(
             is_candidate=np.empty(0, bool),
             cluster_of=np.empty(0, np.int64),
         )
-    size_list = [len(s) for s in support]
-    members = np.array([m for s in support for m in s], dtype=np.int64)
-    sizes = np.array(size_list, dtype=np.int64)
-    starts = np.array(list(accumulate(size_list[:-1], initial=0)), dtype=np.int64)
+    size_list = list(map(len, support))
+    n = len(cluster_of)
+    members = np.fromiter(chain.from_iterable(support), np.int64, n)
+    sizes = np.fromiter(size_list, np.int64, h)
+    starts = np.fromiter(accumulate(size_list[:-1], initial=0), np.int64, h)
     cluster = np.arange(h).repeat(sizes)  # cluster of each member, member order
     single = sizes == 1
     c = ev.confidence[members]
     w = np.maximum(c, _WEIGHT_FLOOR)
     wsum = np.add.reduceat(w, starts)
     # x, y, length, width of the members; their confidence-weighted means per cluster
-    state = np.concatenate((ev.xy, ev.size_m), axis=1)[members]
+    state = np.concatenate((ev.xy, ev.size_m), axis=1).take(members, axis=0)
     mean = np.add.reduceat(w[:, None] * state, starts, axis=0) / wsum[:, None]
     xy = mean[:, 0:2]
     # noisy-or; a candidate's is exactly its detection's own confidence
     conf = np.where(single, c[starts], 1.0 - np.multiply.reduceat(1.0 - c, starts))
-    sq = np.add.reduce((state[:, 0:2] - xy[cluster]) ** 2, axis=1)
+    sq = np.add.reduce((state[:, 0:2] - xy.take(cluster, axis=0)) ** 2, axis=1)
     spread = np.sqrt(np.add.reduceat(w * sq, starts) / wsum)
     # yaw of the most confident member (the first in member order on ties)
     best = members[np.lexsort((-c, cluster))[starts]]
@@ -192,5 +200,5 @@ def _fuse(
         yaw_rad=ev.yaw_rad[best],
         spread_m=spread,
         is_candidate=single,
-        cluster_of=np.array(cluster_of, dtype=np.int64),
+        cluster_of=np.fromiter(cluster_of, np.int64, n),
     )

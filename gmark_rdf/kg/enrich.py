@@ -312,7 +312,7 @@ def _count_other_class_brute(
     d = np.hypot(ev.xy[:, 0] - hyps.xy[:, 0:1], ev.xy[:, 1] - hyps.xy[:, 1:2])  # (H, N)
     other = (
         (ev.class_index != hyps.class_index[:, None])
-        & ~supported[:, ev.agent_index]
+        & ~supported.take(ev.agent_index, axis=1)
         & (d < eps[:, None])
     )
     n_other: FloatArray = np.add.reduce(other, axis=1, dtype=np.float64)
