@@ -1,6 +1,7 @@
 """Per-stage latency of the KG pipeline and Q1–Q4, against the same queries on plain rdflib.
 
 Usage:  python bench/kg_latency.py [--scenes 200] [--seed 0] [--rdflib-scenes 20]
+        python bench/kg_latency.py --compare-with REV [--rounds 7]
 
 Scenes:
 * ``sim``: V2V4Real-sized 2-CAV scenes from the simulator, whose defaults are calibrated to the
@@ -12,12 +13,24 @@ Scenes:
 * ``6cav``: seeded random road scenes (gmark_rdf.scene.random) with 6 CAVs and ~700 detections.
 Timings are medians per scene on one core (single-threaded Python), after a warm-up pass; the
 ratio compares, in the same run, the same SPARQL files on pyoxigraph and on rdflib in memory.
+The RDF target is per triple (≤ 1 ms + 2.5 µs per triple for KG + RDF + store + SPARQL Q1–Q4):
+the script prints the least-squares fit a + b·triples over the 2-CAV scenes and how many meet it.
+
+``--compare-with REV`` measures the in-memory path (KG + Q1–Q4) of the working tree against the
+package at git revision REV (``git archive`` into a temporary directory): two worker processes
+parse the same scenes and take turns, one round each, so machine load falls on both alike; the
+time is each worker's own CPU time (``time.thread_time``), which other processes' time slices
+do not inflate. It prints both medians per scene and their ratio, per set.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -175,9 +188,19 @@ def main() -> None:
     ap.add_argument("--big", type=int, default=10, help="how many 6-CAV scenes")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rdflib-scenes", type=int, default=20)
+    ap.add_argument("--compare-with", metavar="REV",
+                    help="A/B the in-memory path against git revision REV (see above)")
+    ap.add_argument("--rounds", type=int, default=7, help="rounds per side of --compare-with")
+    ap.add_argument("--memory-worker", metavar="SCENES_JSON", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.memory_worker:
+        memory_worker(args.memory_worker)
+        return
     sets = {"sim": sim_scenes(args.seed)[: args.scenes], "real": real_scenes()[: args.scenes],
             "6cav": [six_agent(args.seed + k) for k in range(args.big)]}
+    if args.compare_with:
+        compare_with(args.compare_with, {k: v for k, v in sets.items() if v}, args.rounds)
+        return
     for raw in sets["sim"][:10] + sets["6cav"][:1]:  # warm-up: imports, query caches
         measure(raw)
     rows = {name: [measure(r) for r in raws] for name, raws in sets.items() if raws}
@@ -202,14 +225,108 @@ def main() -> None:
     med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
     print(f"\ntargets (median per scene over sim + real, {len(small_rows)} scenes; one core):")
     print(
-        f"  in-memory KG + Q1-Q4   {med(small_rows, 'kg_plus_answers_ms'):.3f} ms  (target <= 0.7; "
-        "G-MARK public code 1.37)"
+        f"  in-memory KG + Q1-Q4   {med(small_rows, 'kg_plus_answers_ms'):.3f} ms  (G-MARK public"
+        " code 1.37)"
     )
-    print(f"  + RDF + SPARQL answers {med(small_rows, 'rdf_total_ms'):.3f} ms  (target <= 3)")
+    a, b = fit_per_triple(small_rows)
+    met = sum(r["rdf_total_ms"] <= RDF_BOUND_MS + RDF_BOUND_MS_PER_TRIPLE * r["triples"]
+              for r in small_rows)
+    print(
+        f"  + RDF + SPARQL answers {med(small_rows, 'rdf_total_ms'):.3f} ms = fit {a:.2f} ms +"
+        f" {b * 1e3:.2f} us/triple (target <= {RDF_BOUND_MS:g} ms +"
+        f" {RDF_BOUND_MS_PER_TRIPLE * 1e3:g} us/triple: met on {met} of {len(small_rows)} scenes)"
+    )
     print(
         f"  6-CAV scene KG + Q1-Q4 {med(big_rows, 'kg_plus_answers_ms'):.3f} ms  (target <= 30;"
         " G-MARK 275)"
     )
+
+
+RDF_BOUND_MS = 1.0
+RDF_BOUND_MS_PER_TRIPLE = 0.0025
+
+
+def fit_per_triple(rows: list[dict[str, float]]) -> tuple[float, float]:
+    """Least-squares ``rdf_total_ms ≈ a + b · triples`` over ``rows``: (a ms, b ms per triple)."""
+    xs = [r["triples"] for r in rows]
+    ys = [r["rdf_total_ms"] for r in rows]
+    mx, my = statistics.fmean(xs), statistics.fmean(ys)
+    sxx = sum((x - mx) ** 2 for x in xs)
+    b = sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sxx if sxx else 0.0
+    return my - b * mx, b
+
+
+# ------------------------------------------------------- --compare-with: in-memory A/B by rounds
+
+
+def memory_worker(scenes_path: str) -> None:
+    """Worker of --compare-with: per line on stdin, one round over the scenes, printed as JSON
+    {set: [CPU ms of KG + Q1-Q4 per scene]}. Uses only API the older revisions have too."""
+    from gmark_rdf.heads.retrieval import TASKS, answer_all_from_kg
+    from gmark_rdf.kg import build_kg_timed
+    from gmark_rdf.scene import parse_scene
+
+    with open(scenes_path) as f:
+        sets = {k: [parse_scene(r) for r in v] for k, v in json.load(f).items()}
+
+    def one_round() -> dict[str, list[float]]:
+        out: dict[str, list[float]] = {}
+        for name, scenes in sets.items():
+            times = []
+            for scene in scenes:
+                t0 = time.thread_time()
+                kg, _ = build_kg_timed(scene)
+                answer_all_from_kg(kg, scene.ego.agent_id, TASKS)
+                times.append((time.thread_time() - t0) * 1e3)
+            out[name] = times
+        return out
+
+    one_round()  # warm-up
+    print("ready", flush=True)
+    for _ in sys.stdin:
+        print(json.dumps(one_round()), flush=True)
+
+
+def compare_with(rev: str, sets: dict[str, list[dict[str, Any]]], rounds: int) -> None:
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(root), "archive", rev, "gmark_rdf"],
+                                 check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        scenes_path = Path(tmp) / "scenes.json"
+        scenes_path.write_text(json.dumps(sets))
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--memory-worker", str(scenes_path)]
+
+        def spawn(pythonpath: str) -> subprocess.Popen[str]:
+            env = {**os.environ, "PYTHONPATH": pythonpath}
+            return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                    text=True, env=env)
+
+        workers = {rev: spawn(tmp), "working tree": spawn(str(root))}
+        for w in workers.values():
+            assert w.stdout is not None and w.stdout.readline().strip() == "ready"
+        times: dict[str, list[dict[str, list[float]]]] = {k: [] for k in workers}
+        for r in range(rounds):
+            for name in list(workers)[:: 1 if r % 2 else -1]:  # alternate who goes first
+                w = workers[name]
+                assert w.stdin is not None and w.stdout is not None
+                w.stdin.write("run\n")
+                w.stdin.flush()
+                times[name].append(json.loads(w.stdout.readline()))
+        for w in workers.values():
+            assert w.stdin is not None
+            w.stdin.close()
+            w.wait()
+    load = os.getloadavg()
+    print(f"in-memory KG + Q1-Q4, CPU ms per scene (median over scenes of the median of {rounds}"
+          f" rounds); load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    old, new = times[rev], times["working tree"]
+    for name in sets:
+        per_old = [statistics.median(t) for t in zip(*(r[name] for r in old), strict=True)]
+        per_new = [statistics.median(t) for t in zip(*(r[name] for r in new), strict=True)]
+        mo, mn = statistics.median(per_old), statistics.median(per_new)
+        print(f"  {name:5s} {len(per_old):4d} scenes  {rev}: {mo:.3f}  working tree: {mn:.3f}"
+              f"  ratio {mn / mo:.3f}")
 
 
 if __name__ == "__main__":

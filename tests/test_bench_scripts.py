@@ -35,3 +35,28 @@ def test_kg_latency_benchmark_runs_and_reports_every_target():
     ):
         assert line in out
     assert "kg_plus_answers_ms" in out and "materialize_ms" in out
+
+
+@pytest.mark.slow
+def test_kg_latency_compares_the_in_memory_path_with_a_git_revision():
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "kg_latency.py"),
+            "--scenes",
+            "3",
+            "--big",
+            "1",
+            "--compare-with",
+            "HEAD",
+            "--rounds",
+            "2",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    ).stdout
+    assert "load average" in out
+    ratios = [line for line in out.splitlines() if "ratio" in line]
+    assert {line.split()[0] for line in ratios} >= {"sim", "6cav"}

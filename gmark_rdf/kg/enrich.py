@@ -27,10 +27,10 @@ from scipy.spatial import cKDTree
 from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
 from gmark_rdf.kg.geometry import (
+    OccluderSectors,
     compute_box_axes,
     compute_box_outline,
     compute_frame_offsets,
-    OccluderSectors,
     compute_occluder_sectors,
     compute_points_outside_boxes,
     compute_shadow_hits,
@@ -175,7 +175,8 @@ def _paths(
 ) -> tuple[FloatArray, FloatArray]:
     """(H, A) distance to each agent's planned path (inf without one) and time along it (NaN)."""
     n_h, n_a = len(hyps), len(ev.agents)
-    plans = [(i, a.planned_trajectory) for i, a in enumerate(ev.agents) if len(a.planned_trajectory)]
+    plans = [(i, a.planned_trajectory) for i, a in enumerate(ev.agents)]
+    plans = [(i, plan) for i, plan in plans if len(plan)]
     if plans and n_h:
         # each path is the polyline from the agent's position through its waypoints
         n_seg = [len(p) for _, p in plans]
@@ -269,7 +270,7 @@ def _nearest_shadows_loop(
     lo, hi, far = sectors.sector.tolist()
     pi, two_pi = np.pi, 2.0 * np.pi
     found: list[tuple[int, int, int]] = []
-    for a, h in zip(ta.tolist(), th.tolist()):
+    for a, h in zip(ta.tolist(), th.tolist(), strict=True):
         b_a, d_a, lo_a, hi_a = bearing[a], centre_d[a], lo[a], hi[a]
         tb, td = b_a[h], d_a[h]
         best, best_o = np.inf, -1

@@ -172,7 +172,7 @@ class OccluderSectors(NamedTuple):
     # bearing (lo = inf: the box casts no shadow); far: distance of the farthest corner
 
     def take(self, index: Any) -> OccluderSectors:
-        """``index`` applied to the (A, O) axes of both arrays, e.g. ``ta`` or ``np.s_[:, None]``."""
+        """``index`` applied to the (A, O) axes of both arrays (``ta``, ``np.s_[:, None]``)."""
         key = (slice(None), *index) if isinstance(index, tuple) else (slice(None), index)
         return OccluderSectors(self.centre[key], self.sector[key])
 

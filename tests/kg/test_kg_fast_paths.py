@@ -1,8 +1,9 @@
 """The small-scene fast paths of the KG stages give exactly what the general paths give.
 
-Small scenes compare all pairs directly where large ones use a k-d tree, and occlusion is
-tested only on the (hypothesis, agent) pairs that need it; each check forces one path and then
-the other (or recomputes the reference rule) on the same random scenes and wants equal arrays.
+Small scenes compare all pairs directly where large ones use a k-d tree, occlusion is tested
+only on the (hypothesis, agent) pairs that need it, and few shadow tests run as a Python loop
+instead of on arrays; each check forces one path and then the other (or recomputes the
+reference rule) on the same random scenes and wants equal arrays.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from gmark_rdf.kg.geometry import (
     compute_polylines_distance,
     compute_shadowing,
 )
-from gmark_rdf.kg.model import Visibility
+from gmark_rdf.kg.model import EnrichedKG, Visibility
 from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M
 from tests.conftest import agent, obs, random_scene, scene
@@ -127,3 +128,47 @@ def test_affinity_ties_fall_back_to_observation_order(monkeypatch, brute_force_b
     monkeypatch.setattr(associate_module, "BRUTE_FORCE_OBSERVATIONS", brute_force_below)
     hyps = associate(build_local_evidence(parse_scene(raw)))
     assert hyps.support == ((0, 1), (2,))
+
+
+def _varied_scene(seed: int):
+    """A random scene with box sizes, headings, agent headings and sensor ranges of its own, so
+    that boxes of every shape occlude one another from every side."""
+    rng = np.random.default_rng(seed)
+    raw = random_scene(seed, 1 + seed % 5, 4 + (7 * seed) % 40, p_detect=0.8, span_m=(-30, 60))
+    for a in raw["agents"]:
+        if a["role"] != "ego":
+            a["pose"]["yaw_rad"] = float(rng.uniform(-3.1, 3.1))
+        a["sensor_range_m"] = float(rng.uniform(25.0, 100.0))
+        for o in a["observations"]:
+            o["yaw_rad"] = float(rng.uniform(-3.1, 3.1))
+            o["length_m"] = float(rng.uniform(0.5, 12.0))
+            o["width_m"] = float(rng.uniform(0.5, 3.0))
+    return parse_scene(raw)
+
+
+KG_FIELDS = [f for f in EnrichedKG.__dataclass_fields__ if f not in ("evidence", "hypotheses")]
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_shadow_loop_and_array_paths_give_identical_kgs(monkeypatch, seed):
+    """Below LOOP_SHADOW_TESTS the shadow test runs over lists, above it over arrays: forcing
+    each on the same scene gives the same KG, field by field, bit for bit."""
+    scene = _varied_scene(seed)
+    monkeypatch.setattr(enrich_module, "LOOP_SHADOW_TESTS", 0)
+    array = build_kg(scene)
+    monkeypatch.setattr(enrich_module, "LOOP_SHADOW_TESTS", 10**9)
+    loop = build_kg(scene)
+    for name in KG_FIELDS:
+        a, b = getattr(array, name), getattr(loop, name)
+        if isinstance(a, tuple):
+            assert len(a) == len(b) and all(map(np.array_equal, a, b)), name
+        else:
+            assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
+
+
+def test_the_varied_scenes_exercise_both_shadow_paths_and_occlusion():
+    kgs = [build_kg(_varied_scene(seed)) for seed in range(60)]
+    occluded = [int((kg.visibility == Visibility.OCCLUDED).sum()) for kg in kgs]
+    assert sum(n > 0 for n in occluded) >= 30
+    tests = [int((~kg.supported_by).sum()) * (len(kg) + len(kg.agents)) for kg in kgs]
+    assert min(tests) <= enrich_module.LOOP_SHADOW_TESTS < max(tests)
