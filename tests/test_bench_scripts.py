@@ -9,27 +9,23 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.slow
-def test_kg_latency_benchmark_runs_and_reports_every_target():
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "kg_latency.py"),
-            "--scenes",
-            "4",
-            "--big",
-            "1",
-            "--rdflib-scenes",
-            "2",
-        ],
+def _run_kg_latency(*args: str) -> str:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "kg_latency.py"), *args],
         check=True,
         capture_output=True,
         text=True,
         timeout=600,
     ).stdout
+
+
+@pytest.mark.slow
+def test_kg_latency_benchmark_runs_and_reports_every_target():
+    out = _run_kg_latency("--scenes", "4", "--big", "1", "--rdflib-scenes", "2")
     for line in (
         "in-memory KG + Q1-Q4",
         "+ RDF + SPARQL answers",
+        "us/triple (target <= 1 ms + 2.5 us/triple: met on",
         "6-CAV scene KG + Q1-Q4",
         "ratio rdflib/pyoxigraph",
     ):
@@ -39,24 +35,7 @@ def test_kg_latency_benchmark_runs_and_reports_every_target():
 
 @pytest.mark.slow
 def test_kg_latency_compares_the_in_memory_path_with_a_git_revision():
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "kg_latency.py"),
-            "--scenes",
-            "3",
-            "--big",
-            "1",
-            "--compare-with",
-            "HEAD",
-            "--rounds",
-            "2",
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    ).stdout
+    out = _run_kg_latency("--scenes", "3", "--big", "1", "--compare-with", "HEAD", "--rounds", "2")
     assert "load average" in out
     ratios = [line for line in out.splitlines() if "ratio" in line]
     assert {line.split()[0] for line in ratios} >= {"sim", "6cav"}
