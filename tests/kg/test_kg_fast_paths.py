@@ -146,7 +146,10 @@ def _varied_scene(seed: int):
     return parse_scene(raw)
 
 
-KG_FIELDS = [f for f in EnrichedKG.__dataclass_fields__ if f not in ("evidence", "hypotheses")]
+# the stage inputs (evidence, hypotheses, temporal links) are made before the shadow test
+KG_FIELDS = [
+    f for f in EnrichedKG.__dataclass_fields__ if f not in ("evidence", "hypotheses", "temporal")
+]
 
 
 @pytest.mark.parametrize("seed", range(60))
