@@ -166,6 +166,25 @@ def run_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_ap(args: argparse.Namespace) -> int:
+    """AP of a detection profile on a kit's ground-truth frames (V2V4Real's evaluation)."""
+    from gmark_rdf.perception.detection import get_profile
+    from gmark_rdf.perception.evaluate import evaluate_profile_ap
+
+    report = evaluate_profile_ap(
+        _records(args.kit, _real_dir(args)),
+        profile=get_profile(args.profile),
+        seed=args.seed,
+        sort=args.sort,
+    )
+    doc = {"kit": args.kit, "profile": args.profile, "seed": args.seed, **report.to_dict()}
+    text = json.dumps(doc, indent=1) + "\n"
+    if args.out:
+        Path(args.out).write_text(text)
+    print(text, end="")
+    return 0
+
+
 def _kit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("kit", help="kit directory, .jsonl.gz, or 'real' (the shared V2V4Real GT)")
     p.add_argument("--scene", type=int, required=True, help="scene_index")
@@ -219,6 +238,26 @@ def register(subparsers: Any) -> None:
     pl.add_argument("-o", "--output", required=True)
     pl.add_argument("--real-dir", default=None, help=real_help)
     pl.set_defaults(handler=run_plot)
+    ap = sub.add_parser(
+        "ap",
+        help="AP@0.5/0.7 of a detection profile on a kit's ground truth, ego-only and late "
+        "fusion, scored as V2V4Real scores its detectors",
+    )
+    ap.add_argument(
+        "--kit", required=True, help="'real' (the shared V2V4Real train GT) or a kit .jsonl.gz/dir"
+    )
+    ap.add_argument("--profile", choices=profiles, default="realistic")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the detection model")
+    ap.add_argument(
+        "--sort",
+        choices=("frame", "global"),
+        default="frame",
+        help="frame: V2V4Real's AP (matches accumulated in frame order); global: re-sorted "
+        "by confidence across frames",
+    )
+    ap.add_argument("--out", default=None, help="write the JSON report here too")
+    ap.add_argument("--real-dir", default=None, help=real_help)
+    ap.set_defaults(handler=run_ap)
     sy = subparsers.add_parser("synth", help="one seeded simulated cooperative scene JSON")
     sy.add_argument("--agents", type=int, default=2)
     sy.add_argument("--seed", type=int, default=0)

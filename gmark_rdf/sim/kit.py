@@ -260,10 +260,19 @@ def iter_kit_records(path: Path) -> Iterator[dict[str, Any]]:
     if not files or not all(f.is_file() for f in files):
         raise InputError(f"no kit found at {path}", [])
     for f in files:
-        with gzip.open(f, "rt", encoding="utf-8") as fh:
-            for line in fh:
-                if line.strip():
-                    yield json.loads(line)
+        n = 0
+        try:
+            with gzip.open(f, "rt", encoding="utf-8") as fh:
+                for line in fh:
+                    n += 1
+                    if line.strip():
+                        yield json.loads(line)
+        except (OSError, EOFError, UnicodeDecodeError) as exc:
+            raise InputError(f"{f} is not a gzip JSON Lines kit ({exc})") from None
+        except json.JSONDecodeError as exc:
+            raise InputError(
+                f"{f} line {n} is not JSON ({exc.msg}); kits hold one frame a line"
+            ) from None
 
 
 def load_kit_scene(path: Path, scene_index: int, split: str | None = None) -> list[dict[str, Any]]:

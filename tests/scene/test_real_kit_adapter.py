@@ -3,7 +3,7 @@ import math
 import pytest
 
 from gmark_rdf.errors import InputError
-from gmark_rdf.perception.detection import ORACLE, REALISTIC
+from gmark_rdf.perception.detection import ORACLE, REALISTIC, with_overrides
 from gmark_rdf.scene.adapters import real_kit as v2v4real
 from gmark_rdf.scene.parse import check_scene_json
 
@@ -84,6 +84,22 @@ def test_realistic_conversion_is_valid_and_seeded():
     a = v2v4real.real_frame_to_scene(_record(), profile=REALISTIC, seed=1)
     assert check_scene_json(a) == []
     assert a == v2v4real.real_frame_to_scene(_record(), profile=REALISTIC, seed=1)
+
+
+def test_partner_pose_error_moves_the_partners_boxes_with_its_reported_pose():
+    shifted = with_overrides(ORACLE, partner_pose_sigma_m=1.0)
+    a = v2v4real.real_frame_to_scene(_record(), profile=ORACLE)
+    b = v2v4real.real_frame_to_scene(_record(), profile=shifted)
+    assert a["agents"][0] == b["agents"][0]  # the ego's own detections carry no pose error
+    pa, pb = a["agents"][1], b["agents"][1]
+    dx = pb["pose"]["x_m"] - pa["pose"]["x_m"]
+    dy = pb["pose"]["y_m"] - pa["pose"]["y_m"]
+    assert math.hypot(dx, dy) > 0.01
+    for oa, ob in zip(pa["observations"], pb["observations"], strict=True):
+        assert (ob["x_m"] - oa["x_m"], ob["y_m"] - oa["y_m"]) == (
+            pytest.approx(dx, abs=2e-3),
+            pytest.approx(dy, abs=2e-3),
+        )
 
 
 def test_refusals():

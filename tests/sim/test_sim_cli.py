@@ -110,3 +110,18 @@ def test_stats_against_real(kit, capsys):
     assert main(["sim", "stats", "real", str(kit / "train.jsonl.gz")]) == 0
     table = capsys.readouterr().out
     assert "| objects_per_frame_mean | 12.98 |" in table
+
+
+def test_ap_command_writes_the_report(kit, tmp_path, capsys):
+    out = tmp_path / "ap.json"
+    args = ["sim", "ap", "--kit", str(kit / "val.jsonl.gz"), "--profile", "oracle"]
+    assert main([*args, "--out", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert json.loads(capsys.readouterr().out) == report
+    ego, late = report["ego_only"], report["late_fusion"]
+    # exact boxes: every detection is a TP at both thresholds; late fusion reaches more boxes
+    assert ego["ap50"] == ego["ap70"] and late["ap50"] == late["ap70"]
+    assert 0 < ego["ap50"] < late["ap50"] <= 100
+    assert report["frames"] == 36 and report["evaluation"]["gt_range_m"] == [-100, 100, -40, 40]
+    assert main(["sim", "ap", "--kit", str(tmp_path / "missing.jsonl.gz")]) == 2
+    assert main(["sim", "ap", "--kit", str(out)]) == 2  # JSON, but not a gzip kit

@@ -2,7 +2,9 @@ import gzip
 import json
 
 import numpy as np
+import pytest
 
+from gmark_rdf.errors import InputError
 from gmark_rdf.sim.geometry import compute_relative_pose, pose_to_xy_yaw
 from gmark_rdf.sim.kit import generate_kit, iter_kit_records, load_kit_scene
 
@@ -83,3 +85,13 @@ def test_read_back(tmp_path):
     assert len(recs) == 10 and [r["frame"] for r in load_kit_scene(tmp_path, 1)] == list(range(5))
     with gzip.open(tmp_path / "train.jsonl.gz", "rt") as fh:
         assert json.loads(fh.readline())["split"] == "train"
+
+
+def test_reading_something_that_is_not_a_kit_is_an_input_error(tmp_path):
+    (tmp_path / "plain.jsonl.gz").write_text('{"v": 1}\n')
+    with pytest.raises(InputError, match="not a gzip JSON Lines kit"):
+        list(iter_kit_records(tmp_path / "plain.jsonl.gz"))
+    with gzip.open(tmp_path / "broken.jsonl.gz", "wt") as fh:
+        fh.write('{"v": 1}\n{"v": \n')
+    with pytest.raises(InputError, match="line 2 is not JSON"):
+        list(iter_kit_records(tmp_path / "broken.jsonl.gz"))

@@ -6,9 +6,13 @@ repository, overridable by ``GMARK_V2V4REAL_DIR``) and converts a frame into a s
 What a real train frame can and cannot give:
 
 * Observations are the ground-truth boxes in each CAV's annotation list (``visible_to``), in
-  the CAV_EGO LiDAR frame, class ``car``. With the ``realistic`` profile the detection model
-  (drop-out, noise, confidence, clutter) is applied with range measured from the CAV and the
-  visible fraction taken as 1 (no partner pose, so no ray casting); ``oracle`` keeps them exact.
+  the CAV_EGO LiDAR frame, class ``car`` (or the kit's ``class``). With the ``realistic``
+  profile the detection model (drop-out, noise, confidence, clutter) is applied with range
+  measured from the CAV and the visible fraction taken as 1 (the annotation list already says
+  who sees what; no ray casting); the partner's boxes are mapped back into the ego frame with
+  its pose plus the profile's partner pose error, as a receiver would
+  (``compute_real_detections``); ``oracle`` keeps them exact. Messages are synchronous (real
+  frames have no motion to bring a late message forward with).
 * Train has **no poses**. The scene therefore uses ``coordinates: "ego"`` and the partner pose
   is an *estimate*: the centroid of the boxes CAV_1 annotated, leaving out boxes within 3 m of
   the ego origin (CAV_1's annotation of the ego itself), heading 0 (V2V4Real's CAVs mostly
@@ -25,6 +29,7 @@ import gzip
 import json
 import os
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +37,7 @@ import numpy as np
 
 from gmark_rdf.errors import InputError
 from gmark_rdf.perception.detection import DetectionProfile, detect_objects
+from gmark_rdf.scene.model import FloatArray
 
 ENV_VAR = "GMARK_V2V4REAL_DIR"
 UNAVAILABLE = "unavailable"
@@ -100,6 +106,97 @@ def _r(v: float) -> float:
     return 0.0 if x == 0 else x
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RealCavDetections:
+    """One CAV's detections of a real frame, in the CAV_EGO frame.
+
+    ``pose``: (x, y, yaw) the CAV reports in the ego frame (the partner's carries the profile's
+    pose error, and is an estimate when the kit has no pose); ``boxes`` (M, 7) were mapped into
+    the ego frame with that reported pose, as a receiver would; ``gt_ids`` (M,) object id of
+    each box, -1 for clutter.
+    """
+
+    agent_id: str
+    pose: tuple[float, float, float]
+    pose_estimated: bool
+    boxes: FloatArray = field(repr=False)
+    classes: tuple[str, ...]
+    confidence: FloatArray = field(repr=False)
+    track_ids: tuple[str, ...]
+    gt_ids: np.ndarray = field(repr=False)
+
+
+def compute_real_detections(
+    record: dict[str, Any], *, profile: DetectionProfile, seed: int = 0
+) -> tuple[RealCavDetections, ...]:
+    """Apply ``profile`` to each CAV's annotation list of one real frame (see module docstring).
+
+    Range is measured from each CAV; the partner's detections are mapped into the ego frame
+    with its pose plus ``partner_pose_sigma_m`` / ``partner_yaw_sigma_rad`` Gaussian error.
+    """
+    if record.get("visibility_method") == UNAVAILABLE:
+        raise InputError(
+            f"scene {record['scene_index']} frame {record['frame']} has no per-CAV "
+            "visibility (visibility_method 'unavailable'); pick another scene"
+        )
+    px, py, pyaw, estimated = estimate_partner_pose(record)
+    origins = {"ego": (0.0, 0.0, 0.0), "cav1": (px, py, pyaw)}
+    objs = record["objects"]
+    boxes = np.array(
+        [[o["x"], o["y"], o["z"], o["l"], o["w"], o["h"], o["yaw_rad"]] for o in objs],
+        dtype=np.float64,
+    ).reshape(-1, 7)
+    ids = np.array([o["id"] for o in objs], dtype=np.int64)
+    classes = [str(o.get("class", "car")) for o in objs]
+    out = []
+    for k, key in enumerate(CAV_KEYS):
+        ox, oy, oyaw = origins[key]
+        c, s = np.cos(oyaw), np.sin(oyaw)
+        local = boxes.copy()
+        dx, dy = boxes[:, 0] - ox, boxes[:, 1] - oy
+        local[:, 0], local[:, 1] = c * dx + s * dy, -s * dx + c * dy
+        local[:, 6] = boxes[:, 6] - oyaw
+        reachable = np.isin(ids, np.asarray(record["visible_to"].get(key, []), dtype=np.int64))
+        rng = np.random.default_rng([seed, int(record["scene_index"]), int(record["frame"]), k])
+        det = detect_objects(
+            profile=profile,
+            agent_id=key,
+            boxes=local,
+            classes=classes,
+            ids=ids,
+            velocities_mps=np.zeros((len(objs), 2)),
+            reachable=reachable,
+            visible_fraction=np.ones(len(objs)),
+            range_m=100.0,
+            rng=rng,
+            seed=seed,
+            frame=int(record["frame"]),
+        )
+        if k > 0 and (profile.partner_pose_sigma_m > 0 or profile.partner_yaw_sigma_rad > 0):
+            noise = rng.normal(0.0, 1.0, 3)
+            ox += profile.partner_pose_sigma_m * noise[0]
+            oy += profile.partner_pose_sigma_m * noise[1]
+            oyaw += profile.partner_yaw_sigma_rad * noise[2]
+            c, s = np.cos(oyaw), np.sin(oyaw)
+        ego_boxes = det.boxes.copy()  # back into the ego frame with the reported pose
+        ego_boxes[:, 0] = ox + c * det.boxes[:, 0] - s * det.boxes[:, 1]
+        ego_boxes[:, 1] = oy + s * det.boxes[:, 0] + c * det.boxes[:, 1]
+        ego_boxes[:, 6] = det.boxes[:, 6] + oyaw
+        out.append(
+            RealCavDetections(
+                agent_id=key,
+                pose=(ox, oy, oyaw),
+                pose_estimated=k > 0 and estimated,
+                boxes=ego_boxes,
+                classes=det.classes,
+                confidence=det.confidence,
+                track_ids=det.track_ids,
+                gt_ids=np.append(ids, -1)[det.gt_index],  # clutter's index -1 picks the -1
+            )
+        )
+    return tuple(out)
+
+
 def real_frame_to_scene(
     record: dict[str, Any],
     *,
@@ -121,61 +218,30 @@ def real_frame_to_scene(
         )
     if history > 0:
         raise InputError("history for real frames is not supported (ego motion unknown)")
-    px, py, pyaw, estimated = estimate_partner_pose(record)
-    origins = {"ego": (0.0, 0.0, 0.0), "cav1": (px, py, pyaw)}
-    objs = record["objects"]
-    boxes = np.array(
-        [[o["x"], o["y"], o["z"], o["l"], o["w"], o["h"], o["yaw_rad"]] for o in objs],
-        dtype=np.float64,
-    ).reshape(-1, 7)
-    ids = np.array([o["id"] for o in objs], dtype=np.int64)
     agents = []
-    for k, key in enumerate(CAV_KEYS):
-        ox, oy, oyaw = origins[key]
-        c, s = np.cos(oyaw), np.sin(oyaw)
-        local = boxes.copy()
-        dx, dy = boxes[:, 0] - ox, boxes[:, 1] - oy
-        local[:, 0], local[:, 1] = c * dx + s * dy, -s * dx + c * dy
-        local[:, 6] = boxes[:, 6] - oyaw
-        reachable = np.isin(ids, np.asarray(record["visible_to"].get(key, []), dtype=np.int64))
-        rng = np.random.default_rng([seed, int(record["scene_index"]), int(record["frame"]), k])
-        det = detect_objects(
-            profile=profile,
-            agent_id=key,
-            boxes=local,
-            classes=["car"] * len(objs),
-            ids=ids,
-            velocities_mps=np.zeros((len(objs), 2)),
-            reachable=reachable,
-            visible_fraction=np.ones(len(objs)),
-            range_m=100.0,
-            rng=rng,
-            seed=seed,
-            frame=int(record["frame"]),
-        )
-        flags = ["ground_truth_box"] + (["partner_pose_estimated"] if k > 0 and estimated else [])
-        obs = []
-        for j, b in enumerate(det.boxes):  # back into the ego frame
-            x, y = ox + c * b[0] - s * b[1], oy + s * b[0] + c * b[1]
-            obs.append(
-                {
-                    "obs_id": f"{key}/{j}",
-                    "class": det.classes[j],
-                    "x_m": _r(x),
-                    "y_m": _r(y),
-                    "z_m": _r(b[2]),
-                    "length_m": _r(b[3]),
-                    "width_m": _r(b[4]),
-                    "height_m": _r(b[5]),
-                    "yaw_rad": _r(b[6] + oyaw),
-                    "confidence": _r(det.confidence[j]),
-                    "track_id": det.track_ids[j],
-                    "flags": flags if det.gt_index[j] >= 0 else [*flags[1:], "clutter"],
-                }
-            )
+    for k, det in enumerate(compute_real_detections(record, profile=profile, seed=seed)):
+        flags = ["ground_truth_box"] + (["partner_pose_estimated"] if det.pose_estimated else [])
+        obs = [
+            {
+                "obs_id": f"{det.agent_id}/{j}",
+                "class": det.classes[j],
+                "x_m": _r(b[0]),
+                "y_m": _r(b[1]),
+                "z_m": _r(b[2]),
+                "length_m": _r(b[3]),
+                "width_m": _r(b[4]),
+                "height_m": _r(b[5]),
+                "yaw_rad": _r(b[6]),
+                "confidence": _r(det.confidence[j]),
+                "track_id": det.track_ids[j],
+                "flags": flags if det.gt_ids[j] >= 0 else [*flags[1:], "clutter"],
+            }
+            for j, b in enumerate(det.boxes)
+        ]
+        ox, oy, oyaw = det.pose
         agents.append(
             {
-                "agent_id": key,
+                "agent_id": det.agent_id,
                 "role": "ego" if k == 0 else "partner",
                 "pose": {"x_m": _r(ox), "y_m": _r(oy), "yaw_rad": _r(oyaw)},
                 "observations": obs,
