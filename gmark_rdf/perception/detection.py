@@ -101,24 +101,24 @@ ORACLE = DetectionProfile(
 REALISTIC = DetectionProfile(
     name="realistic",
     p_max=(
-        ("car", 0.97),
-        ("truck", 0.97),
-        ("bus", 0.97),
-        ("motorcycle", 0.9),
-        ("bicycle", 0.85),
-        ("pedestrian", 0.8),
+        ("car", 0.85),
+        ("truck", 0.85),
+        ("bus", 0.85),
+        ("motorcycle", 0.79),
+        ("bicycle", 0.75),
+        ("pedestrian", 0.7),
     ),
     range50_m=(
-        ("car", 75.0),
-        ("truck", 85.0),
-        ("bus", 85.0),
-        ("motorcycle", 55.0),
-        ("bicycle", 45.0),
-        ("pedestrian", 40.0),
+        ("car", 55.0),
+        ("truck", 62.0),
+        ("bus", 62.0),
+        ("motorcycle", 40.0),
+        ("bicycle", 33.0),
+        ("pedestrian", 29.0),
     ),
     falloff_width_m=8.0,
     occluded_floor=0.35,
-    pos_sigma_m=0.1,
+    pos_sigma_m=0.15,
     pos_sigma_per_m=0.004,
     size_sigma_frac=0.05,
     yaw_sigma_rad=0.03,
@@ -127,15 +127,34 @@ REALISTIC = DetectionProfile(
     tp_conf_mean=0.88,
     tp_conf_std=0.07,
     tp_conf_drop_per_100m=0.2,
-    fp_per_frame=0.5,
+    fp_per_frame=1.5,
     fp_conf_mean=0.35,
     fp_conf_std=0.1,
-    partner_pose_sigma_m=0.2,
-    partner_yaw_sigma_rad=0.005,
+    partner_pose_sigma_m=0.08,
+    partner_yaw_sigma_rad=0.015,
     partner_latency_frames=1,
 )
-"""A PointPillars-class LiDAR detector: ~97 % recall on nearby unoccluded cars, decimetre
-noise growing 4 mm per metre, 0.5 false positives per frame, 100 ms partner latency."""
+"""V2V4Real's PointPillars, calibrated on its published AP (test split, sync): No Fusion AP@0.5
+39.8 / AP@0.7 22.0, Late Fusion 55.0 / 26.7.
+
+Parameters: a car is detected with probability 0.85 near, halved at 55 m (logistic fall-off,
+8 m wide); position noise 0.15 m + 4 mm per metre per axis, size 5 %, yaw 0.03 rad + 1 mrad per
+metre; confidence N(0.88 - 0.2 r/100 m, 0.07); 1.5 false positives per frame, confidence
+N(0.35, 0.1); the partner's pose carries 0.08 m and 0.015 rad of error; partner messages are
+one frame (100 ms) old in simulated scenes (real frames are scored synchronously). Other
+classes keep the former ratios to the car's values.
+
+Measured by ``gmark sim ap --profile realistic`` (``gmark_rdf.perception.evaluate``, seed 0;
+seeds 1 and 2 move each figure by at most 1.1 points), calibrated on the real train split;
+AP in percent, ego-only / late fusion, each AP@0.5 / AP@0.7:
+
+* published, test split: 39.8 / 22.0, 55.0 / 26.7
+* V2V4Real train GT kit (6,694 frames, 85,333 boxes): 39.7 / 21.7, 56.2 / 25.7
+* real test dev sample (408 frames, 6,119 boxes): 32.0 / 16.7, 60.3 / 26.7
+
+The dev sample's CAV_EGO annotated only 50 % of its ground truth (train: 63 %), which caps
+ego-only AP there: the gap is the scenes', not the detector's.
+"""
 
 PROFILES: dict[str, DetectionProfile] = {"oracle": ORACLE, "realistic": REALISTIC}
 

@@ -1,10 +1,15 @@
 import copy
+from pathlib import Path
 
 import pytest
 
 from gmark_rdf.errors import InputError
 from gmark_rdf.perception.detection import ORACLE, REALISTIC, with_overrides
 from gmark_rdf.perception.evaluate import evaluate_profile_ap
+from gmark_rdf.scene.adapters.real_kit import default_real_dir, iter_real_frames
+from gmark_rdf.sim.kit import iter_kit_records
+
+DEV_KIT = default_real_dir().parent / "v2vgot_real_dev" / "test_dev.jsonl.gz"
 
 
 def _obj(i, x, y, yaw=0.0):
@@ -79,3 +84,35 @@ def test_realistic_profile_is_seeded():
     a = evaluate_profile_ap(recs, profile=REALISTIC, seed=3)
     assert a == evaluate_profile_ap(recs, profile=REALISTIC, seed=3)
     assert a.ap["ego_only"]["ap50"] < 100 / 3 + 0.01  # misses, noise and clutter cost AP
+
+
+#: REALISTIC's docstring and the README state these (seed 0), AP@0.5 / AP@0.7 in percent.
+MEASURED = {
+    "train": {"ego_only": (39.69, 21.69), "late_fusion": (56.18, 25.68)},
+    "dev": {"ego_only": (31.99, 16.66), "late_fusion": (60.26, 26.73)},
+}
+PUBLISHED = {"ego_only": (39.8, 22.0), "late_fusion": (55.0, 26.7)}
+
+
+def _assert_close(report, ref, tol):
+    for mode, (ap50, ap70) in ref.items():
+        assert report.ap[mode]["ap50"] == pytest.approx(ap50, abs=tol), mode
+        assert report.ap[mode]["ap70"] == pytest.approx(ap70, abs=tol), mode
+
+
+@pytest.mark.shared_data
+def test_realistic_ap_on_the_real_dev_sample_is_the_documented_one():
+    if not DEV_KIT.is_file():
+        pytest.skip(f"real dev sample absent at {DEV_KIT}")
+    report = evaluate_profile_ap(iter_kit_records(Path(DEV_KIT)), profile=REALISTIC)
+    _assert_close(report, MEASURED["dev"], 0.005)
+
+
+@pytest.mark.shared_data
+@pytest.mark.slow
+def test_realistic_ap_on_the_real_train_split_meets_the_published_figures():
+    if not (default_real_dir() / "train.jsonl.gz").is_file():
+        pytest.skip("real V2V4Real GT kit absent (set GMARK_V2V4REAL_DIR)")
+    report = evaluate_profile_ap(iter_real_frames(), profile=REALISTIC)
+    _assert_close(report, MEASURED["train"], 0.005)
+    _assert_close(report, PUBLISHED, 3.0)
