@@ -224,6 +224,8 @@ def _agent(
         rel[0, 3] += profile.partner_pose_sigma_m * noise[0]
         rel[1, 3] += profile.partner_pose_sigma_m * noise[1]
     out_boxes, out_vel = det.boxes, det.velocities_mps
+    if len(_window(tk, run)) < 2:  # no earlier frame: clutter reports no velocity either
+        out_vel = np.full_like(out_vel, np.nan)
     cav_v = rot_w2l @ _cav_velocity(records, tk, k, run)
     future = [tk + s for s in TRAJECTORY_STEPS if tk + s <= run[1]]
     traj_frame = pose_w if coordinates == "agent" else ref_pose
@@ -231,7 +233,7 @@ def _agent(
     if coordinates == "ego":
         rot = rel[:2, :2]
         out_boxes = transform_boxes(det.boxes, rel)
-        out_vel = det.velocities_mps @ rot.T
+        out_vel = out_vel @ rot.T
         cav_v = rot @ cav_v
     x, y, yaw = pose_to_xy_yaw(rel)
     obs = [

@@ -96,7 +96,10 @@ def test_a_frame_after_a_pose_gap_is_built_like_a_scene_start(small_scene_record
     assert all("velocity_mps" not in a for a in first["agents"])
     later = frame_to_scene(records, 22, profile=REALISTIC, history=3)
     assert [h["timestamp_s"] for h in later["history"]] == [2.0, 2.1]
-    assert all("velocity_mps" in o for o in later["agents"][0]["observations"])
+    # an object the ego's detector also saw in the earlier frames has a velocity now
+    seen = {o["track_id"] for h in later["history"] for o in h["agents"][0]["observations"]}
+    tracked = [o for o in later["agents"][0]["observations"] if o["track_id"] in seen]
+    assert tracked and all("velocity_mps" in o for o in tracked)
     end = frame_to_scene(records, 25, profile=ORACLE)
     assert [len(a["planned_trajectory"]) for a in end["agents"]] == [1, 1]  # frame 30 only
 
