@@ -208,8 +208,9 @@ def compute_chain_motion(
     t = pts[:, 0] - now[0]
     velocity = np.full(2, np.nan)
     heading = None
-    if np.ptp(t) > 0:
-        velocity = np.polyfit(t, pts[:, 1:], 1)[0]
+    tc = t - t.mean()
+    if (den := float(tc @ tc)) > 0:  # least-squares slope (np.polyfit's, without its overhead)
+        velocity = tc @ (pts[:, 1:] - pts[:, 1:].mean(axis=0)) / den
         if math.hypot(velocity[0], velocity[1]) >= cfg.min_heading_speed_mps:
             heading = math.atan2(velocity[1], velocity[0])
     return ChainMotion(
