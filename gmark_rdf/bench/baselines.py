@@ -37,13 +37,13 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from gmark_rdf.heads.objects import (
     ASKER_BODY_M,
+    MethodView,
     ObjectTable,
     cav_states_from_agents,
     compute_shadow_from,
@@ -53,21 +53,12 @@ from gmark_rdf.kg import build_kg
 from gmark_rdf.kg.associate import associate
 from gmark_rdf.kg.evidence import build_local_evidence, collect_track_history
 from gmark_rdf.kg.geometry import compute_box_corners
-from gmark_rdf.kg.model import EnrichedKG
 from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.edit import with_agent_state
 from gmark_rdf.scene.model import FloatArray, Scene
 
 RawScene = dict[str, Any]  # scene JSON at the boundary (SCENE_FORMAT.md)
 METHODS: tuple[str, ...] = ("gmark", "ego-only", "late-fusion", "flat")
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class MethodView:
-    """What a method built for one (scene, asker): the object table, and the KG if it has one."""
-
-    table: ObjectTable
-    kg: EnrichedKG | None
 
 
 # --- input preparation ----------------------------------------------------------------------
@@ -180,10 +171,14 @@ def build_method_view(
     asker_id: str,
     asker_xy: tuple[float, float] | None = None,
     asker_plan: FloatArray | None = None,
+    parsed: Scene | None = None,
 ) -> MethodView:
-    """The method's evidence for one question (``method`` in :data:`METHODS`)."""
+    """The method's evidence for one question (``method`` in :data:`METHODS`); ``parsed`` is
+    ``parse_scene(raw)`` when the caller has it (both askers of a frame share it)."""
     if method not in BUILDERS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    prepared = prepare_scene(raw, asker_id=asker_id, drop_others=method == "ego-only")
-    scene = with_question_asker(parse_scene(prepared), asker_id, asker_xy, asker_plan)
+    if method == "ego-only" or parsed is None:
+        prepared = prepare_scene(raw, asker_id=asker_id, drop_others=method == "ego-only")
+        parsed = parse_scene(prepared)
+    scene = with_question_asker(parsed, asker_id, asker_xy, asker_plan)
     return BUILDERS[method](scene, asker_id)

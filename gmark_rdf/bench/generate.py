@@ -44,6 +44,7 @@ from gmark_rdf.bench.frame_state import (
 from gmark_rdf.bench.kit import JsonDict, KitFrame, parse_kit_frame
 from gmark_rdf.bench.records import ASKERS, FutureGroundTruth, QARecord
 from gmark_rdf.qa import text as T
+from gmark_rdf.qa.chain import chain_context as qa_chain_context
 from gmark_rdf.qa.classes import compute_action, compute_speed_steering
 from gmark_rdf.qa.rules import Rules, get_rules
 
@@ -305,30 +306,12 @@ def generate_questions(
 
 
 def chain_context(record: QARecord, parent_texts: Sequence[str]) -> QARecord:
-    """The record with its context rebuilt from parent *predictions* (official temp-QA rule:
-    ``Context: <phrase>`` then every parent text followed by one space). NQ1/NQ2 have no context."""
-    if record.node in (1, 2):
-        return record
-    body = record.question.split(T.CONTEXT_MARKER, 1)[0]
-    if record.node == 6:
-        old = record.question.split(T.CONTEXT_MARKER, 1)[1]
-        phrase = old.split("Notable object context: ", 1)[0] + "Notable object context: "
-    elif record.node == 9:
-        parts = "".join(
-            (T.CONTEXT_PHRASE_NQ9 if "speed" in t else "") + t + " " for t in parent_texts
-        )
-        return replace(record, question=body + T.CONTEXT_MARKER + parts)
-    elif record.node == 8:
-        phrase = T.CONTEXT_PHRASE_NQ8.format(te6=record.future_trajectory_str_in_ego)
-    else:
-        phrase = {
-            3: T.CONTEXT_PHRASE_NQ3,
-            4: T.CONTEXT_PHRASE_NQ4,
-            5: T.CONTEXT_PHRASE_NQ5,
-            7: T.CONTEXT_PHRASE_NQ7,
-        }[record.node]
-    context = T.CONTEXT_MARKER + phrase + "".join(t + " " for t in parent_texts)
-    return replace(record, question=body + context)
+    """The record with its context rebuilt from parent *predictions* (``qa.chain``); NQ8's
+    phrase names the record's TE6."""
+    question = qa_chain_context(
+        record.node, record.question, parent_texts, plan_text=record.future_trajectory_str_in_ego
+    )
+    return replace(record, question=question)
 
 
 # --- ground-truth boxes for the NQ9 collision rate ----------------------------------------------

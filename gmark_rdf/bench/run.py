@@ -3,146 +3,84 @@
     run_benchmark(bench_dir, method, cfg=None) -> MethodRun
     answer_frame(raw_scene, records_by_node, method, cfg) -> {node: output text}
 
-Graph of thoughts at test time: the nine nodes of one (frame, asker) are answered in order, and
-each question's context is rebuilt from *this method's predicted* parent answers
-(``generate.chain_context``; NQ2→3, {1,3}→4, 4→5, 4→6, {5,6}→7, 7→8, 8→9). A head reads only the
-rebuilt question text and the scene — never the reference fields of the record (answer,
-distance_to_waypoint, future_time, suggested_*, dist, angle, qa_sub_type, the future strings,
-…). The NQ8 context phrase states the asker's plan; it is taken from the question's own text,
-not from ``future_trajectory_str_in_ego`` (which equals the NQ9 reference).
+Graph of thoughts at test time (``heads.chain.answer_chain``): the nine nodes of one (frame,
+asker) are answered in order, and each question's context is rebuilt from *this method's
+predicted* parent answers (``qa.chain``; NQ2→3, {1,3}→4, 4→5, 4→6, {5,6}→7, 7→8, 8→9). A head
+reads only the rebuilt question text and the scene — never the reference fields of the record
+(answer, distance_to_waypoint, future_time, suggested_*, dist, angle, qa_sub_type, the future
+strings, …). The NQ8 context phrase states the asker's plan; it is taken from the question's
+own text, not from ``future_trajectory_str_in_ego`` (which equals the NQ9 reference).
 
-Heads per node: Q1–Q4 the label rules on each method's object table (``heads.retrieval``
-``select_rows``, the KG's hypotheses for KG methods), under ``RunConfig.retrieval.semantics``
-(``official`` by default); a reported object at another CAV's shared location takes that
-location (as the benchmark names a CAV by its pose);
-NQ5/NQ7 ``heads.motion``; NQ6 ``heads.notability``; NQ8 ``heads.control``; NQ9
-``heads.trajectory``. The method (``bench.baselines``) only decides what evidence the heads see.
+Heads: the learned ones (``gmark train`` models, ``heads.learned``) or the rules, under
+``official`` answer semantics by default (``bench_config``). The method (``bench.baselines``)
+only decides what evidence the heads see; each method has its own fitted models.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gmark_rdf.bench.baselines import METHODS, MethodView, RawScene, build_method_view
+from gmark_rdf.bench.baselines import METHODS, RawScene, build_method_view
 from gmark_rdf.bench.evaluate import Report, answers_from_outputs, evaluate
-from gmark_rdf.bench.generate import chain_context
 from gmark_rdf.bench.kit import describe_kit_inputs
 from gmark_rdf.bench.records import QARecord, load_questions
 from gmark_rdf.errors import InputError
-from gmark_rdf.heads import control, motion, notability, trajectory
-from gmark_rdf.heads.motion import MotionConfig
-from gmark_rdf.heads.notability import NotabilityConfig
-from gmark_rdf.heads.retrieval import RetrievalConfig, answer_points, select_rows
-from gmark_rdf.heads.trajectory import GapConfig
-from gmark_rdf.qa import text as T
+from gmark_rdf.heads import control
+from gmark_rdf.heads.chain import HeadsConfig, answer_chain
+from gmark_rdf.heads.learned.model_file import default_model_path, load_models
+from gmark_rdf.heads.objects import MethodView
+from gmark_rdf.heads.retrieval import RetrievalConfig
 
-PARENTS: Mapping[int, tuple[int, ...]] = {
-    1: (),
-    2: (),
-    3: (2,),
-    4: (1, 3),
-    5: (4,),
-    6: (4,),
-    7: (5, 6),
-    8: (7,),
-    9: (8,),
-}
 ASKER_AGENT: Mapping[str, str] = {"ego": "ego", "1": "cav1"}
 OFFICIAL = "official"
-_RETRIEVAL_FORMAT: Mapping[str, Callable[[Sequence[Sequence[float]]], str]] = {
-    "q1": T.answer_nq1,
-    "q2": T.answer_nq2,
-    "q3": T.answer_nq3,
-    "q4": T.answer_nq4,
-}
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
-class RunConfig:
-    """Configuration of every head (alternatives live here, not in extra heads)."""
-
-    retrieval: RetrievalConfig = field(default_factory=lambda: RetrievalConfig(semantics=OFFICIAL))
-    motion: MotionConfig = field(default_factory=MotionConfig)
-    gap: GapConfig = field(default_factory=GapConfig)
-
-    @property
-    def notability(self) -> NotabilityConfig:
-        return NotabilityConfig(retrieval=self.retrieval)
+def bench_config(**changes: Any) -> HeadsConfig:
+    """The heads' configuration of benchmark runs: ``official`` answer semantics."""
+    return HeadsConfig(**{"retrieval": RetrievalConfig(semantics=OFFICIAL), **changes})
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MethodRun:
     method: str
+    heads: str  # "learned" or "rules"
     records: tuple[QARecord, ...]  # the questions as asked (contexts from predictions)
     outputs: tuple[str, ...]
     report: Report
     wall_s: float
 
 
-# --- one question ---------------------------------------------------------------------------
-
-
-def _retrieval(node: int, view: MethodView, cfg: RunConfig) -> str:
-    task = f"q{node}"
-    rows = select_rows(view.table, (task,), cfg.retrieval)[task]
-    return _RETRIEVAL_FORMAT[task]([xy for xy, _ in answer_points(view.table, rows, cfg.retrieval)])
-
-
-def answer_node(record: QARecord, view: MethodView, cfg: RunConfig) -> str:
-    """The output text of one (context-rebuilt) question."""
-    node, q, table = record.node, record.question, view.table
-    if node <= 4:
-        return _retrieval(node, view, cfg)
-    if node == 5:
-        return motion.answer_nq5(table, q, cfg.motion)
-    if node == 6:
-        return notability.answer_nq6(table, q, cfg.notability)
-    if node == 7:
-        return motion.answer_nq7(table, q, cfg.motion)
-    if node == 8:
-        return control.answer_nq8(table, q, cfg.gap)
-    return trajectory.answer_nq9(table, cfg.gap, cfg.motion)
-
-
-def _with_question_plan(record: QARecord) -> QARecord:
-    """NQ8's context phrase names the asker's plan: take it from the question text itself."""
-    if record.node != 8:
-        return record
-    return replace(
-        record, future_trajectory_str_in_ego=control.find_plan_text(record.question) or ""
-    )
+# --- one (frame, asker) ----------------------------------------------------------------------
 
 
 def answer_frame(
-    raw: RawScene, records: Mapping[int, QARecord], method: str, cfg: RunConfig
+    raw: RawScene, records: Mapping[int, QARecord], method: str, cfg: HeadsConfig
 ) -> dict[int, tuple[QARecord, str]]:
-    """Answer the nodes of one (frame, asker) in chain order: {node: (question asked, output)}."""
-    preds: dict[int, str] = {}
-    asked: dict[int, tuple[QARecord, str]] = {}
+    """Answer the nodes of one (frame, asker) in chain order: {node: (question asked, output)};
+    each question's evidence is the method's view with the asker location and plan it states."""
+    asker = ASKER_AGENT[next(iter(records.values())).asker_cav_id]
     views: dict[tuple[object, ...], MethodView] = {}
-    for node in sorted(records):
-        rec = records[node]
-        parents = [preds.get(p, "") for p in PARENTS[node]]
-        q = chain_context(_with_question_plan(rec), parents) if PARENTS[node] else rec
-        loc = control.parse_asker_location(q.question)
+
+    def view_for(question: str) -> MethodView:
+        loc = control.parse_asker_location(question)
         # the plan the question itself states (bodies of NQ1/3/4/5/7, NQ8's phrase)
-        plan = control.parse_asker_plan(q.question)
+        plan = control.parse_asker_plan(question)
         key = (loc, None if plan is None else plan.round(2).tobytes())
         if key not in views:
             views[key] = build_method_view(
-                raw, method, asker_id=ASKER_AGENT[rec.asker_cav_id], asker_xy=loc, asker_plan=plan
+                raw, method, asker_id=asker, asker_xy=loc, asker_plan=plan
             )
-        out = answer_node(q, views[key], cfg)
-        preds[node] = out
-        asked[node] = (q, out)
-    return asked
+        return views[key]
+
+    asked = answer_chain({n: r.question for n, r in records.items()}, view_for, cfg)
+    return {n: (replace(records[n], question=q), out) for n, (q, out) in asked.items()}
 
 
 # --- a whole benchmark folder ---------------------------------------------------------------
@@ -159,14 +97,16 @@ def load_manifest(bench_dir: Path) -> dict[str, Any]:
 def run_benchmark(
     bench_dir: str | Path,
     method: str,
-    cfg: RunConfig | None = None,
+    cfg: HeadsConfig | None = None,
     *,
     questions: Sequence[QARecord] | None = None,
 ) -> MethodRun:
     """Answer and score every question of ``bench_dir`` (``questions`` overrides its file)."""
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
-    cfg = cfg or RunConfig()
+    cfg = cfg or bench_config()
+    if cfg.heads == "learned" and cfg.models is None:
+        cfg = replace(cfg, models=load_models(default_model_path(method, cfg.retrieval.semantics)))
     bench = Path(bench_dir)
     manifest = load_manifest(bench)
     qs = list(questions) if questions is not None else load_questions(bench / manifest["questions"])
@@ -191,7 +131,9 @@ def run_benchmark(
     asked = tuple(done[r.key][0] for r in qs)
     outputs = tuple(done[r.key][1] for r in qs)
     report = evaluate(qs, answers_from_outputs(qs, list(outputs)))
-    return MethodRun(method=method, records=asked, outputs=outputs, report=report, wall_s=wall)
+    return MethodRun(
+        method=method, heads=cfg.heads, records=asked, outputs=outputs, report=report, wall_s=wall
+    )
 
 
 # --- results table --------------------------------------------------------------------------
@@ -251,7 +193,10 @@ def compute_table_values(report: Report) -> tuple[float | None, ...]:
 
 
 def run_label(
-    method: str, manifest: Mapping[str, Any], retrieval: RetrievalConfig | None = None
+    method: str,
+    manifest: Mapping[str, Any],
+    retrieval: RetrievalConfig | None = None,
+    heads: str = "rules",
 ) -> str:
     name = {
         "gmark": "gmark-rdf (KG)",
@@ -263,7 +208,7 @@ def run_label(
     vis = f", {rc.semantics} answer semantics"
     return (
         f"{name} — {describe_kit_inputs(manifest)}, {manifest['rules']} rules, "
-        f"seed {manifest['seed']}, deterministic heads{vis}"
+        f"seed {manifest['seed']}, {'learned' if heads == 'learned' else 'rule'} heads{vis}"
     )
 
 
@@ -292,7 +237,8 @@ def results_json(
         "runs": [
             {
                 "method": r.method,
-                "label": run_label(r.method, manifest, retrieval),
+                "label": run_label(r.method, manifest, retrieval, r.heads),
+                "heads": r.heads,
                 "wall_s": round(r.wall_s, 2),
                 "table": dict(
                     zip([c for c, _, _ in COLUMNS], compute_table_values(r.report), strict=True)

@@ -42,7 +42,7 @@ from gmark_rdf.bench.kit import load_kit_frames
 from gmark_rdf.bench.make import make_benchmark
 from gmark_rdf.bench.records import load_answers, load_questions, save_answers, save_questions
 from gmark_rdf.bench.run import (
-    RunConfig,
+    bench_config,
     compute_table_values,
     format_results_markdown,
     load_manifest,
@@ -50,6 +50,7 @@ from gmark_rdf.bench.run import (
     run_benchmark,
     run_label,
 )
+from gmark_rdf.heads.learned.model_file import default_model_path, load_models
 from gmark_rdf.heads.retrieval import SEMANTICS, RetrievalConfig
 from gmark_rdf.perception.detection import PROFILES
 from gmark_rdf.qa.rules import RULE_SETS
@@ -145,8 +146,12 @@ def _run(args: argparse.Namespace) -> int:
     manifest = load_manifest(args.bench)
     runs = []
     retrieval = RetrievalConfig(semantics=args.semantics)
-    cfg = RunConfig(retrieval=retrieval)
     for method in args.method:
+        models = None
+        if args.heads == "learned":
+            folder = args.models or default_model_path(method, args.semantics).parent
+            models = load_models(folder / f"{method}-{args.semantics}.json")
+        cfg = bench_config(retrieval=retrieval, heads=args.heads, models=models)
         run = run_benchmark(args.bench, method, cfg)
         save_answers(run.records, run.outputs, out / f"answers_{method}.jsonl")
         (out / f"report_{method}.json").write_text(
@@ -156,7 +161,10 @@ def _run(args: argparse.Namespace) -> int:
         print(format_report_table(run.report), file=sys.stderr)
         runs.append(run)
     table = format_results_markdown(
-        [(run_label(r.method, manifest, retrieval), compute_table_values(r.report)) for r in runs]
+        [
+            (run_label(r.method, manifest, retrieval, r.heads), compute_table_values(r.report))
+            for r in runs
+        ]
     )
     (out / "results.md").write_text(table, encoding="utf-8")
     (out / "results.json").write_text(
@@ -227,6 +235,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         default="official",
         help="answer semantics of the heads: official (what the benchmark's labels mean, quirks "
         "included) or corrected (what a vehicle should be told); see gmark_rdf/heads/candidates.py",
+    )
+    r.add_argument(
+        "--heads",
+        choices=("learned", "rules"),
+        default="rules",
+        help="learned: the trained models (gmark train); rules: the deterministic rule heads",
+    )
+    r.add_argument(
+        "--models",
+        type=Path,
+        help="folder of <method>-<semantics>.json model files (default: the shipped models)",
     )
     r.set_defaults(handler=_run)
 

@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gmark_rdf.cli.bench",
     "gmark_rdf.cli.serve",
     "gmark_rdf.cli.sim",
+    "gmark_rdf.cli.train",
 )
 
 EXIT_OK = 0

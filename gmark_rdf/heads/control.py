@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -82,7 +84,22 @@ def context_obstacles(question: str) -> tuple[FloatArray, FloatArray]:
     return loc, loc[:, None] + f * (fut - loc)[:, None]
 
 
-def answer_nq8(table: ObjectTable, question: str, cfg: GapConfig | None = None) -> str:
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ControlInputs:
+    """What the NQ8 rule computes before it picks the classes."""
+
+    own_plan: FloatArray  # (6, 2) the plan in the asker's own frame
+    rule: tuple[int, int]  # official classes of the plan
+    held: tuple[int, int]  # official classes of the gap-kept plan (the rule's answer)
+    held_back: bool
+    plan: FloatArray  # (6, 2) ego frame
+    obstacles: FloatArray  # (J, 6, 2) the context's objects at the waypoint times
+
+
+def compute_control_inputs(
+    table: ObjectTable, question: str, cfg: GapConfig | None = None
+) -> ControlInputs | None:
+    """The NQ8 rule's inputs and both classifications; None without a 6-waypoint plan."""
     cfg = cfg or GapConfig()
     loc = parse_asker_location(question)
     start = np.asarray(loc, np.float64) if loc is not None else table.asker.xy
@@ -90,8 +107,32 @@ def answer_nq8(table: ObjectTable, question: str, cfg: GapConfig | None = None) 
     if plan is None:
         plan = table.asker.plan_xy
     if len(plan) < 6:
-        return T.answer_nq8(4, 2)
+        return None
     now, at_wp = context_obstacles(question)
     mine = np.linalg.norm(now - start, axis=1) >= ASKER_BODY_M if len(now) else np.ones(0, bool)
-    adjusted, _ = compute_gap_plan(start, plan[:6], now[mine], at_wp[mine], cfg)
-    return T.answer_nq8(*compute_speed_steering_of_plan(start, adjusted, table.asker.yaw_rad))
+    adjusted, held_back = compute_gap_plan(start, plan[:6], now[mine], at_wp[mine], cfg)
+    yaw = table.asker.yaw_rad
+    return ControlInputs(
+        own_plan=compute_own_frame(plan[:6], start, yaw),
+        rule=compute_speed_steering_of_plan(start, plan[:6], yaw),
+        held=compute_speed_steering_of_plan(start, adjusted, yaw),
+        held_back=held_back,
+        plan=plan[:6],
+        obstacles=at_wp[mine],
+    )
+
+
+#: Picks the classes from what the rule computed (a learned head).
+ControlDecider = Callable[[ControlInputs], tuple[int, int]]
+
+
+def answer_nq8(
+    table: ObjectTable,
+    question: str,
+    cfg: GapConfig | None = None,
+    decide: ControlDecider | None = None,
+) -> str:
+    inputs = compute_control_inputs(table, question, cfg)
+    if inputs is None:
+        return T.answer_nq8(4, 2)
+    return T.answer_nq8(*(inputs.held if decide is None else decide(inputs)))

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -155,25 +156,60 @@ def compute_table_futures(table: ObjectTable, cfg: MotionConfig | None = None) -
     return out
 
 
-def predict_object(
-    table: ObjectTable, location: tuple[float, float], cfg: MotionConfig
-) -> T.MovingObject:
-    """Location, action and 3 s position of the object reported at ``location``."""
-    xy = np.asarray(location, dtype=np.float64)
-    cav = matching_cav(table, xy, cfg.cav_match_m)
-    if cav is not None:
-        fut = compute_plan_future(cav)
-        loc = (float(cav.xy[0]), float(cav.xy[1]))
-        return T.MovingObject(location=loc, action=compute_action(cav.xy, fut), future=_p(fut[-1]))
-    if len(table):
-        d = np.linalg.norm(table.xy - xy, axis=1)
-        k = int(np.argmin(d))
-        if d[k] < cfg.row_match_m:
+#: Predicts (3 s position, action) of table rows: the kinematic rule below, or a learned model
+#: (``heads.learned.motion``) wrapped to this signature.
+RowPredictor = Callable[[ObjectTable, list[int]], list[tuple[tuple[float, float], int]]]
+
+
+def rule_predictor(cfg: MotionConfig) -> RowPredictor:
+    """Constant velocity (or turn rate) from the row's motion cues; the official action
+    classifier on that predicted future."""
+
+    def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
+        out = []
+        for k in rows:
             fut = compute_row_future(table, k, cfg)
-            return T.MovingObject(
-                location=location, action=compute_action(table.xy[k], fut), future=_p(fut[-1])
-            )
-    return T.MovingObject(location=location, action=3, future=location)
+            out.append((_p(fut[-1]), compute_action(table.xy[k], fut)))
+        return out
+
+    return predict
+
+
+def predict_objects(
+    table: ObjectTable,
+    locations: list[tuple[float, float]],
+    cfg: MotionConfig,
+    predictor: RowPredictor | None = None,
+) -> list[T.MovingObject]:
+    """Location, action and 3 s position of the objects reported at ``locations``: another CAV
+    follows its plan; a location matching a row (nearest within ``row_match_m``) is predicted
+    by ``predictor`` (default: the rule); an unmatched one is reported staying in place."""
+    predictor = predictor or rule_predictor(cfg)
+    out: list[T.MovingObject | None] = []
+    pending: list[tuple[int, int]] = []  # (answer index, row)
+    for i, location in enumerate(locations):
+        xy = np.asarray(location, dtype=np.float64)
+        cav = matching_cav(table, xy, cfg.cav_match_m)
+        if cav is not None:
+            fut = compute_plan_future(cav)
+            loc = (float(cav.xy[0]), float(cav.xy[1]))
+            out.append(T.MovingObject(location=loc, action=compute_action(cav.xy, fut),
+                                      future=_p(fut[-1])))
+            continue
+        if len(table):
+            d = np.linalg.norm(table.xy - xy, axis=1)
+            k = int(np.argmin(d))
+            if d[k] < cfg.row_match_m:
+                out.append(None)
+                pending.append((i, k))
+                continue
+        out.append(T.MovingObject(location=location, action=3, future=location))
+    if pending:
+        for (i, _), (future, action) in zip(
+            pending, predictor(table, [k for _, k in pending]), strict=True
+        ):
+            out[i] = T.MovingObject(location=locations[i], action=action, future=future)
+    return [o for o in out if o is not None]
 
 
 def _p(v: FloatArray) -> tuple[float, float]:
@@ -192,12 +228,17 @@ def answer_part(context: str) -> str:
     return context[i:] if i >= 0 else ""
 
 
-def answer_nq5(table: ObjectTable, question: str, cfg: MotionConfig | None = None) -> str:
+def answer_nq5(
+    table: ObjectTable,
+    question: str,
+    cfg: MotionConfig | None = None,
+    predictor: RowPredictor | None = None,
+) -> str:
     """NQ5 answer for the objects the question's context (predicted NQ4) lists."""
     cfg = cfg or MotionConfig()
     ctx = answer_part(context_of(question))
     locs = [o.location for o in T.parse_answer_objects(ctx, with_future=False)]
-    return T.answer_nq5([predict_object(table, loc, cfg) for loc in locs])
+    return T.answer_nq5(predict_objects(table, locs, cfg, predictor))
 
 
 _NQ6_RE = re.compile(
@@ -216,7 +257,12 @@ def parse_nq6_sentence(text: str) -> tuple[tuple[float, float], tuple[float, flo
     return loc, fut, "is a notable object" in text
 
 
-def answer_nq7(table: ObjectTable, question: str, cfg: MotionConfig | None = None) -> str:
+def answer_nq7(
+    table: ObjectTable,
+    question: str,
+    cfg: MotionConfig | None = None,
+    predictor: RowPredictor | None = None,
+) -> str:
     """NQ7: the NQ5 part of the context re-predicted, the other CAV's plan where NQ6 says it is
     notable."""
     cfg = cfg or MotionConfig()
@@ -224,7 +270,7 @@ def answer_nq7(table: ObjectTable, question: str, cfg: MotionConfig | None = Non
     cut = ctx.find("CAV_")
     nq5_part, nq6_part = (ctx[:cut], ctx[cut:]) if cut >= 0 else (ctx, "")
     locs = [o.location for o in T.parse_answer_objects(answer_part(nq5_part), with_future=False)]
-    objects = [predict_object(table, loc, cfg) for loc in locs]
+    objects = predict_objects(table, locs, cfg, predictor)
     cav = parse_nq6_sentence(nq6_part)
     if cav is not None and cav[2]:
         (cx, cy), fut, _ = cav

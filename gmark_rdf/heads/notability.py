@@ -16,6 +16,7 @@ rule adds it whether or not a detection shows it (the learned head weighs that e
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -86,8 +87,18 @@ def compute_is_notable(table: ObjectTable, other: OtherCav, cfg: NotabilityConfi
     return len(with_cav) - 1 in select_rows(with_cav, ("q4",), cfg.retrieval)["q4"]
 
 
-def answer_nq6(table: ObjectTable, question: str, cfg: NotabilityConfig | None = None) -> str:
-    """NQ6 answer (see the module docstring); without a parsable context, the table's other CAV."""
+#: Decides notability from the table, the other CAV and the rule's verdict (a learned head).
+NotableDecider = Callable[[ObjectTable, OtherCav, bool], bool]
+
+
+def answer_nq6(
+    table: ObjectTable,
+    question: str,
+    cfg: NotabilityConfig | None = None,
+    decide: NotableDecider | None = None,
+) -> str:
+    """NQ6 answer (see the module docstring); without a parsable context, the table's other CAV.
+    ``decide`` overrides the rule's verdict (it is given the rule's as evidence)."""
     cfg = cfg or NotabilityConfig()
     other = parse_other_cav(question)
     if other is None:
@@ -106,10 +117,11 @@ def answer_nq6(table: ObjectTable, question: str, cfg: NotabilityConfig | None =
         sensor_range_m=0.0,
     )
     fut = compute_plan_future(cav_state)
+    notable = compute_is_notable(table, other, cfg)
     return T.answer_nq6(
         other_cav=other.name,
         location=(float(other.xy[0]), float(other.xy[1])),
         action=compute_action(other.xy, fut),
         future=(float(fut[-1, 0]), float(fut[-1, 1])),
-        is_notable=compute_is_notable(table, other, cfg),
+        is_notable=notable if decide is None else decide(table, other, notable),
     )

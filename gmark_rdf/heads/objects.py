@@ -73,6 +73,14 @@ class ObjectTable:
         return len(self.xy)
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MethodView:
+    """What a method built for one (scene, asker): the object table, and the KG if it has one."""
+
+    table: ObjectTable
+    kg: EnrichedKG | None
+
+
 def cav_states_from_agents(agents: Sequence[Agent]) -> tuple[CavState, ...]:
     """Each CAV's location, heading, plan and sensor range as the scene states them."""
     return tuple(

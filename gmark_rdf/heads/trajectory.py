@@ -25,11 +25,12 @@ the motion head's predictions (``gmark_rdf.heads.motion``); the NQ8 context is n
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from gmark_rdf.heads.motion import MotionConfig, compute_table_futures
+from gmark_rdf.heads.motion import MotionConfig, RowPredictor, compute_table_futures
 from gmark_rdf.heads.objects import ASKER_BODY_M, ObjectTable
 from gmark_rdf.kg.geometry import compute_polyline_distance
 from gmark_rdf.qa import text as T
@@ -108,20 +109,46 @@ def compute_gap_plan(
 
 
 def compute_table_obstacles(
-    table: ObjectTable, motion: MotionConfig, min_confidence: float
+    table: ObjectTable,
+    motion: MotionConfig,
+    min_confidence: float,
+    predictor: RowPredictor | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Current positions (J, 2) and positions at the six waypoint times (J, 6, 2) of the rows
     that may be obstacles (confident enough, not the asker's own body)."""
     keep = (table.confidence >= min_confidence) & (
         np.linalg.norm(table.xy - table.asker.xy, axis=1) >= ASKER_BODY_M
     )
-    futures = compute_table_futures(table, motion)[keep]
-    return table.xy[keep], futures[:, list(WAYPOINT_STEPS)]
+    if predictor is None:
+        futures = compute_table_futures(table, motion)[keep]
+        return table.xy[keep], futures[:, list(WAYPOINT_STEPS)]
+    rows = np.flatnonzero(keep).tolist()
+    now = table.xy[rows].reshape(-1, 2)
+    end = np.array([f for f, _ in predictor(table, rows)], dtype=np.float64).reshape(-1, 2)
+    frac = (np.arange(1, 7) / 6.0)[None, :, None]
+    return now, now[:, None] + frac * (end - now)[:, None]
 
 
-def answer_nq9(
-    table: ObjectTable, cfg: GapConfig | None = None, motion: MotionConfig | None = None
-) -> str:
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrajectoryInputs:
+    """What the NQ9 rule computes: the plan, its gap-kept version, the predicted obstacles."""
+
+    start: FloatArray  # (2,) the asker's location
+    plan: FloatArray  # (6, 2) waypoints 0.5 s apart, ego frame
+    held: FloatArray  # (6, 2) the gap-kept plan (the rule's answer)
+    held_back: bool
+    obstacles: FloatArray  # (J, 6, 2) predicted positions at the waypoint times
+
+
+def compute_trajectory_inputs(
+    table: ObjectTable,
+    cfg: GapConfig | None = None,
+    motion: MotionConfig | None = None,
+    predictor: RowPredictor | None = None,
+) -> TrajectoryInputs:
+    """The NQ9 rule's plan (the asker's shared plan, six waypoints, the last held) and its
+    gap-kept version; ``predictor`` predicts the obstacles' 3 s positions (default: the
+    kinematic rule), positions at the waypoint times linear from the current one."""
     cfg = cfg or GapConfig()
     motion = motion or MotionConfig()
     plan = table.asker.plan_xy
@@ -129,6 +156,25 @@ def answer_nq9(
         plan = np.repeat(table.asker.xy[None], 6, axis=0)
     if len(plan) < 6:
         plan = np.vstack([plan, np.repeat(plan[-1:], 6 - len(plan), axis=0)])
-    now, at_wp = compute_table_obstacles(table, motion, cfg.min_confidence)
-    adjusted, _ = compute_gap_plan(table.asker.xy, plan[:6], now, at_wp, cfg)
-    return T.answer_nq9(adjusted.tolist())
+    now, at_wp = compute_table_obstacles(table, motion, cfg.min_confidence, predictor)
+    held, held_back = compute_gap_plan(table.asker.xy, plan[:6], now, at_wp, cfg)
+    return TrajectoryInputs(
+        start=table.asker.xy, plan=plan[:6], held=held, held_back=held_back, obstacles=at_wp
+    )
+
+
+#: Whether to hold the plan back when the rule would (a learned head).
+HoldDecider = Callable[[TrajectoryInputs], bool]
+
+
+def answer_nq9(
+    table: ObjectTable,
+    cfg: GapConfig | None = None,
+    motion: MotionConfig | None = None,
+    decide: HoldDecider | None = None,
+    predictor: RowPredictor | None = None,
+) -> str:
+    """The gap-kept plan; ``decide`` may keep the plan itself where the rule holds it back."""
+    inputs = compute_trajectory_inputs(table, cfg, motion, predictor)
+    keep_plan = inputs.held_back and decide is not None and not decide(inputs)
+    return T.answer_nq9(np.asarray(inputs.plan if keep_plan else inputs.held).tolist())

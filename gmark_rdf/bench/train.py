@@ -1,0 +1,299 @@
+"""Training the learned heads: fit on one split, choose thresholds on another, write model files.
+
+    train_heads(train_groups, val_groups, method=..., semantics=..., seed=...) -> HeadModels
+    choose_thresholds / choose_override_threshold / choose_hold_threshold
+
+Thresholds are chosen on a validation split (scenes never used to fit) by the official metrics:
+Q1–Q3 the mean over τ ∈ {0.5, 1, 2, 4} m of the split's micro F1; Q4 that and its existence F1
+(see ``choose_thresholds``); Q8 accuracy; Q9 the collision rate, then L2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gmark_rdf.bench.constants import DISTANCE_THRESHOLDS_M
+from gmark_rdf.bench.metrics import (
+    compute_any_match_counts,
+    compute_existence,
+    compute_greedy_matches,
+    compute_prf,
+)
+from gmark_rdf.bench.train_data import (
+    Group,
+    RetrievalData,
+    TrajectoryData,
+    build_control_data,
+    build_motion_data,
+    build_notability_data,
+    build_retrieval_data,
+    build_trajectory_data,
+    iter_groups,
+)
+from gmark_rdf.errors import InputError
+from gmark_rdf.heads.learned.control import FEATURES as CONTROL_FEATURES
+from gmark_rdf.heads.learned.control import NEVER as CONTROL_NEVER
+from gmark_rdf.heads.learned.control import (
+    compute_picks,
+    fit_control,
+    override,
+)
+from gmark_rdf.heads.learned.forest import TreeEnsemble
+from gmark_rdf.heads.learned.model_file import HeadModels, save_models
+from gmark_rdf.heads.learned.motion import (
+    fit_motion,
+    learned_motion_predictor,
+)
+from gmark_rdf.heads.learned.notability import fit_notability
+from gmark_rdf.heads.learned.retrieval import (
+    TASKS,
+    RetrievalModel,
+    fit_retrieval,
+)
+from gmark_rdf.heads.learned.trajectory import FEATURES as TRAJECTORY_FEATURES
+from gmark_rdf.heads.learned.trajectory import (
+    NEVER,
+    TrajectoryModel,
+    collision_probability,
+    fit_trajectory,
+)
+from gmark_rdf.heads.objects import MethodView
+
+Item = tuple[str, np.ndarray, int, list[tuple[float, float]]]
+
+
+def choose_thresholds(
+    p: np.ndarray, data: RetrievalData, grid: Sequence[float] = tuple(np.linspace(0.05, 0.95, 19))
+) -> dict[str, float]:
+    """Per task, the threshold on the acceptance probability that maximises the split's score
+    (ties: the lower threshold): the mean F1 over the official distance thresholds (Q1–Q3:
+    greedy one-to-one, d < τ); for Q4, whose official localisation F1 only counts samples where
+    both sides assert an object, the mean of that and the existence F1 — localisation alone
+    would reward answering "There is no notable object" whenever unsure."""
+    out = {}
+    for task in TASKS:
+        items = [it for it in data.items if it[0] == task]
+        score = _q4_score if task == "q4" else _grounding_score
+        best = max(grid, key=lambda thr: (round(score(_picked(p, items, thr)), 12), -thr))
+        out[task] = float(best)
+    return out
+
+
+def _picked(p: np.ndarray, items: list[Item], thr: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(predicted points, reference points) per item: the 3 most probable candidates >= thr."""
+    out = []
+    for _, points, start, ref in items:
+        pk = p[start : start + len(points)]
+        order = [i for i in np.argsort(-pk, kind="stable") if pk[i] >= thr][:3]
+        out.append((points[order], np.asarray(ref, dtype=np.float64).reshape(-1, 2)))
+    return out
+
+
+def _grounding_score(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    n_pred = sum(len(pr) for pr, _ in pairs)
+    n_gt = sum(len(g) for _, g in pairs)
+    hits = dict.fromkeys(DISTANCE_THRESHOLDS_M, 0)
+    for pred, gt in pairs:
+        for _, _, d in compute_greedy_matches(pred, gt):
+            for tau in DISTANCE_THRESHOLDS_M:
+                hits[tau] += int(d < tau)
+    return float(
+        np.mean([compute_prf(hits[t], n_pred, hits[t], n_gt).f1 for t in DISTANCE_THRESHOLDS_M])
+    )
+
+
+def _q4_score(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    exist = compute_existence(
+        np.array([len(g) > 0 for _, g in pairs]), np.array([len(pr) > 0 for pr, _ in pairs])
+    )
+    both = [(pr, g) for pr, g in pairs if len(pr) and len(g)]
+    f1 = []
+    for tau in DISTANCE_THRESHOLDS_M:
+        counts = [compute_any_match_counts(pr, g, tau) for pr, g in both]
+        ok_p, ok_g = sum(c[0] for c in counts), sum(c[1] for c in counts)
+        n_p, n_g = sum(len(pr) for pr, _ in both), sum(len(g) for _, g in both)
+        f1.append(compute_prf(ok_p, n_p, ok_g, n_g).f1 if both else 0.0)
+    return (float(np.mean(f1)) + exist.f1) / 2
+
+
+def choose_override_threshold(
+    ens: TreeEnsemble, x: np.ndarray, rule: np.ndarray, truth: np.ndarray
+) -> float:
+    """The confidence above which a control classifier overrides the rule, maximising the
+    split's accuracy (ties: the higher threshold, closer to the rule)."""
+    pick, conf = compute_picks(ens, x)
+    grid = (*np.linspace(0.5, 0.95, 10), CONTROL_NEVER)
+    return float(
+        max(
+            grid,
+            key=lambda t: (round(float(np.mean(override(rule, pick, conf, t) == truth)), 12), t),
+        )
+    )
+
+
+def choose_hold_threshold(p: np.ndarray, data: TrajectoryData) -> float:
+    """The threshold on P(collision) minimising the split's collision rate, then its L2 (a
+    held-back plan costs L2 against the reference, the plan itself none)."""
+    grid = (*np.linspace(0.05, 0.95, 19), NEVER)
+    held = data.x[:, TRAJECTORY_FEATURES.index("held_back")] > 0
+
+    def cost(thr: float) -> tuple[float, float, float]:
+        hold = held & (p >= thr)
+        cr = float(np.mean(np.where(hold, data.held_collides, data.plan_collides))) if len(p) else 0
+        l2 = float(np.mean(np.where(hold, data.held_l2_m, 0.0))) if len(p) else 0.0
+        return (round(cr, 12), round(l2, 12), -thr)
+
+    return float(min(grid, key=cost))
+
+
+def train_heads(
+    train: Sequence[Group],
+    val: Sequence[Group],
+    *,
+    method: str,
+    semantics: str,
+    seed: int,
+    training: Mapping[str, Any] | None = None,
+) -> HeadModels:
+    """Fit every learned head of ``method`` on ``train``; thresholds on ``val``."""
+    x, y = build_retrieval_data(train, method, semantics).stacked()
+    accept = fit_retrieval(x, y, seed)
+    val_data = build_retrieval_data(val, method, semantics)
+    xv, _ = val_data.stacked()
+    thresholds = choose_thresholds(accept.predict_proba(xv)[:, 1], val_data)
+    mx, along, across, action = build_motion_data(train, method).stacked()
+    motion_model = fit_motion(mx, along, across, action, seed)
+    nx, ny = build_notability_data(train, method, semantics)
+    cx, speed, steering = build_control_data(train, method)
+    ctl = fit_control(cx, speed, steering, seed)
+    vx, vspeed, vsteer = build_control_data(val, method)
+    ctl = replace(
+        ctl,
+        speed_threshold=choose_override_threshold(
+            ctl.speed, vx, vx[:, CONTROL_FEATURES.index("held_speed")], vspeed
+        ),
+        steering_threshold=choose_override_threshold(
+            ctl.steering, vx, vx[:, CONTROL_FEATURES.index("held_steering")], vsteer
+        ),
+    )
+
+    def predictor_of(view: MethodView) -> Any:
+        return learned_motion_predictor(motion_model, view.kg)
+
+    tdata = build_trajectory_data(train, method, predictor_of)
+    collision = fit_trajectory(tdata.x, tdata.plan_collides, seed)
+    tval = build_trajectory_data(val, method, predictor_of)
+    traj = TrajectoryModel(collision=collision)
+    hold = choose_hold_threshold(collision_probability(traj, tval.x), tval)
+    return HeadModels(
+        method=method,
+        semantics=semantics,
+        retrieval=RetrievalModel(ensemble=accept, thresholds=thresholds),
+        motion=motion_model,
+        notability=fit_notability(nx, ny, seed),
+        control=ctl,
+        trajectory=TrajectoryModel(collision=collision, threshold=hold),
+        training=dict(training or {}),
+    )
+
+
+# --- the default recipe: simulated data from a seed, every method, both semantics -------------
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrainingRecipe:
+    """How the shipped models are made, from seeds only (``gmark train`` with no ``--bench``).
+
+    A simulated kit (``gmark sim``) of ``sim_scenes`` × ``sim_frames`` frames; its train split
+    through ``gmark bench make`` (``profile`` detections, ``history`` frames); scenes with
+    ``scenario_index % val_every == val_every - 1`` choose the thresholds, the others fit. The
+    kit's val split is never used: it is the simulated evaluation set.
+    """
+
+    sim_scenes: int = 24
+    sim_frames: int = 150
+    sim_seed: int = 1
+    profile: str = "realistic"
+    bench_seed: int = 0
+    history: int = 5
+    val_every: int = 5
+    frame_stride: int = 2  # every other frame: 0.1 s apart, consecutive frames nearly repeat
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f: getattr(self, f) for f in self.__dataclass_fields__}
+
+
+def split_groups(
+    groups: Sequence[Group], val_every: int, frame_stride: int = 1
+) -> tuple[list[Group], list[Group]]:
+    """(fit, threshold) groups, split by scene, every ``frame_stride``-th frame."""
+    groups = [g for g in groups if g.key[1] % frame_stride == 0]
+    val = [g for g in groups if g.key[0] % val_every == val_every - 1]
+    fit = [g for g in groups if g.key[0] % val_every != val_every - 1]
+    if not fit or not val:
+        raise InputError(
+            f"need scenes in both splits (scenario_index % {val_every}); the bench has "
+            f"{len({g.key[0] for g in groups})} scene(s): make more or lower val_every"
+        )
+    return fit, val
+
+
+def prepare_recipe_bench(recipe: TrainingRecipe, work_dir: Path) -> Path:
+    """Simulate the recipe's kit and make its train split's bench folder; returns the folder."""
+    from gmark_rdf.bench.make import make_benchmark
+    from gmark_rdf.sim.kit import generate_kit
+
+    kit = work_dir / "kit"
+    generate_kit(
+        out_dir=kit, n_scenes=recipe.sim_scenes, n_frames=recipe.sim_frames, seed=recipe.sim_seed
+    )
+    bench = work_dir / "bench"
+    make_benchmark(
+        kit / "train.jsonl.gz",
+        bench,
+        profile=recipe.profile,
+        rules="official",
+        seed=recipe.bench_seed,
+        history=recipe.history,
+    )
+    return bench
+
+
+def train_methods(
+    bench_dirs: Sequence[Path],
+    *,
+    methods: Sequence[str],
+    semantics: Sequence[str],
+    seed: int,
+    val_every: int,
+    frame_stride: int,
+    out_dir: Path,
+    training: Mapping[str, Any],
+    progress: Any = None,
+) -> list[Path]:
+    """Train and write ``<method>-<semantics>.json`` for every pair; returns the files."""
+    groups = [g for b in bench_dirs for g in iter_groups(b)]
+    fit, val = split_groups(groups, val_every, frame_stride)
+    written = []
+    for method in methods:
+        for sem in semantics:
+            models = train_heads(
+                fit,
+                val,
+                method=method,
+                semantics=sem,
+                seed=seed,
+                training={**training, "fit_groups": len(fit), "threshold_groups": len(val)},
+            )
+            written.append(save_models(models, out_dir / f"{method}-{sem}.json"))
+            if progress is not None:
+                progress(written[-1])
+        for g in groups:  # a method's views are not reused by the next one
+            g.views.clear()
+    return written

@@ -1,0 +1,154 @@
+"""Answering a (frame, asker)'s nine questions in graph-of-thoughts order with the heads.
+
+    HeadsConfig                     every head's configuration, rule or learned
+    answer_node(node, question, view, cfg, cache) -> answer text
+    answer_chain(questions, view_for, cfg) -> {node: (question asked, answer)}
+
+Each question's context is rebuilt from *this chain's predicted* parent answers
+(``qa.chain``); a head reads only the question text and the evidence a method built for it (a
+``MethodView``: the object table, and the KG if the method has one) — never reference answers.
+``gmark bench run`` and the service's Q5–Q9 answers both run this chain.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+from gmark_rdf.heads import control, motion, notability, trajectory
+from gmark_rdf.heads.learned.control import compute_control_row, predict_control
+from gmark_rdf.heads.learned.model_file import HeadModels
+from gmark_rdf.heads.learned.motion import learned_motion_predictor
+from gmark_rdf.heads.learned.notability import compute_notability_row, predict_notable
+from gmark_rdf.heads.learned.retrieval import TaskRows, compute_task_rows, select_learned
+from gmark_rdf.heads.learned.trajectory import compute_trajectory_row, predict_hold
+from gmark_rdf.heads.motion import MotionConfig
+from gmark_rdf.heads.notability import NotabilityConfig
+from gmark_rdf.heads.objects import MethodView, ObjectTable
+from gmark_rdf.heads.retrieval import RetrievalConfig, answer_points, select_rows
+from gmark_rdf.heads.trajectory import GapConfig
+from gmark_rdf.qa import text as T
+from gmark_rdf.qa.chain import PARENTS, chain_context
+
+HEAD_KINDS = ("learned", "rules")
+_RETRIEVAL_FORMAT: Mapping[str, Callable[[Sequence[Sequence[float]]], str]] = {
+    "q1": T.answer_nq1,
+    "q2": T.answer_nq2,
+    "q3": T.answer_nq3,
+    "q4": T.answer_nq4,
+}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class HeadsConfig:
+    """Configuration of every head (alternatives live here, not in extra heads): the rule heads,
+    or the learned ones of ``models`` (a head the file lacks answers by its rule)."""
+
+    retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    gap: GapConfig = field(default_factory=GapConfig)
+    heads: str = "rules"  # "learned": the models of ``models`` where they exist, else the rules
+    models: HeadModels | None = None
+
+    def __post_init__(self) -> None:
+        if self.heads not in HEAD_KINDS:
+            raise ValueError(f"heads must be one of {HEAD_KINDS}, got {self.heads!r}")
+
+    @property
+    def notability(self) -> NotabilityConfig:
+        return NotabilityConfig(retrieval=self.retrieval)
+
+
+def _learned(cfg: HeadsConfig) -> HeadModels | None:
+    return cfg.models if cfg.heads == "learned" else None
+
+
+def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> str:
+    task = f"q{node}"
+    models = _learned(cfg)
+    if models is not None and models.retrieval is not None:
+        if "rows" not in cache:
+            cache["rows"] = compute_task_rows(view.table, view.kg, cfg.retrieval.rules)
+        task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
+        rows = select_learned(models.retrieval, view.table, {task: task_rows[task]})[task]
+    else:
+        rows = select_rows(view.table, (task,), cfg.retrieval)[task]
+    return _RETRIEVAL_FORMAT[task]([xy for xy, _ in answer_points(view.table, rows, cfg.retrieval)])
+
+
+def _motion_predictor(view: MethodView, cfg: HeadsConfig) -> motion.RowPredictor | None:
+    models = _learned(cfg)
+    if models is None or models.motion is None:
+        return None
+    return learned_motion_predictor(models.motion, view.kg)
+
+
+def answer_node(
+    node: int,
+    question: str,
+    view: MethodView,
+    cfg: HeadsConfig,
+    cache: dict[str, object] | None = None,
+) -> str:
+    """The answer text of one question (its context already from the predicted parents);
+    ``cache`` is per view (the Q1–Q4 candidates are computed once)."""
+    q, table = question, view.table
+    cache = {} if cache is None else cache
+    if node <= 4:
+        return _retrieval(node, view, cfg, cache)
+    if node == 5:
+        return motion.answer_nq5(table, q, cfg.motion, _motion_predictor(view, cfg))
+    models = _learned(cfg)
+    if node == 6:
+        decide = None
+        if models is not None and models.notability is not None:
+            nm = models.notability
+
+            def decide(t: ObjectTable, other: notability.OtherCav, rule: bool) -> bool:
+                return predict_notable(nm, compute_notability_row(t, other.xy, rule))
+
+        return notability.answer_nq6(table, q, cfg.notability, decide)
+    if node == 7:
+        return motion.answer_nq7(table, q, cfg.motion, _motion_predictor(view, cfg))
+    if node == 8:
+        pick = None
+        if models is not None and models.control is not None:
+            cm, ego = models.control, table.asker.role == "ego"
+
+            def pick(inputs: control.ControlInputs) -> tuple[int, int]:
+                return predict_control(cm, compute_control_row(inputs, ego), inputs.held)
+
+        return control.answer_nq8(table, q, cfg.gap, pick)
+    hold = None
+    if models is not None and models.trajectory is not None:
+        tm, ego = models.trajectory, table.asker.role == "ego"
+
+        def hold(inputs: trajectory.TrajectoryInputs) -> bool:
+            return predict_hold(tm, compute_trajectory_row(inputs, ego))
+
+    return trajectory.answer_nq9(table, cfg.gap, cfg.motion, hold, _motion_predictor(view, cfg))
+
+
+def answer_chain(
+    questions: Mapping[int, str],
+    view_for: Callable[[str], MethodView],
+    cfg: HeadsConfig,
+) -> dict[int, tuple[str, str]]:
+    """Answer ``questions`` ({node: question text}; contexts are rebuilt here) in chain order.
+
+    ``view_for(question)`` gives the evidence for a question (a method keys it on the asker
+    location and plan the question states); views are reused for equal questions' keys by the
+    caller. NQ8's context phrase names the asker's plan, taken from the question's own text."""
+    preds: dict[int, str] = {}
+    asked: dict[int, tuple[str, str]] = {}
+    caches: dict[int, dict[str, object]] = {}
+    for node in sorted(questions):
+        parents = [preds.get(p, "") for p in PARENTS[node]]
+        q = questions[node]
+        if PARENTS[node]:
+            q = chain_context(node, q, parents, plan_text=control.find_plan_text(q) or "")
+        view = view_for(q)
+        out = answer_node(node, q, view, cfg, caches.setdefault(id(view), {}))
+        preds[node] = out
+        asked[node] = (q, out)
+    return asked

@@ -1,0 +1,84 @@
+"""Feature rows of the learned heads: ψ(h) of the KG (``gmark_rdf.kg.features``) for KG methods,
+the same named columns from an object table for methods without a KG (0 where the table has no
+such evidence: constant over all of that method's data, so its own fitted trees never split on
+it), plus what the question tells (the asker, its plan) and the rule's own reading of the row.
+
+Every column is computed from the scene a method built and from the question text: never from
+a record's reference fields (answer, distances, future strings, suggested classes) nor from
+future frames (the scene's history is strictly older; ``tests/heads/test_learned_features.py``
+holds both).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gmark_rdf.heads.candidates import compute_future_samples
+from gmark_rdf.heads.objects import ObjectTable
+from gmark_rdf.kg.features import COLUMNS as PSI
+from gmark_rdf.kg.features import compute_features
+from gmark_rdf.kg.model import EnrichedKG
+from gmark_rdf.kg.temporal import compute_chain_motion
+from gmark_rdf.scene.model import FloatArray
+
+_NO_PATH_M = 1e3
+
+
+def compute_psi(table: ObjectTable, kg: EnrichedKG | None) -> FloatArray:
+    """(N, len(PSI)) ψ of the table's rows: the KG's feature bank for the table's asker, else the
+    columns an object table supports (the rest 0)."""
+    if kg is not None:
+        return compute_features(kg, table.asker.agent_id).values
+    n = len(table)
+    out = np.zeros((n, len(PSI)))
+    if n == 0:
+        return out
+    col = {c: i for i, c in enumerate(PSI)}
+    vel = table.velocity_mps
+    has_vel = np.isfinite(vel[:, 0])
+    v0 = np.where(has_vel[:, None], vel, 0.0)
+    rel = table.xy - table.asker.xy
+    c, s = np.cos(table.asker.yaw_rad), np.sin(table.asker.yaw_rad)
+    path = compute_path_distance(table)
+    values = {
+        "x_m": table.xy[:, 0],
+        "y_m": table.xy[:, 1],
+        "range_from_ego_m": np.hypot(table.xy[:, 0], table.xy[:, 1]),
+        "length_m": table.size_m[:, 0],
+        "width_m": table.size_m[:, 1],
+        "cos_yaw": np.cos(table.yaw_rad),
+        "sin_yaw": np.sin(table.yaw_rad),
+        "vx_mps": v0[:, 0],
+        "vy_mps": v0[:, 1],
+        "speed_mps": np.hypot(v0[:, 0], v0[:, 1]),
+        "has_velocity": has_vel.astype(float),
+        "history_len": np.array([len(h) for h in table.history], dtype=float),
+        "confidence": table.confidence,
+        "asker_visible": table.visible.astype(float),
+        "asker_distance_m": np.hypot(rel[:, 0], rel[:, 1]),
+        "asker_longitudinal_m": rel[:, 0] * c + rel[:, 1] * s,
+        "asker_lateral_m": -rel[:, 0] * s + rel[:, 1] * c,
+        "path_distance_m": np.where(np.isfinite(path), path, _NO_PATH_M),
+    }
+    for name, v in values.items():
+        out[:, col[name]] = v
+    for k, track in enumerate(table.history):  # a row's own tracker history, as a chain
+        m = compute_chain_motion(track, (table.t_s, *table.xy[k])) if len(track) else None
+        heading = table.yaw_rad[k] if m is None or m.heading_rad is None else m.heading_rad
+        v = np.zeros(2) if m is None else np.nan_to_num(m.velocity_mps)
+        out[k, col["track_age_s"]] = 0.0 if m is None else m.age_s
+        out[k, col["track_vx_mps"]], out[k, col["track_vy_mps"]] = v
+        out[k, col["track_speed_mps"]] = float(np.hypot(*v))
+        out[k, col["cos_heading"]], out[k, col["sin_heading"]] = np.cos(heading), np.sin(heading)
+        out[k, col["turn_rate_rad_s"]] = 0.0 if m is None else m.turn_rate_rad_s
+    return out
+
+
+def compute_path_distance(table: ObjectTable) -> FloatArray:
+    """(N,) each row's closest distance to the asker's planned positions at 0.1 … 3.0 s."""
+    if len(table) == 0:
+        return np.empty(0)
+    te = compute_future_samples(table.asker)
+    d = np.linalg.norm(table.xy[:, None, :] - te[None, :, :], axis=2)
+    out: FloatArray = d.min(axis=1)
+    return out

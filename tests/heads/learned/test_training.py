@@ -1,0 +1,142 @@
+"""``gmark train`` on a tiny simulated bench: model files, their checks, determinism, no leaks."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gmark_rdf.bench.run import bench_config, run_benchmark
+from gmark_rdf.bench.train_data import (
+    build_control_data,
+    build_notability_data,
+    build_retrieval_data,
+    build_trajectory_data,
+    iter_groups,
+)
+from gmark_rdf.cli.main import main
+from gmark_rdf.errors import ConfigError
+from gmark_rdf.heads.learned import model_file
+from gmark_rdf.heads.learned.model_file import load_models
+from gmark_rdf.heads.learned.motion import compute_motion_rows
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("train")
+    kit = root / "kit"
+    args = ["sim", "--scenes", "4", "--frames", "50", "--seed", "3", "--out", str(kit)]
+    assert main([*args, "--val-fraction", "0"]) == 0
+    out = root / "bench"
+    assert main(["bench", "make", "--kit", str(kit / "train.jsonl.gz"), "--profile", "realistic",
+                 "--seed", "0", "--history", "3", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def trained(bench: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("models")
+    assert main(["train", "--bench", str(bench), "--method", "gmark", "late-fusion",
+                 "--semantics", "official", "--val-every", "2", "--out", str(out)]) == 0
+    return out
+
+
+def test_train_writes_one_json_file_per_method_with_every_head(trained: Path) -> None:
+    files = sorted(p.name for p in trained.iterdir())
+    assert files == ["gmark-official.json", "late-fusion-official.json"]
+    d = json.loads((trained / "gmark-official.json").read_text())
+    assert d["format"] == model_file.FORMAT and d["method"] == "gmark"
+    assert set(d["heads"]) == {"retrieval", "motion", "notability", "control", "trajectory"}
+    assert d["code_hash"] == model_file.code_hash()
+    assert {"numpy", "scikit-learn", "python"} <= set(d["versions"])
+    assert d["training"]["seed"] == 0 and d["training"]["fit_groups"] > 0
+    for head, names in model_file.FEATURE_NAMES.items():
+        assert d["heads"][head]["features"] == list(names)
+
+
+def test_training_again_writes_the_same_bytes(bench: Path, trained: Path, tmp_path: Path) -> None:
+    assert main(["train", "--bench", str(bench), "--method", "gmark", "--semantics", "official",
+                 "--val-every", "2", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "gmark-official.json").read_bytes() == (
+        trained / "gmark-official.json"
+    ).read_bytes()
+
+
+def test_a_model_file_for_other_code_is_a_clear_error(trained: Path, tmp_path: Path) -> None:
+    d = json.loads((trained / "gmark-official.json").read_text())
+    for change, match in (
+        ({"code_hash": "0" * 64}, "other feature or query code"),
+        ({"format": "pickle"}, "not a gmark model file"),
+    ):
+        p = tmp_path / "m.json"
+        p.write_text(json.dumps({**d, **change}))
+        with pytest.raises(ConfigError, match=match):
+            load_models(p)
+    d["heads"]["motion"]["features"] = ["x_m"]
+    (tmp_path / "m.json").write_text(json.dumps(d))
+    with pytest.raises(ConfigError, match="motion head's feature names"):
+        load_models(tmp_path / "m.json")
+    (tmp_path / "m.json").write_text("{not json")
+    with pytest.raises(ConfigError, match="not JSON"):
+        load_models(tmp_path / "m.json")
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_models(tmp_path / "missing.json")
+
+
+def test_bench_run_with_the_learned_heads(bench: Path, trained: Path) -> None:
+    for method in ("gmark", "late-fusion"):
+        models = load_models(trained / f"{method}-official.json")
+        run = run_benchmark(bench, method, bench_config(heads="learned", models=models))
+        rules = run_benchmark(bench, method, bench_config(heads="rules"))
+        assert run.heads == "learned" and len(run.outputs) == len(rules.outputs)
+        assert run.report.to_dict()["nq4"]["n_samples"] > 0
+    code = main(["bench", "run", "--bench", str(bench), "--method", "gmark", "--models",
+                 str(trained), "--out", str(bench / "run")])
+    assert code == 0
+    label = json.loads((bench / "run" / "results.json").read_text())["runs"][0]["label"]
+    assert "learned heads" in label
+
+
+def test_no_feature_reads_an_answer_field(bench: Path) -> None:
+    """Every feature matrix is the same when every reference field of every record is replaced
+    (answers, distances, future strings, suggested classes): those are labels, never inputs."""
+    groups = list(iter_groups(bench))[:40]
+
+    def features(gs: list) -> list[np.ndarray]:
+        return [
+            build_retrieval_data(gs, "gmark", "official").stacked()[0],
+            *(  # every row of the table: which rows train depends on labels, not the features
+                compute_motion_rows(v.table, v.kg, list(range(len(v.table))))[0]
+                for v in (g.view("gmark", 5) for g in gs)
+            ),
+            build_notability_data(gs, "gmark", "official")[0],
+            build_control_data(gs, "gmark")[0],
+            build_trajectory_data(gs, "gmark").x,
+        ]
+
+    def scrubbed(r):  # type: ignore[no-untyped-def]
+        fake = (
+            "There is a car at (1.0,2.0) moving forward. "
+            "The predicted future trajectory is [(3.0,4.0)]. "
+        )
+        return replace(
+            r,
+            answer=fake,
+            distance_to_waypoint=None,
+            future_time=None,
+            future_trajectory_str_in_ego="[(0.0,0.0)]",
+            future_trajectory_str_in_self="[(0.0,0.0)]",
+            suggested_speed_idx=0 if r.suggested_speed_idx is not None else None,
+            suggested_steering_idx=0 if r.suggested_steering_idx is not None else None,
+            dist=0.0,
+            angle=0.0,
+        )
+
+    fresh = [replace(g, records={n: scrubbed(r) for n, r in g.records.items()}, views={})
+             for g in groups]
+    for a, b in zip(features(groups), features(fresh), strict=True):
+        if len(a) and len(b):
+            assert np.array_equal(a, b, equal_nan=True)
