@@ -8,59 +8,56 @@ on-disk RocksDB store costs ~8 ms of CPU per 600-triple scene on this kind of ma
 
 Durability: a write is in the journal file (the OS page cache) when the call returns, so it
 survives a killed process; :meth:`flush` fsyncs the journal (survives power loss; the service
-acknowledges after a group-committed flush by default). Each record has a header (length, kind,
-payload CRC) with its own CRC: a record torn by a crash (only ever the last one, the file is
-append-only) is cut off on the next open; damage anywhere else, a corrupt length included,
-stops the open with an error instead of silently dropping the records after it.
+acknowledges after a group-committed flush by default). A record torn by a crash (only ever the
+last one) is cut off on the next open; damage anywhere else stops the open with an error
+(the file format: :mod:`gmark_rdf.rdf.journal_format`).
+
+:class:`JournalWriter` appends scene puts without loading the dataset (batch builds).
 
 Compaction: when superseded records (replaced or deleted scenes) hold ≥ 64 MiB and half the
 file, the journal is rewritten as one record of the current dataset (temporary file, fsync,
 atomic rename), on open or right after the write that crossed the line; writes wait for it.
 
 Limits (stated in the README): the dataset must fit in memory (~0.3 KB per quad, measured);
-one process per folder (an exclusive lock on the journal).
+one writing process per folder (an exclusive lock on the journal).
 """
 
 from __future__ import annotations
 
 import fcntl
+import mmap
 import os
-import struct
 import threading
-import zlib
 from pathlib import Path
 from typing import Final
 
 import pyoxigraph as ox
 
-from gmark_rdf.errors import (
-    ConfigError,
-    GmarkError,
-    NotFoundError,
-    QueryError,
-    StoreUnavailableError,
-)
+from gmark_rdf.errors import ConfigError, NotFoundError, QueryError, StoreUnavailableError
 from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.journal_format import (
+    DATASET,
+    DELETE,
+    JOURNAL_NAME,
+    MAGIC,
+    PUT,
+    PUT_TRIG,
+    UPDATE,
+    JournalError,
+    frame,
+    intact_records,
+    lock,
+    put_record,
+    start,
+    write_record,
+)
 from gmark_rdf.rdf.materialize import SceneText
 from gmark_rdf.rdf.store import PREFIXES, OxigraphStore, checked_graph
 
-JOURNAL_NAME: Final = "journal.gmj"
-_MAGIC: Final = b"GMARK-JOURNAL-1\n"
-# record header: payload length, crc32 of the payload, kind, crc32 of the three fields before
-_FIELDS: Final = struct.Struct("<QIc")
-_HEAD_SIZE: Final = _FIELDS.size + 4
-# a put is a graph IRI line then its N-Triples (journals before 2026-12-15 hold TriG puts, "P")
-_PUT, _PUT_TRIG, _DELETE, _UPDATE, _DATASET = b"T", b"P", b"D", b"U", b"Q"
+__all__ = ["JOURNAL_NAME", "JournalError", "JournalWriter", "JournaledStore",
+           "open_scene_writer", "open_store_folder"]
+
 _COMPACT_MIN_BYTES: Final = 64 << 20  # and superseded records at least half the file
-
-
-class JournalError(GmarkError):
-    """The journal cannot be read back (damaged before its last record)."""
-
-
-def _frame(kind: bytes, payload: bytes) -> bytes:
-    fields = _FIELDS.pack(len(payload), zlib.crc32(payload), kind)
-    return fields + struct.pack("<I", zlib.crc32(fields)) + payload
 
 
 class JournaledStore(OxigraphStore):
@@ -85,12 +82,7 @@ class JournaledStore(OxigraphStore):
             self._fd = os.open(self.journal_path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
         try:
             if not read_only:
-                try:
-                    fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except OSError as exc:
-                    raise StoreUnavailableError(
-                        f"the store at {self.journal_dir} is in use by another process"
-                    ) from exc
+                lock(self._fd, self.journal_dir)
             self._replay()
             if not read_only:
                 self._compact_if_worth_it()
@@ -107,57 +99,33 @@ class JournaledStore(OxigraphStore):
         """Apply every record; cut off a torn last record."""
         with open(self.journal_path, "rb") as f:
             data = f.read()
-        if len(data) < len(_MAGIC) and _MAGIC.startswith(data):  # new, or torn while created
-            if not self.read_only:
-                os.ftruncate(self._fd, 0)
-                os.write(self._fd, _MAGIC)
-                os.fsync(self._fd)
+        if not start(data, None if self.read_only else self._fd, self.journal_path):
             return
-        if not data.startswith(_MAGIC):
-            raise JournalError(f"{self.journal_path} is not a gmark journal")
-        pos = len(_MAGIC)
-        while pos < len(data):
-            end = pos + _HEAD_SIZE
-            if end > len(data):
-                break  # torn header: the last write
-            fields = data[pos:pos + _FIELDS.size]
-            (head_crc,) = struct.unpack_from("<I", data, pos + _FIELDS.size)
-            if zlib.crc32(fields) != head_crc:
-                if not data[pos:].strip(b"\0"):
-                    break  # zero-filled tail of a torn write
-                raise JournalError(f"{self.journal_path} is damaged at byte {pos}")
-            length, crc, kind = _FIELDS.unpack(fields)
-            payload = data[end:end + length]
-            if len(payload) < length:
-                break  # torn last record (its header is intact, so the length is right)
-            if zlib.crc32(payload) != crc:
-                if end + length == len(data):
-                    break  # the last record, torn
-                raise JournalError(f"{self.journal_path} is damaged at byte {pos}")
-            size = end + length - pos
-            if kind in (_PUT, _PUT_TRIG):
+        pos = len(MAGIC)
+        for kind, payload, size in intact_records(data, self.journal_path):
+            if kind in (PUT, PUT_TRIG):
                 graph, _, text = payload.partition(b"\n")
                 node = ox.NamedNode(graph.decode())
                 if self.store.contains_named_graph(node):
                     self.store.remove_graph(node)
-                if kind == _PUT:
+                if kind == PUT:
                     self.store.load(text, format=ox.RdfFormat.N_TRIPLES, to_graph=node,
                                     lenient=True)
                 else:
                     self.store.load(text, format=ox.RdfFormat.TRIG)
                 self._supersede(node.value, size)
-            elif kind == _DELETE:
+            elif kind == DELETE:
                 node = ox.NamedNode(payload.decode())
                 if self.store.contains_named_graph(node):
                     self.store.remove_graph(node)
                 self._supersede(node.value, None)
                 self._dead += size
-            elif kind == _UPDATE:
+            elif kind == UPDATE:
                 self.store.update(payload.decode())
-            elif kind == _DATASET:
+            elif kind == DATASET:
                 self.store.load(payload, format=ox.RdfFormat.TRIG)
                 graphs = [g.value for g in self.store.named_graphs() if isinstance(g, ox.NamedNode)]
-                share = length // max(1, len(graphs))
+                share = len(payload) // max(1, len(graphs))
                 self._live.update(dict.fromkeys(graphs, share))
             else:
                 raise JournalError(f"{self.journal_path}: unknown record kind at byte {pos}")
@@ -178,17 +146,10 @@ class JournaledStore(OxigraphStore):
             self._compact()
 
     def _append(self, record: bytes) -> int:
-        """Append one record, all of it or (on an error) nothing; return where it starts."""
+        """:func:`_write_record` (refused read-only), flushed when ``flush_each_write``."""
         if self.read_only:
             raise StoreUnavailableError(f"the store at {self.journal_dir} is open read-only")
-        start = os.lseek(self._fd, 0, os.SEEK_END)
-        try:
-            view = memoryview(record)
-            while view:
-                view = view[os.write(self._fd, view):]
-        except OSError as exc:
-            os.ftruncate(self._fd, start)  # no torn record left behind a later one
-            raise StoreUnavailableError(f"cannot write the journal: {exc}") from exc
+        start = write_record(self._fd, record)
         if self.flush_each_write:
             self.flush()
         return start
@@ -204,9 +165,9 @@ class JournaledStore(OxigraphStore):
         tmp = self.journal_path.with_suffix(".tmp")
         data = self.store.dump(format=ox.RdfFormat.TRIG, prefixes=PREFIXES) or b""
         with open(tmp, "wb") as f:
-            f.write(_MAGIC)
+            f.write(MAGIC)
             if data:
-                f.write(_frame(_DATASET, data))
+                f.write(frame(DATASET, data))
             f.flush()
             os.fsync(f.fileno())
         fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
@@ -230,7 +191,7 @@ class JournaledStore(OxigraphStore):
     # the order the store saw)
     def put_scene(self, scene_id: str, text: SceneText) -> int:
         graph = checked_graph(scene_id, text)
-        record = _frame(_PUT, graph.value.encode() + b"\n" + text.ntriples())
+        record = put_record(scene_id, text)
         with self._write_lock:
             start = self._append(record)
             try:
@@ -247,7 +208,7 @@ class JournaledStore(OxigraphStore):
         with self._write_lock:
             if not self.store.contains_named_graph(graph):
                 return False
-            record = _frame(_DELETE, graph.value.encode())
+            record = frame(DELETE, graph.value.encode())
             self._append(record)
             self.store.remove_graph(graph)
             self._supersede(graph.value, None)
@@ -265,7 +226,7 @@ class JournaledStore(OxigraphStore):
             # on the real store, and the journal record is rolled back
             pass
         with self._write_lock:
-            start = self._append(_frame(_UPDATE, update.encode()))
+            start = self._append(frame(UPDATE, update.encode()))
             try:
                 self.store.update(update)
             except BaseException as exc:
@@ -289,16 +250,72 @@ class JournaledStore(OxigraphStore):
             del self.store
 
 
+class JournalWriter:
+    """Appends scene puts to the journal of folder ``path`` without loading its dataset: what
+    ``gmark build --store`` needs (~0.1 ms a scene, against ~2 ms to load it into an in-memory
+    store as well, and no replay of what the folder holds when it opens).
+
+    It takes the lock a :class:`JournaledStore` takes (a folder that a server or another
+    writer has open is refused, never written beside it), checks every record as an open
+    does (a torn last record is cut off; damage before it is a :class:`JournalError`), and
+    appends records in :class:`JournaledStore`'s format, which the next open replays. It never
+    compacts: the next :class:`JournaledStore` open does when it is worth it."""
+
+    def __init__(self, path: str | Path, *, flush_each_write: bool = True) -> None:
+        self.journal_dir = Path(path)
+        self.journal_path = self.journal_dir / JOURNAL_NAME
+        self.flush_each_write = flush_each_write
+        self.journal_dir.mkdir(parents=True, exist_ok=True)
+        self._fd = os.open(self.journal_path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
+        try:
+            lock(self._fd, self.journal_dir)
+            self._check()
+        except BaseException:
+            os.close(self._fd)
+            raise
+
+    def _check(self) -> None:
+        size = os.fstat(self._fd).st_size
+        if size == 0:
+            start(b"", self._fd, self.journal_path)
+            return
+        with mmap.mmap(self._fd, 0, access=mmap.ACCESS_READ) as data:
+            if not start(data, self._fd, self.journal_path):
+                return
+            end = len(MAGIC) + sum(size for _, _, size in
+                                    intact_records(data, self.journal_path))
+        if end < size:
+            os.ftruncate(self._fd, end)
+            os.fsync(self._fd)
+
+    @property
+    def persistent(self) -> bool:
+        return True
+
+    def put_scene(self, scene_id: str, text: SceneText) -> int:
+        """Journal ``text`` as the scene's graph (replacing any earlier version on replay)."""
+        write_record(self._fd, put_record(scene_id, text))
+        if self.flush_each_write:
+            self.flush()
+        return text.triples
+
+    def flush(self) -> None:
+        """fsync the journal: every put so far survives a power loss."""
+        os.fsync(self._fd)
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            os.close(self._fd)
+
+
 STORE_ENGINES: Final = ("journal", "rocksdb")
 
 
-def open_store_folder(path: str | Path, engine: str = "auto", *,
-                      flush_each_write: bool = True, read_only: bool = False) -> OxigraphStore:
-    """The store kept in folder ``path``: a journal (:class:`JournaledStore`) or an embedded
-    RocksDB store (``OxigraphStore(path)``). ``engine="auto"`` follows what the folder holds
-    and makes a journal in a new or empty folder; a named engine must match the folder.
-    ``read_only`` opens an existing store beside the process that writes it."""
-    folder = Path(path)
+def _folder_engine(folder: Path, engine: str, read_only: bool) -> str:
+    """The kind of store (``journal`` or ``rocksdb``) to open in ``folder`` (see
+    :func:`open_store_folder`)."""
     if read_only and not folder.is_dir():
         raise NotFoundError(f"no store at {folder}")
     if folder.exists() and not folder.is_dir():
@@ -312,9 +329,28 @@ def open_store_folder(path: str | Path, engine: str = "auto", *,
         raise ConfigError(f"{folder} holds a {held} store, not a {engine} one")
     if held is None and folder.is_dir() and any(folder.iterdir()):
         raise ConfigError(f"{folder} is neither empty nor a gmark store folder")
-    chosen = held or ("journal" if engine == "auto" else engine)
     if read_only and held is None:
         raise NotFoundError(f"no store at {folder}")
-    if chosen == "journal":
+    return held or ("journal" if engine == "auto" else engine)
+
+
+def open_store_folder(path: str | Path, engine: str = "auto", *,
+                      flush_each_write: bool = True, read_only: bool = False) -> OxigraphStore:
+    """The store kept in folder ``path``: a journal (:class:`JournaledStore`) or an embedded
+    RocksDB store (``OxigraphStore(path)``). ``engine="auto"`` follows what the folder holds
+    and makes a journal in a new or empty folder; a named engine must match the folder.
+    ``read_only`` opens an existing store beside the process that writes it."""
+    folder = Path(path)
+    if _folder_engine(folder, engine, read_only) == "journal":
         return JournaledStore(folder, flush_each_write=flush_each_write, read_only=read_only)
     return OxigraphStore(folder, flush_each_write=flush_each_write, read_only=read_only)
+
+
+def open_scene_writer(path: str | Path, *, flush_each_write: bool = True
+                      ) -> JournalWriter | OxigraphStore:
+    """Where scenes are only written (``gmark build --store``): a :class:`JournalWriter` for
+    a journal folder (or a new or empty one), the RocksDB store of a RocksDB folder."""
+    folder = Path(path)
+    if _folder_engine(folder, "auto", False) == "journal":
+        return JournalWriter(folder, flush_each_write=flush_each_write)
+    return OxigraphStore(folder, flush_each_write=flush_each_write)

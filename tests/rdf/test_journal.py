@@ -11,7 +11,15 @@ import pytest
 from gmark_rdf.errors import ConfigError, NotFoundError, QueryError, StoreUnavailableError
 from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf import journal as journal_module
-from gmark_rdf.rdf.journal import JOURNAL_NAME, JournaledStore, JournalError, open_store_folder
+from gmark_rdf.rdf import journal_format
+from gmark_rdf.rdf.journal import (
+    JOURNAL_NAME,
+    JournaledStore,
+    JournalError,
+    JournalWriter,
+    open_scene_writer,
+    open_store_folder,
+)
 from gmark_rdf.rdf.store import OxigraphStore
 from tests.conftest import random_scene
 
@@ -72,7 +80,7 @@ def _flip_inside_the_first_record(data: bytearray) -> None:
 
 
 def _corrupt_the_first_length(data: bytearray) -> None:
-    data[len(journal_module._MAGIC) + 5] = 0x7F  # now points past the end of the file
+    data[len(journal_format.MAGIC) + 5] = 0x7F  # now points past the end of the file
 
 
 @pytest.mark.parametrize("damage", [_flip_inside_the_first_record, _corrupt_the_first_length],
@@ -95,8 +103,8 @@ def test_damage_before_the_last_record_refuses_to_open(tmp_path, damage):
 def test_a_journal_written_before_n_triples_puts_still_opens(tmp_path):
     # puts were TriG records ("P") until 2026-12-15; a folder from then must keep working
     a, b = scene_text(1, "a"), scene_text(2, "b")
-    records = [journal_module._frame(b"P", t.graph.encode() + b"\n" + t.trig()) for t in (a, b)]
-    (tmp_path / JOURNAL_NAME).write_bytes(journal_module._MAGIC + b"".join(records))
+    records = [journal_format.frame(b"P", t.graph.encode() + b"\n" + t.trig()) for t in (a, b)]
+    (tmp_path / JOURNAL_NAME).write_bytes(journal_format.MAGIC + b"".join(records))
     s = JournaledStore(tmp_path)
     s.put_scene("a", scene_text(3, "a"))  # replaces the old record's graph
     s.close()
@@ -279,3 +287,77 @@ def test_flushes_from_other_threads_survive_compactions(tmp_path, monkeypatch):
     assert errors == []
     s.close()
     assert JournaledStore(tmp_path).scene_ids() == ["a"]
+
+
+def test_a_writer_appends_what_the_next_open_replays(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    s.put_scene("b", scene_text(2, "b"))
+    assert s.delete_scene("b")
+    s.close()
+    w = open_scene_writer(tmp_path, flush_each_write=False)
+    assert isinstance(w, JournalWriter)
+    w.put_scene("a", scene_text(3, "a"))  # replaces a
+    w.put_scene("c", scene_text(4, "c"))
+    w.close()
+    again = JournaledStore(tmp_path)
+    assert again.scene_ids() == ["a", "c"]
+    assert again.triple_count("a") == scene_text(3, "a").triples
+    again.close()
+    new = open_scene_writer(tmp_path / "new")  # a new folder becomes a journal
+    new.put_scene("x", scene_text(5, "x"))
+    new.close()
+    assert JournaledStore(tmp_path / "new").scene_ids() == ["x"]
+
+
+def test_a_writer_cuts_off_a_torn_tail_and_refuses_damage(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    s.put_scene("b", scene_text(2, "b"))
+    s.close()
+    path = tmp_path / JOURNAL_NAME
+    whole = path.read_bytes()
+    path.write_bytes(whole[:-7])  # b torn
+    w = JournalWriter(tmp_path)
+    w.put_scene("c", scene_text(3, "c"))
+    w.close()
+    again = JournaledStore(tmp_path)
+    assert again.scene_ids() == ["a", "c"]  # c is not behind torn bytes
+    again.close()
+    damaged = bytearray(whole)
+    _flip_inside_the_first_record(damaged)
+    path.write_bytes(bytes(damaged))
+    with pytest.raises(JournalError, match="damaged at byte"):
+        JournalWriter(tmp_path)
+    assert path.read_bytes() == bytes(damaged)  # nothing written, nothing dropped
+    path.write_bytes(b"not a journal at all")
+    with pytest.raises(JournalError, match="not a gmark journal"):
+        JournalWriter(tmp_path)
+
+
+def test_a_writer_never_writes_beside_an_open_store(tmp_path):
+    s = JournaledStore(tmp_path)
+    s.put_scene("a", scene_text(1, "a"))
+    size = (tmp_path / JOURNAL_NAME).stat().st_size
+    with pytest.raises(StoreUnavailableError, match="in use"):
+        open_scene_writer(tmp_path)
+    assert (tmp_path / JOURNAL_NAME).stat().st_size == size
+    s.close()
+    w = open_scene_writer(tmp_path)
+    with pytest.raises(StoreUnavailableError, match="in use"):
+        JournaledStore(tmp_path)  # and the other way round
+    w.close()
+
+
+def test_a_writer_of_a_rocksdb_folder_is_its_store(tmp_path):
+    rocks = open_store_folder(tmp_path, "rocksdb")
+    rocks.close()
+    w = open_scene_writer(tmp_path)
+    assert type(w) is OxigraphStore
+    w.put_scene("a", scene_text(1, "a"))
+    w.close()
+    assert open_store_folder(tmp_path).scene_ids() == ["a"]
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ConfigError, match="neither empty nor"):
+        open_scene_writer(tmp_path / "other")
