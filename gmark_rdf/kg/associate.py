@@ -25,7 +25,6 @@ from functools import lru_cache
 from itertools import accumulate, chain
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from gmark_rdf.kg.config import DEFAULT_GATE_M, AssociationConfig
 from gmark_rdf.kg.model import Hypotheses, LocalEvidence
@@ -91,6 +90,8 @@ def _gated_pairs_brute(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray
 
 def _gated_pairs_tree(ev: LocalEvidence, gates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Candidate pairs within the largest gate from a k-d tree, then the exact gate."""
+    from scipy.spatial import cKDTree  # ~0.5 s to import: only for scenes that need the tree
+
     pairs = cKDTree(ev.xy).query_pairs(r=float(gates.max()), output_type="ndarray")
     if len(pairs) == 0:
         return np.empty((0, 2), dtype=np.int64), np.empty(0)

@@ -22,7 +22,6 @@ Definitions (all distances in metres, in the ego frame):
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import AssociationConfig, EnrichmentConfig
@@ -324,6 +323,8 @@ def _count_other_class_tree(
     ev: LocalEvidence, hyps: Hypotheses, eps: FloatArray, supported: BoolArray
 ) -> FloatArray:
     """Other-class claims near each hypothesis, candidates from a k-d tree ball query."""
+    from scipy.spatial import cKDTree  # ~0.5 s to import: only for scenes that need the tree
+
     n_h = len(hyps)
     found = cKDTree(ev.xy).query_ball_point(hyps.xy, r=eps)
     lens = np.fromiter((len(f) for f in found), np.int64, n_h)

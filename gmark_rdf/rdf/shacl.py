@@ -32,7 +32,6 @@ from typing import Any, Final, Literal
 import pyoxigraph as ox
 import rdflib
 import rdflib.collection
-from pyshacl import validate as pyshacl_validate
 from rdflib.namespace import SH
 
 from gmark_rdf.errors import InputError, Problem
@@ -138,6 +137,8 @@ def to_rdflib_graph(quads: Iterable[ox.Quad]) -> rdflib.Graph:
 
 def validate_graph(data: rdflib.Graph, level: Level = "core") -> ValidationReport:
     """Validate an rdflib graph against the shapes of ``level`` (with pyshacl)."""
+    from pyshacl import validate as pyshacl_validate  # ~0.3 s to import: only when it runs
+
     conforms, report, _ = pyshacl_validate(
         data,
         shacl_graph=shapes_graph(level),

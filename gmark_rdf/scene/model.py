@@ -14,17 +14,10 @@ from typing import Final, Literal
 import numpy as np
 import numpy.typing as npt
 
+from gmark_rdf.scene.schema import CLASSES as CLASSES  # re-exported: defined with the schema
+
 FloatArray = npt.NDArray[np.float64]
 
-CLASSES: Final[tuple[str, ...]] = (
-    "car",
-    "truck",
-    "bus",
-    "motorcycle",
-    "bicycle",
-    "pedestrian",
-    "unknown",
-)
 
 # Box size (length, width, height) in metres used when an observation gives none.
 DEFAULT_SIZE_M: Final[dict[str, tuple[float, float, float]]] = {

@@ -11,12 +11,10 @@ import json
 import math
 from collections.abc import Iterator
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jsonschema_rs
 import numpy as np
-from jsonschema import Draft202012Validator
-from jsonschema.exceptions import ValidationError
 
 from gmark_rdf.errors import Problem, SceneError
 from gmark_rdf.scene.latency import compensate_latency
@@ -31,6 +29,10 @@ from gmark_rdf.scene.model import (
     Scene,
 )
 from gmark_rdf.scene.schema import MAX_OBSERVATIONS, MAX_RANGE_FROM_EGO_M, SCENE_SCHEMA
+
+if TYPE_CHECKING:
+    from jsonschema import Draft202012Validator
+    from jsonschema.exceptions import ValidationError
 
 _MAX_FOUND_CHARS = 80
 
@@ -54,6 +56,8 @@ def _plain_json(raw: Any) -> bool:
 
 @lru_cache(maxsize=1)
 def _validator() -> Draft202012Validator:
+    from jsonschema import Draft202012Validator  # ~0.1 s to import: only to explain a no
+
     Draft202012Validator.check_schema(SCENE_SCHEMA)
     return Draft202012Validator(SCENE_SCHEMA)
 

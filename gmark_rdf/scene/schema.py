@@ -10,8 +10,16 @@ from __future__ import annotations
 import copy
 from typing import Any, Final
 
-from gmark_rdf.scene.model import CLASSES
-
+# the object classes a detection may name (numpy-free here, so `gmark schema` starts fast)
+CLASSES: Final[tuple[str, ...]] = (
+    "car",
+    "truck",
+    "bus",
+    "motorcycle",
+    "bicycle",
+    "pedestrian",
+    "unknown",
+)
 SCHEMA_ID: Final = "https://w3id.org/gmark/schema/scene-v1.json"
 MAX_OBSERVATIONS: Final = 10_000
 MAX_RANGE_FROM_EGO_M: Final = 1000.0
