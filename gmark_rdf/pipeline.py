@@ -64,8 +64,10 @@ def build_scene_graph(raw: Any, cfg: KGConfig | None = None) -> SceneGraph:
     return SceneGraph(scene=scene, kg=kg, text=text, timings_ms=timings)
 
 
-def validate_scene_graph(sg: SceneGraph, level: Level = "core") -> tuple[ValidationReport, float]:
-    """SHACL report of a built scene and the time it took (ms)."""
+def validate_scene_graph(sg: SceneGraph, level: Level = "core", engine: str = "pyshacl"
+                         ) -> tuple[ValidationReport, float]:
+    """SHACL report of a built scene with ``engine`` (see :func:`~gmark_rdf.rdf.shacl.
+    resolve_engine`; ``report.engine`` says which ran) and the time it took (ms)."""
     t0 = time.perf_counter()
-    report = validate_text(sg.text, level)
+    report = validate_text(sg.text, level, engine)
     return report, (time.perf_counter() - t0) * 1e3

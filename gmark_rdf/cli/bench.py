@@ -33,30 +33,16 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from gmark_rdf.bench.assets import load_v2vgot_assets, save_v2vgot_assets, to_scene_dict
-from gmark_rdf.bench.baselines import METHODS
-from gmark_rdf.bench.compare import compare_records, format_comparison
-from gmark_rdf.bench.evaluate import answer_file_issues, evaluate, format_report_table
-from gmark_rdf.bench.generate import generate_question_set
-from gmark_rdf.bench.kit import load_kit_frames
-from gmark_rdf.bench.make import make_benchmark
-from gmark_rdf.bench.records import load_answers, load_questions, save_answers, save_questions
-from gmark_rdf.bench.run import (
-    bench_config,
-    compute_table_values,
-    format_results_markdown,
-    load_manifest,
-    results_json,
-    run_benchmark,
-    run_label,
-)
-from gmark_rdf.heads.learned.model_file import default_model_path, load_models
-from gmark_rdf.heads.retrieval import SEMANTICS, RetrievalConfig
-from gmark_rdf.perception.detection import PROFILES
-from gmark_rdf.qa.rules import RULE_SETS
+# heavy modules (numpy, the heads) are imported inside the functions that use them: see
+# gmark_rdf.cli.main on start-up
+COMMANDS = {"bench": "V2V-GoT-QA questions, evaluation and assets"}
 
 
 def _questions(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.generate import generate_question_set
+    from gmark_rdf.bench.kit import load_kit_frames
+    from gmark_rdf.bench.records import save_questions
+
     qs = generate_question_set(load_kit_frames(args.kit), rules=args.rules)
     save_questions(qs.records, args.out)
     summary = {
@@ -74,6 +60,10 @@ def _questions(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.evaluate import answer_file_issues, evaluate, format_report_table
+    from gmark_rdf.bench.kit import load_kit_frames
+    from gmark_rdf.bench.records import load_answers, load_questions
+
     questions = load_questions(args.questions)
     answers = load_answers(args.answers)
     issues = answer_file_issues(questions, answers)
@@ -96,6 +86,9 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.compare import compare_records, format_comparison
+    from gmark_rdf.bench.records import load_questions
+
     reference = [r for path in args.records for r in load_questions(path)]
     comparison = compare_records(load_questions(args.questions), reference)
     if args.out:
@@ -106,6 +99,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _assets_import(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.assets import load_v2vgot_assets, to_scene_dict
+
     frames = load_v2vgot_assets(args.assets)
     with gzip.open(args.out, "wt", encoding="utf-8") as fh:
         for f in frames:
@@ -120,12 +115,17 @@ def _assets_import(args: argparse.Namespace) -> int:
 
 
 def _assets_export(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.assets import save_v2vgot_assets
+    from gmark_rdf.bench.kit import load_kit_frames
+
     n = save_v2vgot_assets(load_kit_frames(args.kit), args.out)
     print(json.dumps({"out": str(args.out), "n_frames": n}))
     return 0
 
 
 def _make(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.make import make_benchmark
+
     manifest = make_benchmark(
         args.kit,
         args.out,
@@ -141,6 +141,20 @@ def _make(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.evaluate import format_report_table
+    from gmark_rdf.bench.records import save_answers
+    from gmark_rdf.bench.run import (
+        bench_config,
+        compute_table_values,
+        format_results_markdown,
+        load_manifest,
+        results_json,
+        run_benchmark,
+        run_label,
+    )
+    from gmark_rdf.heads.learned.model_file import default_model_path, load_models
+    from gmark_rdf.heads.retrieval import RetrievalConfig
+
     out = args.out or args.bench
     out.mkdir(parents=True, exist_ok=True)
     manifest = load_manifest(args.bench)
@@ -175,7 +189,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    bench = subparsers.add_parser("bench", help="V2V-GoT-QA questions, evaluation and assets")
+    from gmark_rdf.bench.baselines import METHODS
+    from gmark_rdf.heads.retrieval import SEMANTICS
+    from gmark_rdf.perception.detection import PROFILES
+    from gmark_rdf.qa.rules import RULE_SETS
+
+    bench = subparsers.add_parser("bench", help=COMMANDS["bench"])
     sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
 
     q = sub.add_parser("questions", help="generate NQ1-NQ9 questions from a kit with poses")
@@ -234,7 +253,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         choices=SEMANTICS,
         default="official",
         help="answer semantics of the heads: official (what the benchmark's labels mean, quirks "
-        "included) or corrected (what a vehicle should be told); see gmark_rdf/heads/candidates.py",
+        "included) or corrected (what a vehicle should be told); see gmark_rdf/heads/SEMANTICS.md",
     )
     r.add_argument(
         "--heads",

@@ -1,4 +1,5 @@
-"""``gmark build | validate | query | answer | schema | demo``: the core KG commands."""
+"""``gmark validate | query | answer | schema | demo``: the core KG commands (``build``: see
+:mod:`gmark_rdf.cli.build`)."""
 
 from __future__ import annotations
 
@@ -8,33 +9,27 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gmark_rdf.cli.common import SUFFIX_FORMATS, add_engine_argument, print_json, read_json
 from gmark_rdf.errors import InputError, NotFoundError, Problem
 
-GRAPH_FORMATS = ("ttl", "trig", "nt", "nq", "jsonld")
-_SUFFIX_FORMATS = {".ttl": "ttl", ".trig": "trig", ".nt": "nt", ".nq": "nq", ".jsonld": "jsonld"}
+COMMANDS = {
+    "validate": "validate a scene graph file (or a scene JSON) with SHACL",
+    "query": "run a SPARQL query file against an on-disk store",
+    "answer": "answer a retrieval question (Q1–Q4) on a scene, JSON out",
+    "schema": "print the JSON Schema of scene JSON v1",
+    "demo": "synthesize a cooperative scene and run the whole pipeline",
+}
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("build", help="scene JSON → KG → RDF (prints a JSON summary)")
-    p.add_argument("scene", help="scene JSON file (SCENE_FORMAT.md v1), or - for stdin")
-    p.add_argument("-o", "--output", help="write the scene graph to this file")
-    p.add_argument(
-        "--format", choices=GRAPH_FORMATS, help="graph format (default: from -o suffix, else ttl)"
-    )
-    p.add_argument("--validate", action="store_true", help="validate with the SHACL shapes")
-    p.add_argument(
-        "--level", choices=("core", "full"), default="full", help="shapes for --validate"
-    )
-    p.add_argument("--store", help="also put the scene graph into the on-disk store at this folder")
-    p.set_defaults(handler=cmd_build)
-
-    p = sub.add_parser("validate", help="validate a scene graph file (or a scene JSON) with SHACL")
+    p = sub.add_parser("validate", help=COMMANDS["validate"])
     p.add_argument("file", help="graph file (.ttl .trig .nt .nq .jsonld) or scene .json")
     p.add_argument("--level", choices=("core", "full"), default="full")
     p.add_argument("--report", choices=("json", "ttl"), default="json")
+    add_engine_argument(p)
     p.set_defaults(handler=cmd_validate)
 
-    p = sub.add_parser("query", help="run a SPARQL query file against an on-disk store")
+    p = sub.add_parser("query", help=COMMANDS["query"])
     p.add_argument("query", help="SPARQL query file (.rq)")
     p.add_argument("--store", required=True, help="store folder (made by `gmark build --store`)")
     p.add_argument(
@@ -47,7 +42,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--results", choices=("json", "csv", "tsv", "xml"), default="json")
     p.set_defaults(handler=cmd_query)
 
-    p = sub.add_parser("answer", help="answer a retrieval question (Q1–Q4) on a scene, JSON out")
+    p = sub.add_parser("answer", help=COMMANDS["answer"])
     p.add_argument("scene", help="scene JSON file, or - for stdin")
     p.add_argument("--task", required=True, help="q1, q2, q3, q4 or all")
     p.add_argument("--asker", help="agent id of the asker (default: the ego)")
@@ -67,99 +62,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.set_defaults(handler=cmd_answer)
 
-    p = sub.add_parser("schema", help="print the JSON Schema of scene JSON v1")
+    p = sub.add_parser("schema", help=COMMANDS["schema"])
     p.set_defaults(handler=cmd_schema)
 
-    p = sub.add_parser("demo", help="synthesize a cooperative scene and run the whole pipeline")
+    p = sub.add_parser("demo", help=COMMANDS["demo"])
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--agents", type=int, default=2)
     p.add_argument("--out", default="out/demo", help="folder for the demo's files")
     p.set_defaults(handler=cmd_demo)
 
 
-# ---------------------------------------------------------------- helpers
-
-
-def read_json(path: str) -> Any:
-    """Decode a JSON file (``-``: stdin). Bytes go to ``json.loads`` as they are: it takes
-    UTF-8/16/32 and ignores a UTF-8 byte order mark, as the HTTP API does."""
-    try:
-        data = sys.stdin.buffer.read() if path == "-" else Path(path).read_bytes()
-    except OSError as exc:
-        raise InputError(
-            f"cannot read {path}: {exc.strerror}",
-            [Problem(pointer="/", found=path, expected="a readable file")],
-        ) from exc
-    try:
-        return json.loads(data)
-    except ValueError as exc:  # bad JSON or text encoding, ints past Python's 4300 digits
-        raise InputError(
-            f"{path} is not valid JSON",
-            [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON document")],
-        ) from exc
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-
-
-def _print(obj: Any) -> None:
-    print(json.dumps(obj, indent=2, ensure_ascii=False))
-
-
-def _graph_format(output: str | None, fmt: str | None) -> str:
-    if fmt:
-        return fmt
-    if output:
-        return _SUFFIX_FORMATS.get(Path(output).suffix.lower(), "ttl")
-    return "ttl"
-
-
 # ---------------------------------------------------------------- commands
-
-
-def cmd_build(args: argparse.Namespace) -> int:
-    from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
-    from gmark_rdf.rdf.journal import open_store_folder
-    from gmark_rdf.rdf.store import serialize_quads
-
-    sg = build_scene_graph(read_json(args.scene))
-    summary: dict[str, Any] = {
-        "scene_id": sg.scene.scene_id,
-        "counts": sg.counts(),
-        "timings_ms": sg.timings_ms,
-    }
-    status = 0
-    if args.validate:
-        report, ms = validate_scene_graph(sg, args.level)
-        summary["timings_ms"]["validate_ms"] = ms
-        summary["validation"] = report.to_dict()
-        status = 0 if report.conforms else 1
-    if status == 0 and args.output:
-        fmt = _graph_format(args.output, args.format)
-        _write_atomic(Path(args.output), serialize_quads(sg.quads, fmt))
-        summary["output"] = {"path": args.output, "format": fmt}
-    if status == 0 and args.store:
-        store = open_store_folder(args.store)
-        try:
-            store.put_scene(sg.scene.scene_id, sg.text)
-        finally:
-            store.close()
-        summary["store"] = args.store
-    if not args.output and not args.store and args.format:
-        sys.stdout.write(serialize_quads(sg.quads, args.format).decode("utf-8"))
-        return status
-    _print(summary)
-    return status
 
 
 def _load_graph_file(path: Path) -> list[Any]:
     import pyoxigraph as ox
 
-    fmt = _SUFFIX_FORMATS.get(path.suffix.lower())
+    fmt = SUFFIX_FORMATS.get(path.suffix.lower())
     if fmt is None:
         raise InputError(
             f"cannot tell the RDF format of {path.name}",
@@ -168,7 +87,7 @@ def _load_graph_file(path: Path) -> list[Any]:
                     pointer="/",
                     found=path.suffix or "no suffix",
                     expected="one of "
-                    + ", ".join(_SUFFIX_FORMATS)
+                    + ", ".join(SUFFIX_FORMATS)
                     + " (RDF/XML is not accepted), or .json",
                 )
             ],
@@ -188,19 +107,20 @@ def _load_graph_file(path: Path) -> list[Any]:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from gmark_rdf.pipeline import build_scene_graph
-    from gmark_rdf.rdf.shacl import to_rdflib_graph, validate_graph
+    from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
+    from gmark_rdf.rdf.shacl import resolve_engine, validate_quads
 
+    engine = resolve_engine(args.engine)
     path = Path(args.file)
     if path.suffix.lower() == ".json":
-        quads_or_triples: list[Any] = build_scene_graph(read_json(args.file)).quads
+        report, _ = validate_scene_graph(build_scene_graph(read_json(args.file)), args.level,
+                                         engine)
     else:
-        quads_or_triples = _load_graph_file(path)
-    report = validate_graph(to_rdflib_graph(quads_or_triples), args.level)
+        report = validate_quads(_load_graph_file(path), args.level, engine)
     if args.report == "ttl":
         sys.stdout.write(report.to_turtle())
     else:
-        _print(report.to_dict())
+        print_json(report.to_dict() | {"engine": report.engine})
     return 0 if report.conforms else 1
 
 
@@ -312,7 +232,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
         store.put_scene(sg.scene.scene_id, sg.text)
         answers = answer_all_from_store(store, sg.scene.scene_id, asker, tasks, cfg)
     out = [a.to_dict() for a in answers]
-    _print(out[0] if len(out) == 1 else out)
+    print_json(out[0] if len(out) == 1 else out)
     return 0
 
 
@@ -343,7 +263,7 @@ def _parse_trajectory(text: str) -> list[list[float]]:
 def cmd_schema(args: argparse.Namespace) -> int:
     from gmark_rdf.scene import scene_json_schema
 
-    _print(scene_json_schema())
+    print_json(scene_json_schema())
     return 0
 
 
@@ -352,7 +272,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from gmark_rdf.demo import run_demo
 
     try:
-        _print(run_demo(seed=args.seed, agents=args.agents, out_dir=Path(args.out)))
+        print_json(run_demo(seed=args.seed, agents=args.agents, out_dir=Path(args.out)))
     except ValueError as exc:
         raise unsatisfiable("run the demo", exc, f"--agents {args.agents}") from exc
     return 0

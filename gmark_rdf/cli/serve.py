@@ -6,9 +6,11 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+COMMANDS = {"serve": "run the HTTP API (POST /kg, /sparql, answers, traces)"}
+
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("serve", help="run the HTTP API (POST /kg, /sparql, answers, traces)")
+    p = sub.add_parser("serve", help=COMMANDS["serve"])
     p.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=_port, default=None, help="port, 1-65535 (default 8000)")
     where = p.add_mutually_exclusive_group()

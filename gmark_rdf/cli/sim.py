@@ -11,17 +11,13 @@ from pathlib import Path
 from typing import Any
 
 from gmark_rdf.errors import InputError, Problem
-from gmark_rdf.perception.detection import PROFILES, get_profile
-from gmark_rdf.scene.adapters.real_kit import (
-    default_real_dir,
-    iter_real_frames,
-    real_frame_to_scene,
-)
-from gmark_rdf.sim.kit import generate_kit, iter_kit_records, load_kit_scene
-from gmark_rdf.sim.plot import render_frame_png
-from gmark_rdf.sim.stats import compute_kit_stats, format_stats_table
-from gmark_rdf.sim.synth import synth_scene
-from gmark_rdf.sim.to_scene import frame_to_scene
+
+# heavy modules (numpy, the simulator) are imported inside the functions that use them: see
+# gmark_rdf.cli.main on start-up
+COMMANDS = {
+    "sim": "cooperative traffic simulator and kits",
+    "synth": "one seeded simulated cooperative scene JSON",
+}
 
 
 def _is_real(kit: str, real_dir: Path) -> bool:
@@ -32,6 +28,9 @@ def _is_real(kit: str, real_dir: Path) -> bool:
 
 
 def _records(kit: str, real_dir: Path) -> Any:
+    from gmark_rdf.scene.adapters.real_kit import iter_real_frames
+    from gmark_rdf.sim.kit import iter_kit_records
+
     if _is_real(kit, real_dir):
         return iter_real_frames(real_dir)
     path = Path(kit)
@@ -48,10 +47,14 @@ def _write(text: str, out: str | None) -> None:
 
 
 def _real_dir(args: argparse.Namespace) -> Path:
+    from gmark_rdf.scene.adapters.real_kit import default_real_dir
+
     return Path(args.real_dir) if args.real_dir else default_real_dir()
 
 
 def run_generate(args: argparse.Namespace) -> int:
+    from gmark_rdf.sim.kit import generate_kit
+
     if not args.out:
         raise InputError("gmark sim needs --out DIR (or a subcommand: stats, frame, plot)")
     from tqdm import tqdm
@@ -82,6 +85,8 @@ def run_generate(args: argparse.Namespace) -> int:
 
 
 def run_stats(args: argparse.Namespace) -> int:
+    from gmark_rdf.sim.stats import compute_kit_stats, format_stats_table
+
     real_dir = _real_dir(args)
     columns = []
     for kit in args.kits:
@@ -99,6 +104,9 @@ def run_stats(args: argparse.Namespace) -> int:
 
 
 def _scene_records(args: argparse.Namespace) -> tuple[list[dict[str, Any]], bool]:
+    from gmark_rdf.scene.adapters.real_kit import iter_real_frames
+    from gmark_rdf.sim.kit import load_kit_scene
+
     real_dir = _real_dir(args)
     if _is_real(args.kit, real_dir):
         recs = [r for r in iter_real_frames(real_dir) if r["scene_index"] == args.scene]
@@ -116,6 +124,10 @@ def _frame_index(records: list[dict[str, Any]], frame: int) -> int:
 
 
 def run_frame(args: argparse.Namespace) -> int:
+    from gmark_rdf.perception.detection import get_profile
+    from gmark_rdf.scene.adapters.real_kit import real_frame_to_scene
+    from gmark_rdf.sim.to_scene import frame_to_scene
+
     records, real = _scene_records(args)
     t = _frame_index(records, args.frame)
     profile = get_profile(args.profile)
@@ -141,6 +153,8 @@ def run_frame(args: argparse.Namespace) -> int:
 
 
 def run_plot(args: argparse.Namespace) -> int:
+    from gmark_rdf.sim.plot import render_frame_png
+
     records, _ = _scene_records(args)
     render_frame_png(records[_frame_index(records, args.frame)], Path(args.output))
     print(args.output)
@@ -155,6 +169,8 @@ def unsatisfiable(what: str, exc: ValueError, options: str) -> InputError:
 
 
 def run_synth(args: argparse.Namespace) -> int:
+    from gmark_rdf.sim.synth import synth_scene
+
     try:
         scene = synth_scene(
             agents=args.agents, seed=args.seed, history=args.history, profile=args.profile
@@ -193,11 +209,13 @@ def _kit_args(p: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: Any) -> None:
+    from gmark_rdf.perception.detection import PROFILES
+
     real_help = "real kit directory (default $GMARK_V2V4REAL_DIR or ../shared/data/v2v4real_gt)"
     profiles = sorted(PROFILES)
     sim = subparsers.add_parser(
         "sim",
-        help="cooperative traffic simulator and kits",
+        help=COMMANDS["sim"],
         description="Generate a simulated kit (train/val .jsonl.gz + "
         "manifest), or use a subcommand.",
     )
@@ -258,7 +276,7 @@ def register(subparsers: Any) -> None:
     ap.add_argument("--out", default=None, help="write the JSON report here too")
     ap.add_argument("--real-dir", default=None, help=real_help)
     ap.set_defaults(handler=run_ap)
-    sy = subparsers.add_parser("synth", help="one seeded simulated cooperative scene JSON")
+    sy = subparsers.add_parser("synth", help=COMMANDS["synth"])
     sy.add_argument("--agents", type=int, default=2)
     sy.add_argument("--seed", type=int, default=0)
     sy.add_argument("--history", type=int, default=0)
