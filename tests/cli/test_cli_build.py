@@ -193,3 +193,33 @@ def test_an_engine_that_is_not_installed_is_an_input_error(tmp_path, capsys, mon
         assert code == 2 and "not installed" in json.loads(err)["error"]
     code, out, _ = run(capsys, "build", str(path), "--validate", "--level", "core")
     assert code == 0 and json.loads(out)["validation"]["engine"] == "pyshacl"  # auto falls back
+
+
+def test_a_defect_on_one_scene_exits_1_and_the_others_are_stored(tmp_path, capsys,
+                                                                  monkeypatch, mixed):
+    from gmark_rdf import batch
+    from gmark_rdf.pipeline import build_scene_graph
+
+    def fails_on_s4(data):
+        sg = build_scene_graph(data)
+        if sg.scene.scene_id == "s4":
+            raise RuntimeError("a defect")
+        return sg
+
+    monkeypatch.setattr(batch, "build_scene_graph", fails_on_s4)
+    for folder in (mixed / "a1.json", mixed / "a2.json"):
+        (tmp_path / "ok").mkdir(exist_ok=True)
+        (tmp_path / "ok" / folder.name).write_text(folder.read_text())
+    (tmp_path / "ok" / "c.jsonl").write_text(json.dumps(scene(4)) + "\n")
+    code, out, _ = run(capsys, "build", str(tmp_path / "ok"), "--store", str(tmp_path / "db"))
+    summary = json.loads(out)
+    assert code == 1 and summary["failures"][0]["kind"] == "error"
+    assert "a defect" in summary["failures"][0]["error"]
+    assert set(stored(tmp_path / "db")) == {"s1", "s2"}
+
+
+@pytest.mark.parametrize("bad", ["-1", "two"])
+def test_a_bad_worker_count_is_a_usage_error(tmp_path, capsys, mixed, bad):
+    with pytest.raises(SystemExit) as exc:
+        main(["build", str(mixed), "--workers", bad])
+    assert exc.value.code == 2 and "number of processes" in capsys.readouterr().err
