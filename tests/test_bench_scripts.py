@@ -39,3 +39,20 @@ def test_kg_latency_compares_the_in_memory_path_with_a_git_revision():
     assert "load average" in out
     ratios = [line for line in out.splitlines() if "ratio" in line]
     assert {line.split()[0] for line in ratios} >= {"sim", "6cav"}
+
+
+@pytest.mark.slow
+def test_cli_startup_benchmark_runs_and_reports_every_command():
+    import json
+
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "cli_startup.py"), "--runs", "1", "--batch-runs",
+         "1", "--batch-scenes", "24", "--workers", "0", "1", "--kit-frames", "30"],
+        check=True, capture_output=True, text=True, timeout=600,
+    ).stdout
+    report = json.loads(out)
+    assert set(report["commands"]["this"]) == {"python_startup", "help", "schema", "answer",
+                                               "validate_6cav_core"}
+    assert report["commands"]["this"]["validate_6cav_core"]["engine"] == "shacl"
+    assert set(report["batch_build_by_workers"]) == {"0", "1"}
+    assert report["inputs"]["answer_scene"]["agents"] == 2 and "loadavg_before" in report
