@@ -79,13 +79,8 @@ class BuildOutcome:
     line: int | None
     scene_id: str | None = None
     text: SceneText | None = None
-    counts: dict[str, int] | None = None
     validate_ms: float | None = None
     failure: dict[str, Any] | None = None
-
-    @property
-    def ok(self) -> bool:
-        return self.failure is None
 
     def where(self) -> str:
         return self.path if self.line is None else f"{self.path}:{self.line}"
@@ -186,8 +181,7 @@ def build_source(source: SceneSource, validate: bool, level: Level, engine: str
     except Exception as exc:  # a defect of ours on this scene: the others still get built
         return BuildOutcome(**where, failure={"kind": "error", "error": repr(exc),
                                               "problems": []})
-    return BuildOutcome(**where, scene_id=scene_id, text=sg.text, counts=sg.counts(),
-                        validate_ms=validate_ms)
+    return BuildOutcome(**where, scene_id=scene_id, text=sg.text, validate_ms=validate_ms)
 
 
 def _build_chunk(sources: list[SceneSource], validate: bool, level: Level, engine: str

@@ -137,6 +137,7 @@ def build_batch(args: argparse.Namespace) -> int:
     files = plan_inputs(args.scenes)
     start = time.perf_counter()
     counts = {"scenes": 0, "ok": 0, "failed": 0, "stored": 0, "triples": 0}
+    validate_ms = 0.0
     failures: list[dict[str, Any]] = []
     with SceneBuilder(workers=args.workers, validate=args.validate, level=args.level,
                       engine=engine) as builder:  # workers start before the store opens
@@ -155,6 +156,7 @@ def build_batch(args: argparse.Namespace) -> int:
                     continue
                 counts["ok"] += 1
                 counts["triples"] += outcome.text.triples
+                validate_ms += outcome.validate_ms or 0.0
                 if store is not None and outcome.scene_id is not None:
                     store.put_scene(outcome.scene_id, outcome.text)
                     counts["stored"] += 1
@@ -170,7 +172,8 @@ def build_batch(args: argparse.Namespace) -> int:
         "store": args.store,
     }
     if args.validate:
-        summary["validation"] = {"level": args.level, "engine": engine}
+        summary["validation"] = {"level": args.level, "engine": engine, "ms_per_scene": round(
+            validate_ms / counts["ok"], 2) if counts["ok"] else None}
     summary["failures"] = failures
     print_json(summary)
     # 2: some scene was not stored because of its input (or its shapes); 1: only defects of ours

@@ -158,7 +158,8 @@ def test_validating_a_batch_names_the_engine_and_keeps_non_conforming_scenes_out
     code, out, _ = run(capsys, "build", str(mixed), "--validate", "--level", "core",
                        "--store", str(tmp_path / "db"))
     summary = json.loads(out)
-    assert code == 2 and summary["validation"] == {"level": "core", "engine": "shacl"}
+    assert code == 2 and summary["validation"]["engine"] == "shacl"
+    assert summary["validation"]["level"] == "core" and summary["validation"]["ms_per_scene"] > 0
     shapes = [f for f in summary["failures"] if f["kind"] == "shapes"]
     assert [f["scene_id"] for f in shapes] == ["s2"]
     assert shapes[0]["violations"][0]["message"] == "broken on purpose"
