@@ -47,8 +47,9 @@ def gmark(root: Path, *args: str) -> tuple[float, str, float]:
     the process and its worker processes)."""
     env = os.environ | {"PYTHONPATH": str(root)}
     cpu0, t0 = _children_cpu_s(), time.perf_counter()
+    # from the file system root: `python -c` puts the working folder first on sys.path
     out = subprocess.run([sys.executable, "-c", GMARK, *args], env=env, capture_output=True,
-                         text=True, timeout=900)
+                         text=True, timeout=900, cwd="/")
     wall, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
     if out.returncode != 0:
         raise SystemExit(f"gmark {' '.join(args)} failed ({out.returncode}): {out.stderr[-2000:]}")
