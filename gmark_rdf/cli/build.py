@@ -36,10 +36,15 @@ from gmark_rdf.cli.common import (
 from gmark_rdf.errors import InputError, Problem
 
 COMMANDS = {"build": "scene JSON → KG → RDF: one scene (graph out) or a batch into --store"}
+_DESCRIPTION = (
+    "Scene JSON → KG → RDF. One .json file (or - for stdin) is one scene: a JSON summary, the "
+    "graph with -o, exit 2 for an invalid scene, 1 for a non-conforming one. Anything else is "
+    "a batch: every good scene goes into --store, each bad one is listed in the summary, and "
+    "the run exits 2 at the end if any scene was left out.")
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("build", help=COMMANDS["build"], description=__doc__.split("\n\n")[0])
+    p = sub.add_parser("build", help=COMMANDS["build"], description=_DESCRIPTION)
     p.add_argument("scenes", nargs="+", metavar="SCENE",
                    help="scene JSON file, or - for stdin (one scene); several files, folders "
                         "(their *.json, *.jsonl, *.jsonl.gz) or JSON Lines files (.jsonl, "
