@@ -160,12 +160,13 @@ def _run(args: argparse.Namespace) -> int:
     manifest = load_manifest(args.bench)
     runs = []
     retrieval = RetrievalConfig(semantics=args.semantics)
+    heads = args.heads or ("learned" if args.models else "rules")
     for method in args.method:
         models = None
-        if args.heads == "learned":
+        if heads == "learned":
             folder = args.models or default_model_path(method, args.semantics).parent
             models = load_models(folder / f"{method}-{args.semantics}.json")
-        cfg = bench_config(retrieval=retrieval, heads=args.heads, models=models)
+        cfg = bench_config(retrieval=retrieval, heads=heads, models=models)
         run = run_benchmark(args.bench, method, cfg)
         save_answers(run.records, run.outputs, out / f"answers_{method}.jsonl")
         (out / f"report_{method}.json").write_text(
@@ -258,8 +259,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     r.add_argument(
         "--heads",
         choices=("learned", "rules"),
-        default="rules",
-        help="learned: the trained models (gmark train); rules: the deterministic rule heads",
+        help="learned: the trained models (gmark train); rules: the deterministic rule heads "
+        "(default: learned when --models is given, else rules)",
     )
     r.add_argument(
         "--models",
