@@ -293,8 +293,8 @@ def test_query_page_runs_support_rq(server: GmarkServer, watched: Watched) -> No
 @pytest.mark.shared_data
 def test_real_frame_with_an_answer(server: GmarkServer, watched: Watched,
                                    tmp_path: Path) -> None:
-    """A real V2V4Real frame (test split, scene 3, frame 46, realistic detections, seed 0)
-    with Q3 for the ego highlighted: the README's screenshot."""
+    """A real V2V4Real frame (test split, scene 3, frame 50, realistic detections, seed 0)
+    with Q3 for CAV_1 highlighted: the README's screenshot."""
     if not REAL_DEV.is_file():
         pytest.skip(f"the real V2V-GoT-QA dev sample is absent at {REAL_DEV}")
     from gmark_rdf.perception.detection import PROFILES
@@ -303,12 +303,12 @@ def test_real_frame_with_an_answer(server: GmarkServer, watched: Watched,
     with gzip.open(REAL_DEV, "rt") as f:
         records = sorted((r for r in map(json.loads, f) if r["scene_index"] == 3),
                          key=lambda r: r["frame"])
-    raw = frame_to_scene(records, 46, profile=PROFILES["realistic"], seed=0)
+    raw = frame_to_scene(records, 50, profile=PROFILES["realistic"], seed=0)
     sid = server.post(raw)
     page = watched.page
-    open_view(watched, server, sid, "asker=ego&task=q3")
+    open_view(watched, server, sid, "asker=cav1&task=q3")
     page.wait_for_selector("body[data-answer=shown]")
-    answer = server.get(f"/kg/{sid}/answers/q3", params={"asker": "ego"}).json()
+    answer = server.get(f"/kg/{sid}/answers/q3", params={"asker": "cav1"}).json()
     assert answer["objects"] and set(drawn(page, ".hyp.answer")) == {
         o["iri"] for o in answer["objects"]}
     assert set(drawn(page)) == hypotheses_by_sparql(server, sid)
