@@ -37,10 +37,12 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from gmark_rdf.heads.learned.features import TABLE_COLUMNS as TABLE_PSI
 from gmark_rdf.heads.objects import (
     ASKER_BODY_M,
     MethodView,
@@ -52,9 +54,11 @@ from gmark_rdf.heads.objects import (
 from gmark_rdf.kg import build_kg
 from gmark_rdf.kg.associate import associate
 from gmark_rdf.kg.evidence import build_local_evidence, collect_track_history
+from gmark_rdf.kg.features import COLUMNS as PSI
+from gmark_rdf.kg.features import DIS, PROV, UNC, VIS
 from gmark_rdf.kg.geometry import compute_box_corners
 from gmark_rdf.scene import parse_scene
-from gmark_rdf.scene.edit import with_agent_state
+from gmark_rdf.scene.edit import with_agent_state, without_observations
 from gmark_rdf.scene.model import FloatArray, Scene
 
 RawScene = dict[str, Any]  # scene JSON at the boundary (SCENE_FORMAT.md)
@@ -93,6 +97,20 @@ def with_question_asker(
 
 def _gmark(scene: Scene, asker_id: str) -> MethodView:
     kg = build_kg(scene)
+    return MethodView(table=table_from_kg(kg, asker_id), kg=kg)
+
+
+def _gmark_without_candidates(scene: Scene, asker_id: str) -> MethodView:
+    """The KG without its candidates: the detections no other CAV confirmed are dropped."""
+    kg = build_kg(scene)
+    alone = {
+        kg.evidence.observations[m].obs_id
+        for members, cand in zip(kg.hypotheses.support, kg.hypotheses.is_candidate, strict=True)
+        if cand
+        for m in members
+    }
+    kept = without_observations(scene, alone)
+    kg = build_kg(kept)
     return MethodView(table=table_from_kg(kg, asker_id), kg=kg)
 
 
@@ -158,6 +176,7 @@ def _own_tracks(scene: Scene) -> tuple[FloatArray, ...]:
 
 BUILDERS: dict[str, Callable[[Scene, str], MethodView]] = {
     "gmark": _gmark,
+    "gmark-no-candidates": _gmark_without_candidates,
     "ego-only": _gmark,
     "late-fusion": lambda s, a: MethodView(table=_kg_free_table(s, a, fuse=True), kg=None),
     "flat": lambda s, a: MethodView(table=_kg_free_table(s, a, fuse=False), kg=None),
@@ -176,9 +195,62 @@ def build_method_view(
     """The method's evidence for one question (``method`` in :data:`METHODS`); ``parsed`` is
     ``parse_scene(raw)`` when the caller has it (both askers of a frame share it)."""
     if method not in BUILDERS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        raise ValueError(f"method must be one of {tuple(BUILDERS)}, got {method!r}")
     if method == "ego-only" or parsed is None:
         prepared = prepare_scene(raw, asker_id=asker_id, drop_others=method == "ego-only")
         parsed = parse_scene(prepared)
     scene = with_question_asker(parsed, asker_id, asker_xy, asker_plan)
     return BUILDERS[method](scene, asker_id)
+
+
+# --- ablations of the KG method, its heads fixed ---------------------------------------------
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Ablation:
+    """What the KG method loses: the evidence a view is built from (``view``, a key of
+    ``BUILDERS``), and the features its learned heads get as training medians (``masked``)."""
+
+    name: str
+    view: str
+    masked: frozenset[str]
+    doc: str
+
+
+#: ψ columns only a KG has (an object table's are filled with 0 by ``compute_psi``)
+KG_ONLY: frozenset[str] = frozenset(PSI) - frozenset(TABLE_PSI)
+ABLATIONS: dict[str, Ablation] = {
+    a.name: a
+    for a in (
+        Ablation(
+            name="no-partner-evidence",
+            view="ego-only",
+            masked=frozenset(),
+            doc="the partners' detections dropped (the asker's own only)",
+        ),
+        Ablation(
+            name="no-provenance",
+            view="gmark",
+            masked=frozenset(PROV + VIS),
+            doc="who detected each hypothesis unknown: support, agents, per-agent visibility",
+        ),
+        Ablation(
+            name="no-candidates",
+            view="gmark-no-candidates",
+            masked=frozenset(),
+            doc="single-detection hypotheses dropped",
+        ),
+        Ablation(
+            name="no-uncertainty",
+            view="gmark",
+            masked=frozenset(UNC + DIS),
+            doc="uncertainty and disagreement unknown",
+        ),
+        Ablation(
+            name="flat-object-list",
+            view="flat",
+            masked=KG_ONLY,
+            doc="every detection its own row, no association (KG-only features unknown)",
+        ),
+    )
+}

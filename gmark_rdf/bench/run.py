@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from gmark_rdf.bench.baselines import METHODS, RawScene, build_method_view
+from gmark_rdf.bench.baselines import ABLATIONS, METHODS, RawScene, build_method_view
 from gmark_rdf.bench.evaluate import Report, answers_from_outputs, evaluate
 from gmark_rdf.bench.kit import describe_kit_inputs
 from gmark_rdf.bench.records import QARecord, load_questions
@@ -55,6 +55,7 @@ class MethodRun:
     outputs: tuple[str, ...]
     report: Report
     wall_s: float
+    ablation: str | None = None
 
 
 # --- one (frame, asker) ----------------------------------------------------------------------
@@ -64,7 +65,8 @@ def answer_frame(
     raw: RawScene, records: Mapping[int, QARecord], method: str, cfg: HeadsConfig
 ) -> dict[int, tuple[QARecord, str]]:
     """Answer the nodes of one (frame, asker) in chain order: {node: (question asked, output)};
-    each question's evidence is the method's view with the asker location and plan it states."""
+    each question's evidence is the method's view (a ``BUILDERS`` key) with the asker location
+    and plan it states."""
     asker = ASKER_AGENT[next(iter(records.values())).asker_cav_id]
     views: dict[tuple[object, ...], MethodView] = {}
 
@@ -100,13 +102,25 @@ def run_benchmark(
     cfg: HeadsConfig | None = None,
     *,
     questions: Sequence[QARecord] | None = None,
+    ablation: str | None = None,
 ) -> MethodRun:
-    """Answer and score every question of ``bench_dir`` (``questions`` overrides its file)."""
+    """Answer and score every question of ``bench_dir`` (``questions`` overrides its file).
+
+    ``ablation`` (a key of ``ABLATIONS``, method ``gmark`` only): the KG method with its heads
+    fixed — the gmark models, answered from the ablated evidence and features."""
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     cfg = cfg or bench_config()
     if cfg.heads == "learned" and cfg.models is None:
         cfg = replace(cfg, models=load_models(default_model_path(method, cfg.retrieval.semantics)))
+    view_method = method
+    if ablation is not None:
+        if ablation not in ABLATIONS or method != "gmark":
+            raise InputError(
+                f"ablation {ablation!r} is not one of the KG method's: {', '.join(ABLATIONS)}"
+            )
+        view_method = ABLATIONS[ablation].view
+        cfg = replace(cfg, masked=ABLATIONS[ablation].masked)
     bench = Path(bench_dir)
     manifest = load_manifest(bench)
     qs = list(questions) if questions is not None else load_questions(bench / manifest["questions"])
@@ -125,14 +139,20 @@ def run_benchmark(
         if name is None:
             raise InputError(f"no scene file for scenario {scen} frame {local} in the manifest")
         raw = json.loads((bench / name).read_text(encoding="utf-8"))
-        for node, (q, out) in answer_frame(raw, by_node, method, cfg).items():
+        for node, (q, out) in answer_frame(raw, by_node, view_method, cfg).items():
             done[(node, by_node[node].id)] = (q, out)
     wall = time.perf_counter() - start
     asked = tuple(done[r.key][0] for r in qs)
     outputs = tuple(done[r.key][1] for r in qs)
     report = evaluate(qs, answers_from_outputs(qs, list(outputs)))
     return MethodRun(
-        method=method, heads=cfg.heads, records=asked, outputs=outputs, report=report, wall_s=wall
+        method=method,
+        heads=cfg.heads,
+        records=asked,
+        outputs=outputs,
+        report=report,
+        wall_s=wall,
+        ablation=ablation,
     )
 
 

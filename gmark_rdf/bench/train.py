@@ -151,6 +151,13 @@ def choose_hold_threshold(p: np.ndarray, data: TrajectoryData) -> float:
     return float(min(grid, key=cost))
 
 
+def _medians(x: np.ndarray) -> tuple[float, ...]:
+    """Each column's median over the training rows (0 for a head without rows)."""
+    if not len(x):
+        return tuple(0.0 for _ in range(x.shape[1]))
+    return tuple(float(v) for v in np.median(x, axis=0))
+
+
 def train_heads(
     train: Sequence[Group],
     val: Sequence[Group],
@@ -193,6 +200,16 @@ def train_heads(
     return HeadModels(
         method=method,
         semantics=semantics,
+        medians={
+            name: _medians(rows)
+            for name, rows in (
+                ("retrieval", x),
+                ("motion", mx),
+                ("notability", nx),
+                ("control", cx),
+                ("trajectory", tdata.x),
+            )
+        },
         retrieval=RetrievalModel(ensemble=accept, thresholds=thresholds),
         motion=motion_model,
         notability=fit_notability(nx, ny, seed),

@@ -13,13 +13,17 @@ Each question's context is rebuilt from *this chain's predicted* parent answers
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+
+import numpy as np
 
 from gmark_rdf.heads import control, motion, notability, trajectory
 from gmark_rdf.heads.learned.control import compute_control_row, predict_control
 from gmark_rdf.heads.learned.model_file import HeadModels
-from gmark_rdf.heads.learned.motion import learned_motion_predictor
+from gmark_rdf.heads.learned.motion import FEATURES as MOTION_FEATURES
+from gmark_rdf.heads.learned.motion import compute_motion_rows, predict_futures
 from gmark_rdf.heads.learned.notability import compute_notability_row, predict_notable
+from gmark_rdf.heads.learned.retrieval import FEATURES as RETRIEVAL_FEATURES
 from gmark_rdf.heads.learned.retrieval import TaskRows, compute_task_rows, select_learned
 from gmark_rdf.heads.learned.trajectory import compute_trajectory_row, predict_hold
 from gmark_rdf.heads.motion import MotionConfig
@@ -49,6 +53,8 @@ class HeadsConfig:
     gap: GapConfig = field(default_factory=GapConfig)
     heads: str = "rules"  # "learned": the models of ``models`` where they exist, else the rules
     models: HeadModels | None = None
+    #: features a learned head does not get (an ablation): each is its training median
+    masked: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
         if self.heads not in HEAD_KINDS:
@@ -63,12 +69,33 @@ def _learned(cfg: HeadsConfig) -> HeadModels | None:
     return cfg.models if cfg.heads == "learned" else None
 
 
+def mask_features(
+    x: np.ndarray, head: str, names: Sequence[str], models: HeadModels, masked: frozenset[str]
+) -> np.ndarray:
+    """``x`` with the ``masked`` columns set to their training medians (an ablation)."""
+    cols = [i for i, n in enumerate(names) if n in masked]
+    med = models.median_row(head)
+    if not cols or not len(x):
+        return x
+    if med is None:
+        raise ValueError(f"the {head} model has no training medians to ablate features with")
+    out = x.copy()
+    out[:, cols] = med[cols]
+    return out
+
+
 def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> str:
     task = f"q{node}"
     models = _learned(cfg)
     if models is not None and models.retrieval is not None:
         if "rows" not in cache:
-            cache["rows"] = compute_task_rows(view.table, view.kg, cfg.retrieval.rules)
+            rows_of = compute_task_rows(view.table, view.kg, cfg.retrieval.rules)
+            cache["rows"] = {
+                t: replace(
+                    tr, x=mask_features(tr.x, "retrieval", RETRIEVAL_FEATURES, models, cfg.masked)
+                )
+                for t, tr in rows_of.items()
+            }
         task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
         rows = select_learned(models.retrieval, view.table, {task: task_rows[task]})[task]
     else:
@@ -80,7 +107,15 @@ def _motion_predictor(view: MethodView, cfg: HeadsConfig) -> motion.RowPredictor
     models = _learned(cfg)
     if models is None or models.motion is None:
         return None
-    return learned_motion_predictor(models.motion, view.kg)
+    model, masked = models.motion, cfg.masked
+
+    def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
+        x, theta = compute_motion_rows(table, view.kg, rows)
+        x = mask_features(x, "motion", MOTION_FEATURES, models, masked)
+        future, action = predict_futures(model, x, theta, table.xy[rows])
+        return [((float(f[0]), float(f[1])), int(a)) for f, a in zip(future, action, strict=True)]
+
+    return predict
 
 
 def answer_node(

@@ -93,3 +93,14 @@ def with_agent_state(
         agents.append(agent)
     current = dataclasses.replace(scene.current, agents=tuple(agents))
     return dataclasses.replace(scene, current=current)
+
+
+def without_observations(scene: Scene, obs_ids: set[str] | frozenset[str]) -> Scene:
+    """``scene`` whose current frame lacks the observations ``obs_ids`` (the history is kept)."""
+    agents = tuple(
+        dataclasses.replace(
+            a, observations=tuple(o for o in a.observations if o.obs_id not in obs_ids)
+        )
+        for a in scene.current.agents
+    )
+    return dataclasses.replace(scene, current=dataclasses.replace(scene.current, agents=agents))

@@ -22,6 +22,34 @@ from gmark_rdf.kg.temporal import compute_chain_motion
 from gmark_rdf.scene.model import FloatArray
 
 _NO_PATH_M = 1e3
+#: the ψ columns an object table supports (``compute_psi``'s table path); the rest are 0 there
+TABLE_COLUMNS: tuple[str, ...] = (
+    "x_m",
+    "y_m",
+    "range_from_ego_m",
+    "length_m",
+    "width_m",
+    "cos_yaw",
+    "sin_yaw",
+    "vx_mps",
+    "vy_mps",
+    "speed_mps",
+    "has_velocity",
+    "history_len",
+    "track_age_s",
+    "track_vx_mps",
+    "track_vy_mps",
+    "track_speed_mps",
+    "cos_heading",
+    "sin_heading",
+    "turn_rate_rad_s",
+    "confidence",
+    "asker_visible",
+    "asker_distance_m",
+    "asker_longitudinal_m",
+    "asker_lateral_m",
+    "path_distance_m",
+)
 
 
 def compute_psi(table: ObjectTable, kg: EnrichedKG | None) -> FloatArray:

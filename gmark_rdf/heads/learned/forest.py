@@ -104,15 +104,24 @@ class TreeEnsemble:
         trees = []
         for k in range(self.n_trees):
             m = int(self.size[k])
+            leaf = self.is_leaf[k, :m]
+            # what a node does not use is written as 0: a leaf's split, a split's value
             trees.append(
                 {
-                    "feature": self.feature[k, :m].tolist(),
-                    "threshold": [float(v) for v in self.threshold[k, :m]],
-                    "missing_left": [int(b) for b in self.missing_left[k, :m]],
-                    "left": self.left[k, :m].tolist(),
-                    "right": self.right[k, :m].tolist(),
-                    "leaf": [int(b) for b in self.is_leaf[k, :m]],
-                    "value": [float(v) for v in self.value[k, :m]],
+                    "feature": np.where(leaf, 0, self.feature[k, :m]).tolist(),
+                    "threshold": [
+                        0 if lf else float(v)
+                        for v, lf in zip(self.threshold[k, :m], leaf, strict=True)
+                    ],
+                    "missing_left": np.where(leaf, 0, self.missing_left[k, :m])
+                    .astype(int)
+                    .tolist(),
+                    "left": np.where(leaf, 0, self.left[k, :m]).tolist(),
+                    "right": np.where(leaf, 0, self.right[k, :m]).tolist(),
+                    "leaf": leaf.astype(int).tolist(),
+                    "value": [
+                        float(v) if lf else 0 for v, lf in zip(self.value[k, :m], leaf, strict=True)
+                    ],
                 }
             )
         return {

@@ -25,6 +25,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from gmark_rdf.errors import ConfigError
 from gmark_rdf.heads.learned import control, motion, notability, retrieval, trajectory
 from gmark_rdf.heads.learned.control import ControlModel
@@ -94,6 +96,12 @@ class HeadModels:
     control: ControlModel | None = None
     trajectory: TrajectoryModel | None = None
     training: Mapping[str, Any] = field(default_factory=dict)
+    #: per head, each feature's median over its training rows (ablations put it in a column)
+    medians: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+
+    def median_row(self, head: str) -> np.ndarray | None:
+        m = self.medians.get(head)
+        return None if m is None else np.asarray(m, dtype=np.float64)
 
     def to_dict(self) -> dict[str, Any]:
         heads: dict[str, Any] = {}
@@ -130,6 +138,8 @@ class HeadModels:
                 "threshold": self.trajectory.threshold,
                 "collision": self.trajectory.collision.to_dict(),
             }
+        for name, med in self.medians.items():
+            heads[name]["medians"] = [float(v) for v in med]
         return {
             "format": FORMAT,
             "method": self.method,
@@ -213,4 +223,9 @@ def load_models(path: str | Path) -> HeadModels:
         if traj is None
         else TrajectoryModel(collision=ens(traj["collision"]), threshold=float(traj["threshold"])),
         training=d.get("training", {}),
+        medians={
+            name: tuple(float(v) for v in head["medians"])
+            for name, head in heads.items()
+            if "medians" in head
+        },
     )

@@ -100,7 +100,7 @@ def fit_motion(
         return from_sklearn(est.fit(x, y), x[:2000])
 
     clf = HistGradientBoostingClassifier(
-        max_iter=80,
+        max_iter=40,
         learning_rate=0.1,
         max_leaf_nodes=15,
         min_samples_leaf=20,

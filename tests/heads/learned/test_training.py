@@ -18,7 +18,7 @@ from gmark_rdf.bench.train_data import (
     iter_groups,
 )
 from gmark_rdf.cli.main import main
-from gmark_rdf.errors import ConfigError
+from gmark_rdf.errors import ConfigError, InputError
 from gmark_rdf.heads.learned import model_file
 from gmark_rdf.heads.learned.model_file import load_models
 from gmark_rdf.heads.learned.motion import compute_motion_rows
@@ -140,3 +140,22 @@ def test_no_feature_reads_an_answer_field(bench: Path) -> None:
     for a, b in zip(features(groups), features(fresh), strict=True):
         if len(a) and len(b):
             assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_ablations_keep_the_heads_and_lose_their_evidence(bench: Path, trained: Path) -> None:
+    """The KG method with its own models, answered from less: each ablation runs, and dropping
+    the partners' detections changes answers."""
+    from gmark_rdf.bench.baselines import ABLATIONS
+
+    models = load_models(trained / "gmark-official.json")
+    assert set(models.medians) == {"retrieval", "motion", "notability", "control", "trajectory"}
+    cfg = bench_config(heads="learned", models=models)
+    full = run_benchmark(bench, "gmark", cfg)
+    outs = {}
+    for name in ABLATIONS:
+        run = run_benchmark(bench, "gmark", cfg, ablation=name)
+        assert run.ablation == name and len(run.outputs) == len(full.outputs)
+        outs[name] = run.outputs
+    assert outs["no-partner-evidence"] != full.outputs
+    with pytest.raises(InputError, match="ablation"):
+        run_benchmark(bench, "late-fusion", cfg, ablation="no-provenance")
