@@ -175,6 +175,14 @@ def train_heads(
     thresholds = choose_thresholds(accept.predict_proba(xv)[:, 1], val_data)
     mx, along, across, action = build_motion_data(train, method).stacked()
     motion_model = fit_motion(mx, along, across, action, seed)
+    mval = build_motion_data(val, method)
+    vmx, _, _, vaction = mval.stacked()
+    motion_model = replace(
+        motion_model,
+        action_threshold=choose_override_threshold(
+            motion_model.action, vmx, mval.rule_actions(), vaction
+        ),
+    )
     nx, ny = build_notability_data(train, method, semantics)
     cx, speed, steering = build_control_data(train, method)
     ctl = fit_control(cx, speed, steering, seed)

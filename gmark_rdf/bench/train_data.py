@@ -33,7 +33,7 @@ from gmark_rdf.heads.learned.control import (
 from gmark_rdf.heads.learned.motion import FEATURES as MOTION_FEATURES
 from gmark_rdf.heads.learned.motion import (
     compute_motion_rows,
-    displacement_targets,
+    residual_targets,
 )
 from gmark_rdf.heads.learned.notability import FEATURES as NOTABILITY_FEATURES
 from gmark_rdf.heads.learned.notability import compute_notability_row
@@ -175,6 +175,10 @@ class MotionData:
     along: list[np.ndarray] = field(default_factory=list)
     across: list[np.ndarray] = field(default_factory=list)
     action: list[np.ndarray] = field(default_factory=list)
+    rule_action: list[np.ndarray] = field(default_factory=list)  # the rule's, per row
+
+    def rule_actions(self) -> np.ndarray:
+        return np.concatenate(self.rule_action) if self.rule_action else np.empty(0, np.int64)
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if not self.x:
@@ -214,9 +218,10 @@ def build_motion_data(groups: Sequence[Group], method: str) -> MotionData:
                 actions.append(o.action)
         if not rows:
             continue
-        x, theta = compute_motion_rows(table, view.kg, rows)
-        along, across = displacement_targets(np.asarray(futures), table.xy[rows], theta)
-        data.x.append(x)
+        m = compute_motion_rows(table, view.kg, rows)
+        along, across = residual_targets(np.asarray(futures), m)
+        data.x.append(m.x)
+        data.rule_action.append(m.rule_action)
         data.along.append(along)
         data.across.append(across)
         data.action.append(np.asarray(actions, dtype=np.int64))

@@ -110,9 +110,9 @@ def _motion_predictor(view: MethodView, cfg: HeadsConfig) -> motion.RowPredictor
     model, masked = models.motion, cfg.masked
 
     def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
-        x, theta = compute_motion_rows(table, view.kg, rows)
-        x = mask_features(x, "motion", MOTION_FEATURES, models, masked)
-        future, action = predict_futures(model, x, theta, table.xy[rows])
+        m = compute_motion_rows(table, view.kg, rows)
+        m = replace(m, x=mask_features(m.x, "motion", MOTION_FEATURES, models, masked))
+        future, action = predict_futures(model, m)
         return [((float(f[0]), float(f[1])), int(a)) for f, a in zip(future, action, strict=True)]
 
     return predict

@@ -117,6 +117,7 @@ class HeadModels:
                 "along": self.motion.along.to_dict(),
                 "across": self.motion.across.to_dict(),
                 "action": self.motion.action.to_dict(),
+                "action_threshold": self.motion.action_threshold,
             }
         if self.notability is not None:
             heads["notability"] = {
@@ -207,6 +208,7 @@ def load_models(path: str | Path) -> HeadModels:
             along=TreeEnsemble.from_dict(mot["along"]),
             across=TreeEnsemble.from_dict(mot["across"]),
             action=TreeEnsemble.from_dict(mot["action"]),
+            action_threshold=float(mot["action_threshold"]),
         ),
         notability=None
         if nota is None

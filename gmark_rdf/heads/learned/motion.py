@@ -1,16 +1,20 @@
-"""Learned Q5/Q7 head: each notable object's 3 s position and action from its temporal cues.
+"""Learned Q5/Q7 head: each notable object's 3 s position and action, the kinematic rule corrected.
 
-For a row of the asker's table (a KG hypothesis, a fused object or a detection), a reference
-direction θ is its chain heading (``kg.temporal``: the direction of its track velocity, the box
-yaw when it barely moves). Two gradient-boosted regressors predict the 3 s displacement along and
-across θ from ψ(h) — reported and chain velocities, speed, chain age, turn rate, class, box,
-confidence, support and the row's place relative to the asker — and a classifier predicts the
-official action class (moving forward, turning left/right, staying). The answer's location is
-the context's (the predicted NQ4 answer), the future is location + R(θ)·(along, across). Another
-CAV's body still follows that CAV's shared plan (``heads.motion``), as the labels do.
+The rule (``heads.motion``) moves a row at constant velocity — its reported velocity, else its
+track's, standing still below 1 m/s — and classifies the action on that future. This head keeps
+the rule as its base and learns what the rule gets wrong from the temporal cues: in a reference
+direction θ (the row's chain heading, ``kg.temporal``; the box yaw when it barely moves) two
+gradient-boosted regressors predict the *residual* 3 s displacement along and across θ from ψ(h)
+(reported and chain velocities, speed, chain age, turn rate, class, box, confidence, support, the
+row's place relative to the asker) and the rule's own displacement. A residual regresses to 0
+where the trees know nothing, so the head falls back to the rule instead of to a prior learned
+in simulation; a row with no motion cue at all (no velocity, no track) keeps the rule's standing
+still. The action is the rule's unless a classifier over the same features is at least
+``action_threshold`` sure of another (chosen on a validation split). Another CAV's body follows
+that CAV's shared plan (``heads.motion``), as the labels do.
 
 Training rows: every object of a reference NQ5 answer matched to a table row within 2 m (other
-CAVs left out); targets: its reference 3 s position minus the row's position, rotated by −θ.
+CAVs left out); targets: its reference 3 s position minus the rule's, rotated by −θ.
 """
 
 from __future__ import annotations
@@ -21,68 +25,121 @@ import numpy as np
 
 from gmark_rdf.heads.learned.features import compute_psi
 from gmark_rdf.heads.learned.forest import TreeEnsemble
-from gmark_rdf.heads.motion import RowPredictor
+from gmark_rdf.heads.motion import MotionConfig, RowPredictor, compute_row_future
 from gmark_rdf.heads.objects import ObjectTable
 from gmark_rdf.kg.features import COLUMNS as PSI
 from gmark_rdf.kg.model import EnrichedKG
+from gmark_rdf.qa.classes import compute_action
 from gmark_rdf.scene.model import FloatArray
 
-EXTRA = ("asker_is_ego", "cv_along_m", "cv_across_m", "track_along_m", "track_across_m")
+EXTRA = (
+    "asker_is_ego",
+    "cv_along_m",
+    "cv_across_m",
+    "track_along_m",
+    "track_across_m",
+    "rule_along_m",
+    "rule_across_m",
+    "rule_action",
+    "has_motion_cue",
+)
 FEATURES: tuple[str, ...] = (*PSI, *EXTRA)
 HORIZON_S = 3.0
+NEVER = 1.01
 _COL = {c: i for i, c in enumerate(PSI)}
+_RULE = MotionConfig()
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MotionModel:
-    along: TreeEnsemble
-    across: TreeEnsemble
+    along: TreeEnsemble  # residual along θ
+    across: TreeEnsemble  # residual across θ
     action: TreeEnsemble
+    action_threshold: float = NEVER
 
 
-def compute_motion_rows(
-    table: ObjectTable, kg: EnrichedKG | None, rows: list[int]
-) -> tuple[FloatArray, FloatArray]:
-    """(len(rows), len(FEATURES)) features and (len(rows),) reference headings θ of ``rows``."""
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MotionRows:
+    """Features of some rows and the rule's prediction for them."""
+
+    x: FloatArray  # (N, len(FEATURES))
+    theta: FloatArray  # (N,) reference direction
+    rule_future: FloatArray  # (N, 2) the rule's 3 s position
+    rule_action: np.ndarray  # (N,) the rule's action class
+    has_cue: np.ndarray  # (N,) bool: a reported velocity or a track
+
+
+def compute_motion_rows(table: ObjectTable, kg: EnrichedKG | None, rows: list[int]) -> MotionRows:
+    """The rows' features and the rule's prediction (``heads.motion`` with its defaults)."""
+    n = len(rows)
     psi = compute_psi(table, kg)[rows] if rows else np.empty((0, len(PSI)))
     theta = np.arctan2(psi[:, _COL["sin_heading"]], psi[:, _COL["cos_heading"]])
     c, s = np.cos(theta), np.sin(theta)
 
-    def rotate(vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return HORIZON_S * (vx * c + vy * s), HORIZON_S * (-vx * s + vy * c)
+    def rotate(dx: FloatArray, dy: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return dx * c + dy * s, -dx * s + dy * c
 
-    cv = rotate(psi[:, _COL["vx_mps"]], psi[:, _COL["vy_mps"]])
-    tr = rotate(
-        np.nan_to_num(psi[:, _COL["track_vx_mps"]]), np.nan_to_num(psi[:, _COL["track_vy_mps"]])
+    cv = rotate(HORIZON_S * psi[:, _COL["vx_mps"]], HORIZON_S * psi[:, _COL["vy_mps"]])
+    tr = rotate(HORIZON_S * psi[:, _COL["track_vx_mps"]], HORIZON_S * psi[:, _COL["track_vy_mps"]])
+    futures = [compute_row_future(table, k, _RULE) for k in rows]
+    rule_future = np.array([f[-1] for f in futures], dtype=np.float64).reshape(n, 2)
+    rule_action = np.array(
+        [compute_action(table.xy[k], f) for k, f in zip(rows, futures, strict=True)],
+        dtype=np.int64,
     )
+    base = table.xy[rows].reshape(n, 2)
+    rule = rotate(rule_future[:, 0] - base[:, 0], rule_future[:, 1] - base[:, 1])
+    has_cue = (psi[:, _COL["has_velocity"]] > 0) | (psi[:, _COL["history_len"]] > 0)
     extra = np.column_stack(
-        [np.full(len(rows), float(table.asker.role == "ego")), cv[0], cv[1], tr[0], tr[1]]
+        [
+            np.full(n, float(table.asker.role == "ego")),
+            cv[0],
+            cv[1],
+            tr[0],
+            tr[1],
+            rule[0],
+            rule[1],
+            rule_action.astype(np.float64),
+            has_cue.astype(np.float64),
+        ]
     )
-    return np.hstack([psi, extra.reshape(len(rows), len(EXTRA))]), theta
+    return MotionRows(
+        x=np.hstack([psi, extra.reshape(n, len(EXTRA))]),
+        theta=theta,
+        rule_future=rule_future,
+        rule_action=rule_action,
+        has_cue=has_cue,
+    )
 
 
-def predict_futures(
-    model: MotionModel, x: FloatArray, theta: FloatArray, xy: FloatArray
-) -> tuple[FloatArray, np.ndarray]:
-    """(N, 2) 3 s positions and (N,) action classes of rows at ``xy`` with features ``x``."""
-    along, across = model.along.predict(x), model.across.predict(x)
-    c, s = np.cos(theta), np.sin(theta)
-    future = xy + np.column_stack([along * c - across * s, along * s + across * c])
-    return future, model.action.predict(x).astype(np.int64)
+def predict_futures(model: MotionModel, m: MotionRows) -> tuple[FloatArray, np.ndarray]:
+    """(N, 2) 3 s positions and (N,) action classes."""
+    if not len(m.x):
+        return np.empty((0, 2)), np.empty(0, dtype=np.int64)
+    along, across = model.along.predict(m.x), model.across.predict(m.x)
+    c, s = np.cos(m.theta), np.sin(m.theta)
+    residual = np.column_stack([along * c - across * s, along * s + across * c])
+    future = m.rule_future + np.where(m.has_cue[:, None], residual, 0.0)
+    p = model.action.predict_proba(m.x)
+    labels = np.asarray(model.action.classes if model.action.classes else range(p.shape[1]))
+    k = p.argmax(axis=1)
+    sure = p[np.arange(len(k)), k] >= model.action_threshold
+    action = np.where(sure, labels[k], m.rule_action).astype(np.int64)
+    return future, action
 
 
-def displacement_targets(
-    future: FloatArray, xy: FloatArray, theta: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Reference 3 s positions as (along, across) displacements in each row's θ frame."""
-    d = future - xy
-    c, s = np.cos(theta), np.sin(theta)
+def residual_targets(future: FloatArray, m: MotionRows) -> tuple[FloatArray, FloatArray]:
+    """Reference 3 s positions as (along, across) residuals to the rule's in each row's θ frame."""
+    d = future - m.rule_future
+    c, s = np.cos(m.theta), np.sin(m.theta)
     return d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
 
 
 def fit_motion(
     x: FloatArray, along: FloatArray, across: FloatArray, action: np.ndarray, seed: int
 ) -> MotionModel:
+    """The residual regressors and the action classifier (threshold set on validation data by
+    the trainer)."""
     from sklearn.ensemble import HistGradientBoostingClassifier, HistGradientBoostingRegressor
 
     from gmark_rdf.heads.learned.forest import fit_classifier, from_sklearn
@@ -117,8 +174,7 @@ def learned_motion_predictor(model: MotionModel, kg: EnrichedKG | None) -> RowPr
     """The model as the motion head's row predictor (``heads.motion.RowPredictor``)."""
 
     def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
-        x, theta = compute_motion_rows(table, kg, rows)
-        future, action = predict_futures(model, x, theta, table.xy[rows])
+        future, action = predict_futures(model, compute_motion_rows(table, kg, rows))
         return [((float(f[0]), float(f[1])), int(a)) for f, a in zip(future, action, strict=True)]
 
     return predict

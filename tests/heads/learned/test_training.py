@@ -109,7 +109,7 @@ def test_no_feature_reads_an_answer_field(bench: Path) -> None:
         return [
             build_retrieval_data(gs, "gmark", "official").stacked()[0],
             *(  # every row of the table: which rows train depends on labels, not the features
-                compute_motion_rows(v.table, v.kg, list(range(len(v.table))))[0]
+                compute_motion_rows(v.table, v.kg, list(range(len(v.table)))).x
                 for v in (g.view("gmark", 5) for g in gs)
             ),
             build_notability_data(gs, "gmark", "official")[0],
