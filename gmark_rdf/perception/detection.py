@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -285,3 +286,45 @@ def detect_objects(
         track_ids=tuple(tracks),
         gt_index=idx.astype(np.int64),
     )
+
+
+def _round_mm(v: float) -> float:
+    x = round(float(v), 3)
+    return 0.0 if x == 0 else x
+
+
+def to_observations(
+    agent_id: str,
+    boxes: FloatArray,
+    classes: tuple[str, ...],
+    confidence: FloatArray,
+    track_ids: tuple[str, ...],
+    *,
+    velocities_mps: FloatArray | None = None,
+    flags: list[list[str]] | None = None,
+) -> list[dict[str, Any]]:
+    """Scene-JSON observations (``agent_id/j`` ids, millimetre-rounded numbers) of one CAV's
+    detections: ``boxes`` (M, 7) in the frame the scene states, optional (M, 2) velocities (a
+    non-finite one, unknown, is left out: the contract's field is optional) and per-detection
+    flags."""
+    out = []
+    for j, b in enumerate(np.asarray(boxes, dtype=np.float64).reshape(-1, 7)):
+        obs: dict[str, Any] = {
+            "obs_id": f"{agent_id}/{j}",
+            "class": classes[j],
+            "x_m": _round_mm(b[0]),
+            "y_m": _round_mm(b[1]),
+            "z_m": _round_mm(b[2]),
+            "length_m": _round_mm(b[3]),
+            "width_m": _round_mm(b[4]),
+            "height_m": _round_mm(b[5]),
+            "yaw_rad": _round_mm(b[6]),
+            "confidence": _round_mm(confidence[j]),
+        }
+        if velocities_mps is not None and np.isfinite(velocities_mps[j]).all():
+            obs["velocity_mps"] = [_round_mm(v) for v in velocities_mps[j]]
+        obs["track_id"] = track_ids[j]
+        if flags is not None:
+            obs["flags"] = flags[j]
+        out.append(obs)
+    return out

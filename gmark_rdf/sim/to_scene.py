@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from gmark_rdf.errors import InputError
-from gmark_rdf.perception.detection import DetectionProfile, detect_objects
+from gmark_rdf.perception.detection import DetectionProfile, detect_objects, to_observations
 from gmark_rdf.sim.geometry import (
     FloatArray,
     compute_relative_pose,
@@ -236,23 +236,14 @@ def _agent(
         out_vel = out_vel @ rot.T
         cav_v = rot @ cav_v
     x, y, yaw = pose_to_xy_yaw(rel)
-    obs = [
-        {
-            "obs_id": f"{agent_id}/{j}",
-            "class": det.classes[j],
-            "x_m": _r(b[0]),
-            "y_m": _r(b[1]),
-            "z_m": _r(b[2]),
-            "length_m": _r(b[3]),
-            "width_m": _r(b[4]),
-            "height_m": _r(b[5]),
-            "yaw_rad": _r(b[6]),
-            "confidence": _r(det.confidence[j]),
-            **_velocity_field(out_vel[j]),
-            "track_id": det.track_ids[j],
-        }
-        for j, b in enumerate(out_boxes)
-    ]
+    obs = to_observations(
+        agent_id,
+        out_boxes,
+        det.classes,
+        det.confidence,
+        det.track_ids,
+        velocities_mps=out_vel,
+    )
     agent: dict[str, Any] = {
         "agent_id": agent_id,
         "role": "ego" if k == 0 else "partner",

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from gmark_rdf.errors import InputError
-from gmark_rdf.perception.detection import DetectionProfile, detect_objects
+from gmark_rdf.perception.detection import DetectionProfile, detect_objects, to_observations
 from gmark_rdf.scene.model import FloatArray
 
 ENV_VAR = "GMARK_V2V4REAL_DIR"
@@ -221,23 +221,14 @@ def real_frame_to_scene(
     agents = []
     for k, det in enumerate(compute_real_detections(record, profile=profile, seed=seed)):
         flags = ["ground_truth_box"] + (["partner_pose_estimated"] if det.pose_estimated else [])
-        obs = [
-            {
-                "obs_id": f"{det.agent_id}/{j}",
-                "class": det.classes[j],
-                "x_m": _r(b[0]),
-                "y_m": _r(b[1]),
-                "z_m": _r(b[2]),
-                "length_m": _r(b[3]),
-                "width_m": _r(b[4]),
-                "height_m": _r(b[5]),
-                "yaw_rad": _r(b[6]),
-                "confidence": _r(det.confidence[j]),
-                "track_id": det.track_ids[j],
-                "flags": flags if det.gt_ids[j] >= 0 else [*flags[1:], "clutter"],
-            }
-            for j, b in enumerate(det.boxes)
-        ]
+        obs = to_observations(
+            det.agent_id,
+            det.boxes,
+            det.classes,
+            det.confidence,
+            det.track_ids,
+            flags=[flags if g >= 0 else [*flags[1:], "clutter"] for g in det.gt_ids],
+        )
         ox, oy, oyaw = det.pose
         agents.append(
             {
