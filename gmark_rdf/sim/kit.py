@@ -18,6 +18,7 @@ from gmark_rdf.errors import InputError
 from gmark_rdf.sim.agents import CLASSES
 from gmark_rdf.sim.config import KIT_VERSION, SimConfig
 from gmark_rdf.sim.geometry import FloatArray, compute_relative_pose, pose_matrix, to_local_boxes
+from gmark_rdf.sim.plan import ScenePlan, plan_scenes
 from gmark_rdf.sim.sensor import compute_sensor_reading
 from gmark_rdf.sim.world import FrameTruth, SceneTruth, simulate_scene
 
@@ -155,11 +156,31 @@ def scene_seed(seed: int, split: str, scene_index: int) -> int:
     return int.from_bytes(digest[:8], "little")
 
 
-def simulate_scene_records(args: tuple[SimConfig, int, str, int, int, int, int]) -> list[str]:
-    """Worker: simulate one scene and return its JSON lines (picklable top-level function)."""
-    cfg, seed, split, scene_index, n_frames, n_cavs, global_start = args
+def plan_split(cfg: SimConfig, seed: int, split: str, count: int) -> tuple[ScenePlan, ...]:
+    """The stratified scene parameters of a split (``plan.plan_scenes``)."""
+    digest = hashlib.sha256(f"{seed}:{split}:plan".encode()).digest()
+    return plan_scenes(
+        cfg.world, np.random.default_rng(int.from_bytes(digest[:8], "little")), count
+    )
+
+
+SceneJob = tuple[SimConfig, int, str, int, int, int, int, ScenePlan | None]
+
+
+def simulate_scene_records(args: SceneJob) -> list[str]:
+    """Worker: simulate one scene and return its JSON lines (picklable top-level function).
+
+    ``args``: config, seed, split, scene index, frames, CAVs, first global frame, and the
+    scene's plan (``None``: layout and density drawn from the scene's own seed)."""
+    cfg, seed, split, scene_index, n_frames, n_cavs, global_start, plan = args
     scene = simulate_scene(
-        cfg=cfg.world, seed=scene_seed(seed, split, scene_index), n_frames=n_frames, n_cavs=n_cavs
+        cfg=cfg.world,
+        seed=scene_seed(seed, split, scene_index),
+        n_frames=n_frames,
+        n_cavs=n_cavs,
+        layout=plan.layout if plan else None,
+        density_scale=plan.density_scale if plan else None,
+        crossing_partner=plan.crossing_partner if plan else None,
     )
     name = f"sim_{split}_{scene_index:04d}_{scene.layout}"
     return [
@@ -230,7 +251,10 @@ def generate_kit(
     for split, count in splits.items():
         if count == 0:
             continue
-        jobs = [(cfg, seed, split, i, n_frames, n_cavs, i * n_frames) for i in range(count)]
+        plans = plan_split(cfg, seed, split, count)
+        jobs: list[SceneJob] = [
+            (cfg, seed, split, i, n_frames, n_cavs, i * n_frames, plans[i]) for i in range(count)
+        ]
         lines: list[str] = []
         if workers > 1:
             with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -249,6 +273,7 @@ def generate_kit(
             "scenes": count,
             "frames": len(lines),
             "sha256": sha,
+            "scene_plans": [dataclasses.asdict(plan) for plan in plans],
         }
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return manifest

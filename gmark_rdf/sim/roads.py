@@ -256,13 +256,19 @@ def build_intersection(
     )
 
 
+# Lanes per direction. Fixed, not drawn: a drawn count (2-4, 1-2) doubled a scene's traffic at
+# the same density and made a 20-scene kit's busiest frames a matter of luck.
+HIGHWAY_LANES = 3
+CURVED_LANES = 2
+
+
 def build_road(layout: str, rng: np.random.Generator) -> Road:
-    """Build one layout with seeded variations (lane count, radius, signal phase)."""
+    """Build one layout with seeded variations (curve radius and waviness, signal phase)."""
     if layout == "highway":
-        return build_highway(int(rng.integers(2, 5)))
+        return build_highway(HIGHWAY_LANES)
     if layout == "curved":
         return build_curved(
-            int(rng.integers(1, 3)), float(rng.uniform(180.0, 320.0)), float(rng.uniform(0.05, 0.2))
+            CURVED_LANES, float(rng.uniform(180.0, 320.0)), float(rng.uniform(0.05, 0.2))
         )
     if layout == "intersection":
         return build_intersection(offset_s=float(rng.uniform(0.0, 40.0)))

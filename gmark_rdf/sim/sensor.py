@@ -26,10 +26,10 @@ class SensorConfig:
     "visible to neither" objects, as in the real kit.
     """
 
-    range_m: tuple[float, ...] = (48.0, 76.0)
+    range_m: tuple[float, ...] = (50.0, 72.0)
     n_rays: int = 2048
     min_hits: int = 1
-    annotation_margin_m: float = 3.0
+    annotation_margin_m: float = 2.8
     height_aware: bool = True
     min_visible_height_m: float = 0.2
     annotation_min_hits: int = 1

@@ -31,8 +31,8 @@ class WorldConfig:
         ("intersection", 0.4),
         ("curved", 0.25),
     )
-    vehicles_per_lane_km: float = 5.8
-    density_log_sigma: float = 0.8
+    vehicles_per_lane_km: float = 3.8
+    density_log_sigma: float = 1.0
     truck_share: float = 0.06
     bus_share: float = 0.015
     motorcycle_share: float = 0.02
@@ -44,7 +44,7 @@ class WorldConfig:
         ("intersection", 12.5),
         ("curved", 19.0),
     )
-    partner_gap_m: tuple[float, float] = (5.0, 35.0)
+    partner_gap_m: tuple[float, float] = (5.0, 25.0)
     partner_crossing_prob: float = 0.15
     lane_change_per_s: float = 0.06
 
@@ -86,10 +86,12 @@ class State:
                 "static",
                 "id",
                 "keep_gap",
+                "cruise",
             )
         }
 
     def add(self, **values: float) -> None:
+        values.setdefault("cruise", values.get("v0", 0.0))  # the free desired speed
         for key, col in self.cols.items():
             col.append(float(values.get(key, 0.0)))
 
@@ -121,7 +123,11 @@ def _place_cavs(
     rng: np.random.Generator,
     st: State,
     paths: list[Path],
+    crossing: bool | None = None,
 ) -> None:
+    """CAV_EGO, then each partner: a convoy partner on the ego's route ``partner_gap_m``
+    ahead or behind, or (intersections) a partner on a crossing arm. ``crossing`` decides for
+    the first partner (``None``: drawn with ``partner_crossing_prob``, as for the others)."""
     lane_paths = [i for i, p in enumerate(paths) if p.kind == "lane"]
     v0 = _speed(road.layout, cfg)
     if road.layout == "intersection":
@@ -135,9 +141,12 @@ def _place_cavs(
     ego_off = float(rng.choice(offs))
     placed = [(ego_path, ego_s, ego_off)]
     gaps = [0.0]
-    for _ in range(1, n_cavs):
+    for k in range(1, n_cavs):
         for _attempt in range(50):
-            if road.layout == "intersection" and rng.random() < cfg.partner_crossing_prob:
+            cross = rng.random() < cfg.partner_crossing_prob
+            if k == 1 and crossing is not None:
+                cross = crossing
+            if road.layout == "intersection" and cross:
                 arm = int(paths[ego_path].name[1])
                 cross_arm = (arm + int(rng.choice([1, 3]))) % 4
                 cands = [i for i in lane_paths if paths[i].name[1] == str(cross_arm)]
@@ -182,9 +191,13 @@ def _place_cavs(
             id=k,
             keep_gap=gaps[k],
         )
-    for k in range(1, len(placed)):  # convoy partners drive at the ego's desired speed
+    # Convoy partners start at the ego's speed and desire the ego's speed: two test vehicles
+    # driven together (apart, they drifted up to ~100 m during the warm-up alone).
+    first = len(st.cols["v"]) - len(placed)
+    for k in range(1, len(placed)):
         if gaps[k] != 0.0:
-            st.cols["v0"][-len(placed) + k] = st.cols["v0"][-len(placed)]
+            st.cols["v0"][first + k] = st.cols["cruise"][first + k] = st.cols["v0"][first]
+            st.cols["v"][first + k] = st.cols["v"][first]
 
 
 def _spawn_kind(
@@ -248,11 +261,38 @@ def _remove_overlaps(a: dict[str, np.ndarray], xy: FloatArray) -> np.ndarray:
     return keep
 
 
-def initial_state(road: Road, n_cavs: int, cfg: WorldConfig, rng: np.random.Generator) -> State:
+def _between_convoy(a: dict[str, np.ndarray], n_cavs: int) -> np.ndarray:
+    """Agents starting in the ego's lane between it and a convoy partner: the two test vehicles
+    set off with a clear lane between them (traffic may still cut in later)."""
+    out = np.zeros(len(a["s"]), dtype=bool)
+    same_lane = (a["path"] == a["path"][0]) & (np.abs(a["off"] - a["off"][0]) < 1.0)
+    for k in range(1, n_cavs):
+        if a["keep_gap"][k] != 0.0 and a["path"][k] == a["path"][0]:
+            lo, hi = sorted((a["s"][0], a["s"][k]))
+            out |= same_lane & (a["s"] > lo - 8.0) & (a["s"] < hi + 8.0)
+    out[:n_cavs] = False
+    return out
+
+
+def initial_state(
+    road: Road,
+    n_cavs: int,
+    cfg: WorldConfig,
+    rng: np.random.Generator,
+    density_scale: float | None = None,
+    crossing: bool | None = None,
+) -> State:
+    """Agents at the start: CAVs (``crossing``: see ``_place_cavs``), then traffic at
+    ``density_scale`` times the configured densities (drawn from the scene log-normal when
+    ``None``)."""
     st = State()
     paths = list(road.paths)
-    _place_cavs(road, n_cavs, cfg, rng, st, paths)
-    density = float(np.exp(rng.normal(0.0, cfg.density_log_sigma)))
+    _place_cavs(road, n_cavs, cfg, rng, st, paths, crossing)
+    density = (
+        float(np.exp(rng.normal(0.0, cfg.density_log_sigma)))
+        if density_scale is None
+        else density_scale
+    )
     occupancy = float(rng.uniform(*cfg.parked_occupancy))
     v_car = _speed(road.layout, cfg)
     next_id = [n_cavs]
@@ -317,7 +357,7 @@ def initial_state(road: Road, n_cavs: int, cfg: WorldConfig, rng: np.random.Gene
             )
     a = st.arrays()
     xy, _ = compute_positions(paths, a)
-    keep = _remove_overlaps(a, xy)
+    keep = _remove_overlaps(a, xy) & ~_between_convoy(a, n_cavs)
     keep &= np.hypot(*(xy - xy[0]).T) < WINDOW_M
     keep[:n_cavs] = True
     for key, col in st.cols.items():

@@ -88,9 +88,17 @@ def compute_kit_stats(records: Iterable[dict[str, Any]]) -> KitStats:
 
 
 def compute_relative_error(a: KitStats, b: KitStats) -> dict[str, float]:
-    """|a - b| / |b| per figure (b = reference)."""
+    """|a - b| / |b| per figure (b = reference); 0 where both are 0, inf where only b is."""
     av, bv = a.as_dict(), b.as_dict()
-    return {k: abs(av[k] - bv[k]) / abs(bv[k]) if bv[k] else float("inf") for k in FIGURES}
+    return {
+        k: abs(av[k] - bv[k]) / abs(bv[k]) if bv[k] else (0.0 if av[k] == 0 else float("inf"))
+        for k in FIGURES
+    }
+
+
+def _cell(key: str, stats: KitStats) -> str:
+    v = stats.as_dict()[key]
+    return f"{100 * v:.1f}%" if key.startswith("share") else f"{v:.2f}"
 
 
 def format_stats_table(columns: list[tuple[str, KitStats]], tolerance: float = 0.2) -> str:
@@ -106,10 +114,7 @@ def format_stats_table(columns: list[tuple[str, KitStats]], tolerance: float = 0
         head += " |"
     lines = [head, rule]
     for key in FIGURES:
-        cells = []
-        for _, st in columns:
-            v = st.as_dict()[key]
-            cells.append(f"{100 * v:.1f}%" if key.startswith("share") else f"{v:.2f}")
+        cells = [_cell(key, st) for _, st in columns]
         row = f"| {key} | " + " | ".join(cells) + " |"
         if len(columns) >= 2:
             row += f" {100 * err[key]:.1f}% {'ok' if err[key] <= tolerance else 'OFF'} |"
@@ -118,5 +123,51 @@ def format_stats_table(columns: list[tuple[str, KitStats]], tolerance: float = 0
         "| frames | "
         + " | ".join(str(st.frames) for _, st in columns)
         + (" | |" if len(columns) >= 2 else " |")
+    )
+    return "\n".join(lines)
+
+
+def compute_mean_stats(stats: list[KitStats]) -> KitStats:
+    """Figure-wise mean of several kits' statistics (e.g. one kit per seed)."""
+    if not stats:
+        raise ValueError("need at least one kit's statistics")
+    values = tuple((k, float(np.mean([s.as_dict()[k] for s in stats]))) for k in FIGURES)
+    return KitStats(
+        frames=sum(s.frames for s in stats), objects=sum(s.objects for s in stats), values=values
+    )
+
+
+def format_seeds_table(
+    reference: KitStats,
+    kits: list[tuple[str, KitStats]],
+    *,
+    mean_tolerance: float = 0.1,
+    each_tolerance: float = 0.2,
+) -> str:
+    """Markdown table: reference, each kit, their mean, the mean's relative deviation and the
+    worst kit's, and ``ok`` when mean <= ``mean_tolerance`` and every kit <= ``each_tolerance``."""
+    mean = compute_mean_stats([st for _, st in kits])
+    mean_err = compute_relative_error(mean, reference)
+    errs = [compute_relative_error(st, reference) for _, st in kits]
+    names = " | ".join(name for name, _ in kits)
+    lines = [
+        f"| figure | real | {names} | mean | mean diff | worst diff | |",
+        "|---|---|" + "---|" * len(kits) + "---|---|---|---|",
+    ]
+    fails = 0
+    for key in FIGURES:
+        fmt = [_cell(key, st) for st in (reference, *(st for _, st in kits), mean)]
+        worst = max(e[key] for e in errs)
+        ok = mean_err[key] <= mean_tolerance and worst <= each_tolerance
+        fails += not ok
+        lines.append(
+            f"| {key} | "
+            + " | ".join(fmt)
+            + f" | {100 * mean_err[key]:.1f}% | {100 * worst:.1f}% | {'ok' if ok else 'OFF'} |"
+        )
+    lines.append(
+        f"| frames | {reference.frames} | "
+        + " | ".join(str(st.frames) for _, st in kits)
+        + f" | {mean.frames} | | | {fails} off |"
     )
     return "\n".join(lines)

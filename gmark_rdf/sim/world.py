@@ -21,9 +21,16 @@ from gmark_rdf.sim.spawn import (
     initial_state,
 )
 
-__all__ = ["FrameTruth", "SceneTruth", "WorldConfig", "pick_layout", "simulate_scene"]
+__all__ = [
+    "FrameTruth",
+    "SceneTruth",
+    "WorldConfig",
+    "pick_layout",
+    "simulate_scene",
+]
 
 LOOKAHEAD_STEP_M = 2.5
+CONVOY_SLACK_M = 10.0
 LOOKAHEAD_N = 32
 
 
@@ -149,13 +156,27 @@ def _step(
 
 def _keep_convoy_gaps(paths: list[Path], a: dict[str, np.ndarray], xy: FloatArray) -> None:
     """Partners that follow or lead the ego (``keep_gap`` != 0) steer their desired speed to
-    hold the initial along-track gap, as V2V4Real's two test vehicles were driven together."""
+    hold the initial along-track gap; while a partner has fallen more than ``CONVOY_SLACK_M``
+    behind its place (held at a red light, cut off by traffic) the ego in turn steers toward
+    that partner's speed: V2V4Real's two test vehicles were driven together."""
     _, ego_yaw = paths[int(a["path"][0])].sample(np.array([a["s"][0]]), 0.0)
     ego_dir = np.array([np.cos(ego_yaw[0]), np.sin(ego_yaw[0])])
+    cruise = a["cruise"][0]
+    ego_v0 = cruise
     for k in np.flatnonzero(a["keep_gap"] != 0.0):
-        along = float((xy[k] - xy[0]) @ ego_dir)
+        p = paths[int(a["path"][k])]
+        if a["path"][k] == a["path"][0]:  # along the shared route, through its turns
+            along = float(a["s"][k] - a["s"][0])
+            along = (
+                (along + p.length_m / 2.0) % p.length_m - p.length_m / 2.0 if p.closed else along
+            )
+        else:
+            along = float((xy[k] - xy[0]) @ ego_dir)
         error = along - a["keep_gap"][k]  # > 0: too far ahead
-        a["v0"][k] = float(np.clip(a["v"][0] - 0.15 * error + 0.5, 0.5, 1.3 * a["v0"][0] + 0.5))
+        a["v0"][k] = float(np.clip(a["v"][0] - 0.15 * error + 0.5, 0.5, 1.3 * cruise + 0.5))
+        if -error > CONVOY_SLACK_M:
+            ego_v0 = min(ego_v0, a["v"][k] + 0.5 - 0.15 * (-error - CONVOY_SLACK_M))
+    a["v0"][0] = float(np.clip(ego_v0, 0.5, cruise))
 
 
 def _maybe_change_lanes(
@@ -302,16 +323,26 @@ def pick_layout(cfg: WorldConfig, rng: np.random.Generator) -> str:
 
 
 def simulate_scene(
-    *, cfg: WorldConfig, seed: int, n_frames: int, n_cavs: int = 2, layout: str | None = None
+    *,
+    cfg: WorldConfig,
+    seed: int,
+    n_frames: int,
+    n_cavs: int = 2,
+    layout: str | None = None,
+    density_scale: float | None = None,
+    crossing_partner: bool | None = None,
 ) -> SceneTruth:
-    """Simulate ``n_frames`` frames (after ``cfg.warmup_s`` of settling) with ``n_cavs`` CAVs."""
+    """Simulate ``n_frames`` frames (after ``cfg.warmup_s`` of settling) with ``n_cavs`` CAVs.
+
+    ``layout``, ``density_scale`` and ``crossing_partner`` (a kit's ``plan.plan_scenes``) are
+    drawn from the seed when not given."""
     if n_frames < 1 or n_cavs < 1:
         raise ValueError("n_frames and n_cavs must be >= 1")
     rng = np.random.default_rng(seed)
     layout = layout or pick_layout(cfg, rng)
     road = build_road(layout, rng)
     paths = list(road.paths)
-    st = initial_state(road, n_cavs, cfg, rng)
+    st = initial_state(road, n_cavs, cfg, rng, density_scale, crossing_partner)
     a = st.arrays()
     next_id = [int(a["id"].max()) + 1]
     warm = round(cfg.warmup_s / cfg.dt_s)

@@ -12,7 +12,8 @@ from gmark_rdf.sim.kit import simulate_scene_records
 def small_scene_records():
     """One simulated scene, 45 frames (seed 5, intersection-capable default config)."""
     return [
-        json.loads(line) for line in simulate_scene_records((SimConfig(), 5, "train", 0, 45, 2, 0))
+        json.loads(line)
+        for line in simulate_scene_records((SimConfig(), 5, "train", 0, 45, 2, 0, None))
     ]
 
 

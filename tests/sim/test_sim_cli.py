@@ -1,4 +1,7 @@
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -125,3 +128,33 @@ def test_ap_command_writes_the_report(kit, tmp_path, capsys):
     assert report["frames"] == 36 and report["evaluation"]["gt_range_m"] == [-100, 100, -40, 40]
     assert main(["sim", "ap", "--kit", str(tmp_path / "missing.jsonl.gz")]) == 2
     assert main(["sim", "ap", "--kit", str(out)]) == 2  # JSON, but not a gzip kit
+
+
+@pytest.mark.shared_data
+def test_calibration_bench_prints_seeds_and_their_mean(tmp_path):
+    if not (default_real_dir() / "train.jsonl.gz").is_file():
+        pytest.skip("real V2V4Real GT kit absent (set GMARK_V2V4REAL_DIR)")
+    script = Path(__file__).resolve().parents[2] / "bench" / "sim_calibration.py"
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(script),
+            "--seeds",
+            "1",
+            "2",
+            "--scenes",
+            "2",
+            "--frames",
+            "4",
+            "--workers",
+            "1",
+            "--keep",
+            str(tmp_path),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    ).stdout
+    assert "| figure | real | seed 1 | seed 2 | mean | mean diff | worst diff | |" in out
+    assert "| objects_per_frame_mean | 12.98 |" in out and (tmp_path / "seed-2").is_dir()

@@ -36,6 +36,9 @@ def test_kit_is_byte_identical_for_the_same_seed(tmp_path):
     assert a["files"] == b["files"] and a["files"]["train"]["frames"] == 16
     manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert manifest["seed"] == 4 and "sensor" in manifest["config"]
+    names = sorted({r["scene_name"] for r in iter_kit_records(tmp_path / "a" / "train.jsonl.gz")})
+    plans = manifest["files"]["train"]["scene_plans"]
+    assert [n.rsplit("_", 1)[1] for n in names] == [p["layout"] for p in plans]
 
 
 def test_records_follow_the_real_kit_format(small_scene_records):
