@@ -235,15 +235,16 @@ class TrainingRecipe:
     """How the shipped models are made, from seeds only (``gmark train`` with no ``--bench``).
 
     A simulated kit (``gmark sim``) of ``sim_scenes`` × ``sim_frames`` frames; its train split
-    through ``gmark bench make`` (``profile`` detections, ``history`` frames); scenes with
-    ``scenario_index % val_every == val_every - 1`` choose the thresholds, the others fit. The
-    kit's val split is never used: it is the simulated evaluation set.
+    through ``gmark bench make`` once per detection profile of ``profiles`` (``history`` frames;
+    realistic detections, and oracle ones so that the heads also know perfect evidence when they
+    see it); scenes with ``scenario_index % val_every == val_every - 1`` choose the thresholds,
+    the others fit. The kit's val split is never used: it is the simulated evaluation set.
     """
 
     sim_scenes: int = 24
     sim_frames: int = 150
     sim_seed: int = 1
-    profile: str = "realistic"
+    profiles: tuple[str, ...] = ("realistic", "oracle")
     bench_seed: int = 0
     history: int = 5
     val_every: int = 5
@@ -269,8 +270,8 @@ def split_groups(
     return fit, val
 
 
-def prepare_recipe_bench(recipe: TrainingRecipe, work_dir: Path) -> Path:
-    """Simulate the recipe's kit and make its train split's bench folder; returns the folder."""
+def prepare_recipe_benches(recipe: TrainingRecipe, work_dir: Path) -> list[Path]:
+    """Simulate the recipe's kit and make its train split's bench folder per profile."""
     from gmark_rdf.bench.make import make_benchmark
     from gmark_rdf.sim.kit import generate_kit
 
@@ -278,16 +279,19 @@ def prepare_recipe_bench(recipe: TrainingRecipe, work_dir: Path) -> Path:
     generate_kit(
         out_dir=kit, n_scenes=recipe.sim_scenes, n_frames=recipe.sim_frames, seed=recipe.sim_seed
     )
-    bench = work_dir / "bench"
-    make_benchmark(
-        kit / "train.jsonl.gz",
-        bench,
-        profile=recipe.profile,
-        rules="official",
-        seed=recipe.bench_seed,
-        history=recipe.history,
-    )
-    return bench
+    benches = []
+    for profile in recipe.profiles:
+        bench = work_dir / f"bench-{profile}"
+        make_benchmark(
+            kit / "train.jsonl.gz",
+            bench,
+            profile=profile,
+            rules="official",
+            seed=recipe.bench_seed,
+            history=recipe.history,
+        )
+        benches.append(bench)
+    return benches
 
 
 def train_methods(

@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from gmark_rdf.bench.train import TrainingRecipe, prepare_recipe_bench, train_methods
+    from gmark_rdf.bench.train import TrainingRecipe, prepare_recipe_benches, train_methods
     from gmark_rdf.errors import InputError
 
     recipe = TrainingRecipe()
@@ -74,7 +74,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         else:
             work = args.work or Path(tmp)
             print(f"simulating the recipe's data into {work} …", file=sys.stderr)
-            benches = [prepare_recipe_bench(recipe, work)]
+            benches = prepare_recipe_benches(recipe, work)
             training = {
                 "recipe": {
                     **recipe.to_dict(), "seed": seed, "val_every": val_every,
