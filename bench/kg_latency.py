@@ -140,7 +140,6 @@ def query_ratio(raw: dict[str, Any]) -> tuple[float, float]:
     ox_b = {
         "scene": ox.NamedNode(iri.scene_graph_iri(sid)),
         "asker": ox.NamedNode(iri.agent_iri(sid, ego)),
-        "minConfidence": ox.Literal(0.3),
     }
     rl_b = {
         k: rdflib.URIRef(v.value) if isinstance(v, ox.NamedNode) else rdflib.Literal(float(v.value))

@@ -50,6 +50,7 @@ from gmark_rdf.heads.objects import (
     cav_states_from_agents,
     compute_shadow_from,
     table_from_kg,
+    with_cav_bodies,
 )
 from gmark_rdf.kg import build_kg
 from gmark_rdf.kg.associate import associate
@@ -200,7 +201,8 @@ def build_method_view(
         prepared = prepare_scene(raw, asker_id=asker_id, drop_others=method == "ego-only")
         parsed = parse_scene(prepared)
     scene = with_question_asker(parsed, asker_id, asker_xy, asker_plan)
-    return BUILDERS[method](scene, asker_id)
+    view = BUILDERS[method](scene, asker_id)
+    return MethodView(table=with_cav_bodies(view.table), kg=view.kg)
 
 
 # --- ablations of the KG method, its heads fixed ---------------------------------------------

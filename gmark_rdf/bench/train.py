@@ -26,6 +26,7 @@ from gmark_rdf.bench.metrics import (
 )
 from gmark_rdf.bench.train_data import (
     Group,
+    MotionData,
     RetrievalData,
     TrajectoryData,
     build_control_data,
@@ -34,6 +35,9 @@ from gmark_rdf.bench.train_data import (
     build_retrieval_data,
     build_trajectory_data,
     iter_groups,
+    merge_motion,
+    merge_retrieval,
+    merge_trajectory,
 )
 from gmark_rdf.errors import InputError
 from gmark_rdf.heads.learned.control import FEATURES as CONTROL_FEATURES
@@ -158,6 +162,61 @@ def _medians(x: np.ndarray) -> tuple[float, ...]:
     return tuple(float(v) for v in np.median(x, axis=0))
 
 
+_SHARED: dict[str, Any] = {}  # what forked data workers read (set before the pool starts)
+
+
+def _chunks(n: int, parts: int) -> list[range]:
+    size = -(-n // parts) if n else 0
+    return [range(i, min(n, i + size)) for i in range(0, n, size)] if size else []
+
+
+def _phase1(part: range) -> tuple[RetrievalData, RetrievalData, MotionData, MotionData, Any, Any]:
+    train, val = _SHARED["train"], _SHARED["val"]
+    method, semantics, split = _SHARED["method"], _SHARED["semantics"], _SHARED["split"]
+    fit = [train[i] for i in part if i < split]
+    held = [val[i - split] for i in part if i >= split]
+    return (
+        build_retrieval_data(fit, method, semantics),
+        build_retrieval_data(held, method, semantics),
+        build_motion_data(fit, method),
+        build_motion_data(held, method),
+        (build_notability_data(fit, method, semantics), build_control_data(fit, method)),
+        build_control_data(held, method),
+    )
+
+
+def _phase2(part: range) -> tuple[TrajectoryData, TrajectoryData]:
+    train, val, method, split = (
+        _SHARED["train"],
+        _SHARED["val"],
+        _SHARED["method"],
+        _SHARED["split"],
+    )
+    model = _SHARED["motion"]
+
+    def predictor_of(view: MethodView) -> Any:
+        return learned_motion_predictor(model, view.kg)
+
+    fit = [train[i] for i in part if i < split]
+    held = [val[i - split] for i in part if i >= split]
+    return (
+        build_trajectory_data(fit, method, predictor_of),
+        build_trajectory_data(held, method, predictor_of),
+    )
+
+
+def _run_parts(fn: Any, n: int, workers: int) -> list[Any]:
+    """``fn`` over contiguous parts of the groups, in order (forked workers when > 1): the
+    concatenation equals one serial pass."""
+    parts = _chunks(n, max(1, workers))
+    if workers <= 1 or len(parts) <= 1:
+        return [fn(p) for p in parts]
+    import multiprocessing
+
+    with multiprocessing.get_context("fork").Pool(len(parts)) as pool:
+        return pool.map(fn, parts)
+
+
 def train_heads(
     train: Sequence[Group],
     val: Sequence[Group],
@@ -166,43 +225,56 @@ def train_heads(
     semantics: str,
     seed: int,
     training: Mapping[str, Any] | None = None,
+    workers: int = 1,
 ) -> HeadModels:
-    """Fit every learned head of ``method`` on ``train``; thresholds on ``val``."""
-    x, y = build_retrieval_data(train, method, semantics).stacked()
-    accept = fit_retrieval(x, y, seed)
-    val_data = build_retrieval_data(val, method, semantics)
-    xv, _ = val_data.stacked()
-    thresholds = choose_thresholds(accept.predict_proba(xv)[:, 1], val_data)
-    mx, along, across, action = build_motion_data(train, method).stacked()
-    motion_model = fit_motion(mx, along, across, action, seed)
-    mval = build_motion_data(val, method)
-    vmx, _, _, vaction = mval.stacked()
-    motion_model = replace(
-        motion_model,
-        action_threshold=choose_override_threshold(
-            motion_model.action, vmx, mval.rule_actions(), vaction
-        ),
+    """Fit every learned head of ``method`` on ``train``; thresholds on ``val``. The feature
+    rows are built by ``workers`` forked processes (the same rows, in the same order)."""
+    n = len(train) + len(val)
+    _SHARED.update(
+        train=list(train), val=list(val), method=method, semantics=semantics, split=len(train)
     )
-    nx, ny = build_notability_data(train, method, semantics)
-    cx, speed, steering = build_control_data(train, method)
-    ctl = fit_control(cx, speed, steering, seed)
-    vx, vspeed, vsteer = build_control_data(val, method)
-    ctl = replace(
-        ctl,
-        speed_threshold=choose_override_threshold(
-            ctl.speed, vx, vx[:, CONTROL_FEATURES.index("held_speed")], vspeed
-        ),
-        steering_threshold=choose_override_threshold(
-            ctl.steering, vx, vx[:, CONTROL_FEATURES.index("held_steering")], vsteer
-        ),
-    )
+    try:
+        p1 = _run_parts(_phase1, n, workers)
+        ret, ret_val = merge_retrieval([p[0] for p in p1]), merge_retrieval([p[1] for p in p1])
+        mot, mot_val = merge_motion([p[2] for p in p1]), merge_motion([p[3] for p in p1])
+        nx = np.vstack([p[4][0][0] for p in p1])
+        ny = np.concatenate([p[4][0][1] for p in p1])
+        cx = np.vstack([p[4][1][0] for p in p1])
+        speed = np.concatenate([p[4][1][1] for p in p1])
+        steering = np.concatenate([p[4][1][2] for p in p1])
+        vx = np.vstack([p[5][0] for p in p1])
+        vspeed = np.concatenate([p[5][1] for p in p1])
+        vsteer = np.concatenate([p[5][2] for p in p1])
 
-    def predictor_of(view: MethodView) -> Any:
-        return learned_motion_predictor(motion_model, view.kg)
-
-    tdata = build_trajectory_data(train, method, predictor_of)
+        x, y = ret.stacked()
+        accept = fit_retrieval(x, y, seed)
+        xv, _ = ret_val.stacked()
+        thresholds = choose_thresholds(accept.predict_proba(xv)[:, 1], ret_val)
+        mx, along, across, action = mot.stacked()
+        motion_model = fit_motion(mx, along, across, action, seed)
+        vmx, _, _, vaction = mot_val.stacked()
+        motion_model = replace(
+            motion_model,
+            action_threshold=choose_override_threshold(
+                motion_model.action, vmx, mot_val.rule_actions(), vaction
+            ),
+        )
+        ctl = fit_control(cx, speed, steering, seed)
+        ctl = replace(
+            ctl,
+            speed_threshold=choose_override_threshold(
+                ctl.speed, vx, vx[:, CONTROL_FEATURES.index("held_speed")], vspeed
+            ),
+            steering_threshold=choose_override_threshold(
+                ctl.steering, vx, vx[:, CONTROL_FEATURES.index("held_steering")], vsteer
+            ),
+        )
+        _SHARED["motion"] = motion_model
+        p2 = _run_parts(_phase2, n, workers)
+    finally:
+        _SHARED.clear()
+    tdata, tval = merge_trajectory([p[0] for p in p2]), merge_trajectory([p[1] for p in p2])
     collision = fit_trajectory(tdata.x, tdata.plan_collides, seed)
-    tval = build_trajectory_data(val, method, predictor_of)
     traj = TrajectoryModel(collision=collision)
     hold = choose_hold_threshold(collision_probability(traj, tval.x), tval)
     return HeadModels(
@@ -305,6 +377,7 @@ def train_methods(
     out_dir: Path,
     training: Mapping[str, Any],
     progress: Any = None,
+    workers: int = 1,
 ) -> list[Path]:
     """Train and write ``<method>-<semantics>.json`` for every pair; returns the files."""
     groups = [g for b in bench_dirs for g in iter_groups(b)]
@@ -319,6 +392,7 @@ def train_methods(
                 semantics=sem,
                 seed=seed,
                 training={**training, "fit_groups": len(fit), "threshold_groups": len(val)},
+                workers=workers,
             )
             written.append(save_models(models, out_dir / f"{method}-{sem}.json"))
             if progress is not None:

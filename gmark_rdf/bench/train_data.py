@@ -307,3 +307,37 @@ def build_trajectory_data(
     )
 
 
+
+
+# --- merging the data of consecutive parts (parallel building) --------------------------------
+
+
+def merge_retrieval(parts: Sequence[RetrievalData]) -> RetrievalData:
+    """One dataset of parts built in order (row offsets shifted)."""
+    out = RetrievalData()
+    for p in parts:
+        out.x += p.x
+        out.y += p.y
+        out.items += [(t, pts, start + out.n_rows, ref) for t, pts, start, ref in p.items]
+        out.n_rows += p.n_rows
+    return out
+
+
+def merge_motion(parts: Sequence[MotionData]) -> MotionData:
+    out = MotionData()
+    for p in parts:
+        out.x += p.x
+        out.along += p.along
+        out.across += p.across
+        out.action += p.action
+        out.rule_action += p.rule_action
+    return out
+
+
+def merge_trajectory(parts: Sequence[TrajectoryData]) -> TrajectoryData:
+    return TrajectoryData(
+        x=np.vstack([p.x for p in parts]) if parts else np.empty((0, len(TRAJECTORY_FEATURES))),
+        plan_collides=np.concatenate([p.plan_collides for p in parts]) if parts else np.empty(0),
+        held_collides=np.concatenate([p.held_collides for p in parts]) if parts else np.empty(0),
+        held_l2_m=np.concatenate([p.held_l2_m for p in parts]) if parts else np.empty(0),
+    )

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -37,6 +38,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="scenes with index %% K == K-1 choose thresholds (default: the recipe's)")
     p.add_argument("--frame-stride", type=int, default=None,
                    help="train on every N-th frame (default: the recipe's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes building the feature rows (default: one per CPU); the "
+                   "models are the same bytes whatever the count")
     p.add_argument("--out", type=Path, default=Path("models"),
                    help="folder for <method>-<semantics>.json (default ./models)")
     p.add_argument("--work", type=Path,
@@ -54,6 +58,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if val_every < 2:
         raise InputError("--val-every must be >= 2 (one scene in K chooses the thresholds)")
     stride = recipe.frame_stride if args.frame_stride is None else args.frame_stride
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
+    if workers < 1:
+        raise InputError("--workers must be >= 1")
     if stride < 1:
         raise InputError("--frame-stride must be >= 1")
     started = time.perf_counter()
@@ -93,6 +100,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             out_dir=args.out,
             training=training,
             progress=report,
+            workers=workers,
         )
     print(
         json.dumps(

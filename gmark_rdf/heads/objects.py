@@ -13,7 +13,7 @@ evidence they build (``gmark_rdf.heads.candidates`` runs the Q1–Q4 label rules
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from gmark_rdf.kg.geometry import (
     compute_shadowing,
 )
 from gmark_rdf.kg.model import EnrichedKG, Visibility
-from gmark_rdf.scene.model import Agent, FloatArray
+from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, Agent, FloatArray
 
 ASKER_BODY_M = 2.0  # an object this close to the asker is its own body
 TOP_K = 3
@@ -38,6 +38,7 @@ class CavState:
     plan_dt_s: float
     sensor_range_m: float
     role: str = "partner"  # "ego" or "partner", as in the scene
+    velocity_mps: FloatArray | None = None  # (2,) as the CAV reports it
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -55,6 +56,13 @@ class ObjectTable:
     history: tuple[FloatArray, ...]  # per row (M, 3) rows (t_s, x_m, y_m), oldest first
     t_s: float  # timestamp of the current frame
     labels: tuple[str, ...] = field(default=())
+    #: per row the id of the CAV whose body the row is ("" for an object); () when none is
+    body_of: tuple[str, ...] = field(default=())
+
+    @property
+    def n_objects(self) -> int:
+        """Rows that are objects a method believes in (body rows follow them)."""
+        return len(self.xy) - sum(1 for b in self.body_of if b)
 
     def __post_init__(self) -> None:
         n = len(self.xy)
@@ -65,6 +73,7 @@ class ObjectTable:
             len(self.confidence),
             len(self.visible),
             len(self.history),
+            len(self.body_of) if self.body_of else n,
         )
         if any(s != n for s in shapes):
             raise ValueError(f"every ObjectTable column needs {n} rows, got {shapes}")
@@ -92,8 +101,41 @@ def cav_states_from_agents(agents: Sequence[Agent]) -> tuple[CavState, ...]:
             plan_dt_s=a.trajectory_dt_s,
             sensor_range_m=a.sensor_range_m,
             role=a.role,
+            velocity_mps=None if a.velocity_mps is None else np.asarray(a.velocity_mps, float),
         )
         for a in agents
+    )
+
+
+def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> ObjectTable:
+    """The table with one row for the body of each *other* CAV no row already lies within
+    ``radius_m`` of: a CAV is an object at its shared location whether or not anyone's detector
+    reported it (the labels count the other CAV's box when the asker annotated it). Body rows
+    follow the object rows: confidence 1, not detected by the asker, the CAV's shared velocity,
+    a car's footprint, no track."""
+    bodies = [  # by agent id: the same rows whatever order the CAVs were read in
+        c
+        for c in sorted(table.others, key=lambda c: c.agent_id)
+        if not len(table.xy) or np.min(np.linalg.norm(table.xy - c.xy, axis=1)) >= radius_m
+    ]
+    if not bodies:
+        return table
+    n, m = len(table), len(bodies)
+    vel = np.array(
+        [c.velocity_mps if c.velocity_mps is not None else (np.nan, np.nan) for c in bodies],
+        dtype=np.float64,
+    ).reshape(m, 2)
+    return replace(
+        table,
+        xy=np.vstack([table.xy, [c.xy for c in bodies]]),
+        velocity_mps=np.vstack([table.velocity_mps, vel]),
+        size_m=np.vstack([table.size_m, np.tile(AGENT_BODY_SIZE_M, (m, 1))]),
+        yaw_rad=np.append(table.yaw_rad, [c.yaw_rad for c in bodies]),
+        confidence=np.append(table.confidence, np.ones(m)),
+        visible=np.append(table.visible, np.zeros(m, dtype=bool)),
+        history=(*table.history, *(np.empty((0, 3)) for _ in bodies)),
+        labels=(*table.labels, *(f"agent:{c.agent_id}" for c in bodies)) if table.labels else (),
+        body_of=(*(table.body_of or ("",) * n), *(c.agent_id for c in bodies)),
     )
 
 

@@ -30,13 +30,13 @@ from gmark_rdf.heads.candidates import (
     compute_candidates,
     rule_answer,
 )
-from gmark_rdf.heads.objects import CavState, ObjectTable, table_from_kg
+from gmark_rdf.heads.objects import CavState, ObjectTable, table_from_kg, with_cav_bodies
 from gmark_rdf.kg.model import VISIBILITY_NAMES, EnrichedKG
 from gmark_rdf.qa.geometry import OTHER_CAV_MATCH_M
 from gmark_rdf.qa.rules import RULE_SETS, Rules, get_rules
 from gmark_rdf.qa.text import answer_nq1, answer_nq2, answer_nq3, answer_nq4
 from gmark_rdf.rdf import iri
-from gmark_rdf.rdf.sparql import double, load_query, with_values
+from gmark_rdf.rdf.sparql import load_query, with_values
 from gmark_rdf.rdf.store import SceneStore
 from gmark_rdf.scene.model import CLASSES
 
@@ -179,7 +179,7 @@ def answer_all_from_kg(
     cfg = cfg or _DEFAULT_RETRIEVAL
     asker_id = asker_id or kg.scene.ego.agent_id
     a = _asker_index(kg, asker_id)
-    table = table_from_kg(kg, asker_id)
+    table = with_cav_bodies(table_from_kg(kg, asker_id))
     rows_of = select_rows(table, checked, cfg)
     answers = []
     for task in checked:
@@ -220,6 +220,9 @@ def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
 def _kg_object(
     kg: EnrichedKG, k: int, a: int, xy: tuple[float, float], at: str | None
 ) -> AnswerObject:
+    if k >= len(kg):  # another CAV's body row (``with_cav_bodies``)
+        agent = next(ag for ag in kg.agents if ag.agent_id == at)
+        return _agent_object(iri.agent_iri(kg.scene.scene_id, agent.agent_id), xy, agent.agent_id)
     ev = kg.evidence
     members = sorted(kg.hypotheses.support[k], key=lambda m: ev.observations[m].obs_id)
     return AnswerObject(
@@ -270,7 +273,9 @@ def answer_all_from_store(
     try:  # the rows come from a graph SPARQL updates may have changed
         table, nodes, vis = store_table(store, graph, scene_id, asker_id, cfg)
         rows_of = select_rows(table, checked, cfg)
-        support = _support(store, graph, {nodes[k] for rows in rows_of.values() for k in rows})
+        support = _support(
+            store, graph, {nodes[k] for rows in rows_of.values() for k in rows if vis[k]}
+        )
         answers = []
         for task in checked:
             rows = rows_of[task]
@@ -298,9 +303,10 @@ def answer_all_from_store(
 
 def store_table(
     store: SceneStore, graph: ox.NamedNode, scene_id: str, asker_id: str, cfg: RetrievalConfig
-) -> tuple[ObjectTable, list[ox.NamedNode], list[str]]:
-    """The asker's object table read from the stored graph, its rows' hypothesis IRIs and
-    their vis(h, asker) names (rows in hypothesis id order, as the KG's)."""
+) -> tuple[ObjectTable, list[ox.NamedNode], list[str | None]]:
+    """The asker's object table read from the stored graph (rows in hypothesis id order, as
+    the KG's, then the other CAVs' body rows: ``with_cav_bodies``), its rows' IRIs (a CAV's
+    for a body row) and their vis(h, asker) names (None for a body row)."""
     cavs = _store_cavs(store, graph, scene_id)
     if not cavs:
         raise NotFoundError(
@@ -313,11 +319,7 @@ def store_table(
             f"no agent {asker_id!r} in scene {scene_id!r}",
             [Problem(pointer="/asker", found=repr(asker_id), expected="one of " + ", ".join(ids))],
         )
-    bindings = {
-        "scene": graph,
-        "asker": ox.NamedNode(iri.agent_iri(scene_id, asker_id)),
-        "minConfidence": double(cfg.candidates.min_confidence),
-    }
+    bindings = {"scene": graph, "asker": ox.NamedNode(iri.agent_iri(scene_id, asker_id))}
     rows = store.select(load_query("boxes"), bindings)
     rows.sort(key=lambda r: int(r["hid"].value[1:]))
     n = len(rows)
@@ -337,7 +339,13 @@ def store_table(
         history=tuple(np.empty((0, 3)) for _ in rows),
         t_s=0.0,
     )
-    return table, [r["h"] for r in rows], [_VIS_NAMES[r["vis"].value] for r in rows]
+    nodes: list[ox.NamedNode] = [r["h"] for r in rows]
+    vis: list[str | None] = [_VIS_NAMES[r["vis"].value] for r in rows]
+    table = with_cav_bodies(table)
+    for aid in table.body_of[n:]:
+        nodes.append(ox.NamedNode(iri.agent_iri(scene_id, aid)))
+        vis.append(None)
+    return table, nodes, vis
 
 
 def _store_cavs(store: SceneStore, graph: ox.NamedNode, scene_id: str) -> list[CavState]:
@@ -354,6 +362,9 @@ def _store_cavs(store: SceneStore, graph: ox.NamedNode, scene_id: str) -> list[C
                 "range": float(r["range"].value),
                 "role": "ego" if r["type"].value == _EGO_IRI else "partner",
                 "dt": float(r["dt"].value) if r.get("dt") is not None else 0.5,
+                "v": np.array([float(r["vx"].value), float(r["vy"].value)])
+                if r.get("vx") is not None
+                else None,
                 "plan": {},
             },
         )
@@ -370,18 +381,36 @@ def _store_cavs(store: SceneStore, graph: ox.NamedNode, scene_id: str) -> list[C
             plan_dt_s=d["dt"],
             sensor_range_m=d["range"],
             role=d["role"],
+            velocity_mps=d["v"],
         )
         for aid, d in sorted(by_agent.items(), key=lambda kv: (kv[1]["role"] != "ego", kv[0]))
     ]
+
+
+def _agent_object(node: str, xy: tuple[float, float], agent_id: str) -> AnswerObject:
+    """A CAV's own body as an answer object: no detection supports it, the CAV reported it."""
+    return AnswerObject(
+        iri=node,
+        kind="agent",
+        x_m=xy[0],
+        y_m=xy[1],
+        cls="car",
+        visibility=None,
+        supporting_agents=(agent_id,),
+        supporting_observations=(),
+        located_at_agent=agent_id,
+    )
 
 
 def _store_object(
     node: ox.NamedNode,
     xy: tuple[float, float],
     at: str | None,
-    vis: str,
+    vis: str | None,
     support: dict[str, tuple[str, list[tuple[str, str]]]],
 ) -> AnswerObject:
+    if vis is None and at is not None:  # another CAV's body row
+        return _agent_object(node.value, xy, at)
     cls, obs = support[node.value]
     return AnswerObject(
         iri=node.value,

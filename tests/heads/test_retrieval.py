@@ -189,3 +189,26 @@ def test_both_semantics_are_the_same_in_both_engines(semantics, seed):
         )
     with pytest.raises(ValueError, match="semantics"):
         RetrievalConfig(semantics="psychic")
+
+
+def test_another_cavs_body_is_an_object_even_if_no_detector_reported_it():
+    """CAV_1 drives toward the ego, which nobody detected: the ego's body (its shared pose) is on
+    CAV_1's path — an agent object, not a hypothesis — in both engines."""
+    raw = scene(
+        [
+            agent("ego", "ego", planned_trajectory=[[5, 0], [10, 0]]),
+            agent("cav1", x=-30.0, y=0.0, planned_trajectory=[[-25, 0], [-20, 0], [-15, 0],
+                  [-10, 0], [-5, 0], [0, 0]], observations=[obs("c1", -12.0, 3.0)]),
+        ],
+        scene_id="bodies",
+    )
+    sg, store = stored(raw)
+    for cfg in (RetrievalConfig(), RetrievalConfig(semantics="official")):
+        q4 = answer_from_store(store, "bodies", "q4", "cav1", cfg)
+        assert [(o.kind, o.x_m, o.y_m) for o in q4.objects] == [
+            ("agent", 0.0, 0.0), ("hypothesis", -12.0, 3.0)]
+        body = q4.objects[0]
+        assert body.iri.endswith("/bodies/agent/ego") and body.supporting_observations == ()
+        assert answer_from_kg(sg.kg, "q4", "cav1", cfg) == q4
+        # not detected by CAV_1: Q3 under both semantics
+        assert answer_from_store(store, "bodies", "q3", "cav1", cfg).objects[0].kind == "agent"

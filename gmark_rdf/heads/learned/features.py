@@ -52,11 +52,37 @@ TABLE_COLUMNS: tuple[str, ...] = (
 )
 
 
+_RECENT: list[tuple[ObjectTable, EnrichedKG | None, FloatArray]] = []
+_RECENT_SIZE = 4
+
+
 def compute_psi(table: ObjectTable, kg: EnrichedKG | None) -> FloatArray:
     """(N, len(PSI)) ψ of the table's rows: the KG's feature bank for the table's asker, else the
-    columns an object table supports (the rest 0)."""
+    columns an object table supports (the rest 0). The heads of one view ask for it several
+    times (Q1–Q4, Q5, Q7, Q9): the last few results are kept, keyed by the objects' identity
+    (tables and KGs are immutable); the returned array must not be modified."""
+    for t, k, psi in _RECENT:
+        if t is table and k is kg:
+            return psi
+    psi = _compute_psi(table, kg)
+    psi.setflags(write=False)
+    _RECENT.insert(0, (table, kg, psi))
+    del _RECENT[_RECENT_SIZE:]
+    return psi
+
+
+def _compute_psi(table: ObjectTable, kg: EnrichedKG | None) -> FloatArray:
     if kg is not None:
-        return compute_features(kg, table.asker.agent_id).values
+        psi = compute_features(kg, table.asker.agent_id).values
+        if len(table) == len(psi):
+            return psi
+        # other CAVs' body rows follow the hypotheses (``heads.objects.with_cav_bodies``): what
+        # a table can tell of them, as for a method without a KG
+        return np.vstack([psi, _table_psi(table)[len(psi) :]])
+    return _table_psi(table)
+
+
+def _table_psi(table: ObjectTable) -> FloatArray:
     n = len(table)
     out = np.zeros((n, len(PSI)))
     if n == 0:

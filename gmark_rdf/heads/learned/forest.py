@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -27,7 +28,7 @@ from gmark_rdf.scene.model import FloatArray
 Kind = Literal["binary", "multiclass", "regression"]
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True)
 class TreeEnsemble:
     """T trees (T = iterations × outputs); arrays (T, M) of M padded nodes each."""
 
@@ -56,13 +57,9 @@ class TreeEnsemble:
         out = np.tile(np.asarray(self.baseline, dtype=np.float64), (n, 1))
         if n == 0 or self.n_trees == 0:
             return out
-        # flat node ids t * M + node, one take per array and level: small arrays, few calls
-        m = self.feature.shape[1]
-        feature, threshold = self.feature.ravel(), self.threshold.ravel()
-        missing, leaf = self.missing_left.ravel(), self.is_leaf.ravel()
-        left = (self.left + np.arange(self.n_trees)[:, None] * m).ravel()
-        right = (self.right + np.arange(self.n_trees)[:, None] * m).ravel()
-        node = np.tile(np.arange(self.n_trees) * m, n)  # (N * T,)
+        feature, threshold, missing, left, right, leaf, value, roots = self._flat
+        # flat node ids t * M + node: one take per array and level, on all rows and trees at once
+        node = np.tile(roots, n)  # (N * T,)
         base = np.repeat(np.arange(n) * x.shape[1], self.n_trees)
         flat_x = x.ravel()
         for _ in range(self.depth):
@@ -73,9 +70,24 @@ class TreeEnsemble:
                 go_left = np.where(nan, missing.take(node), go_left)
             nxt = np.where(go_left, left.take(node), right.take(node))
             node = np.where(leaf.take(node), node, nxt)
-        leaves = self.value.ravel().take(node).reshape(n, -1, self.n_outputs)
-        out += leaves.sum(axis=1)
+        out += value.take(node).reshape(n, -1, self.n_outputs).sum(axis=1)
         return out
+
+    @cached_property
+    def _flat(self) -> tuple[np.ndarray, ...]:
+        """The node arrays flattened, children as flat ids (computed once per ensemble)."""
+        m = self.feature.shape[1]
+        offset = np.arange(self.n_trees)[:, None] * m
+        return (
+            self.feature.ravel(),
+            self.threshold.ravel(),
+            self.missing_left.ravel(),
+            (self.left + offset).ravel(),
+            (self.right + offset).ravel(),
+            self.is_leaf.ravel(),
+            self.value.ravel(),
+            np.arange(self.n_trees) * m,
+        )
 
     def predict_proba(self, x: FloatArray) -> FloatArray:
         """(N, n_classes) class probabilities (binary: columns for classes 0 and 1)."""

@@ -34,6 +34,7 @@ from gmark_rdf.scene.model import FloatArray
 
 EXTRA = (
     "asker_is_ego",
+    "is_cav_body",
     "cv_along_m",
     "cv_across_m",
     "track_along_m",
@@ -93,6 +94,7 @@ def compute_motion_rows(table: ObjectTable, kg: EnrichedKG | None, rows: list[in
     extra = np.column_stack(
         [
             np.full(n, float(table.asker.role == "ego")),
+            [float(bool(table.body_of and table.body_of[k])) for k in rows],
             cv[0],
             cv[1],
             tr[0],

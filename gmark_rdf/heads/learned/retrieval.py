@@ -50,6 +50,7 @@ EXTRA = (
     "n_listed",
     "n_listed_confident",
     "asker_is_ego",
+    "is_cav_body",
     "asker_dx_m",
     "asker_dy_m",
 )
@@ -110,9 +111,10 @@ def _matrix(
     extra[:, 8] = n
     extra[:, 9] = int(confident.sum())
     extra[:, 10] = float(table.asker.role == "ego")
+    extra[:, 11] = [float(bool(table.body_of and table.body_of[k])) for k in rows]
     rel = table.xy[rows] - table.asker.xy
-    extra[:, 11] = rel[:, 0]
-    extra[:, 12] = rel[:, 1]
+    extra[:, 12] = rel[:, 0]
+    extra[:, 13] = rel[:, 1]
     return x
 
 

@@ -40,7 +40,8 @@ def bench(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def trained(bench: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("models")
     assert main(["train", "--bench", str(bench), "--method", "gmark", "late-fusion",
-                 "--semantics", "official", "--val-every", "2", "--out", str(out)]) == 0
+                 "--semantics", "official", "--val-every", "2", "--workers", "2",
+                 "--out", str(out)]) == 0
     return out
 
 
@@ -58,8 +59,9 @@ def test_train_writes_one_json_file_per_method_with_every_head(trained: Path) ->
 
 
 def test_training_again_writes_the_same_bytes(bench: Path, trained: Path, tmp_path: Path) -> None:
+    """Same seed and data, another number of worker processes: the same model file."""
     assert main(["train", "--bench", str(bench), "--method", "gmark", "--semantics", "official",
-                 "--val-every", "2", "--out", str(tmp_path)]) == 0
+                 "--val-every", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "gmark-official.json").read_bytes() == (
         trained / "gmark-official.json"
     ).read_bytes()
