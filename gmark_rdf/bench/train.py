@@ -1,11 +1,14 @@
-"""Training the learned heads: fit on one split, choose thresholds on another, write model files.
+"""Training the learned heads: fit, choose thresholds on data the models did not see, write files.
 
     train_heads(train_groups, val_groups, method=..., semantics=..., seed=...) -> HeadModels
     choose_thresholds / choose_override_threshold / choose_hold_threshold
 
-Thresholds are chosen on a validation split (scenes never used to fit) by the official metrics:
-Q1–Q3 the mean over τ ∈ {0.5, 1, 2, 4} m of the split's micro F1; Q4 that and its existence F1
-(see ``choose_thresholds``); Q8 accuracy; Q9 the collision rate, then L2.
+Thresholds follow the official metrics. Q1–Q4: the acceptance model is fitted on every scene
+(``train`` and ``val``) and its thresholds are chosen on out-of-fold probabilities (three folds by
+scene, ``fit_retrieval_cv``): Q1–Q3 the mean over τ ∈ {0.5, 1, 2, 4} m of the micro F1, Q4 that
+and its existence F1 (see ``choose_thresholds``). The other heads are fitted on ``train`` and
+their thresholds chosen on ``val`` (scenes never used to fit them): Q5/Q7 action and Q8 accuracy,
+Q9 the collision rate, then L2.
 """
 
 from __future__ import annotations
@@ -69,6 +72,26 @@ from gmark_rdf.heads.learned.trajectory import (
 from gmark_rdf.heads.objects import MethodView
 
 Item = tuple[str, np.ndarray, int, list[tuple[float, float]]]
+CV_FOLDS = 3
+
+
+def fit_retrieval_cv(
+    data: RetrievalData, seed: int, folds: int = CV_FOLDS
+) -> tuple[TreeEnsemble, dict[str, float]]:
+    """The acceptance model fitted on all of ``data`` and thresholds chosen on out-of-fold
+    probabilities: scenes split into ``folds`` by scenario index, each fold scored by a model
+    fitted on the others. A held-out split of a few scenes chose thresholds that did not carry
+    to other scenes (Q3's F1 over thresholds is flat and noisy on ~250 objects); every
+    training scene scored once is what a threshold can rely on."""
+    x, y = data.stacked()
+    fold = data.row_scenes() % folds
+    p = np.zeros(len(x))
+    for f in range(folds):
+        test = fold == f
+        if test.any() and (~test).any():
+            p[test] = fit_retrieval(x[~test], y[~test], seed).predict_proba(x[test])[:, 1]
+    return fit_retrieval(x, y, seed), choose_thresholds(p, data)
+
 
 
 def choose_thresholds(
@@ -228,7 +251,34 @@ def train_heads(
     workers: int = 1,
 ) -> HeadModels:
     """Fit every learned head of ``method`` on ``train``; thresholds on ``val``. The feature
-    rows are built by ``workers`` forked processes (the same rows, in the same order)."""
+    rows are built by ``workers`` forked processes (the same rows, in the same order); models
+    are fitted with one thread (scikit-learn's OpenMP threads spin-wait: on a shared 2-core
+    machine two threads fit a 12,500-row model in 20 s, one in 2.7 s — and one thread gives the
+    same bytes on any machine)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _train_heads(
+            train,
+            val,
+            method=method,
+            semantics=semantics,
+            seed=seed,
+            training=training,
+            workers=workers,
+        )
+
+
+def _train_heads(
+    train: Sequence[Group],
+    val: Sequence[Group],
+    *,
+    method: str,
+    semantics: str,
+    seed: int,
+    training: Mapping[str, Any] | None,
+    workers: int,
+) -> HeadModels:
     n = len(train) + len(val)
     _SHARED.update(
         train=list(train), val=list(val), method=method, semantics=semantics, split=len(train)
@@ -246,10 +296,9 @@ def train_heads(
         vspeed = np.concatenate([p[5][1] for p in p1])
         vsteer = np.concatenate([p[5][2] for p in p1])
 
-        x, y = ret.stacked()
-        accept = fit_retrieval(x, y, seed)
-        xv, _ = ret_val.stacked()
-        thresholds = choose_thresholds(accept.predict_proba(xv)[:, 1], ret_val)
+        ret_all = merge_retrieval([ret, ret_val])
+        accept, thresholds = fit_retrieval_cv(ret_all, seed)
+        x, _ = ret_all.stacked()
         mx, along, across, action = mot.stacked()
         motion_model = fit_motion(mx, along, across, action, seed)
         vmx, _, _, vaction = mot_val.stacked()

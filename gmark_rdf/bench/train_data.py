@@ -132,14 +132,25 @@ class RetrievalData:
         default_factory=list
     )
     n_rows: int = 0
+    scene: list[int] = field(default_factory=list)  # per item, its scenario index
 
     def add(
-        self, task: str, tr: TaskRows, points: np.ndarray, ref: list[tuple[float, float]]
+        self,
+        task: str,
+        tr: TaskRows,
+        points: np.ndarray,
+        ref: list[tuple[float, float]],
+        scene: int,
     ) -> None:
         self.x.append(tr.x)
         self.y.append(match_labels(points, ref))
         self.items.append((task, points, self.n_rows, ref))
+        self.scene.append(scene)
         self.n_rows += len(tr.rows)
+
+    def row_scenes(self) -> np.ndarray:
+        """(rows,) the scenario index of every stacked row."""
+        return np.repeat(np.asarray(self.scene, dtype=np.int64), [len(x) for x in self.x])
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray]:
         from gmark_rdf.heads.learned.retrieval import FEATURES
@@ -163,7 +174,7 @@ def build_retrieval_data(groups: Sequence[Group], method: str, semantics: str) -
                 made[id(view)] = compute_task_rows(view.table, view.kg, rules)
             tr = made[id(view)][task]
             points = view.table.xy[list(tr.rows)].reshape(-1, 2)
-            data.add(task, tr, points, reference_points(g.records[int(task[1])]))
+            data.add(task, tr, points, reference_points(g.records[int(task[1])]), g.key[0])
     return data
 
 
@@ -319,6 +330,7 @@ def merge_retrieval(parts: Sequence[RetrievalData]) -> RetrievalData:
         out.x += p.x
         out.y += p.y
         out.items += [(t, pts, start + out.n_rows, ref) for t, pts, start, ref in p.items]
+        out.scene += p.scene
         out.n_rows += p.n_rows
     return out
 
