@@ -16,11 +16,13 @@ ratio compares, in the same run, the same SPARQL files on pyoxigraph and on rdfl
 The RDF target is per triple (≤ 1 ms + 2.5 µs per triple for KG + RDF + store + SPARQL Q1–Q4):
 the script prints the least-squares fit a + b·triples over the 2-CAV scenes and how many meet it.
 
-``--compare-with REV`` measures the in-memory path (KG + Q1–Q4) of the working tree against the
-package at git revision REV (``git archive`` into a temporary directory): two worker processes
-parse the same scenes and take turns, one round each, so machine load falls on both alike; the
-time is each worker's own CPU time (``time.thread_time``), which other processes' time slices
-do not inflate. It prints both medians per scene and their ratio, per set.
+``--compare-with REV`` measures the working tree against the package at git revision REV
+(``git archive`` into a temporary directory): two worker processes parse the same scenes and take
+turns, one round each, so machine load falls on both alike; the time is each worker's own CPU
+time (``time.thread_time``), which other processes' time slices do not inflate. Per scene it
+times three steps: the in-memory path (KG + Q1–Q4), writing the N-Triples (``to_text``) and
+ingesting them into an in-memory Oxigraph store (``put_scene``); it prints both medians per
+scene and their ratio, per set and step, with the median triple counts.
 """
 
 from __future__ import annotations
@@ -188,7 +190,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rdflib-scenes", type=int, default=20)
     ap.add_argument("--compare-with", metavar="REV",
-                    help="A/B the in-memory path against git revision REV (see above)")
+                    help="A/B KG + Q1-Q4, writing and ingest against git revision REV (see above)")
     ap.add_argument("--rounds", type=int, default=7, help="rounds per side of --compare-with")
     ap.add_argument("--memory-worker", metavar="SCENES_JSON", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -258,25 +260,38 @@ def fit_per_triple(rows: list[dict[str, float]]) -> tuple[float, float]:
 # ------------------------------------------------------- --compare-with: in-memory A/B by rounds
 
 
+STEPS = ("kg_answers", "write", "ingest")
+
+
 def memory_worker(scenes_path: str) -> None:
     """Worker of --compare-with: per line on stdin, one round over the scenes, printed as JSON
-    {set: [CPU ms of KG + Q1-Q4 per scene]}. Uses only API the older revisions have too."""
+    {set: {step: [CPU ms per scene]}} (``STEPS``, plus ``triples``). Uses only API the older
+    revisions have too."""
     from gmark_rdf.heads.retrieval import TASKS, answer_all_from_kg
     from gmark_rdf.kg import build_kg_timed
+    from gmark_rdf.rdf.materialize import to_text
+    from gmark_rdf.rdf.store import OxigraphStore
     from gmark_rdf.scene import parse_scene
 
     with open(scenes_path) as f:
         sets = {k: [parse_scene(r) for r in v] for k, v in json.load(f).items()}
 
-    def one_round() -> dict[str, list[float]]:
-        out: dict[str, list[float]] = {}
+    def one_round() -> dict[str, dict[str, list[float]]]:
+        out: dict[str, dict[str, list[float]]] = {}
         for name, scenes in sets.items():
-            times = []
+            times: dict[str, list[float]] = {k: [] for k in (*STEPS, "triples")}
             for scene in scenes:
                 t0 = time.thread_time()
                 kg, _ = build_kg_timed(scene)
                 answer_all_from_kg(kg, scene.ego.agent_id, TASKS)
-                times.append((time.thread_time() - t0) * 1e3)
+                t1 = time.thread_time()
+                text = to_text(kg)
+                t2 = time.thread_time()
+                OxigraphStore().put_scene(scene.scene_id, text)
+                t3 = time.thread_time()
+                for step, ms in zip(STEPS, (t1 - t0, t2 - t1, t3 - t2), strict=True):
+                    times[step].append(ms * 1e3)
+                times["triples"].append(float(text.triples))
             out[name] = times
         return out
 
@@ -304,7 +319,7 @@ def compare_with(rev: str, sets: dict[str, list[dict[str, Any]]], rounds: int) -
         workers = {rev: spawn(tmp), "working tree": spawn(str(root))}
         for w in workers.values():
             assert w.stdout is not None and w.stdout.readline().strip() == "ready"
-        times: dict[str, list[dict[str, list[float]]]] = {k: [] for k in workers}
+        times: dict[str, list[dict[str, dict[str, list[float]]]]] = {k: [] for k in workers}
         for r in range(rounds):
             for name in list(workers)[:: 1 if r % 2 else -1]:  # alternate who goes first
                 w = workers[name]
@@ -317,15 +332,21 @@ def compare_with(rev: str, sets: dict[str, list[dict[str, Any]]], rounds: int) -
             w.stdin.close()
             w.wait()
     load = os.getloadavg()
-    print(f"in-memory KG + Q1-Q4, CPU ms per scene (median over scenes of the median of {rounds}"
-          f" rounds); load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    print(f"CPU ms per scene (median over scenes of the median of {rounds} rounds); load "
+          f"average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     old, new = times[rev], times["working tree"]
     for name in sets:
-        per_old = [statistics.median(t) for t in zip(*(r[name] for r in old), strict=True)]
-        per_new = [statistics.median(t) for t in zip(*(r[name] for r in new), strict=True)]
-        mo, mn = statistics.median(per_old), statistics.median(per_new)
-        print(f"  {name:5s} {len(per_old):4d} scenes  {rev}: {mo:.3f}  working tree: {mn:.3f}"
-              f"  ratio {mn / mo:.3f}")
+        tri_old = statistics.median(old[0][name]["triples"])
+        tri_new = statistics.median(new[0][name]["triples"])
+        print(f"  {name:5s} {len(sets[name]):4d} scenes, median triples {rev}: {tri_old:.0f}"
+              f"  working tree: {tri_new:.0f}")
+        for step in STEPS:
+            per_old = [statistics.median(t)
+                       for t in zip(*(r[name][step] for r in old), strict=True)]
+            per_new = [statistics.median(t)
+                       for t in zip(*(r[name][step] for r in new), strict=True)]
+            mo, mn = statistics.median(per_old), statistics.median(per_new)
+            print(f"    {step:10s} {rev}: {mo:.3f}  working tree: {mn:.3f}  ratio {mn / mo:.3f}")
 
 
 if __name__ == "__main__":

@@ -65,9 +65,11 @@ def perspective_iri(scene_id: str, hyp_id: str, agent_id: str) -> str:
     return f"{hypothesis_iri(scene_id, hyp_id)}/view/{seg(agent_id)}"
 
 
-def track_state_iri(scene_id: str, frame: int, index: int) -> str:
-    """Hypothesis ``index`` of history frame ``frame`` (0 = the oldest) on a temporal chain."""
-    return f"{scene_graph_iri(scene_id)}/track/{frame}/{index}"
+def track_state_iri(scene_id: str, hyp_id: str, back: int) -> str:
+    """The member of hypothesis ``hyp_id``'s temporal chain ``back`` frames before the scene
+    (1 = the newest history frame): named by what the graph holds, so a reloaded KG writes the
+    same IRIs."""
+    return f"{hypothesis_iri(scene_id, hyp_id)}/track/{back}"
 
 
 def association_iri(scene_id: str) -> str:

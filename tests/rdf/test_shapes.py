@@ -115,10 +115,18 @@ VIOLATIONS = {
     "confidence not a number": lambda q: add(
         drop(q, E1, G(NS + "confidence")), E1, G(NS + "confidence"), dbl(float("nan"))
     ),
+    # the ranks reload.py rebuilds the association order from
+    "detection index not an integer": lambda q: add(
+        drop(q, E1, G(NS + "index")), E1, G(NS + "index"), ox.Literal("0")
+    ),
+    "detection with two indices": lambda q: add(q, E1, G(NS + "index"), ox.Literal(7)),
+    "negative CAV index": lambda q: add(
+        drop(q, P, G(NS + "index")), P, G(NS + "index"), ox.Literal(-1)
+    ),
 }
-TS = node("track", "0/0")
+TS = G(f"{H0.value}/track/1")
 HISTORY_VIOLATIONS = {
-    "two predecessors": lambda q: add(q, H0, G(NS + "hasPredecessor"), node("track", "0/1")),
+    "two predecessors": lambda q: add(q, H0, G(NS + "hasPredecessor"), G(f"{H1.value}/track/1")),
     "predecessor not a track state": lambda q: add(
         drop(q, H0, G(NS + "hasPredecessor")), H0, G(NS + "hasPredecessor"), H1
     ),
@@ -162,6 +170,13 @@ def test_built_scene_conforms_to_all_shapes():
 def test_the_history_fixture_has_a_temporal_link():
     hp = [q for q in history_quads() if q.predicate == G(NS + "hasPredecessor")]
     assert [(q.subject, q.object) for q in hp] == [(H0, TS)]
+
+
+def test_detections_and_cavs_carry_their_rank_in_the_scene():
+    index = {q.subject.value.rsplit("/", 1)[-1]: int(q.object.value)
+             for q in base_quads() if q.predicate == G(NS + "index")
+             and "/plan/" not in q.subject.value}
+    assert index == {"ego": 0, "p": 1, "e1": 0, "e2": 1, "p1": 2, "p2": 3}
 
 
 @pytest.mark.parametrize("name", sorted(HISTORY_VIOLATIONS))
