@@ -1,0 +1,186 @@
+"""A stored scene graph reloads into the KG it was written from: every field, arrays exactly."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gmark_rdf.errors import NotFoundError, StoredGraphError
+from gmark_rdf.heads.retrieval import (
+    SEMANTICS,
+    RetrievalConfig,
+    answer_all_from_kg,
+    answer_all_from_store,
+)
+from gmark_rdf.kg import build_kg
+from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.journal import JournaledStore
+from gmark_rdf.rdf.materialize import to_text
+from gmark_rdf.rdf.reload import load_kg, stored_form
+from gmark_rdf.rdf.store import OxigraphStore
+from gmark_rdf.scene import parse_scene
+from gmark_rdf.sim.synth import synth_scene
+from tests.conftest import agent, obs, random_scene, scene
+from tests.rdf.kg_compare import differences
+
+NS = "https://w3id.org/gmark/ns#"
+
+
+def stored(store: Any, raw: dict[str, Any]) -> Any:
+    """Build ``raw``'s KG, put its graph into ``store``; the KG."""
+    kg = build_kg(parse_scene(raw))
+    store.put_scene(kg.scene.scene_id, to_text(kg))
+    return kg
+
+
+def assert_reloads(store: Any, kg: Any) -> Any:
+    back = load_kg(store, kg.scene.scene_id)
+    assert differences(back, stored_form(kg)) == []
+    assert to_text(back).body == to_text(stored_form(kg)).body  # it writes the stored graph
+    return back
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_scenes_reload_equal_to_their_kg(seed: int) -> None:
+    raw = random_scene(seed, 2 + seed % 3, 10 + 2 * seed)
+    store = OxigraphStore()
+    kg = stored(store, raw)
+    assert len(kg) > 0
+    assert differences(stored_form(kg), kg) == []  # nothing of these scenes is left out
+    assert differences(load_kg(store, kg.scene.scene_id), kg) == []
+
+
+@pytest.mark.parametrize(("seed", "agents"), [(0, 2), (1, 2), (2, 3), (3, 4)])
+def test_simulated_scenes_with_history_reload_their_chains(seed: int, agents: int) -> None:
+    raw = synth_scene(agents=agents, seed=seed, history=5)
+    store = OxigraphStore()
+    kg = stored(store, raw)
+    back = assert_reloads(store, kg)
+    assert len(kg.scene.history) == 5 and back.scene.history == ()
+    chained = int((kg.temporal.predecessor >= 0).sum())
+    assert chained > 0 and int((back.temporal.predecessor >= 0).sum()) == chained
+    # what the motion heads and features read is the original's, not only the stored form's
+    for field in ("age_s", "track_velocity_mps", "heading_rad", "turn_rate_rad_s"):
+        assert differences(getattr(back.temporal, field), getattr(kg.temporal, field)) == []
+    assert differences(back.history_xy, kg.history_xy) == []
+    assert differences(back.velocity_mps, kg.velocity_mps) == []
+    # the history frames keep only chain members: those of the original on some chain
+    on_chain = {fj for k in range(len(kg)) for fj in kg.temporal.chain(k)}
+    assert sum(len(f.xy) for f in back.temporal.frames) == len(on_chain)
+
+
+def test_a_partner_message_older_than_its_frame_reloads_its_compensation() -> None:
+    raw = random_scene(5, 3, 20)
+    raw["agents"][1]["timestamp_s"] = raw["timestamp_s"] - 0.3
+    raw["agents"][2]["timestamp_s"] = raw["timestamp_s"] - 0.1
+    for o in raw["agents"][1]["observations"]:
+        o["velocity_mps"] = [4.0, -0.5]
+    store = OxigraphStore()
+    kg = stored(store, raw)
+    back = assert_reloads(store, kg)
+    assert [a.latency_s for a in back.agents] == pytest.approx([0.0, 0.3, 0.1])
+    assert differences(back, kg) == []
+
+
+def test_flags_reload_as_a_set_and_a_plan_free_agent_with_the_default_step() -> None:
+    raw = scene([
+        agent("ego", "ego", planned_trajectory=[[5, 0], [10, 0]], trajectory_dt_s=0.25,
+              observations=[obs("e1", 10.0, 0.0, flags=["b", "a", "b"]), obs("e2", 30.0, 2.0)]),
+        agent("p", x=40.0, y=4.0, trajectory_dt_s=0.1,
+              observations=[obs("p1", 10.4, 0.0, track_id="t9")]),
+    ])
+    store = OxigraphStore()
+    kg = stored(store, raw)
+    back = assert_reloads(store, kg)
+    assert back.scene.observations[0].flags == ("a", "b")
+    assert [a.trajectory_dt_s for a in back.agents] == [0.25, 0.5]
+    # only what the graph does not record changes: the flags' order, the empty plan's step
+    changed = {d.split(":")[0].rsplit(".", 1)[-1] for d in differences(stored_form(kg), kg)}
+    assert changed == {"flags", "trajectory_dt_s"}
+
+
+def test_the_journal_store_reloads_after_a_restart_and_a_compaction(tmp_path: Path) -> None:
+    raws = [synth_scene(agents=3, seed=7, history=4), random_scene(8, 3, 25)]
+    store = JournaledStore(tmp_path)
+    kgs = [stored(store, r) for r in raws]
+    store.close()
+    again = JournaledStore(tmp_path)
+    for kg in kgs:
+        assert_reloads(again, kg)
+    again.compact()
+    again.close()
+    third = JournaledStore(tmp_path)
+    for kg in kgs:
+        assert_reloads(third, kg)
+    third.close()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_q1_q4_from_the_reloaded_kg_equal_the_sparql_answers(seed: int) -> None:
+    raw = synth_scene(agents=2 + seed % 2, seed=seed, history=2) if seed % 3 == 0 \
+        else random_scene(seed, 3, 25)
+    store = OxigraphStore()
+    kg = stored(store, raw)
+    back = load_kg(store, kg.scene.scene_id)
+    for semantics in SEMANTICS:
+        cfg = RetrievalConfig(semantics=semantics)
+        for a in back.agents:
+            mem = [x.to_dict() for x in answer_all_from_kg(back, a.agent_id, cfg=cfg)]
+            sparql = answer_all_from_store(store, kg.scene.scene_id, a.agent_id, cfg=cfg)
+            assert mem == [x.to_dict() for x in sparql]
+
+
+def test_a_missing_scene_is_not_found() -> None:
+    with pytest.raises(NotFoundError, match="no scene 'nope'"):
+        load_kg(OxigraphStore(), "nope")
+
+
+def _edited(raw: dict[str, Any], update: str) -> OxigraphStore:
+    store = OxigraphStore()
+    stored(store, raw)
+    store.update_raw(update)
+    return store
+
+
+def test_a_graph_changed_after_it_was_written_is_refused() -> None:
+    raw = random_scene(3, 2, 15)
+    kg = build_kg(parse_scene(raw))
+    g = iri.scene_graph_iri(raw["scene_id"])
+    o = iri.observation_iri(raw["scene_id"], kg.scene.observations[0].obs_id)
+    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ <{o}> <{NS}x> ?x }} }} "
+                         f"INSERT {{ GRAPH <{g}> {{ <{o}> <{NS}x> 555.0e0 }} }} "
+                         f"WHERE {{ GRAPH <{g}> {{ <{o}> <{NS}x> ?x }} }}")
+    with pytest.raises(StoredGraphError, match="the graph was changed after it was written"):
+        load_kg(store, raw["scene_id"])
+
+
+def test_a_graph_without_the_order_of_its_detections_says_to_post_it_again() -> None:
+    raw = random_scene(4, 2, 15)
+    g = iri.scene_graph_iri(raw["scene_id"])
+    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ ?d <{NS}index> ?i }} }} WHERE {{ GRAPH <{g}> "
+                         f"{{ ?d a <{NS}Detection> ; <{NS}index> ?i }} }}")
+    with pytest.raises(StoredGraphError, match="POST the scene again"):
+        load_kg(store, raw["scene_id"])
+
+
+def test_a_malformed_value_is_a_stored_graph_error() -> None:
+    raw = random_scene(6, 2, 15)
+    g = iri.scene_graph_iri(raw["scene_id"])
+    a = iri.agent_iri(raw["scene_id"], "ego")
+    store = _edited(raw, f'INSERT DATA {{ GRAPH <{g}> {{ <{a}> <{NS}x> "far"^^<{NS}x> }} }}')
+    with pytest.raises(StoredGraphError, match="cannot be read back"):
+        load_kg(store, raw["scene_id"])
+
+
+def test_reload_reads_the_graph_not_a_cache() -> None:
+    raw = random_scene(9, 2, 15)
+    store = OxigraphStore()
+    stored(store, raw)
+    moved = copy.deepcopy(raw)
+    moved["agents"][0]["pose"]["y_m"] = 1.5
+    kg = stored(store, moved)  # replaces the scene
+    assert load_kg(store, raw["scene_id"]).agents[0].pose.y_m == 1.5
+    assert differences(load_kg(store, raw["scene_id"]), kg) == []
