@@ -84,7 +84,11 @@ def mask_features(
     return out
 
 
-def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> str:
+def retrieval_rows(
+    node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]
+) -> list[int]:
+    """Rows of ``view.table`` answering NQ1–NQ4 ``node``, in sentence order (learned or rule
+    head); ``cache`` is per view: the candidates are computed once for the four tasks."""
     task = f"q{node}"
     models = _learned(cfg)
     if models is not None and models.retrieval is not None:
@@ -97,10 +101,17 @@ def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, o
                 for t, tr in rows_of.items()
             }
         task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
-        rows = select_learned(models.retrieval, view.table, {task: task_rows[task]})[task]
-    else:
-        rows = select_rows(view.table, (task,), cfg.retrieval)[task]
-    return _RETRIEVAL_FORMAT[task]([xy for xy, _ in answer_points(view.table, rows, cfg.retrieval)])
+        return select_learned(models.retrieval, view.table, {task: task_rows[task]})[task]
+    if "rule_rows" not in cache:
+        cache["rule_rows"] = select_rows(view.table, tuple(_RETRIEVAL_FORMAT), cfg.retrieval)
+    rule_rows: dict[str, list[int]] = cache["rule_rows"]  # type: ignore[assignment]
+    return rule_rows[task]
+
+
+def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> str:
+    rows = retrieval_rows(node, view, cfg, cache)
+    points = answer_points(view.table, rows, cfg.retrieval)
+    return _RETRIEVAL_FORMAT[f"q{node}"]([xy for xy, _ in points])
 
 
 def _motion_predictor(view: MethodView, cfg: HeadsConfig) -> motion.RowPredictor | None:
@@ -168,15 +179,17 @@ def answer_chain(
     questions: Mapping[int, str],
     view_for: Callable[[str], MethodView],
     cfg: HeadsConfig,
+    caches: dict[int, dict[str, object]] | None = None,
 ) -> dict[int, tuple[str, str]]:
     """Answer ``questions`` ({node: question text}; contexts are rebuilt here) in chain order.
 
     ``view_for(question)`` gives the evidence for a question (a method keys it on the asker
     location and plan the question states); views are reused for equal questions' keys by the
-    caller. NQ8's context phrase names the asker's plan, taken from the question's own text."""
+    caller. NQ8's context phrase names the asker's plan, taken from the question's own text.
+    ``caches`` ({id(view): cache}, filled here) lets a caller reuse what the heads computed."""
     preds: dict[int, str] = {}
     asked: dict[int, tuple[str, str]] = {}
-    caches: dict[int, dict[str, object]] = {}
+    caches = {} if caches is None else caches
     for node in sorted(questions):
         parents = [preds.get(p, "") for p in PARENTS[node]]
         q = questions[node]

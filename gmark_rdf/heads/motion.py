@@ -126,6 +126,29 @@ def compute_plan_future(cav: CavState) -> FloatArray:
     return np.stack([np.interp(t, times, pts[:, 0]), np.interp(t, times, pts[:, 1])], axis=1)
 
 
+PLAN_STEP_S = 0.5  # the questions' and NQ9's waypoint step (TE6: 0.5, 1.0, …, 3.0 s)
+
+
+def compute_plan_waypoints(cav: CavState, n: int = 6, step_s: float = PLAN_STEP_S) -> FloatArray:
+    """(n, 2) a CAV's plan at ``step_s``, 2·``step_s``, … (TE6 by default): linear between its
+    location and its waypoints (every ``plan_dt_s``), the last waypoint held; its location
+    without a plan. A plan already at ``step_s`` is returned as it is (its first n points)."""
+    times = cav.plan_dt_s * np.arange(len(cav.plan_xy) + 1)
+    pts = np.vstack([cav.xy, np.asarray(cav.plan_xy, np.float64).reshape(-1, 2)])
+    t = step_s * np.arange(1, n + 1)
+    return np.stack([np.interp(t, times, pts[:, 0]), np.interp(t, times, pts[:, 1])], axis=1)
+
+
+def nearest_row(table: ObjectTable, xy: FloatArray, radius_m: float) -> int | None:
+    """The row nearest ``xy`` if it lies within ``radius_m`` (how an answer's location is
+    matched back to the object it names)."""
+    if not len(table):
+        return None
+    d = np.linalg.norm(table.xy - np.asarray(xy, np.float64), axis=1)
+    k = int(np.argmin(d))
+    return k if d[k] < radius_m else None
+
+
 def matching_cav(table: ObjectTable, xy: FloatArray, radius_m: float) -> CavState | None:
     """The other CAV whose location lies within ``radius_m`` of ``xy`` (nearest), if any."""
     best, best_d = None, radius_m
@@ -196,13 +219,11 @@ def predict_objects(
             out.append(T.MovingObject(location=loc, action=compute_action(cav.xy, fut),
                                       future=_p(fut[-1])))
             continue
-        if len(table):
-            d = np.linalg.norm(table.xy - xy, axis=1)
-            k = int(np.argmin(d))
-            if d[k] < cfg.row_match_m:
-                out.append(None)
-                pending.append((i, k))
-                continue
+        k = nearest_row(table, xy, cfg.row_match_m)
+        if k is not None:
+            out.append(None)
+            pending.append((i, k))
+            continue
         out.append(T.MovingObject(location=location, action=3, future=location))
     if pending:
         for (i, _), (future, action) in zip(

@@ -19,7 +19,8 @@ path would come closer than ``gap_m`` (centre to centre; a 4.6 m car touches a 4
 4.3 m).
 
 ``answer_nq9``: the plan comes from the scene (the asker's shared planned trajectory, latency
-compensated, at the question's asker location), the obstacles from the asker's object table with
+compensated, at the question's asker location, at 0.5 s steps whatever step it was shared at),
+the obstacles from the asker's object table with
 the motion head's predictions (``gmark_rdf.heads.motion``); the NQ8 context is not needed.
 """
 
@@ -30,7 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gmark_rdf.heads.motion import MotionConfig, RowPredictor, compute_table_futures
+from gmark_rdf.heads.motion import (
+    MotionConfig,
+    RowPredictor,
+    compute_plan_waypoints,
+    compute_table_futures,
+)
 from gmark_rdf.heads.objects import ASKER_BODY_M, ObjectTable
 from gmark_rdf.kg.geometry import compute_polyline_distance
 from gmark_rdf.qa import text as T
@@ -146,20 +152,17 @@ def compute_trajectory_inputs(
     motion: MotionConfig | None = None,
     predictor: RowPredictor | None = None,
 ) -> TrajectoryInputs:
-    """The NQ9 rule's plan (the asker's shared plan, six waypoints, the last held) and its
-    gap-kept version; ``predictor`` predicts the obstacles' 3 s positions (default: the
-    kinematic rule), positions at the waypoint times linear from the current one."""
+    """The NQ9 rule's plan (the asker's shared plan at 0.5 … 3 s, the last waypoint held; a
+    plan of another step is resampled) and its gap-kept version; ``predictor`` predicts the
+    obstacles' 3 s positions (default: the kinematic rule), positions at the waypoint times
+    linear from the current one."""
     cfg = cfg or GapConfig()
     motion = motion or MotionConfig()
-    plan = table.asker.plan_xy
-    if len(plan) == 0:
-        plan = np.repeat(table.asker.xy[None], 6, axis=0)
-    if len(plan) < 6:
-        plan = np.vstack([plan, np.repeat(plan[-1:], 6 - len(plan), axis=0)])
+    plan = compute_plan_waypoints(table.asker)
     now, at_wp = compute_table_obstacles(table, motion, cfg.min_confidence, predictor)
-    held, held_back = compute_gap_plan(table.asker.xy, plan[:6], now, at_wp, cfg)
+    held, held_back = compute_gap_plan(table.asker.xy, plan, now, at_wp, cfg)
     return TrajectoryInputs(
-        start=table.asker.xy, plan=plan[:6], held=held, held_back=held_back, obstacles=at_wp
+        start=table.asker.xy, plan=plan, held=held, held_back=held_back, obstacles=at_wp
     )
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -68,6 +70,17 @@ def test_nq9_keeps_plan_or_slows_behind_slow_car():
     blocked = answer_nq9(table([(20.0, 0.0, 5.0, 0.0)]))
     assert blocked != free
     assert "(29.0,0.0)." in blocked or "(29.0,0.0)]" in blocked
+
+
+def test_nq9_reads_a_plan_shared_at_another_step_at_its_half_seconds():
+    fine = [(2.0 * k, 0.0) for k in range(1, 31)]  # 20 m/s at 0.1 s steps
+    t = dataclasses.replace(table([(20.0, 3.6, 5.0, 0.0)], plan=fine))
+    t = dataclasses.replace(t, asker=dataclasses.replace(t.asker, plan_dt_s=0.1))
+    assert answer_nq9(t) == f"The suggested future trajectory is {fmt(PLAN_20)}."
+    short = dataclasses.replace(t, asker=dataclasses.replace(t.asker, plan_xy=np.array(
+        [(5.0, 0.0), (10.0, 0.0)]), plan_dt_s=1.0))  # 1 s steps, 2 s long: the last one held
+    assert answer_nq9(short) == ("The suggested future trajectory is "
+                                 f"{fmt([(2.5, 0), (5, 0), (7.5, 0), (10, 0), (10, 0), (10, 0)])}.")
 
 
 def test_nq8_fast_when_free_and_slower_behind_stopped_car():
