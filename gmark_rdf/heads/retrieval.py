@@ -71,7 +71,7 @@ _DEFAULT_RETRIEVAL: Final = RetrievalConfig()
 class AnswerObject:
     """One object of an answer, traceable to its hypothesis, detections and CAVs."""
 
-    iri: str
+    iri: str | None  # the hypothesis (or CAV); None for a location no object matches
     kind: str  # "hypothesis" (every answer object today) or "agent"
     x_m: float
     y_m: float
@@ -80,6 +80,7 @@ class AnswerObject:
     supporting_agents: tuple[str, ...]
     supporting_observations: tuple[str, ...]
     located_at_agent: str | None = None  # the CAV whose location x_m, y_m report (see module)
+    extra: dict[str, Any] = field(default_factory=dict)  # a task's own fields (Q5/Q7: future…)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -92,6 +93,7 @@ class AnswerObject:
             "supporting_agents": list(self.supporting_agents),
             "supporting_observations": list(self.supporting_observations),
             "located_at_agent": self.located_at_agent,
+            **self.extra,
         }
 
 
@@ -103,7 +105,8 @@ class Answer:
     objects: tuple[AnswerObject, ...]
     sentence: str
     semantics: str = "corrected"
-    extra: dict[str, Any] = field(default_factory=dict)
+    heads: str = "rules"  # "rules" or "learned" (``heads.chain.HeadsConfig.heads``)
+    extra: dict[str, Any] = field(default_factory=dict)  # a task's own fields (Q8: speed…)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -111,8 +114,10 @@ class Answer:
             "scene_id": self.scene_id,
             "asker": self.asker_id,
             "semantics": self.semantics,
+            "heads": self.heads,
             "answer": self.sentence,
             "objects": [o.to_dict() for o in self.objects],
+            **self.extra,
         }
 
 
@@ -178,13 +183,13 @@ def answer_all_from_kg(
     checked = tuple(check_task(t) for t in tasks)
     cfg = cfg or _DEFAULT_RETRIEVAL
     asker_id = asker_id or kg.scene.ego.agent_id
-    a = _asker_index(kg, asker_id)
+    a = asker_index(kg, asker_id)
     table = with_cav_bodies(table_from_kg(kg, asker_id))
     rows_of = select_rows(table, checked, cfg)
     answers = []
     for task in checked:
         objects = tuple(
-            _kg_object(kg, k, a, xy, at)
+            kg_object(kg, k, a, xy, at)
             for k, (xy, at) in zip(
                 rows_of[task], answer_points(table, rows_of[task], cfg), strict=True
             )
@@ -206,7 +211,8 @@ def _sentence(task: str, objects: tuple[AnswerObject, ...]) -> str:
     return _SENTENCES[task]([(o.x_m, o.y_m) for o in objects])
 
 
-def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
+def asker_index(kg: EnrichedKG, asker_id: str) -> int:
+    """The agent index of ``asker_id``; an input error naming the scene's agents otherwise."""
     try:
         return kg.agent_index(asker_id)
     except KeyError:
@@ -217,9 +223,12 @@ def _asker_index(kg: EnrichedKG, asker_id: str) -> int:
         ) from None
 
 
-def _kg_object(
+def kg_object(
     kg: EnrichedKG, k: int, a: int, xy: tuple[float, float], at: str | None
 ) -> AnswerObject:
+    """Row ``k`` of the asker's table (``table_from_kg`` with ``with_cav_bodies``) as an answer
+    object for asker ``a`` (agent index), reported at ``xy`` (``at``: the CAV whose location
+    that is): hypothesis ``k``, or another CAV's body row (k past the hypotheses)."""
     if k >= len(kg):  # another CAV's body row (``with_cav_bodies``)
         agent = next(ag for ag in kg.agents if ag.agent_id == at)
         return _agent_object(iri.agent_iri(kg.scene.scene_id, agent.agent_id), xy, agent.agent_id)
