@@ -63,3 +63,8 @@ class StoredGraphError(GmarkError):
 
 class ConfigError(GmarkError):
     """A configuration value is out of its accepted range."""
+
+
+class ModelsUnavailableError(GmarkError):
+    """Learned heads were asked for, but no usable model file is installed for them (missing,
+    or trained with other feature code); the rule heads (``heads=rules``) still answer."""

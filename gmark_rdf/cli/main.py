@@ -19,7 +19,13 @@ import json
 import sys
 from collections.abc import Sequence
 
-from gmark_rdf.errors import GmarkError, InputError, NotFoundError, StoreUnavailableError
+from gmark_rdf.errors import (
+    GmarkError,
+    InputError,
+    ModelsUnavailableError,
+    NotFoundError,
+    StoreUnavailableError,
+)
 
 # One line per command group; each module registers its subcommands.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -68,6 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = args.handler(args)
     except InputError as exc:
         print(json.dumps(exc.to_dict(), indent=2), file=sys.stderr)
+        return EXIT_INPUT
+    except ModelsUnavailableError as exc:  # --heads learned without usable models: the input
+        print(json.dumps({"error": str(exc)}), file=sys.stderr)
         return EXIT_INPUT
     except NotFoundError as exc:
         print(json.dumps({"error": str(exc)}), file=sys.stderr)

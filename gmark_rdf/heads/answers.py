@@ -5,6 +5,8 @@ answered in graph-of-thoughts order by the heads, every answer traced back to th
     other_cav(table) -> CavState | None       "the other CAV" of the asker's NQ6 question
     scene_questions(table) -> {node: text}    the nine questions (NQ6 with its context phrase)
     answer_tasks(kg, asker_id, tasks, cfg) -> [Answer]
+    heads_config(semantics, heads, models_dir) -> HeadsConfig   the heads the service and
+                                              ``gmark answer`` run (rules, or installed models)
 
 The questions (``qa.text``) are the benchmark's, stated from the scene:
 
@@ -36,6 +38,11 @@ to the table's rows the way the heads match them (``heads.motion``: another CAV 
   the CAV is the answer's one object (kind ``agent``);
 * q8: ``speed`` and ``steering``, each ``{name, index}`` (``qa.text`` vocabularies);
 * q9: ``waypoints``, six [x, y] at 0.5 … 3.0 s.
+
+Heads (``heads_config``): ``rules``, or ``learned`` — the models of method ``gmark`` for the
+answer semantics (``<models_dir>/gmark-<semantics>.json``, default the shipped folder,
+``heads.learned.model_file``); unless asked, learned when that file is installed, else rules.
+Learned heads without a usable file are a :class:`ModelsUnavailableError`.
 """
 
 from __future__ import annotations
@@ -43,12 +50,15 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections.abc import Sequence
+from functools import lru_cache
+from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
 
-from gmark_rdf.errors import InputError, Problem
-from gmark_rdf.heads.chain import HeadsConfig, answer_chain, retrieval_rows
+from gmark_rdf.errors import ConfigError, InputError, ModelsUnavailableError, Problem
+from gmark_rdf.heads.chain import HEAD_KINDS, HeadsConfig, answer_chain, retrieval_rows
+from gmark_rdf.heads.learned.model_file import HeadModels, default_model_path, load_models
 from gmark_rdf.heads.motion import (
     MotionConfig,
     compute_plan_waypoints,
@@ -64,8 +74,10 @@ from gmark_rdf.heads.objects import (
     with_cav_bodies,
 )
 from gmark_rdf.heads.retrieval import (
+    SEMANTICS,
     Answer,
     AnswerObject,
+    RetrievalConfig,
     answer_points,
     asker_index,
     kg_object,
@@ -90,6 +102,57 @@ def check_tasks(tasks: Sequence[str]) -> tuple[str, ...]:
                 pointer="/task", found=repr(task), expected="one of " + ", ".join(TASKS))])
         out.append(t)
     return tuple(dict.fromkeys(out))
+
+
+MODELS_METHOD: Final = "gmark"  # the KG method's models answer for the service and the CLI
+
+
+def heads_config(
+    semantics: str = "corrected", heads: str | None = None, models_dir: Path | None = None
+) -> HeadsConfig:
+    """The heads to answer with (see the module docstring); bad values are input errors."""
+    if semantics not in SEMANTICS:
+        raise InputError(f"unknown answer semantics {semantics!r}", [Problem(
+            pointer="/semantics", found=repr(semantics),
+            expected="one of " + ", ".join(SEMANTICS))])
+    if heads is not None and heads not in HEAD_KINDS:
+        raise InputError(f"unknown heads {heads!r}", [Problem(
+            pointer="/heads", found=repr(heads), expected="one of " + ", ".join(HEAD_KINDS))])
+    retrieval = RetrievalConfig(semantics=semantics)
+    path = default_model_path(MODELS_METHOD, semantics)
+    if models_dir is not None:
+        path = Path(models_dir) / path.name
+    if (heads or ("learned" if path.is_file() else "rules")) == "rules":
+        return HeadsConfig(retrieval=retrieval)
+    return HeadsConfig(retrieval=retrieval, heads="learned", models=load_installed(path, semantics))
+
+
+def load_installed(path: Path, semantics: str) -> HeadModels:
+    """The model file at ``path`` (read once per version of the file)."""
+    fix = (f"train them (`gmark train --bench DIR --method {MODELS_METHOD} --semantics "
+           f"{semantics} --out MODELS`) and point the service (GMARK_MODELS_DIR) or `gmark "
+           "answer --models` at MODELS, or ask for the rule heads (heads=rules, --heads rules)")
+    try:
+        stat = path.stat()
+    except OSError:
+        raise ModelsUnavailableError(
+            f"the learned heads need the {MODELS_METHOD} method's models for {semantics} "
+            f"semantics, {path}, which is not installed: {fix}") from None
+    try:
+        models = _load_models(str(path), stat.st_mtime_ns, stat.st_size)
+    except ConfigError as exc:
+        raise ModelsUnavailableError(f"{exc}; or ask for the rule heads (heads=rules, "
+                                     "--heads rules)") from exc
+    if (models.method, models.semantics) != (MODELS_METHOD, semantics):
+        raise ModelsUnavailableError(
+            f"{path} holds the {models.method} method's models for {models.semantics} "
+            f"semantics, not {MODELS_METHOD}'s for {semantics}: {fix}")
+    return models
+
+
+@lru_cache(maxsize=8)
+def _load_models(path: str, _mtime_ns: int, _size: int) -> HeadModels:
+    return load_models(path)
 
 
 def other_cav(table: ObjectTable) -> CavState | None:

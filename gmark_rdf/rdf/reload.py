@@ -78,7 +78,7 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
         ev = build_local_evidence(scene)
         hyps = associate(ev, assoc)
         graph.check_hypotheses(scene_id, [[ev.observations[m].obs_id for m in s]
-                                          for s in hyps.support])
+                                          for s in hyps.support], hyps.xy.tolist())
         chains = [graph.chain(iri.hypothesis_iri(scene_id, iri.hyp_id(k)))
                   for k in range(len(hyps))]
         frames, predecessor = chain_frames(chains, hyps.class_index)
@@ -307,15 +307,20 @@ class _Graph:
                  for g in self.all(plans[0], _T + "usedGate")}
         return dataclasses.replace(cfg, gate_m={**cfg.gate_m, **gates})
 
-    def check_hypotheses(self, scene_id: str, support: list[list[str]]) -> None:
-        """The stored hypotheses must be the ones association finds again."""
+    def check_hypotheses(
+        self, scene_id: str, support: list[list[str]], xy: list[list[float]]
+    ) -> None:
+        """The stored hypotheses must be the ones association finds again: the same ids
+        derived from the same detections, at the same (fused) positions."""
         stored = {}
         for h in self.all(iri.scene_graph_iri(scene_id), _T + "hasHypothesis"):
-            stored[self.one(h, _T + "hypId")] = tuple(sorted(
-                self.one(o, _T + "obsId") for o in self.all(h, _P + "wasDerivedFrom")))
-        found = {iri.hyp_id(k): tuple(sorted(s)) for k, s in enumerate(support)}
+            stored[self.one(h, _T + "hypId")] = (
+                *sorted(self.one(o, _T + "obsId") for o in self.all(h, _P + "wasDerivedFrom")),
+                self.num(h, _T + "x"), self.num(h, _T + "y"))
+        found = {iri.hyp_id(k): (*sorted(s), *p) for k, (s, p) in enumerate(zip(support, xy,
+                                                                                 strict=True))}
         if stored != found:
-            diff = sorted(set(stored.items()) ^ set(found.items()))[:3]
+            diff = sorted(set(stored.items()) ^ set(found.items()), key=str)[:3]
             raise ValueError(
                 f"association of the stored detections finds {len(found)} hypotheses, the graph "
                 f"holds {len(stored)}, and they differ (e.g. {diff}): the graph was changed after "

@@ -14,6 +14,7 @@ from gmark_rdf.errors import (
     ConfigError,
     GmarkError,
     InputError,
+    ModelsUnavailableError,
     NotFoundError,
     QueryError,
     QueryLimitError,
@@ -38,6 +39,7 @@ _TABLE: Final[tuple[tuple[type[GmarkError], int, str, str], ...]] = (
     (QueryLimitError, 422, "query-limit", "Query cut off by a limit"),
     (StoreUnavailableError, 503, "store-unavailable", "Store unavailable"),
     (StoredGraphError, 409, "stored-graph-invalid", "Stored scene graph breaks the model"),
+    (ModelsUnavailableError, 409, "models-unavailable", "No usable models for the learned heads"),
     (ConfigError, 500, "config", "Configuration error"),
     (GmarkError, 500, "internal", "Internal error"),
 )

@@ -155,6 +155,12 @@ def test_a_graph_changed_after_it_was_written_is_refused() -> None:
                          f"WHERE {{ GRAPH <{g}> {{ <{o}> <{NS}x> ?x }} }}")
     with pytest.raises(StoredGraphError, match="the graph was changed after it was written"):
         load_kg(store, raw["scene_id"])
+    h = iri.hypothesis_iri(raw["scene_id"], "h0")  # a derived value: the fused position
+    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ <{h}> <{NS}y> ?y }} }} "
+                         f"INSERT {{ GRAPH <{g}> {{ <{h}> <{NS}y> 1.25e0 }} }} "
+                         f"WHERE {{ GRAPH <{g}> {{ <{h}> <{NS}y> ?y }} }}")
+    with pytest.raises(StoredGraphError, match="the graph was changed after it was written"):
+        load_kg(store, raw["scene_id"])
 
 
 def test_a_graph_without_the_order_of_its_detections_says_to_post_it_again() -> None:
