@@ -65,3 +65,20 @@ def scene(agents: list[dict[str, Any]], scene_id: str = "t-1", **kw: Any) -> dic
 @pytest.fixture
 def example() -> dict[str, Any]:
     return copy.deepcopy(load_example())
+
+
+@pytest.fixture(scope="session")
+def trained_models(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder with ``gmark-corrected.json``: the gmark method's learned heads trained on a
+    tiny simulated bench (as tests/heads/learned/test_training.py makes one; ~20 s)."""
+    from gmark_rdf.cli.main import main
+
+    root = tmp_path_factory.mktemp("models-corrected")
+    kit, bench, out = root / "kit", root / "bench", root / "models"
+    assert main(["sim", "--scenes", "4", "--frames", "50", "--seed", "3", "--val-fraction", "0",
+                 "--out", str(kit)]) == 0
+    assert main(["bench", "make", "--kit", str(kit / "train.jsonl.gz"), "--profile", "realistic",
+                 "--seed", "0", "--history", "3", "--out", str(bench)]) == 0
+    assert main(["train", "--bench", str(bench), "--method", "gmark", "--semantics", "corrected",
+                 "--val-every", "2", "--out", str(out)]) == 0
+    return out

@@ -50,7 +50,8 @@ def create_app(settings: Settings | None = None, store: SceneStore | None = None
         workers = IngestWorkers(settings.ingest_workers, warm_up,  # ready before serving
                                 (settings.validation_level, engine)) \
             if settings.ingest_workers else None
-        service = SceneService(store, flush, workers, validation_engine=engine)
+        service = SceneService(store, flush, workers, validation_engine=engine,
+                               models_dir=settings.models_dir)
         app.state.service = service
         app.state.runner = QueryRunner(store, timeout_s=settings.query_timeout_s,
                                        max_rows=settings.max_result_rows,

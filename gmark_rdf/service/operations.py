@@ -11,16 +11,20 @@ import time
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Final
 
 import pyoxigraph as ox
 from starlette.concurrency import run_in_threadpool
 
 from gmark_rdf.errors import InputError, NotFoundError, Problem
+from gmark_rdf.heads.answers import TASKS as ANSWER_TASKS
+from gmark_rdf.heads.answers import answer_tasks, heads_config
 from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_store
 from gmark_rdf.pipeline import SceneGraph, build_scene_graph
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import SceneText
+from gmark_rdf.rdf.reload import load_kg
 from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads, validate_text
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import SceneStore, serialize_quads
@@ -158,9 +162,10 @@ class SceneService:
 
     def __init__(self, store: SceneStore, flush: Callable[[], None] | None = None,
                  ingest_workers: IngestWorkers | None = None, *,
-                 validation_engine: Engine = "pyshacl") -> None:
+                 validation_engine: Engine = "pyshacl", models_dir: Path | None = None) -> None:
         self.store = store
         self.validation_engine: Engine = validation_engine
+        self.models_dir = models_dir  # the learned heads' model files (None: the shipped ones)
         self._ingest_workers = ingest_workers
         self._flusher = GroupFlusher(flush) if flush is not None else None
         self._write_locks = tuple(threading.Lock() for _ in range(64))
@@ -290,12 +295,20 @@ class SceneService:
             raise NotFoundError(f"no scene {scene_id!r} in the store")
         return str(rows[0]["id"].value)
 
-    def answer(self, scene_id: str, task: str, asker: str | None) -> dict[str, Any]:
-        if task.lower() not in TASKS:
-            raise NotFoundError(f"no task {task!r}; tasks: {', '.join(TASKS)}")
+    def answer(self, scene_id: str, task: str, asker: str | None,
+               semantics: str = "corrected", heads: str | None = None) -> dict[str, Any]:
+        """Answer one of Q1–Q9 for ``asker`` (default: the ego). Q1–Q4 by the rule heads come
+        from SPARQL over the stored graph (the traceable path); every other answer from the KG
+        rebuilt from that graph (``rdf.reload``), through the graph-of-thoughts chain."""
+        t = task.lower()
+        if t not in ANSWER_TASKS:
+            raise NotFoundError(f"no task {task!r}; tasks: {', '.join(ANSWER_TASKS)}")
         self.require(scene_id)
+        cfg = heads_config(semantics, heads, self.models_dir)
         who = asker or self.ego_id(scene_id)
-        return answer_from_store(self.store, scene_id, task.lower(), who).to_dict()
+        if t in TASKS and cfg.heads == "rules":
+            return answer_from_store(self.store, scene_id, t, who, cfg.retrieval).to_dict()
+        return answer_tasks(load_kg(self.store, scene_id), who, (t,), cfg)[0].to_dict()
 
     def trace(self, scene_id: str, hyp_id: str) -> dict[str, Any]:
         """Provenance trace of one hypothesis: support, agents, per-agent visibility, scores."""

@@ -85,13 +85,25 @@ def get_validation(scene_id: str, service: ServiceDep, settings: SettingsDep,
     return JSONResponse(report.to_dict())
 
 
-@router.get("/kg/{scene_id:path}/answers/{task}", response_model=AnswerOut)
+@router.get("/kg/{scene_id:path}/answers/{task}", response_model=AnswerOut,
+            response_model_exclude_unset=True,
+            responses={409: {"description": "the stored graph breaks the model, or heads=learned "
+                                            "has no usable model file",
+                             "content": {"application/problem+json": {
+                                 "schema": PROBLEM_RESPONSES[400]["content"][
+                                     "application/problem+json"]["schema"]}}}})
 def get_answer(scene_id: str, task: str, service: ServiceDep, accept: AcceptHeader = None,
-               asker: str | None = None) -> Any:
-    """Answer Q1–Q4 for ``asker`` (default: the ego): sentence plus traceable objects."""
+               asker: str | None = None,
+               semantics: Literal["corrected", "official"] = "corrected",
+               heads: Literal["learned", "rules"] | None = None) -> Any:
+    """Answer ``task`` (q1 … q9) for ``asker`` (default: the ego): the sentence, the objects
+    traced to their hypotheses, and the task's own fields (q5/q7 futures and actions, q6
+    notability, q8 classes, q9 waypoints). ``semantics``: corrected (what the asker should be
+    told) or official (what the V2V-GoT-QA labels mean); ``heads``: learned (the installed
+    models) or rules, by default learned when models are installed."""
     if (full := _shadowed(service, scene_id, f"answers/{task}")) is not None:
         return get_scene(full, service, accept)
-    return service.answer(scene_id, task, asker)
+    return service.answer(scene_id, task, asker, semantics, heads)
 
 
 @router.get("/kg/{scene_id:path}/overview", response_model=OverviewOut)

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from gmark_rdf.scene import scene_json_schema
 
@@ -37,13 +37,50 @@ class ValidationOut(_Open):
     violations: list[dict[str, Any]]
 
 
+class AnswerObjectOut(_Open):
+    """One object of an answer (``heads.retrieval.AnswerObject``, ``heads.answers``)."""
+
+    model_config = ConfigDict(extra="allow", populate_by_name=True)
+    iri: str | None = Field(description="the hypothesis (kind agent: the CAV); null for a "
+                                        "location no object matches")
+    kind: Literal["hypothesis", "agent", "location"]
+    x_m: float
+    y_m: float
+    class_: str = Field(alias="class")
+    visibility: str | None = Field(description="vis(h, asker) of a hypothesis")
+    supporting_agents: list[str]
+    supporting_observations: list[str]
+    located_at_agent: str | None = Field(description="the CAV whose location x_m, y_m are")
+    future: list[float] | None = Field(None, description="q5/q6/q7: [x, y] at 3 s (ego frame, "
+                                                         "metres, 0.1 m as the answer says)")
+    action: str | None = Field(None, description="q5/q6/q7: moving forward, turning left, "
+                                                 "turning right or staying at the same location")
+    action_index: int | None = None
+
+
+class ClassOut(BaseModel):
+    name: str
+    index: int
+
+
 class AnswerOut(_Open):
     task: str
     scene_id: str
     asker: str
     semantics: str  # "corrected" (what the asker should be told) or "official" (the labels')
+    heads: str  # "rules" or "learned"
     answer: str
-    objects: list[dict[str, Any]]
+    objects: list[AnswerObjectOut]
+    other_cav: str | None = Field(None, description="q6: the CAV asked about (null: none)")
+    notable: bool | None = Field(None, description="q6: whether it is notable to the asker")
+    future: list[float] | None = Field(None, description="q6: its 3 s planned position")
+    action: str | None = Field(None, description="q6: its action")
+    action_index: int | None = None
+    speed: ClassOut | None = Field(None, description="q8: fast, moderate, slow, very slow, stop")
+    steering: ClassOut | None = Field(None, description="q8: left, slightly left, straight, "
+                                                        "slightly right, right")
+    waypoints: list[list[float]] | None = Field(None, description="q9: six [x, y] at 0.5 … "
+                                                                  "3.0 s, ego frame, metres")
 
 
 class TraceOut(_Open):

@@ -51,6 +51,9 @@ class Settings(BaseSettings):
     # (startup fails otherwise). GET /kg/{id}/validation always uses pyshacl, the reference.
     validation_engine: Literal["auto", "pyshacl", "shacl", "pyshacl-turbo"] = "auto"
     max_page: int = Field(default=1000, ge=1)  # GET /kg page size cap
+    # folder of the learned heads' model files (gmark-<semantics>.json, `gmark train --out`);
+    # None = the models shipped in the package. Answers use them unless asked heads=rules.
+    models_dir: Path | None = None
     cors_origins: list[str] = Field(default_factory=list)  # CORS off unless listed
 
     @model_validator(mode="after")

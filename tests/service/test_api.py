@@ -250,7 +250,8 @@ def test_post_with_answers(client: TestClient) -> None:
 
 def test_answer_errors(client: TestClient) -> None:
     post(client, make_scene("e"))
-    assert client.get("/kg/e/answers/q9").status_code == 404
+    r = client.get("/kg/e/answers/q10")
+    assert r.status_code == 404 and "q1, q2, q3, q4, q5, q6, q7, q8, q9" in r.json()["detail"]
     r = client.get("/kg/e/answers/q1", params={"asker": "ghost"})
     assert r.status_code == 400 and r.json()["problems"][0]["pointer"] == "/asker"
     assert client.get("/kg/none/answers/q1").status_code == 404
