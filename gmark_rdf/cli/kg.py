@@ -15,7 +15,7 @@ from gmark_rdf.errors import InputError, NotFoundError, Problem
 COMMANDS = {
     "validate": "validate a scene graph file (or a scene JSON) with SHACL",
     "query": "run a SPARQL query file against an on-disk store",
-    "answer": "answer a retrieval question (Q1–Q4) on a scene, JSON out",
+    "answer": "answer V2V-GoT-QA questions (Q1–Q9) on a scene, JSON out",
     "schema": "print the JSON Schema of scene JSON v1",
     "demo": "synthesize a cooperative scene and run the whole pipeline",
 }
@@ -42,11 +42,24 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--results", choices=("json", "csv", "tsv", "xml"), default="json")
     p.set_defaults(handler=cmd_query)
 
-    p = sub.add_parser("answer", help=COMMANDS["answer"])
+    p = sub.add_parser(
+        "answer",
+        help=COMMANDS["answer"],
+        description="Answer Q1–Q9 for one asker, as GET /kg/{id}/answers/{task} does: the same "
+        "JSON (one object for one task, a list for `all`). Q5–Q9 run the graph-of-thoughts "
+        "chain (each question's context from the predicted parent answers) over the KG.",
+    )
     p.add_argument("scene", help="scene JSON file, or - for stdin")
-    p.add_argument("--task", required=True, help="q1, q2, q3, q4 or all")
+    p.add_argument("--task", required=True, help="q1 … q9, or all")
     p.add_argument("--asker", help="agent id of the asker (default: the ego)")
-    p.add_argument("--engine", choices=("sparql", "memory"), default="sparql")
+    p.add_argument(
+        "--engine",
+        choices=("sparql", "memory"),
+        default="sparql",
+        help="sparql (default): store the scene's graph and answer from it alone, as the "
+        "service does (Q1–Q4 of the rule heads by SPARQL, the rest from the KG rebuilt from the "
+        "graph); memory: everything from the KG built in memory",
+    )
     p.add_argument(
         "--trajectory",
         help="answer for this planned trajectory of the asker instead of its reported one: "
@@ -59,6 +72,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default="corrected",
         help="corrected: what the asker should be told (default); official: what the "
         "V2V-GoT-QA labels mean, quirks included (see README)",
+    )
+    p.add_argument(
+        "--heads",
+        choices=("learned", "rules"),
+        help="learned: the gmark method's trained models (gmark train); rules: the rule heads "
+        "(default: learned when a model file for the semantics is installed, else rules)",
+    )
+    p.add_argument(
+        "--models",
+        type=Path,
+        help="folder of gmark-<semantics>.json model files (default: the shipped models); "
+        "implies --heads learned",
     )
     p.set_defaults(handler=cmd_answer)
 
@@ -204,20 +229,21 @@ def cmd_query(args: argparse.Namespace) -> int:
 
 
 def cmd_answer(args: argparse.Namespace) -> int:
-    from gmark_rdf.heads.retrieval import (
+    from gmark_rdf.heads.answers import (
         TASKS,
-        RetrievalConfig,
-        answer_all_from_kg,
-        answer_all_from_store,
-        check_task,
+        answer_stored,
+        answer_tasks,
+        check_tasks,
+        heads_config,
     )
     from gmark_rdf.pipeline import build_scene_graph
     from gmark_rdf.rdf.store import OxigraphStore
     from gmark_rdf.scene import parse_scene
     from gmark_rdf.scene.edit import with_agent_state
 
-    tasks = tuple(TASKS) if args.task.lower() == "all" else (check_task(args.task),)
-    cfg = RetrievalConfig(semantics=args.semantics)
+    tasks = TASKS if args.task.lower() == "all" else check_tasks((args.task,))
+    heads = args.heads or ("learned" if args.models else None)  # --models: use them
+    cfg = heads_config(args.semantics, heads, args.models)
     scene = parse_scene(read_json(args.scene))
     asker = args.asker or scene.ego.agent_id
     if args.trajectory is not None:
@@ -226,11 +252,11 @@ def cmd_answer(args: argparse.Namespace) -> int:
         )
     sg = build_scene_graph(scene)
     if args.engine == "memory":
-        answers = answer_all_from_kg(sg.kg, asker, tasks, cfg)
+        answers = answer_tasks(sg.kg, asker, tasks, cfg)
     else:
         store = OxigraphStore()
         store.put_scene(sg.scene.scene_id, sg.text)
-        answers = answer_all_from_store(store, sg.scene.scene_id, asker, tasks, cfg)
+        answers = answer_stored(store, sg.scene.scene_id, asker, tasks, cfg)
     out = [a.to_dict() for a in answers]
     print_json(out[0] if len(out) == 1 else out)
     return 0

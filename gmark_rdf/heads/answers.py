@@ -5,6 +5,7 @@ answered in graph-of-thoughts order by the heads, every answer traced back to th
     other_cav(table) -> CavState | None       "the other CAV" of the asker's NQ6 question
     scene_questions(table) -> {node: text}    the nine questions (NQ6 with its context phrase)
     answer_tasks(kg, asker_id, tasks, cfg) -> [Answer]
+    answer_stored(store, scene_id, asker_id, tasks, cfg) -> [Answer]   from a stored graph alone
     heads_config(semantics, heads, models_dir) -> HeadsConfig   the heads the service and
                                               ``gmark answer`` run (rules, or installed models)
 
@@ -38,6 +39,10 @@ to the table's rows the way the heads match them (``heads.motion``: another CAV 
   the CAV is the answer's one object (kind ``agent``);
 * q8: ``speed`` and ``steering``, each ``{name, index}`` (``qa.text`` vocabularies);
 * q9: ``waypoints``, six [x, y] at 0.5 … 3.0 s.
+
+From a store (``answer_stored``, the service and ``gmark answer``): Q1–Q4 by the rule heads by
+SPARQL over the stored graph (``heads.retrieval``, the traceable path), every other answer from
+the KG rebuilt from that graph (``rdf.reload.load_kg``): nothing but the graph is needed.
 
 Heads (``heads_config``): ``rules``, or ``learned`` — the models of method ``gmark`` for the
 answer semantics (``<models_dir>/gmark-<semantics>.json``, default the shipped folder,
@@ -78,13 +83,17 @@ from gmark_rdf.heads.retrieval import (
     Answer,
     AnswerObject,
     RetrievalConfig,
+    answer_all_from_store,
     answer_points,
     asker_index,
     kg_object,
 )
+from gmark_rdf.heads.retrieval import TASKS as RETRIEVAL_TASKS
 from gmark_rdf.kg.model import EnrichedKG
 from gmark_rdf.qa import text as T
 from gmark_rdf.rdf import iri
+from gmark_rdf.rdf.reload import load_kg
+from gmark_rdf.rdf.store import SceneStore
 
 TASKS: Final = tuple(f"q{n}" for n in range(1, 10))
 _NQ6_ACTION: Final = re.compile(
@@ -218,6 +227,24 @@ def answer_tasks(
                           objects=objects, sentence=text, semantics=cfg.retrieval.semantics,
                           heads=cfg.heads, extra=extra))
     return out
+
+
+def answer_stored(
+    store: SceneStore, scene_id: str, asker_id: str, tasks: Sequence[str], cfg: HeadsConfig
+) -> list[Answer]:
+    """Answer ``tasks`` for ``asker_id`` from the stored graph of ``scene_id`` (see the module
+    docstring); the KG is rebuilt once, and only when a task needs it."""
+    checked = check_tasks(tasks)
+    by_sparql = tuple(t for t in checked if t in RETRIEVAL_TASKS and cfg.heads == "rules")
+    from_kg = tuple(t for t in checked if t not in by_sparql)
+    answers: dict[str, Answer] = {}
+    if by_sparql:
+        found = answer_all_from_store(store, scene_id, asker_id, by_sparql, cfg.retrieval)
+        answers.update(zip(by_sparql, found, strict=True))
+    if from_kg:
+        found = answer_tasks(load_kg(store, scene_id), asker_id, from_kg, cfg)
+        answers.update(zip(from_kg, found, strict=True))
+    return [answers[t] for t in checked]
 
 
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)

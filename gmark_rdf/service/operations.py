@@ -19,12 +19,11 @@ from starlette.concurrency import run_in_threadpool
 
 from gmark_rdf.errors import InputError, NotFoundError, Problem
 from gmark_rdf.heads.answers import TASKS as ANSWER_TASKS
-from gmark_rdf.heads.answers import answer_tasks, heads_config
-from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store, answer_from_store
+from gmark_rdf.heads.answers import answer_stored, heads_config
+from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store
 from gmark_rdf.pipeline import SceneGraph, build_scene_graph
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import SceneText
-from gmark_rdf.rdf.reload import load_kg
 from gmark_rdf.rdf.shacl import Engine, Level, ValidationReport, validate_quads, validate_text
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import SceneStore, serialize_quads
@@ -297,18 +296,15 @@ class SceneService:
 
     def answer(self, scene_id: str, task: str, asker: str | None,
                semantics: str = "corrected", heads: str | None = None) -> dict[str, Any]:
-        """Answer one of Q1–Q9 for ``asker`` (default: the ego). Q1–Q4 by the rule heads come
-        from SPARQL over the stored graph (the traceable path); every other answer from the KG
-        rebuilt from that graph (``rdf.reload``), through the graph-of-thoughts chain."""
+        """Answer one of Q1–Q9 for ``asker`` (default: the ego) from the stored graph alone
+        (``heads.answers.answer_stored``)."""
         t = task.lower()
         if t not in ANSWER_TASKS:
             raise NotFoundError(f"no task {task!r}; tasks: {', '.join(ANSWER_TASKS)}")
         self.require(scene_id)
         cfg = heads_config(semantics, heads, self.models_dir)
         who = asker or self.ego_id(scene_id)
-        if t in TASKS and cfg.heads == "rules":
-            return answer_from_store(self.store, scene_id, t, who, cfg.retrieval).to_dict()
-        return answer_tasks(load_kg(self.store, scene_id), who, (t,), cfg)[0].to_dict()
+        return answer_stored(self.store, scene_id, who, (t,), cfg)[0].to_dict()
 
     def trace(self, scene_id: str, hyp_id: str) -> dict[str, Any]:
         """Provenance trace of one hypothesis: support, agents, per-agent visibility, scores."""

@@ -145,9 +145,57 @@ def test_answer_all_tasks_both_engines_agree(tmp_path, capsys):
         assert code == 0
         outs[engine] = json.loads(stdout)
     assert outs["sparql"] == outs["memory"]
-    assert [a["task"] for a in outs["sparql"]] == ["q1", "q2", "q3", "q4"]
+    assert [a["task"] for a in outs["sparql"]] == [f"q{n}" for n in range(1, 10)]
+    assert {a["heads"] for a in outs["sparql"]} == {"rules"}  # no models are installed
     code, _, stderr = run(capsys, "answer", str(scene), "--task", "q1", "--asker", "zz")
     assert code == 2 and "no agent" in stderr
+    code, _, stderr = run(capsys, "answer", str(scene), "--task", "q10")
+    assert code == 2 and "q1, q2, q3, q4, q5, q6, q7, q8, q9" in stderr
+
+
+def test_answer_prints_what_the_service_answers_from_the_stored_graph(tmp_path, capsys):
+    from fastapi.testclient import TestClient
+
+    from gmark_rdf.service import Settings, create_app
+    from gmark_rdf.sim.synth import synth_scene
+
+    raw = synth_scene(agents=3, seed=6, history=4)  # history: the store keeps only the chains
+    scene = write(tmp_path, "s.json", raw)
+    with TestClient(create_app(Settings(memory=True))) as client:
+        assert client.post("/kg", json=raw).status_code == 201
+        for task, asker in (("q5", "ego"), ("q6", "cav2"), ("q7", "cav1"), ("q9", "ego")):
+            served = client.get(f"/kg/{raw['scene_id']}/answers/{task}",
+                                params={"asker": asker, "semantics": "official"}).json()
+            for engine in ("sparql", "memory"):
+                code, stdout, _ = run(capsys, "answer", str(scene), "--task", task, "--asker",
+                                      asker, "--engine", engine, "--semantics", "official")
+                assert code == 0 and json.loads(stdout) == served, (task, engine)
+
+
+def test_answer_with_learned_heads_needs_models(tmp_path, capsys):
+    scene = write(tmp_path, "s.json", random_scene(5))
+    code, _, stderr = run(capsys, "answer", str(scene), "--task", "q5", "--heads", "learned")
+    assert code == 2 and "gmark train" in stderr and "--heads rules" in stderr
+    code, _, stderr = run(capsys, "answer", str(scene), "--task", "q5", "--models",
+                          str(tmp_path / "nowhere"))
+    assert code == 2 and "not installed" in stderr
+
+
+@pytest.mark.slow
+def test_answer_with_trained_models(tmp_path, capsys, trained_models):
+    from gmark_rdf.heads.answers import TASKS, answer_tasks, heads_config
+    from gmark_rdf.kg import build_kg
+    from gmark_rdf.scene import parse_scene
+
+    raw = random_scene(6, 3, 30)
+    scene = write(tmp_path, "s.json", raw)
+    code, stdout, _ = run(capsys, "answer", str(scene), "--task", "all", "--models",
+                          str(trained_models))
+    assert code == 0
+    cfg = heads_config("corrected", "learned", trained_models)
+    assert json.loads(stdout) == [
+        a.to_dict() for a in answer_tasks(build_kg(parse_scene(raw)), "ego", TASKS, cfg)]
+    assert {a["heads"] for a in json.loads(stdout)} == {"learned"}
 
 
 def test_schema_command(capsys):
