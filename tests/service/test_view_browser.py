@@ -4,7 +4,8 @@ and stopped by PID.
 
 What the pages show is checked against the API and SPARQL, never against the page's own
 data: the drawn ``data-hypothesis`` set against the scene's ``gmark:hasHypothesis`` IRIs, the
-highlighted boxes against ``/answers/q3?asker=cav1``, the occlusion marks against the
+highlighted boxes against ``/answers/q3?asker=cav1`` and ``/answers/q5`` (with each object's
+3 s future drawn, and Q9's waypoints), the occlusion marks against the
 perspectives, the trace panel against ``/hypotheses/{h}``, the query page's rows against
 ``/sparql``. No request may leave 127.0.0.1 and no console error may occur (the pages' CSP
 makes a CDN load one). Skipped, with the reason, when no Chromium is found — except under CI
@@ -30,10 +31,12 @@ from typing import Any
 import httpx
 import pytest
 
+from gmark_rdf.heads.answers import answer_tasks
 from gmark_rdf.heads.retrieval import answer_from_kg
 from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.scene.random import random_scene
+from gmark_rdf.sim.synth import synth_scene
 
 from .conftest import free_port, stop_process, wait_http
 
@@ -249,8 +252,59 @@ def test_viewer_is_keyboard_reachable_and_says_when_a_task_is_not_served(
             assert f"{task.upper()} is not answered by this server" in text and str(status) in text
         else:
             assert status == 200 and page.get_attribute("body", "data-answer") == "shown"
+    assert httpx.delete(f"{server.url}/kg/{sid}", trust_env=False).status_code == 204
+    page.select_option("#task", "q4")  # the scene is gone: a 4xx, said in words
+    page.wait_for_selector("body[data-answer=error]")
+    text = page.inner_text("#answer .error")
+    assert "Q4 is not answered by this server" in text and "404" in text and sid in text
     assert [e for e in watched.errors if "404" not in e] == []  # the 4xx is the only error
     assert watched.outside == []
+
+
+def q5_scene() -> dict[str, Any]:
+    """A seeded simulated scene where Q5 for the ego names at least two hypotheses."""
+    for seed in range(30):
+        raw = synth_scene(agents=2, seed=seed, history=3)
+        raw["scene_id"] = f"viewer-q5-{seed}"
+        raw["history"] = [f | {"scene_id": raw["scene_id"]} for f in raw["history"]]
+        q5 = answer_tasks(build_scene_graph(raw).kg, "ego", ("q5",))[0]
+        if sum(o.kind == "hypothesis" for o in q5.objects) >= 2:
+            return raw
+    raise AssertionError("no seed in 0..29 gives Q5 for the ego two hypotheses")
+
+
+def test_viewer_draws_q5_futures_and_the_q9_trajectory(server: GmarkServer, watched: Watched,
+                                                        tmp_path: Path) -> None:
+    sid = server.post(q5_scene())
+    page = watched.page
+    open_view(watched, server, sid, "asker=ego&task=q5")
+    page.wait_for_selector("body[data-answer=shown]")
+    answer = server.get(f"/kg/{sid}/answers/q5", params={"asker": "ego"}).json()
+    want = {o["iri"] for o in answer["objects"] if o["kind"] == "hypothesis"}
+    assert len(want) >= 2 and set(drawn(page, ".hyp.answer")) == want
+    lines = page.eval_on_selector_all(
+        "g.future", "gs => gs.map(g => [g.dataset.object, Number(g.querySelector('circle')"
+        ".getAttribute('cx')), Number(g.querySelector('circle').getAttribute('cy'))])")
+    # one line per object, ending at its future (screen x = ego y, screen y = -ego x)
+    assert sorted(lines) == sorted([o["iri"] or "", o["future"][1], -o["future"][0]]
+                                   for o in answer["objects"])
+    assert page.text_content("#answer .sentence") == answer["answer"]
+
+    page.select_option("#task", "q9")
+    page.wait_for_selector("body[data-answer=shown]")
+    q9 = server.get(f"/kg/{sid}/answers/q9", params={"asker": "ego"}).json()
+    assert page.locator("g.future").count() == 0  # the Q5 drawing is gone
+    points = page.get_attribute('polyline.trajectory[data-key="waypoints"]', "points")
+    ego = next(a for a in server.get(f"/kg/{sid}/overview").json()["agents"] if a["id"] == "ego")
+    want_pts = [[ego["x_m"], ego["y_m"]], *q9["waypoints"]]
+    assert [[float(v) for v in p.split(",")] for p in points.split()] == [
+        [p[1], -p[0]] for p in want_pts]
+    page.select_option("#task", "q5")
+    page.wait_for_selector("g.future")
+    out = screenshot_dir(tmp_path) / "viewer-q5.png"
+    page.screenshot(path=str(out))
+    print(f"\nQ5 screenshot: {out}")
+    watched.check_clean()
 
 
 def test_viewer_draws_200_objects(server: GmarkServer, watched: Watched) -> None:

@@ -213,6 +213,12 @@
       p.length === 2 && p.every((v) => typeof v === "number")) ? value : null;
   }
 
+  function futureOf(o) {
+    const f = o.future;
+    return Array.isArray(f) && f.length === 2 && f.every((v) => typeof v === "number") &&
+      typeof o.x_m === "number" && typeof o.y_m === "number" ? f : null;
+  }
+
   function showAnswer(ans) {
     clearAnswer();
     const box = $("answer");
@@ -224,8 +230,10 @@
       const g = state.byIri.get(o.iri) || state.agentsByIri.get(o.iri);
       const item = html("li");
       const name = g && g.dataset.id ? g.dataset.id : (o.iri || "object").split("/").pop();
+      const goes = futureOf(o) ? ` → (${fmt(o.future[0], 1)}, ${fmt(o.future[1], 1)}) in 3 s` +
+        (o.action ? `, ${o.action}` : "") : "";
       const button = html("button", `${name}: ${o.class || o.kind || ""} at ` +
-        `(${fmt(o.x_m, 1)}, ${fmt(o.y_m, 1)})`, "link");
+        `(${fmt(o.x_m, 1)}, ${fmt(o.y_m, 1)})${goes}`, "link");
       button.type = "button";
       item.appendChild(button);
       if (g) {
@@ -252,10 +260,29 @@
       for (const [key, value] of Object.entries(item)) {
         const pts = pairsOf(value);
         if (!pts) continue;
+        // a trajectory (q9 waypoints) starts where the asker is
+        const cav = key === "waypoints" && state.overview
+          ? state.overview.agents.find((a) => a.id === ans.asker) : null;
+        const asker = cav ? [cav.x_m, cav.y_m] : null;
         const line = el("polyline", { class: "answer-extra trajectory", "data-key": key,
-          points: pts.map((p) => `${sx(p)},${sy(p)}`).join(" ") }, $("layer-plans"));
+          points: (asker ? [asker, ...pts] : pts).map((p) => `${sx(p)},${sy(p)}`).join(" ") },
+          $("layer-plans"));
         el("title", {}, line).textContent = key;
+        for (const p of pts) el("circle", { class: "answer-extra waypoint", "data-key": key,
+          cx: sx(p), cy: sy(p), r: 0.45 }, $("layer-plans"));
       }
+    }
+    // where the answer's objects go (q5–q7 "future": the 3 s position): a line and a dot
+    for (const o of ans.objects) {
+      const end = futureOf(o);
+      if (!end) continue;
+      const from = [o.x_m, o.y_m];
+      const g = el("g", { class: "answer-extra future", "data-key": "future",
+        "data-object": o.iri || "" }, $("layer-plans"));
+      el("line", { x1: sx(from), y1: sy(from), x2: sx(end), y2: sy(end) }, g);
+      el("circle", { cx: sx(end), cy: sy(end), r: 0.6 }, g);
+      el("title", {}, g).textContent = `${o.action || "predicted"}: at ` +
+        `(${fmt(end[0], 1)}, ${fmt(end[1], 1)}) in 3 s`;
     }
     document.body.dataset.answer = "shown";
   }
