@@ -145,20 +145,18 @@ def _edited(raw: dict[str, Any], update: str) -> OxigraphStore:
     return store
 
 
-def test_a_graph_changed_after_it_was_written_is_refused() -> None:
+@pytest.mark.parametrize("node", ["detection", "hypothesis"])
+def test_a_graph_changed_after_it_was_written_is_refused(node: str) -> None:
+    """An edited detection changes what association finds; an edited fused position (a derived
+    value) no longer matches what it finds."""
     raw = random_scene(3, 2, 15)
     kg = build_kg(parse_scene(raw))
     g = iri.scene_graph_iri(raw["scene_id"])
-    o = iri.observation_iri(raw["scene_id"], kg.scene.observations[0].obs_id)
-    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ <{o}> <{NS}x> ?x }} }} "
-                         f"INSERT {{ GRAPH <{g}> {{ <{o}> <{NS}x> 555.0e0 }} }} "
-                         f"WHERE {{ GRAPH <{g}> {{ <{o}> <{NS}x> ?x }} }}")
-    with pytest.raises(StoredGraphError, match="the graph was changed after it was written"):
-        load_kg(store, raw["scene_id"])
-    h = iri.hypothesis_iri(raw["scene_id"], "h0")  # a derived value: the fused position
-    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ <{h}> <{NS}y> ?y }} }} "
-                         f"INSERT {{ GRAPH <{g}> {{ <{h}> <{NS}y> 1.25e0 }} }} "
-                         f"WHERE {{ GRAPH <{g}> {{ <{h}> <{NS}y> ?y }} }}")
+    s = (iri.observation_iri(raw["scene_id"], kg.scene.observations[0].obs_id)
+         if node == "detection" else iri.hypothesis_iri(raw["scene_id"], "h0"))
+    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ <{s}> <{NS}x> ?x }} }} "
+                         f"INSERT {{ GRAPH <{g}> {{ <{s}> <{NS}x> 55.5e0 }} }} "
+                         f"WHERE {{ GRAPH <{g}> {{ <{s}> <{NS}x> ?x }} }}")
     with pytest.raises(StoredGraphError, match="the graph was changed after it was written"):
         load_kg(store, raw["scene_id"])
 
