@@ -138,44 +138,42 @@ def test_a_missing_scene_is_not_found() -> None:
         load_kg(OxigraphStore(), "nope")
 
 
-def _edited(raw: dict[str, Any], update: str) -> OxigraphStore:
+def _set_x(subject: str) -> Any:
+    def update(g: str, sid: str) -> str:
+        return (f"DELETE {{ GRAPH <{g}> {{ <{subject}> <{NS}x> ?x }} }} "
+                f"INSERT {{ GRAPH <{g}> {{ <{subject}> <{NS}x> 55.5e0 }} }} "
+                f"WHERE {{ GRAPH <{g}> {{ <{subject}> <{NS}x> ?x }} }}")
+    return update
+
+
+#: an edit of a stored graph -> what load_kg says of it
+EDITS = {
+    # what association finds changes
+    "a detection moved": (lambda g, sid: _set_x(iri.observation_iri(sid, "a0/1"))(g, sid),
+                          "the graph was changed after it was written"),
+    # a derived value no longer matches what association finds
+    "a fused position moved": (lambda g, sid: _set_x(iri.hypothesis_iri(sid, "h0"))(g, sid),
+                               "the graph was changed after it was written"),
+    "no order of the detections": (
+        lambda g, sid: f"DELETE {{ GRAPH <{g}> {{ ?d <{NS}index> ?i }} }} WHERE {{ GRAPH <{g}> "
+                       f"{{ ?d a <{NS}Detection> ; <{NS}index> ?i }} }}",
+        "POST the scene again"),
+    "a malformed value": (
+        lambda g, sid: f'INSERT DATA {{ GRAPH <{g}> {{ <{iri.agent_iri(sid, "ego")}> <{NS}x> '
+                       f'"far"^^<{NS}x> }} }}',
+        "cannot be read back"),
+}
+
+
+@pytest.mark.parametrize("edit", sorted(EDITS))
+def test_a_graph_edited_after_it_was_written_is_a_stored_graph_error(edit: str) -> None:
+    raw = random_scene(3, 2, 15)
+    assert raw["agents"][0]["observations"][0]["obs_id"] == "a0/1"
+    update, says = EDITS[edit]
     store = OxigraphStore()
     stored(store, raw)
-    store.update_raw(update)
-    return store
-
-
-@pytest.mark.parametrize("node", ["detection", "hypothesis"])
-def test_a_graph_changed_after_it_was_written_is_refused(node: str) -> None:
-    """An edited detection changes what association finds; an edited fused position (a derived
-    value) no longer matches what it finds."""
-    raw = random_scene(3, 2, 15)
-    kg = build_kg(parse_scene(raw))
-    g = iri.scene_graph_iri(raw["scene_id"])
-    s = (iri.observation_iri(raw["scene_id"], kg.scene.observations[0].obs_id)
-         if node == "detection" else iri.hypothesis_iri(raw["scene_id"], "h0"))
-    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ <{s}> <{NS}x> ?x }} }} "
-                         f"INSERT {{ GRAPH <{g}> {{ <{s}> <{NS}x> 55.5e0 }} }} "
-                         f"WHERE {{ GRAPH <{g}> {{ <{s}> <{NS}x> ?x }} }}")
-    with pytest.raises(StoredGraphError, match="the graph was changed after it was written"):
-        load_kg(store, raw["scene_id"])
-
-
-def test_a_graph_without_the_order_of_its_detections_says_to_post_it_again() -> None:
-    raw = random_scene(4, 2, 15)
-    g = iri.scene_graph_iri(raw["scene_id"])
-    store = _edited(raw, f"DELETE {{ GRAPH <{g}> {{ ?d <{NS}index> ?i }} }} WHERE {{ GRAPH <{g}> "
-                         f"{{ ?d a <{NS}Detection> ; <{NS}index> ?i }} }}")
-    with pytest.raises(StoredGraphError, match="POST the scene again"):
-        load_kg(store, raw["scene_id"])
-
-
-def test_a_malformed_value_is_a_stored_graph_error() -> None:
-    raw = random_scene(6, 2, 15)
-    g = iri.scene_graph_iri(raw["scene_id"])
-    a = iri.agent_iri(raw["scene_id"], "ego")
-    store = _edited(raw, f'INSERT DATA {{ GRAPH <{g}> {{ <{a}> <{NS}x> "far"^^<{NS}x> }} }}')
-    with pytest.raises(StoredGraphError, match="cannot be read back"):
+    store.update_raw(update(iri.scene_graph_iri(raw["scene_id"]), raw["scene_id"]))
+    with pytest.raises(StoredGraphError, match=says):
         load_kg(store, raw["scene_id"])
 
 
