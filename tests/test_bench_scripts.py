@@ -34,11 +34,18 @@ def test_kg_latency_benchmark_runs_and_reports_every_target():
 
 
 @pytest.mark.slow
-def test_kg_latency_compares_the_in_memory_path_with_a_git_revision():
+def test_kg_latency_compares_the_in_memory_path_writing_and_ingest_with_a_git_revision():
     out = _run_kg_latency("--scenes", "3", "--big", "1", "--compare-with", "HEAD", "--rounds", "2")
     assert "load average" in out
-    ratios = [line for line in out.splitlines() if "ratio" in line]
-    assert {line.split()[0] for line in ratios} >= {"sim", "6cav"}
+    steps: dict[str, set[str]] = {}
+    for line in out.splitlines():
+        words = line.split()
+        if "median triples" in line:
+            steps[words[0]] = set()
+        elif "ratio" in line and steps:
+            steps[list(steps)[-1]].add(words[0])
+    assert set(steps) >= {"sim", "6cav"}
+    assert all(s == {"kg_answers", "write", "ingest"} for s in steps.values()), steps
 
 
 @pytest.mark.slow
