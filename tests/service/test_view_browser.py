@@ -165,9 +165,21 @@ def hypotheses_by_sparql(server: GmarkServer, scene_id: str) -> set[str]:
     return {r["h"] for r in rows}
 
 
-def drawn(page: Any, selector: str = "[data-hypothesis]") -> list[str]:
+def drawn(page: Any, selector: str = "[data-hypothesis]", attr: str = "data-hypothesis"
+          ) -> list[str]:
     return list(page.eval_on_selector_all(
-        selector, "els => els.map(e => e.getAttribute('data-hypothesis'))"))
+        selector, f"els => els.map(e => e.getAttribute('{attr}'))"))
+
+
+def check_highlights(page: Any, answer: dict[str, Any]) -> None:
+    """The page highlights exactly the answer's objects: hypotheses on their boxes, other CAVs'
+    bodies (objects of kind agent) on the agent's own drawing."""
+    kinds = {o["kind"] for o in answer["objects"]}
+    assert kinds <= {"hypothesis", "agent"}, kinds
+    for kind, selector, attr in (("hypothesis", ".hyp.answer", "data-hypothesis"),
+                                 ("agent", ".agent.answer", "data-agent")):
+        want = {o["iri"] for o in answer["objects"] if o["kind"] == kind}
+        assert set(drawn(page, selector, attr)) == want, kind
 
 
 def open_view(w: Watched, server: GmarkServer, scene_id: str, query: str = "") -> None:
@@ -197,7 +209,8 @@ def test_viewer_draws_the_graph_answers_and_traces(server: GmarkServer, watched:
         f" ?a <{GMARK}agentId> \"cav1\" . ?g <{GMARK}sceneId> \"{sid}\" }} }}")
     assert set(drawn(page, ".hyp.occluded")) == {r["h"] for r in occluded}
 
-    target = answer["objects"][0]["iri"]
+    check_highlights(page, answer)
+    target = next(o["iri"] for o in answer["objects"] if o["kind"] == "hypothesis")
     page.locator(f'[data-hypothesis="{target}"]').click(force=True)
     page.wait_for_selector("body[data-trace=shown]")
     trace = server.get(f"/kg/{sid}/hypotheses/{target.rsplit('/', 1)[1]}").json()
@@ -363,10 +376,11 @@ def test_real_frame_with_an_answer(server: GmarkServer, watched: Watched,
     open_view(watched, server, sid, "asker=cav1&task=q3")
     page.wait_for_selector("body[data-answer=shown]")
     answer = server.get(f"/kg/{sid}/answers/q3", params={"asker": "cav1"}).json()
-    assert answer["objects"] and set(drawn(page, ".hyp.answer")) == {
-        o["iri"] for o in answer["objects"]}
+    assert any(o["kind"] == "hypothesis" for o in answer["objects"])
+    check_highlights(page, answer)
     assert set(drawn(page)) == hypotheses_by_sparql(server, sid)
-    page.locator(f'[data-hypothesis="{answer["objects"][0]["iri"]}"]').click(force=True)
+    target = next(o["iri"] for o in answer["objects"] if o["kind"] == "hypothesis")
+    page.locator(f'[data-hypothesis="{target}"]').click(force=True)
     page.wait_for_selector("body[data-trace=shown]")
     out = screenshot_dir(tmp_path) / "viewer-real-frame.png"
     page.screenshot(path=str(out))
