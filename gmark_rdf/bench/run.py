@@ -50,7 +50,7 @@ def bench_config(**changes: Any) -> HeadsConfig:
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MethodRun:
     method: str
-    heads: str  # "learned" or "rules"
+    heads: str  # "learned", "rules", or "none" (an answerer without heads: plan-copy)
     records: tuple[QARecord, ...]  # the questions as asked (contexts from predictions)
     outputs: tuple[str, ...]
     report: Report
@@ -194,15 +194,19 @@ PUBLISHED_FIELDS_NOTE = (
     "`l2_mean` = mean of the 0 s location and 3 s waypoint errors over matched pairs); NQ8 "
     "'Action L1' = mean(|Δspeed| + |Δsteer|) / 8 (`action_l1`); NQ9 L2 average of 1/2/3 s "
     "(`l2_avg`); CR = collision rate averaged over 1/2/3 s (`collision_rate`; ours: BEV overlap "
-    "with simulated GT boxes). Published rows run on real V2V4Real data; ours on simulated "
-    "kits, so the rows are not a like-for-like comparison."
+    "with the kit's GT boxes). Published rows run on the real V2V4Real test split; each of our "
+    "rows names what it ran on (a simulated kit, or a sample of real frames, with simulated "
+    "detections), so the rows are not a like-for-like comparison."
 )
 
 
-def compute_table_values(report: Report) -> tuple[float | None, ...]:
+def compute_table_values(
+    report: Report, columns: Sequence[tuple[str, int, str]] = COLUMNS
+) -> tuple[float | None, ...]:
+    """The report's value of each column (None where the report lacks the node or field)."""
     d = report.to_dict()
     out: list[float | None] = []
-    for _, node, key in COLUMNS:
+    for _, node, key in columns:
         m = d.get(f"nq{node}", {})
         if key == "f1_mean":
             f1 = [m[k] for k in ("f1@0.5", "f1@1", "f1@2", "f1@4") if k in m]
@@ -212,40 +216,58 @@ def compute_table_values(report: Report) -> tuple[float | None, ...]:
     return tuple(out)
 
 
+METHOD_TITLES: Mapping[str, str] = {
+    "gmark": "gmark-rdf (KG)",
+    "ego-only": "ego-only (no cooperation)",
+    "late-fusion": "late fusion (flat fused list)",
+    "flat": "flat (every detection)",
+    "plan-copy": "plan copy (NQ8/NQ9: the plan the question states)",
+}
+
+
 def run_label(
     method: str,
     manifest: Mapping[str, Any],
     retrieval: RetrievalConfig | None = None,
     heads: str = "rules",
 ) -> str:
-    name = {
-        "gmark": "gmark-rdf (KG)",
-        "ego-only": "ego-only (no cooperation)",
-        "late-fusion": "late fusion (flat fused list)",
-        "flat": "flat (every detection)",
-    }[method]
+    """A row's label: the method, the bench's inputs, and the heads and answer semantics it ran
+    with (none for an answerer without heads, ``heads="none"``)."""
+    base = (
+        f"{METHOD_TITLES[method]} — {describe_kit_inputs(manifest)}, {manifest['rules']} rules, "
+        f"seed {manifest['seed']}"
+    )
+    if heads == "none":
+        return base
     rc = retrieval or RetrievalConfig(semantics=OFFICIAL)
-    vis = f", {rc.semantics} answer semantics"
     return (
-        f"{name} — {describe_kit_inputs(manifest)}, {manifest['rules']} rules, "
-        f"seed {manifest['seed']}, {'learned' if heads == 'learned' else 'rule'} heads{vis}"
+        f"{base}, {'learned' if heads == 'learned' else 'rule'} heads, "
+        f"{rc.semantics} answer semantics"
     )
 
 
-def _cell(v: float | None, col: str) -> str:
+def format_cell(v: float | None, col: str) -> str:
     if v is None:
         return "–"
     return f"{100 * v:.2f}%" if col.startswith("NQ9 CR") else f"{v:.3f}"
 
 
-def format_results_markdown(rows: Sequence[tuple[str, tuple[float | None, ...]]]) -> str:
-    head = "| inputs | " + " | ".join(c for c, _, _ in COLUMNS) + " |"
-    sep = "|---|" + "---|" * len(COLUMNS)
+def format_results_markdown(
+    rows: Sequence[tuple[str, tuple[float | None, ...]]],
+    columns: Sequence[tuple[str, int, str]] = COLUMNS,
+    *,
+    published: bool = True,
+) -> str:
+    """A Markdown table of ``rows`` (label, values of ``columns``), then the published rows and
+    their note (``published``: only for the default columns, the ones the papers print)."""
+    head = "| inputs | " + " | ".join(c for c, _, _ in columns) + " |"
+    sep = "|---|" + "---|" * len(columns)
     lines = [head, sep]
-    for label, vals in (*rows, *PUBLISHED):
-        cells = " | ".join(_cell(v, c) for v, (c, _, _) in zip(vals, COLUMNS, strict=True))
+    for label, vals in (*rows, *(PUBLISHED if published else ())):
+        cells = " | ".join(format_cell(v, c) for v, (c, _, _) in zip(vals, columns, strict=True))
         lines.append(f"| {label} | {cells} |")
-    return "\n".join(lines) + "\n\n" + PUBLISHED_FIELDS_NOTE + "\n"
+    table = "\n".join(lines) + "\n"
+    return table + "\n" + PUBLISHED_FIELDS_NOTE + "\n" if published else table
 
 
 def results_json(
