@@ -17,6 +17,10 @@ Library entry points (see each module's docstring):
     gmark_rdf.bench.assets     load_v2vgot_assets(root), save_v2vgot_assets(frames, root),
                                to_scene_dict(frame)
     gmark_rdf.bench.geometry   pose arithmetic; gmark_rdf.bench.metrics: pure numpy metrics
+    gmark_rdf.bench.plan_copy  run_plan_copy(bench_dir) -> MethodRun (NQ8/NQ9: the stated plan)
+    gmark_rdf.bench.latency    measure_bench_latency(bench_dir, cfg) -> LatencyReport
+    gmark_rdf.bench.report     build_report(ReportSpec) -> ReportData (gmark report);
+                               report_page.write_report(data, out_dir): report.md/.json, *.png
     gmark_rdf.qa.rules         OFFICIAL, CORRECTED, get_rules(name)  (differences: RULES.md)
     gmark_rdf.qa.geometry      notable objects and occluders (the label definitions)
     gmark_rdf.qa.text          format_* / answer_nq1..9 / question_text / parse_*

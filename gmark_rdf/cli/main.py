@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gmark_rdf.cli.serve",
     "gmark_rdf.cli.sim",
     "gmark_rdf.cli.train",
+    "gmark_rdf.cli.report",
 )
 
 EXIT_OK = 0

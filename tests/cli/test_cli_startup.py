@@ -18,7 +18,7 @@ from gmark_rdf.cli import main as cli
 
 ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("numpy", "scipy", "rdflib", "pyoxigraph", "pyshacl", "shacl", "fastapi", "uvicorn",
-         "sklearn", "jsonschema", "jsonschema_rs", "tqdm", "PIL")
+         "sklearn", "jsonschema", "jsonschema_rs", "tqdm", "PIL", "matplotlib")
 
 
 def modules_after(*argv: str, stdin: str = "") -> set[str]:
@@ -54,6 +54,11 @@ def test_answer_loads_neither_pyshacl_nor_scipy_nor_the_service(tmp_path):
     loaded = modules_after("answer", str(scene), "--task", "all")
     assert {"numpy", "pyoxigraph"} <= loaded  # it did answer
     assert loaded.isdisjoint({"pyshacl", "scipy", "sklearn", "fastapi", "uvicorn", "tqdm"})
+
+
+def test_report_help_does_not_load_matplotlib():
+    # the figures' library is imported when figures are drawn, not to list the options
+    assert "matplotlib" not in modules_after("report", "--help")
 
 
 def test_the_short_listing_names_every_command_with_its_full_help():
