@@ -34,7 +34,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--bench", required=True, nargs="+", type=Path, metavar="DIR",
                    help="bench folders written by gmark bench make")
-    p.add_argument("--out", required=True, type=Path, metavar="REPORT_DIR", help="folder for report.md, .json, .png")
+    p.add_argument("--out", required=True, type=Path, metavar="REPORT_DIR",
+                   help="folder for report.md, report.json and the .png figures")
     p.add_argument("--heads", choices=("learned", "rules"),
                    help="learned: trained models (gmark train); rules: the rule heads (default: "
                         "learned when the model files are found, else an error saying so)")
