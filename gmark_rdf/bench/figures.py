@@ -43,28 +43,38 @@ def save_grouped_bars(
     series: Sequence[tuple[str, Sequence[float | None]]],
     ylabel: str,
     note: str = "",
+    panels: Sequence[int] | None = None,
 ) -> Path:
     """One cluster of bars per group (x), one bar per series in each; a missing value (None) is
-    drawn as no bar with a small "–" on the axis."""
+    marked "–" on the axis, a zero "0". ``panels``: how many consecutive groups each panel holds,
+    each panel with its own y scale (default: one panel)."""
+    sizes = list(panels) if panels else [len(groups)]
+    if sum(sizes) != len(groups) or min(sizes) < 1:
+        raise ValueError(f"panels {sizes} must split the {len(groups)} groups")
     with mpl.rc_context(_STYLE):
+        colours = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
         fig = Figure(figsize=SIZE_IN, dpi=DPI)
-        ax = fig.add_subplot(1, 1, 1)
-        x = np.arange(len(groups), dtype=float)
+        axes = fig.subplots(1, len(sizes), squeeze=False, width_ratios=sizes)[0]
         width = 0.8 / max(len(series), 1)
-        for k, (name, values) in enumerate(series):
-            pos = x - 0.4 + width * (k + 0.5)
-            have = [i for i, v in enumerate(values) if v is not None]
-            heights = [float(v) for v in values if v is not None]
-            bars = ax.bar(pos[have], heights, width=width, label=name)
-            colour = bars.patches[0].get_facecolor() if bars.patches else "0.4"
-            for i, v in enumerate(values):
-                if v is None or v == 0:  # no bar to see: say which
-                    ax.text(pos[i], 0.0, "–" if v is None else "0", ha="center", va="bottom",
-                            fontsize=6, color="0.4" if v is None else colour)
-        ax.set_xticks(x, list(groups), rotation=20, ha="right")
-        ax.set_ylabel(ylabel)
-        ax.set_title(title)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0))
+        first = 0
+        for ax, size in zip(axes, sizes, strict=True):
+            x = np.arange(size, dtype=float)
+            for k, (name, values) in enumerate(series):
+                pos = x - 0.4 + width * (k + 0.5)
+                part = values[first : first + size]
+                have = [i for i, v in enumerate(part) if v is not None]
+                colour = colours[k % len(colours)]
+                ax.bar(pos[have], [float(v) for v in part if v is not None], width=width,
+                       label=name, color=colour)
+                for i, v in enumerate(part):
+                    if v is None or v == 0:  # no bar to see: say which
+                        ax.text(pos[i], 0.0, "–" if v is None else "0", ha="center", va="bottom",
+                                fontsize=6, color="0.4" if v is None else colour)
+            ax.set_xticks(x, list(groups[first : first + size]), rotation=20, ha="right")
+            first += size
+        axes[0].set_ylabel(ylabel)
+        fig.suptitle(title, fontsize=10)
+        axes[-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0))
         if note:
             fig.text(0.01, 0.01, note, fontsize=7, color="0.3")
         fig.tight_layout(rect=(0.0, 0.04 if note else 0.0, 1.0, 1.0))

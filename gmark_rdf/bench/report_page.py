@@ -54,6 +54,8 @@ L2_BARS: tuple[tuple[str, int, str], ...] = (
     ("NQ9 L2 3 s", 9, "l2_3s"),
     ("NQ9 L2 avg", 9, "l2_avg"),
 )
+L2_PANELS = (2, 4)  # NQ5/NQ7 (object motion) beside NQ9 (the asker's plan), each to its scale
+L2_NOTE = "NQ5/NQ7: mean of the 0 s and 3 s errors over matched objects; NQ9 on its own scale."
 F1_NOTE = "F1 of NQ1–NQ4: mean of f1@0.5/1/2/4 m; F1@2: at 2 m. A missing bar (–): not answered."
 PLAN_COPY_NOTE = (
     "Plan copy answers NQ8 with the official speed/steering classes of the plan the question "
@@ -86,13 +88,16 @@ def _figures(data: ReportData, out: Path) -> list[tuple[str, str, Path]]:
             ):
                 if kind == "ablations" and len(rows) < 2:
                     continue
-                for fields, cols, ylabel in (("scores", SCORE_BARS, "F1 / accuracy"),
-                                             ("l2", L2_BARS, "L2 error (m), lower is better")):
+                for fields, cols, ylabel, panels in (
+                    ("scores", SCORE_BARS, "F1 / accuracy", None),
+                    ("l2", L2_BARS, "L2 error (m), lower is better", L2_PANELS),
+                ):
                     path = out / f"{part.tag}-{sem}-{kind}-{fields}.png"
                     save_grouped_bars(path, title=f"{kind.capitalize()} — {where}",
                                       groups=[c for c, _, _ in cols],
                                       series=_series(rows, cols, names), ylabel=ylabel,
-                                      note=F1_NOTE if fields == "scores" else "")
+                                      note=F1_NOTE if fields == "scores" else L2_NOTE,
+                                      panels=panels)
                     made.append((f"{part.tag}-{sem}-{kind}", f"{kind}, {fields}", path))
         if part.latency is not None:
             lat = part.latency
