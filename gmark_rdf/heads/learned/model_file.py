@@ -49,9 +49,14 @@ HASHED_MODULES = (
     "heads/learned/trajectory.py",
     "heads/candidates.py",
     "heads/objects.py",
+    "heads/motion.py",
+    "heads/control.py",
+    "heads/trajectory.py",
     "kg/features.py",
     "kg/temporal.py",
     "qa/geometry.py",
+    "qa/classes.py",
+    "qa/rules.py",
 )
 FEATURE_NAMES: Mapping[str, tuple[str, ...]] = {
     "retrieval": retrieval.FEATURES,

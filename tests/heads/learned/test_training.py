@@ -161,3 +161,33 @@ def test_ablations_keep_the_heads_and_lose_their_evidence(bench: Path, trained: 
     assert outs["no-partner-evidence"] != full.outputs
     with pytest.raises(InputError, match="ablation"):
         run_benchmark(bench, "late-fusion", cfg, ablation="no-provenance")
+
+
+#: modules the learned heads import that hold no computation a tree reads (types, the file
+#: format itself, the tree evaluator): a change there cannot shift a feature
+UNHASHED = {"heads/learned/forest.py", "heads/learned/model_file.py", "kg/model.py",
+            "scene/model.py", "errors.py", "resources.py"}
+
+
+def test_code_hash_covers_every_module_the_learned_heads_import() -> None:
+    """A rule module the trees build on (the motion rule a residual is added to, the classes an
+    override keeps) changes what a model means, so it must change the hash too. Checked for
+    what the learned heads import themselves; the KG pipeline below them (association,
+    evidence) is versioned by the package, not the hash."""
+    import ast
+
+    root = Path(model_file.__file__).parents[2]
+    seen: set[str] = set()
+    for path in (root / "heads" / "learned").glob("*.py"):
+        seen.add(rel := path.relative_to(root).as_posix())
+        for node in ast.walk(ast.parse((root / rel).read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("gmark_rdf."):
+                mod = node.module.removeprefix("gmark_rdf.").replace(".", "/")
+                if (root / mod).is_dir():  # from gmark_rdf.heads.learned import motion, ...
+                    seen.update(f"{mod}/{a.name}.py" for a in node.names
+                                if (root / mod / f"{a.name}.py").is_file())
+                else:
+                    seen.add(f"{mod}.py")
+    seen.discard("heads/learned/__init__.py")
+    missing = sorted(seen - set(model_file.HASHED_MODULES) - UNHASHED)
+    assert not missing, f"add to HASHED_MODULES (or UNHASHED with a reason): {missing}"
