@@ -40,6 +40,11 @@ class SceneError(InputError):
     """A scene JSON broke the contract of SCENE_FORMAT.md (version 1)."""
 
 
+class MessageError(InputError):
+    """A V2X evidence message (gmark_rdf/comm) or a set of them was refused: truncated,
+    oversized, of another version or malformed; or a scene value a message cannot carry."""
+
+
 class QueryError(InputError):
     """A SPARQL query was refused (syntax, forbidden operation) or its bindings were wrong."""
 

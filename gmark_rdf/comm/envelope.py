@@ -1,0 +1,233 @@
+"""A set of messages ↔ a scene: the message set (JSON envelope) that ``gmark build``,
+``gmark answer`` and ``POST /kg`` take beside scene JSON.
+
+    scene_to_message_set(raw_scene) -> envelope dict       (gmark msg encode)
+    message_set_to_scene(envelope) -> scene JSON dict      (what the parser then reads)
+    is_message_set(raw) -> bool
+
+The envelope is what a receiver holds when it fuses: for each frame (oldest first, the current
+frame last) its time and the messages received for it, one per CAV, and which station is the
+receiver itself (the ego)::
+
+    {"format": "gmark-v2x-set", "version": 1, "scene_id": "demo-0001", "ego_station_id": 42,
+     "frames": [{"timestamp_s": 12.3, "messages": ["<base64 UPER>", ...]}]}
+
+``timestamp_s`` may be left out: the ego's message time is then the frame's. Station ids are
+the CRC-32 of the agent id (the same vehicle keeps its id across frames and scenes); the agent
+id itself travels as the message's station label.
+
+Refusals (:class:`~gmark_rdf.errors.MessageError`) name the message (``/frames/F/messages/M``
+and its station) and the field; a set with any bad message is refused whole, so a frame is
+never half-applied. Scene-contract problems of the decoded scene are reported at the message
+and field they come from (``/frames/F/messages/M/observations/3/confidence``).
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import zlib
+from typing import Any, Final
+
+from gmark_rdf.comm.codec import (
+    decode_message,
+    encode_agent,
+    message_to_agent,
+    peek_station_id,
+    station_label,
+)
+from gmark_rdf.errors import MessageError, Problem, SceneError
+
+FORMAT: Final = "gmark-v2x-set"
+VERSION: Final = 1
+MEDIA_TYPE: Final = "application/vnd.gmark.v2x+json"
+MAX_FRAMES: Final = 64
+
+
+def station_id(agent_id: str) -> int:
+    """A vehicle's station id: CRC-32 of its agent id (stable across frames and scenes)."""
+    return zlib.crc32(agent_id.encode("utf-8"))
+
+
+def is_message_set(raw: Any) -> bool:
+    return isinstance(raw, dict) and raw.get("format") == FORMAT
+
+
+def scene_to_message_set(raw: dict[str, Any]) -> dict[str, Any]:
+    """Every CAV's message of every frame of a scene JSON (checked against the contract)."""
+    from gmark_rdf.scene import check_scene_json
+
+    problems = check_scene_json(raw)
+    if problems:
+        raise SceneError(f"the scene is not valid ({len(problems)} problem(s))", problems)
+    coordinates = raw["coordinates"]
+    frames = [*((f"/history/{i}", f) for i, f in enumerate(raw.get("history", []))), ("", raw)]
+    ego_id = next(a["agent_id"] for a in raw["agents"] if a["role"] == "ego")
+    ids: dict[int, str] = {}
+    out_frames = []
+    for base, frame in frames:
+        messages = []
+        for i, agent in enumerate(frame["agents"]):
+            where = f"{base}/agents/{i}"
+            sid = station_id(agent["agent_id"])
+            if ids.setdefault(sid, agent["agent_id"]) != agent["agent_id"]:
+                raise MessageError("two agents share a station id", [Problem(
+                    pointer=f"{where}/agent_id", found=agent["agent_id"],
+                    expected=f"an agent id whose CRC-32 differs from {ids[sid]!r}'s")])
+            if agent["role"] == "ego" and agent["agent_id"] != ego_id:
+                raise MessageError("a history frame has another ego", [Problem(
+                    pointer=f"{where}/role", found=agent["agent_id"],
+                    expected=f"the scene's ego {ego_id!r} as every frame's ego")])
+            data = encode_agent(agent, float(frame["timestamp_s"]), sid, coordinates, where)
+            messages.append(base64.b64encode(data).decode("ascii"))
+        out_frames.append({"timestamp_s": frame["timestamp_s"], "messages": messages})
+    return {"format": FORMAT, "version": VERSION, "scene_id": raw["scene_id"],
+            "ego_station_id": station_id(ego_id), "frames": out_frames}
+
+
+def message_bytes(envelope: dict[str, Any]) -> list[list[bytes]]:
+    """The messages of each frame as bytes (the envelope's shape checked)."""
+    problems = _envelope_problems(envelope)
+    if problems:
+        raise MessageError(f"the message set is not valid ({len(problems)} problem(s))", problems)
+    out = []
+    for f, frame in enumerate(envelope["frames"]):
+        row = []
+        for m, text in enumerate(frame["messages"]):
+            try:
+                row.append(base64.b64decode(text, validate=True))
+            except (binascii.Error, ValueError) as exc:
+                raise MessageError(f"message /frames/{f}/messages/{m} is not base64", [Problem(
+                    pointer=f"/frames/{f}/messages/{m}", found=f"{text[:40]!r}",
+                    expected=f"base64 of one UPER message ({exc})")]) from exc
+        out.append(row)
+    return out
+
+
+def message_set_to_scene(envelope: dict[str, Any]) -> dict[str, Any]:
+    """The scene JSON (``coordinates: "ego"``) the message set describes, checked against the
+    contract with every problem reported at its message."""
+    frames_bytes = message_bytes(envelope)
+    ego = envelope["ego_station_id"]
+    frames: list[dict[str, Any]] = []
+    for f, row in enumerate(frames_bytes):
+        contents = [decode_message(data, f"/frames/{f}/messages/{m}") for m, data in
+                    enumerate(row)]
+        stations = [c["header"]["stationId"] for c in contents]
+        _check_stations(f, stations, ego)
+        agents = [message_to_agent(c, "ego" if s == ego else "partner")
+                  for c, s in zip(contents, stations, strict=True)]
+        t = envelope["frames"][f].get("timestamp_s")
+        if t is None:
+            t = next(a["timestamp_s"] for a in agents if a["role"] == "ego")
+        labels = [station_label(c) for c in contents]
+        if len(set(labels)) != len(labels):
+            dup = next(m for m, x in enumerate(labels) if labels.index(x) != m)
+            raise MessageError(f"message /frames/{f}/messages/{dup} repeats an agent", [Problem(
+                pointer=f"/frames/{f}/messages/{dup}/management/stationLabel", found=labels[dup],
+                expected="one message per agent in a frame")])
+        frames.append({"timestamp_s": t, "agents": agents})
+    *history, current = frames
+    scene = {"version": 1, "scene_id": envelope["scene_id"], "timestamp_s":
+             current["timestamp_s"], "coordinates": "ego", "agents": current["agents"]}
+    if history:
+        scene["history"] = history
+    _check_scene(scene, len(frames))
+    return scene
+
+
+def _check_stations(f: int, stations: list[int], ego: int) -> None:
+    seen: dict[int, int] = {}
+    for m, s in enumerate(stations):
+        if s in seen:
+            raise MessageError(f"message /frames/{f}/messages/{m} (station {s}) repeats a "
+                               "station", [Problem(
+                                   pointer=f"/frames/{f}/messages/{m}/header/stationId",
+                                   found=str(s), expected="one message per station in a "
+                                   f"frame (already at /frames/{f}/messages/{seen[s]})")])
+        seen[s] = m
+    if ego not in seen:
+        raise MessageError(f"frame /frames/{f} has no message of the ego station {ego}", [Problem(
+            pointer=f"/frames/{f}/messages", found=f"stations {sorted(seen)}",
+            expected=f"a message of the ego station {ego} (ego_station_id) in every frame")])
+
+
+def _check_scene(scene: dict[str, Any], n_frames: int) -> None:
+    from gmark_rdf.scene import check_scene_json
+
+    problems = check_scene_json(scene)
+    if problems:
+        mapped = [Problem(pointer=_message_pointer(p.pointer, n_frames), found=p.found,
+                          expected=p.expected) for p in problems]
+        raise MessageError(f"the messages do not make a valid scene ({len(mapped)} "
+                           f"problem(s)): {mapped[0].pointer}", mapped)
+
+
+def _message_pointer(pointer: str, n_frames: int) -> str:
+    """``/history/1/agents/2/x`` → ``/frames/1/messages/2/x``; ``/agents/0/x`` →
+    ``/frames/<last>/messages/0/x``."""
+    parts = pointer.split("/")[1:]
+    frame = n_frames - 1
+    if parts[:1] == ["history"] and len(parts) > 1 and parts[1].isdigit():
+        frame, parts = int(parts[1]), parts[2:]
+    if parts[:1] == ["agents"]:
+        return "/".join([f"/frames/{frame}/messages", *parts[1:]])
+    return f"/frames/{frame}" + ("/" + "/".join(parts) if parts else "")
+
+
+_ENVELOPE_FIELDS: Final = ("format", "version", "scene_id", "ego_station_id", "frames")
+
+
+def _envelope_problems(env: Any) -> list[Problem]:
+    if not isinstance(env, dict):
+        return [Problem(pointer="/", found=type(env).__name__, expected="a JSON object")]
+    problems = [Problem(pointer=f"/{k}", found=f"unknown field {k!r}",
+                        expected="only the fields " + ", ".join(_ENVELOPE_FIELDS))
+                for k in env if k not in _ENVELOPE_FIELDS]
+
+    def need(ok: bool, pointer: str, found: Any, expected: str) -> None:
+        if not ok:
+            problems.append(Problem(pointer=pointer, found=repr(found)[:80], expected=expected))
+
+    need(env.get("format") == FORMAT, "/format", env.get("format"), f"exactly {FORMAT!r}")
+    need(env.get("version") == VERSION and type(env.get("version")) is int, "/version",
+         env.get("version"), f"exactly {VERSION} (this decoder's message-set version)")
+    need(isinstance(env.get("scene_id"), str), "/scene_id", env.get("scene_id"),
+         "the scene id (a string; SCENE_FORMAT.md)")
+    sid = env.get("ego_station_id")
+    need(type(sid) is int and 0 <= sid <= 0xFFFF_FFFF, "/ego_station_id", sid,
+         "the receiver's station id, an integer 0..4294967295")
+    frames = env.get("frames")
+    if not (isinstance(frames, list) and 1 <= len(frames) <= MAX_FRAMES):
+        need(False, "/frames", frames, f"a list of 1 to {MAX_FRAMES} frames, oldest first")
+        return problems
+    for f, frame in enumerate(frames):
+        if not isinstance(frame, dict) or set(frame) - {"timestamp_s", "messages"}:
+            need(False, f"/frames/{f}", frame, "an object with messages and timestamp_s")
+            continue
+        t = frame.get("timestamp_s")
+        need(t is None or (type(t) in (int, float) and abs(t) < 1e15), f"/frames/{f}/timestamp_s",
+             t, "the frame's time in seconds (a number), or nothing: the ego's message time")
+        msgs = frame.get("messages")
+        need(isinstance(msgs, list) and len(msgs) >= 1 and all(isinstance(m, str) for m in msgs),
+             f"/frames/{f}/messages", msgs, "a list of base64 strings, one message per CAV")
+    return problems
+
+
+def describe_message_set(envelope: dict[str, Any]) -> dict[str, Any]:
+    """What ``gmark msg inspect`` prints: the envelope with each message decoded in units."""
+    from gmark_rdf.comm.codec import message_to_readable
+
+    frames = []
+    for f, row in enumerate(message_bytes(envelope)):
+        messages = [message_to_readable(decode_message(d, f"/frames/{f}/messages/{m}"), len(d))
+                    for m, d in enumerate(row)]
+        frames.append({"timestamp_s": envelope["frames"][f].get("timestamp_s"),
+                       "messages": messages})
+    return {"format": FORMAT, "version": VERSION, "scene_id": envelope["scene_id"],
+            "ego_station_id": envelope["ego_station_id"], "frames": frames}
+
+
+__all__ = ["FORMAT", "MEDIA_TYPE", "VERSION", "describe_message_set", "is_message_set",
+           "message_bytes", "message_set_to_scene", "peek_station_id", "scene_to_message_set",
+           "station_id"]
