@@ -30,7 +30,7 @@ from gmark_rdf.cli.common import (
     add_engine_argument,
     graph_format,
     print_json,
-    read_json,
+    read_scene,
     write_atomic,
 )
 from gmark_rdf.errors import InputError, Problem
@@ -90,7 +90,7 @@ def build_one(args: argparse.Namespace) -> int:
 
     # an engine that is not installed is refused before any work
     engine = resolve_engine(args.engine) if args.validate else "pyshacl"
-    sg = build_scene_graph(read_json(args.scenes[0]))
+    sg = build_scene_graph(read_scene(args.scenes[0]))
     summary: dict[str, Any] = {
         "scene_id": sg.scene.scene_id,
         "counts": sg.counts(),

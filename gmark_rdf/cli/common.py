@@ -1,4 +1,5 @@
-"""What several command modules share: reading scene JSON, writing files and printing JSON.
+"""What several command modules share: reading scene JSON (or a V2X message set), writing
+files and printing JSON.
 
 Standard library and :mod:`gmark_rdf.errors` only (start-up: see :mod:`gmark_rdf.cli.main`).
 """
@@ -36,6 +37,16 @@ def read_json(path: str) -> Any:
             f"{path} is not valid JSON",
             [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON document")],
         ) from exc
+
+
+def read_scene(path: str) -> Any:
+    """A scene JSON document, or a V2X message set (``gmark msg encode``) decoded into one."""
+    raw = read_json(path)
+    if isinstance(raw, dict) and raw.get("format") == "gmark-v2x-set":
+        from gmark_rdf.comm.envelope import message_set_to_scene
+
+        return message_set_to_scene(raw)
+    return raw
 
 
 def write_atomic(path: Path, data: bytes) -> None:

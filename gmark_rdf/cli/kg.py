@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gmark_rdf.cli.common import SUFFIX_FORMATS, add_engine_argument, print_json, read_json
+from gmark_rdf.cli.common import SUFFIX_FORMATS, add_engine_argument, print_json, read_scene
 from gmark_rdf.errors import InputError, NotFoundError, Problem
 
 COMMANDS = {
@@ -138,7 +138,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     engine = resolve_engine(args.engine)
     path = Path(args.file)
     if path.suffix.lower() == ".json":
-        report, _ = validate_scene_graph(build_scene_graph(read_json(args.file)), args.level,
+        report, _ = validate_scene_graph(build_scene_graph(read_scene(args.file)), args.level,
                                          engine)
     else:
         report = validate_quads(_load_graph_file(path), args.level, engine)
@@ -244,7 +244,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
     tasks = TASKS if args.task.lower() == "all" else check_tasks((args.task,))
     heads = args.heads or ("learned" if args.models else None)  # --models: use them
     cfg = heads_config(args.semantics, heads, args.models)
-    scene = parse_scene(read_json(args.scene))
+    scene = parse_scene(read_scene(args.scene))
     asker = args.asker or scene.ego.agent_id
     if args.trajectory is not None:
         scene = with_agent_state(

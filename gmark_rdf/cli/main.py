@@ -36,6 +36,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gmark_rdf.cli.sim",
     "gmark_rdf.cli.train",
     "gmark_rdf.cli.report",
+    "gmark_rdf.cli.msg",
 )
 
 EXIT_OK = 0
