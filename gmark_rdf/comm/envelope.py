@@ -214,6 +214,46 @@ def _envelope_problems(env: Any) -> list[Problem]:
     return problems
 
 
+def message_set_json_schema() -> dict[str, Any]:
+    """The envelope as JSON Schema (the OpenAPI body of ``POST /kg`` as :data:`MEDIA_TYPE`)."""
+    return {
+        "title": "gmark V2X message set, version 1",
+        "description": "The messages a receiver fuses: per frame (oldest first, the current "
+        "frame last) one base64 UPER message (gmark_rdf/comm/gmark-v2x.asn) per CAV, and the "
+        "receiver's own station id. Decoded into a scene JSON (coordinates \"ego\").",
+        "type": "object",
+        "required": ["format", "version", "scene_id", "ego_station_id", "frames"],
+        "additionalProperties": False,
+        "properties": {
+            "format": {"const": FORMAT},
+            "version": {"const": VERSION},
+            "scene_id": {"type": "string"},
+            "ego_station_id": {"type": "integer", "minimum": 0, "maximum": 0xFFFF_FFFF},
+            "frames": {"type": "array", "minItems": 1, "maxItems": MAX_FRAMES, "items": {
+                "type": "object", "required": ["messages"], "additionalProperties": False,
+                "properties": {
+                    "timestamp_s": {"type": "number", "description": "the frame's time; "
+                                    "default: the ego's message time"},
+                    "messages": {"type": "array", "minItems": 1, "items": {
+                        "type": "string", "contentEncoding": "base64",
+                        "contentMediaType": "application/octet-stream"}}}}},
+        },
+    }
+
+
+def message_set_bytes_to_scene(data: bytes) -> dict[str, Any]:
+    """:func:`message_set_to_scene` of a JSON document (an HTTP body)."""
+    import json
+
+    try:
+        raw = json.loads(data)
+    except ValueError as exc:
+        raise MessageError("the message set is not valid JSON", [Problem(
+            pointer="/", found=f"invalid JSON: {exc}",
+            expected="a message set JSON object (gmark msg encode)")]) from exc
+    return message_set_to_scene(raw)
+
+
 def describe_message_set(envelope: dict[str, Any]) -> dict[str, Any]:
     """What ``gmark msg inspect`` prints: the envelope with each message decoded in units."""
     from gmark_rdf.comm.codec import message_to_readable
@@ -229,5 +269,6 @@ def describe_message_set(envelope: dict[str, Any]) -> dict[str, Any]:
 
 
 __all__ = ["FORMAT", "MEDIA_TYPE", "VERSION", "describe_message_set", "is_message_set",
-           "message_bytes", "message_set_to_scene", "peek_station_id", "scene_to_message_set",
+           "message_bytes", "message_set_bytes_to_scene", "message_set_json_schema",
+           "message_set_to_scene", "peek_station_id", "scene_to_message_set",
            "station_id"]

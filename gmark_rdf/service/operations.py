@@ -73,9 +73,15 @@ class PreparedScene:
     report: dict[str, Any] | None  # the SHACL report when validated
 
 
-def prepare_scene(raw: Any, validate: bool, level: Level, engine: str) -> PreparedScene:
-    """Parse, build, materialize and (``validate``) check one scene JSON; raises
-    :class:`InputError` for a scene that breaks the contract."""
+def prepare_scene(raw: Any, validate: bool, level: Level, engine: str,
+                  messages: bool = False) -> PreparedScene:
+    """Parse, build, materialize and (``validate``) check one scene JSON (``messages``: a V2X
+    message set, decoded into one); raises :class:`InputError` for a scene that breaks the
+    contract or a message that is refused — before anything is stored."""
+    if messages:
+        from gmark_rdf.comm.envelope import message_set_bytes_to_scene
+
+        raw = message_set_bytes_to_scene(raw)
     sg = build_scene_graph(raw)
     timings = dict(sg.timings_ms)
     report = None
@@ -101,6 +107,7 @@ class IngestOptions:
     level: Level = "core"
     tasks: tuple[str, ...] = ()
     asker: str | None = None
+    messages: bool = False  # the body is a V2X message set (application/vnd.gmark.v2x+json)
 
 
 def parse_tasks(text: str | None) -> tuple[str, ...]:
@@ -194,7 +201,8 @@ class SceneService:
         """Build, validate, store (durably), then answer; raises before anything is stored."""
         t0 = time.perf_counter()
         try:
-            prepared = prepare_scene(raw, opts.validate, opts.level, self.validation_engine)
+            prepared = prepare_scene(raw, opts.validate, opts.level, self.validation_engine,
+                                     opts.messages)
         except InputError:
             self._count("rejected")
             raise
@@ -205,7 +213,7 @@ class SceneService:
         when there are any (else in a thread), and only the store step runs in a thread (a
         remote store does network I/O)."""
         t0 = time.perf_counter()
-        args = (raw, opts.validate, opts.level, self.validation_engine)
+        args = (raw, opts.validate, opts.level, self.validation_engine, opts.messages)
         try:
             if self._ingest_workers is None:
                 prepared = await run_in_threadpool(prepare_scene, *args)

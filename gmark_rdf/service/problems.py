@@ -14,6 +14,7 @@ from gmark_rdf.errors import (
     ConfigError,
     GmarkError,
     InputError,
+    MessageError,
     ModelsUnavailableError,
     NotFoundError,
     QueryError,
@@ -32,6 +33,7 @@ TYPE_BASE: Final = "https://w3id.org/gmark/problems/"
 _TABLE: Final[tuple[tuple[type[GmarkError], int, str, str], ...]] = (
     (ValidationFailedError, 422, "scene-invalid", "Scene graph does not conform to the shapes"),
     (SceneError, 422, "scene-contract", "Scene JSON breaks the scene contract"),
+    (MessageError, 422, "message-refused", "V2X message refused"),
     (QueryError, 400, "query-refused", "SPARQL query refused"),
     (InputError, 400, "bad-input", "Bad input"),
     (NotFoundError, 404, "not-found", "Not found"),

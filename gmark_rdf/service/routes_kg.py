@@ -25,26 +25,35 @@ from gmark_rdf.service.schemas import (
 )
 
 router = APIRouter(tags=["kg"], responses=PROBLEM_RESPONSES)
+MESSAGE_SET_MEDIA = "application/vnd.gmark.v2x+json"  # = gmark_rdf.comm.envelope.MEDIA_TYPE
 _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
 
 
 @router.post("/kg", status_code=201, response_model=IngestOut,
              openapi_extra={"requestBody": scene_body_schema()},
-             responses={415: {"description": "the body is not sent as application/json"}})
+             responses={415: {"description": "the body is not sent as application/json (a "
+                                             "scene) or application/vnd.gmark.v2x+json (a "
+                                             "message set)"}})
 async def post_scene(request: Request, service: ServiceDep, settings: SettingsDep,
                validate: bool | None = None, answers: str | None = None,
                asker: str | None = None) -> JSONResponse:
     """Build, validate (core shapes unless ``validate=false``), store durably, answer.
+
+    The body is a scene JSON (``application/json``) or a set of V2X evidence messages
+    (``application/vnd.gmark.v2x+json``, written by ``gmark msg encode``), decoded into one; a
+    refused message is a 422 problem naming the message and field, and nothing is stored.
 
     The body is read as it is and decoded in the ingest worker, with the scene contract's
     problem list for JSON that does not parse (FastAPI's own body parsing answered that with
     a bare 400 and decoded the JSON in the server process)."""
     kind = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
     if kind != "application/json" and not kind.endswith("+json"):
-        raise HTTPException(415, f"send the scene as application/json, not {kind!r} (curl: "
-                                 "-H 'Content-Type: application/json' --data-binary @scene.json)")
+        raise HTTPException(415, f"send the scene as application/json, or a message set as "
+                                 f"{MESSAGE_SET_MEDIA}, not {kind!r} (curl: -H 'Content-Type: "
+                                 "application/json' --data-binary @scene.json)")
     opts = IngestOptions(validate=settings.validate_default if validate is None else validate,
-                         level=settings.validation_level, tasks=parse_tasks(answers), asker=asker)
+                         level=settings.validation_level, tasks=parse_tasks(answers), asker=asker,
+                         messages=kind == MESSAGE_SET_MEDIA)
     out = await service.ingest_async(await request.body(), opts)
     return JSONResponse(out, status_code=201, headers={"Location": scene_path(out["scene_id"])})
 

@@ -125,6 +125,10 @@ PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
 
 
 def scene_body_schema() -> dict[str, Any]:
+    """``POST /kg``'s body: a scene JSON, or a set of V2X evidence messages."""
+    from gmark_rdf.comm.envelope import MEDIA_TYPE, message_set_json_schema
+
     schema = dict(scene_json_schema())
     schema.pop("$schema", None)
-    return {"required": True, "content": {"application/json": {"schema": schema}}}
+    return {"required": True, "content": {"application/json": {"schema": schema},
+                                          MEDIA_TYPE: {"schema": message_set_json_schema()}}}
