@@ -8,6 +8,7 @@
     gmark bench make --kit KIT --profile realistic|oracle [--rules official|corrected]
                      [--seed S] [--history H] [--min-history M] --out DIR
     gmark bench run --bench DIR --method gmark|ego-only|late-fusion|flat [...] [--out DIR]
+    gmark bench comm --bench DIR --out comm.json [--models DIR] [--semantics ...]
 
 ``eval`` prints one table line per node and, with ``--out``, writes the JSON report. The NQ9
 collision rate needs the ground-truth boxes of future frames: questions written by
@@ -189,6 +190,28 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _comm(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.comm import format_comm_summary, run_comm_bench
+    from gmark_rdf.bench.run import bench_config
+    from gmark_rdf.heads.learned.model_file import load_models
+    from gmark_rdf.heads.retrieval import RetrievalConfig
+
+    heads = args.heads or ("learned" if args.models else "rules")
+    models = None
+    if heads == "learned":
+        from gmark_rdf.heads.learned.model_file import default_model_path
+
+        folder = args.models or default_model_path("gmark", args.semantics).parent
+        models = load_models(folder / f"gmark-{args.semantics}.json")
+    cfg = bench_config(retrieval=RetrievalConfig(semantics=args.semantics), heads=heads,
+                       models=models)
+    result = run_comm_bench(args.bench, cfg)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2), encoding="utf-8")
+    print(format_comm_summary(result))
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     from gmark_rdf.bench.baselines import METHODS
     from gmark_rdf.heads.retrieval import SEMANTICS
@@ -268,6 +291,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="folder of <method>-<semantics>.json model files (default: the shipped models)",
     )
     r.set_defaults(handler=_run)
+
+    cm = sub.add_parser("comm", help="bytes per sample of the V2X evidence message (beside JSON "
+                                     "and the scene KG as Turtle) and every node's score after "
+                                     "the messages' round trip")
+    cm.add_argument("--bench", required=True, type=Path, help="folder written by bench make")
+    cm.add_argument("--out", required=True, type=Path, help="comm.json to write")
+    cm.add_argument("--semantics", choices=SEMANTICS, default="official",
+                    help="answer semantics of the heads (default official, as bench run)")
+    cm.add_argument("--heads", choices=("learned", "rules"),
+                    help="default: learned when --models is given, else rules")
+    cm.add_argument("--models", type=Path, help="folder of gmark-<semantics>.json model files")
+    cm.set_defaults(handler=_comm)
 
 
 if __name__ == "__main__":  # pragma: no cover
