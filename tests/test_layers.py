@@ -19,6 +19,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     "heads": ("bench", "sim", "service", "cli"),
     "bench": ("service", "cli"),
     "sim": ("heads", "bench", "service", "cli"),
+    "comm": ("heads", "bench", "sim", "service", "cli"),
 }
 
 

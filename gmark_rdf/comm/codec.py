@@ -251,13 +251,21 @@ def decode_message(data: bytes, where: str) -> MessageContent:
     spec = _spec()
     try:
         content: MessageContent = spec.decode(PDU, data, check_constraints=True)
-    except asn1tools.Error as exc:
-        field, reason = _asn1_location(exc)
+    except Exception as exc:  # noqa: BLE001 -- bytes from outside: any decoder failure
+        # asn1tools raises its own errors, and plain ones (UnicodeDecodeError for text that is
+        # not UTF-8, NotImplementedError for extension bitmaps past 64 bits, …)
+        field, reason = _asn1_location(exc) if isinstance(exc, asn1tools.Error) else (
+            "/", f"{type(exc).__name__}: {exc}")
         truncated = isinstance(exc, asn1tools.codecs.OutOfDataError)
         raise _refused(where, field, reason,
                        "a complete message" if truncated else "a well-formed message",
                        "is truncated" if truncated else "is malformed", data) from exc
-    again = spec.encode(PDU, content)
+    try:
+        again = spec.encode(PDU, content)
+    except asn1tools.Error as exc:  # e.g. an enumeration value added by a later version
+        field, reason = _asn1_location(exc)
+        raise _refused(where, field, reason, "values this decoder knows (gmark-v2x.asn)",
+                       "is malformed", data) from exc
     if again != data:
         raise _refused(where, "/", f"{len(data)} bytes, of which the message uses {len(again)}"
                        if len(again) <= len(data) else f"{len(data)} non-canonical bytes",
