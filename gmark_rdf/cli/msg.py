@@ -64,8 +64,8 @@ def _rdf(args: argparse.Namespace) -> int:
     from gmark_rdf.comm.codec import peek_station_id
 
     data = frames[f][args.message]
-    role = "ego" if peek_station_id(data) == env["ego_station_id"] else "partner"
-    text = message_text(data, role, f"/frames/{f}/messages/{args.message}")
+    ego = peek_station_id(data) == env["ego_station_id"]
+    text = message_text(data, "ego" if ego else "partner", f"/frames/{f}/messages/{args.message}")
     out = serialize_quads(text_quads(text), args.format)
     if args.output:
         write_atomic(Path(args.output), out)

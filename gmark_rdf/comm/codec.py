@@ -251,7 +251,7 @@ def decode_message(data: bytes, where: str) -> MessageContent:
     spec = _spec()
     try:
         content: MessageContent = spec.decode(PDU, data, check_constraints=True)
-    except Exception as exc:  # noqa: BLE001 -- bytes from outside: any decoder failure
+    except Exception as exc:  # bytes from outside: any decoder failure is a refusal
         # asn1tools raises its own errors, and plain ones (UnicodeDecodeError for text that is
         # not UTF-8, NotImplementedError for extension bitmaps past 64 bits, …)
         field, reason = _asn1_location(exc) if isinstance(exc, asn1tools.Error) else (
