@@ -51,6 +51,37 @@ class AssociationConfig:
             raise ValueError(f"gates must be > 0 metres; got {bad}")
 
 
+#: p_max and r50 (m) per class of ``perception.detection.REALISTIC``; ``unknown`` as a pedestrian
+_P_MAX = {"car": 0.85, "truck": 0.85, "bus": 0.85, "motorcycle": 0.79, "bicycle": 0.75,
+          "pedestrian": 0.7, "unknown": 0.7}
+_RANGE50_M = {"car": 55.0, "truck": 62.0, "bus": 62.0, "motorcycle": 40.0, "bicycle": 33.0,
+              "pedestrian": 29.0, "unknown": 29.0}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrustConfig:
+    """The ego's detection model and the trust rule's two numbers."""
+
+    p_max: dict[str, float] = field(default_factory=lambda: dict(_P_MAX))
+    range50_m: dict[str, float] = field(default_factory=lambda: dict(_RANGE50_M))
+    falloff_width_m: float = 8.0
+    occluded_floor: float = 0.35
+    prior_honest: float = 0.8  # π: share of partner claims that are real
+    flag_below: float = 0.35  # conflictsWithEgoFreeSpace when trust < this
+    history_frames: int = 5  # ego detections in this many latest frames count as "seen"
+
+    def __post_init__(self) -> None:
+        missing = [c for c in CLASSES if c not in self.p_max or c not in self.range50_m]
+        if missing:
+            raise ValueError(f"p_max and range50_m need every class; missing: {missing}")
+        if not 0.0 < self.prior_honest < 1.0:
+            raise ValueError(f"prior_honest must lie in (0, 1), got {self.prior_honest}")
+        if not 0.0 <= self.flag_below <= 1.0:
+            raise ValueError(f"flag_below must lie in [0, 1], got {self.flag_below}")
+        if self.falloff_width_m <= 0 or self.history_frames < 0:
+            raise ValueError("falloff_width_m must be > 0 and history_frames >= 0")
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class EnrichmentConfig:
     """Thresholds of enrichment; every distance in metres."""
@@ -62,6 +93,7 @@ class EnrichmentConfig:
     low_conflict_max: float = 0.2  # `low-conflict`: disagreement below this
     candidate_uncertainty: float = 0.25  # extra uncertainty of single-observation candidates
     front_half_angle_deg: float = 45.0  # front-of / behind sectors; the rest is left/right
+    trust: TrustConfig = field(default_factory=TrustConfig)  # kg.trust
 
     def __post_init__(self) -> None:
         for name in ("near_m", "near_trajectory_m", "path_relevant_m", "relevance_radius_m"):

@@ -11,6 +11,8 @@ Definitions (all distances in metres, in the ego frame):
   class_conflict = n_other / (n_other + |S(h)|), n_other = observations of *another* class from
   agents outside S(h) within ε of h, and a free-space conflict is a claim not supported by the
   ego that lies in the ego's range with a clear line of sight (the ego should have seen it).
+* trust_h and conflicts-with-ego-free-space: how strongly the ego's silence speaks against such
+  a claim, from the ego's detection probability there (``kg.trust``).
 * r_h = max(0, 1 − d_path/radius), d_path = distance to the ego's planned path, the polyline
   from the ego's position through its waypoints (segments, not only waypoints).
 * Relations per agent a, in a's own frame: front-of |θ| ≤ θ_f, behind |θ| ≥ 180° − θ_f,
@@ -47,6 +49,7 @@ from gmark_rdf.kg.model import (
     Visibility,
 )
 from gmark_rdf.kg.temporal import link_history
+from gmark_rdf.kg.trust import compute_trust
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, FloatArray
 
 COINCIDE_M = 2.0
@@ -137,6 +140,16 @@ def enrich(
         1.0 - cfg.candidate_uncertainty * hyps.is_candidate
     )
     velocity = _velocity(ev, hyps, temporal)
+    trust = compute_trust(
+        ev,
+        hyps,
+        ego=ego,
+        free_space=free_space,
+        distance_m=distance[:, ego],
+        velocity_mps=velocity,
+        assoc=assoc,
+        cfg=cfg.trust,
+    )
     relevance = np.maximum(0.0, 1.0 - path_d[:, ego] / cfg.relevance_radius_m)
 
     return EnrichedKG(
@@ -161,6 +174,8 @@ def enrich(
         disagreement=disagreement,
         class_conflict=class_conflict,
         free_space_conflict=free_space,
+        trust=trust.trust,
+        conflicts_ego_free_space=trust.conflicts_ego_free_space,
         cooperative=cooperative,
         low_conflict=disagreement < cfg.low_conflict_max,
         velocity_mps=velocity,

@@ -1,5 +1,5 @@
-"""Feature bank ψ(h) = state ⊕ motion ⊕ φ_temporal ⊕ φ_prov ⊕ φ_vis ⊕ φ_unc ⊕ φ_dis ⊕ φ_plan,
-with named columns.
+"""Feature bank ψ(h) = state ⊕ motion ⊕ φ_temporal ⊕ φ_prov ⊕ φ_vis ⊕ φ_unc ⊕ φ_dis ⊕ φ_trust ⊕
+φ_plan, with named columns (φ_trust: ``kg.trust``'s trust and its free-space flag).
 
 Visibility and planning features are relative to an *asker* (the agent whose question is being
 answered), so the bank is computed per (scene, asker). Three views select columns:
@@ -59,6 +59,7 @@ VIS: Final = (
 )
 UNC: Final = ("uncertainty", "spread_m")
 DIS: Final = ("disagreement", "class_conflict", "free_space_conflict")
+TRUST: Final = ("trust", "conflicts_ego_free_space")
 PLAN: Final = (
     "asker_distance_m",
     "asker_longitudinal_m",
@@ -70,7 +71,7 @@ PLAN: Final = (
     "relevance",
     "asker_coincides",
 )
-COLUMNS: Final = STATE + MOTION + TEMPORAL + PROV + VIS + UNC + DIS + PLAN
+COLUMNS: Final = STATE + MOTION + TEMPORAL + PROV + VIS + UNC + DIS + TRUST + PLAN
 VIEWS: Final[dict[str, tuple[str, ...]]] = {
     "retrieval": COLUMNS,
     "motion": STATE + MOTION + TEMPORAL + UNC + PLAN,
@@ -166,6 +167,8 @@ def compute_features(
         kg.disagreement,
         kg.class_conflict,
         kg.free_space_conflict,
+        kg.trust,
+        kg.conflicts_ego_free_space,
         kg.distance_m[:, a],
         kg.longitudinal_m[:, a],
         kg.lateral_m[:, a],

@@ -151,6 +151,8 @@ class EnrichedKG:
     disagreement: FloatArray  # (H,) gamma_h
     class_conflict: FloatArray  # (H,) share of conflicting-class claims near h
     free_space_conflict: BoolArray  # (H,) partner-only claim in the ego's unobstructed range
+    trust: FloatArray  # (H,) in [0, 1]: what the ego's own view leaves of a claim (kg.trust)
+    conflicts_ego_free_space: BoolArray  # (H,) trust below the flag threshold
     cooperative: BoolArray  # (H,) supported by >= 2 agents
     low_conflict: BoolArray  # (H,)
     velocity_mps: FloatArray  # (H, 2) reported, else from the temporal chain; NaN if neither
