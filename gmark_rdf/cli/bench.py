@@ -9,6 +9,7 @@
                      [--seed S] [--history H] [--min-history M] --out DIR
     gmark bench run --bench DIR --method gmark|ego-only|late-fusion|flat [...] [--out DIR]
     gmark bench comm --bench DIR --out comm.json [--models DIR] [--semantics ...]
+    gmark bench trust --bench DIR --attack ghost|remove|shift|pose [--models DIR] --out T.json
 
 ``eval`` prints one table line per node and, with ``--out``, writes the JSON report. The NQ9
 collision rate needs the ground-truth boxes of future frames: questions written by
@@ -212,6 +213,35 @@ def _comm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _trust(args: argparse.Namespace) -> int:
+    from gmark_rdf.bench.attacks import AttackConfig
+    from gmark_rdf.bench.run import bench_config
+    from gmark_rdf.bench.trust import run_trust_bench
+    from gmark_rdf.heads.learned.model_file import load_models
+    from gmark_rdf.heads.retrieval import RetrievalConfig
+
+    try:
+        attack_cfg = AttackConfig(
+            n=args.n, ghost_range_m=args.ghost_range_m if args.ghost_range_m > 0 else None
+        )
+    except ValueError as exc:
+        print(f"gmark bench trust: {exc}", file=sys.stderr)
+        return 2
+    models = None
+    if args.models:
+        models = load_models(args.models / f"gmark-{args.semantics}.json")
+    cfg = bench_config(
+        retrieval=RetrievalConfig(semantics=args.semantics),
+        heads="learned" if models else "rules",
+        models=models,
+    )
+    report = run_trust_bench(args.bench, args.attack, cfg, seed=args.seed, attack_cfg=attack_cfg)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2), encoding="utf-8")
+    print(json.dumps({k: v for k, v in report.items() if k != "scores"}, indent=2))
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     from gmark_rdf.bench.baselines import METHODS
     from gmark_rdf.heads.retrieval import SEMANTICS
@@ -303,6 +333,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                     help="default: learned when --models is given, else rules")
     cm.add_argument("--models", type=Path, help="folder of gmark-<semantics>.json model files")
     cm.set_defaults(handler=_comm)
+
+    t = sub.add_parser(
+        "trust", help="a lying partner's attack: flags and scores with/without trust"
+    )
+    t.add_argument("--bench", required=True, type=Path, help="folder written by bench make")
+    t.add_argument("--attack", required=True, choices=("ghost", "remove", "shift", "pose"))
+    t.add_argument("--out", required=True, type=Path, help="trust.json to write")
+    t.add_argument("--seed", type=int, default=0, help="seed of the attack (default 0)")
+    t.add_argument("--n", type=int, default=2, help="ghosts, removed or shifted boxes per scene")
+    t.add_argument(
+        "--ghost-range-m",
+        type=float,
+        default=25.0,
+        help="ghosts in the ego's free space within this of the ego (0: its whole sensor range)",
+    )
+    t.add_argument("--semantics", choices=SEMANTICS, default="official")
+    t.add_argument(
+        "--models",
+        type=Path,
+        help="folder with gmark-<semantics>.json: learned heads, trust ψ vs masked "
+        "(default: rule heads, Q1-Q4 candidates with vs without flagged hypotheses)",
+    )
+    t.set_defaults(handler=_trust)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -31,6 +31,7 @@ from gmark_rdf.heads.notability import NotabilityConfig
 from gmark_rdf.heads.objects import MethodView, ObjectTable
 from gmark_rdf.heads.retrieval import RetrievalConfig, answer_points, select_rows
 from gmark_rdf.heads.trajectory import GapConfig
+from gmark_rdf.kg.model import EnrichedKG
 from gmark_rdf.qa import text as T
 from gmark_rdf.qa.chain import PARENTS, chain_context
 
@@ -55,6 +56,8 @@ class HeadsConfig:
     models: HeadModels | None = None
     #: features a learned head does not get (an ablation): each is its training median
     masked: frozenset[str] = frozenset()
+    #: the Q1–Q4 rule candidates leave out hypotheses that conflict with the ego's free space
+    drop_untrusted: bool = False
 
     def __post_init__(self) -> None:
         if self.heads not in HEAD_KINDS:
@@ -84,6 +87,17 @@ def mask_features(
     return out
 
 
+def without_untrusted(table: ObjectTable, kg: EnrichedKG) -> ObjectTable:
+    """``table`` with the hypotheses flagged ``conflicts_ego_free_space`` at confidence 0, below
+    every candidate threshold (rows keep their indices; CAV body rows follow the hypotheses)."""
+    flagged = np.flatnonzero(kg.conflicts_ego_free_space)
+    if not len(flagged):
+        return table
+    confidence = table.confidence.copy()
+    confidence[flagged] = 0.0
+    return replace(table, confidence=confidence)
+
+
 def retrieval_rows(
     node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]
 ) -> list[int]:
@@ -103,7 +117,10 @@ def retrieval_rows(
         task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
         return select_learned(models.retrieval, view.table, {task: task_rows[task]})[task]
     if "rule_rows" not in cache:
-        cache["rule_rows"] = select_rows(view.table, tuple(_RETRIEVAL_FORMAT), cfg.retrieval)
+        table = view.table
+        if cfg.drop_untrusted and view.kg is not None:
+            table = without_untrusted(table, view.kg)
+        cache["rule_rows"] = select_rows(table, tuple(_RETRIEVAL_FORMAT), cfg.retrieval)
     rule_rows: dict[str, list[int]] = cache["rule_rows"]  # type: ignore[assignment]
     return rule_rows[task]
 

@@ -66,8 +66,8 @@ class TrustConfig:
     range50_m: dict[str, float] = field(default_factory=lambda: dict(_RANGE50_M))
     falloff_width_m: float = 8.0
     occluded_floor: float = 0.35
-    prior_honest: float = 0.8  # π: share of partner claims that are real
-    flag_below: float = 0.35  # conflictsWithEgoFreeSpace when trust < this
+    prior_honest: float = 0.85  # π: share of partner claims that are real
+    flag_below: float = 0.5  # conflictsWithEgoFreeSpace when trust < this
     history_frames: int = 5  # ego detections in this many latest frames count as "seen"
 
     def __post_init__(self) -> None:

@@ -160,7 +160,7 @@ def _seen_by_ego_before(
             continue
         dt = scene.timestamp_s - frame.timestamp_s
         past = hyps.xy[tested] - np.where(known[:, None], v, 0.0) * dt
-        allowance = gates + np.where(known, 0.5 * gates, s_max * dt)
+        allowance = gates + np.where(known, 0.0, s_max * dt)
         xy = np.array([(o.x_m, o.y_m) for o in ego.observations])
         d = np.hypot(*(xy[None] - past[:, None]).transpose(2, 0, 1)).min(axis=1)
         seen |= d < allowance

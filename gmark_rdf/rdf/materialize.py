@@ -209,6 +209,7 @@ class _Writer:
         n_hyp = 0 if self._kg is None else len(self._kg.hypotheses)
         self.hyp_refs = [f"<{self.root}hyp/{iri.hyp_id(k)}>" for k in range(n_hyp)]
         self.agent_segs = [iri.seg(a.agent_id) for a in agents]
+        self._ego = next((i for i, a in enumerate(agents) if a.role == "ego"), None)
 
     @property
     def kg(self) -> EnrichedKG:
@@ -356,6 +357,8 @@ class _Writer:
             h.spread_m.tolist(),
             kg.class_conflict.tolist(),
             kg.free_space_conflict.tolist(),
+            kg.trust.tolist(),
+            kg.conflicts_ego_free_space.tolist(),
             kg.relevance.tolist(),
             kg.status.tolist(),
             kg.cooperative.tolist(),
@@ -404,6 +407,8 @@ class _Writer:
             spread,
             class_conflict,
             free_space,
+            trust,
+            conflicts,
             relevance,
             status,
             coop,
@@ -438,6 +443,7 @@ class _Writer:
             f"{T.spread} {d(spread)}",
             f"{T.classConflict} {d(class_conflict)}",
             f"{T.freeSpaceConflict} {_bool(free_space)}",
+            f"{T.trust} {d(trust)}",
             f"{T.relevance} {d(relevance)}",
             f"{T.supportCount} {integer(len(support))}",
             f"{T.agentCount} {integer(sum(supported))}",
@@ -445,6 +451,8 @@ class _Writer:
             f"{T.cooperativelySupported} {_bool(coop)}",
             f"{T.lowConflict} {_bool(low_conflict)}",
         ]
+        if conflicts and self._ego is not None:  # a flag is always against the ego
+            pairs.append(f"{T.conflictsWithEgoFreeSpace} {self.agent_refs[self._ego]}")
         return pairs
 
     def _temporal(self, k: int, pairs: list[str]) -> None:

@@ -86,6 +86,8 @@ class GMARK(DefinedNamespace):
     spread: URIRef
     classConflict: URIRef
     freeSpaceConflict: URIRef
+    trust: URIRef
+    conflictsWithEgoFreeSpace: URIRef
     relevance: URIRef
     supportCount: URIRef
     agentCount: URIRef
