@@ -334,9 +334,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     cm.add_argument("--models", type=Path, help="folder of gmark-<semantics>.json model files")
     cm.set_defaults(handler=_comm)
 
-    t = sub.add_parser(
-        "trust", help="a lying partner's attack: flags and scores with/without trust"
-    )
+    t = sub.add_parser("trust", help="a lying partner: trust flags, scores with and without")
     t.add_argument("--bench", required=True, type=Path, help="folder written by bench make")
     t.add_argument("--attack", required=True, choices=("ghost", "remove", "shift", "pose"))
     t.add_argument("--out", required=True, type=Path, help="trust.json to write")

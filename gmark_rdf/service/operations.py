@@ -351,7 +351,9 @@ class SceneService:
             "class": _local(str(next((x["object"] for x in relations
                                       if x["predicate"] == "objectClass"), ""))).lower() or None,
             "confidence": values.get("confidence"), "uncertainty": values.get("uncertainty"),
-            "disagreement": values.get("disagreement"),
+            "disagreement": values.get("disagreement"), "trust": values.get("trust"),
+            "conflicts_with_ego_free_space": any(
+                x["predicate"] == "conflictsWithEgoFreeSpace" for x in relations),
             "supporting_agents": sorted({o["agent"] for o in obs}),
             "observations": obs, "visibility": dict(sorted(visibility.items())),
             "properties": dict(sorted(values.items())),

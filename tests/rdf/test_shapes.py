@@ -123,6 +123,11 @@ VIOLATIONS = {
     "negative CAV index": lambda q: add(
         drop(q, P, G(NS + "index")), P, G(NS + "index"), ox.Literal(-1)
     ),
+    "hypothesis without trust": lambda q: drop(q, H0, G(NS + "trust")),
+    "trust above 1": lambda q: add(drop(q, H0, G(NS + "trust")), H0, G(NS + "trust"), dbl(1.2)),
+    "free-space conflict with a partner's space": lambda q: add(
+        q, H0, G(NS + "conflictsWithEgoFreeSpace"), P
+    ),
 }
 TS = G(f"{H0.value}/track/1")
 HISTORY_VIOLATIONS = {
@@ -158,6 +163,27 @@ SPARQL_VIOLATIONS = {
         G(NS + "Visible"),
     ),
 }
+
+
+def ghost_quads():
+    """The partner claims a car where the ego sees free space: conflictsWithEgoFreeSpace."""
+    raw = scene(
+        [
+            agent("ego", "ego", sensor_range_m=60.0, observations=[obs("e1", 10.0, 0.0)]),
+            agent("p", x=40.0, y=4.0, observations=[obs("ghost", 12.0, -10.0)]),
+        ],
+        scene_id="shapes",
+    )
+    return build_scene_graph(raw).quads
+
+
+def test_a_free_space_conflict_names_the_ego_and_conforms():
+    quads = ghost_quads()
+    conflicts = [q for q in quads if q.predicate == G(NS + "conflictsWithEgoFreeSpace")]
+    assert [(q.subject, q.object) for q in conflicts] == [(H1, EGO)]
+    trust = {q.subject: float(q.object.value) for q in quads if q.predicate == G(NS + "trust")}
+    assert trust[H0] == 1.0 and trust[H1] < 0.5
+    assert validate_quads(quads, level="core").conforms
 
 
 def test_built_scene_conforms_to_all_shapes():

@@ -281,6 +281,25 @@ def test_hypothesis_trace(client: TestClient) -> None:
     assert client.get("/kg/tr/hypotheses/h99").status_code == 404
 
 
+def test_trace_shows_a_ghost_in_the_egos_free_space(client: TestClient) -> None:
+    raw = {
+        "version": 1, "scene_id": "ghost", "timestamp_s": 1.0, "coordinates": "ego",
+        "agents": [
+            {"agent_id": "ego", "role": "ego", "pose": {"x_m": 0, "y_m": 0, "yaw_rad": 0},
+             "sensor_range_m": 60.0, "observations": []},
+            {"agent_id": "p", "role": "partner", "pose": {"x_m": 40, "y_m": 4, "yaw_rad": 0},
+             "observations": [{"obs_id": "g", "class": "car", "x_m": 12.0, "y_m": -10.0,
+                               "confidence": 0.9}]},
+        ],
+    }
+    post(client, raw)
+    t = client.get("/kg/ghost/hypotheses/h0").json()
+    assert t["conflicts_with_ego_free_space"] is True
+    assert 0.0 < t["trust"] < 0.5
+    assert {"predicate": "conflictsWithEgoFreeSpace",
+            "object": "https://w3id.org/gmark/scene/ghost/agent/ego"} in t["relations"]
+
+
 # ---------------------------------------------------------------- /sparql
 
 COUNT_Q = "SELECT ?g (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } } GROUP BY ?g ORDER BY ?g"
