@@ -79,6 +79,10 @@ def with_other_cav(table: ObjectTable, other: OtherCav, cav_match_m: float) -> O
         visible=np.append(table.visible[keep], True),
         history=(*(h for h, k in zip(table.history, keep, strict=True) if k), np.empty((0, 3))),
         labels=(),
+        # the kept rows' body marks, then this CAV's body (a table without marks stays without)
+        body_of=(*(b for b, k in zip(table.body_of, keep, strict=True) if k), other.name)
+        if table.body_of
+        else (),
     )
 
 

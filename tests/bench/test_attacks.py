@@ -90,3 +90,18 @@ def test_bad_attacks_are_refused():
         attack_scene(_raw(), "ghost", cfg=AttackConfig(partner="x"))
     with pytest.raises(ValueError, match="where"):
         AttackConfig(where="sky")
+
+
+def test_a_misreported_pose_is_answered_through_the_whole_chain(tmp_path):
+    """heads.notability.with_other_cav dropped rows without their body marks (ValueError on the
+    pose attack of the real dev kit, where the lying CAV's body row lies by another CAV row)."""
+    from gmark_rdf.heads.notability import OtherCav, with_other_cav
+    from gmark_rdf.heads.objects import table_from_kg, with_cav_bodies
+
+    kg = build_kg(parse_scene(_raw()))
+    table = with_cav_bodies(table_from_kg(kg, "ego"))
+    assert table.body_of  # the partner's body row is marked
+    body = len(table) - 1
+    out = with_other_cav(table, OtherCav(name="cav1", xy=table.xy[body], plan_xy=np.empty((0, 2))),
+                         2.0)
+    assert len(out.body_of) == len(out) == len(table)
