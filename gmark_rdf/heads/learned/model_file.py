@@ -54,6 +54,7 @@ HASHED_MODULES = (
     "heads/trajectory.py",
     "kg/features.py",
     "kg/temporal.py",
+    "kg/trust.py",
     "qa/geometry.py",
     "qa/classes.py",
     "qa/rules.py",

@@ -141,16 +141,21 @@ def fit_motion(
     x: FloatArray, along: FloatArray, across: FloatArray, action: np.ndarray, seed: int
 ) -> MotionModel:
     """The residual regressors and the action classifier (threshold set on validation data by
-    the trainer)."""
+    the trainer). The regressors minimise the absolute error: the metric is a mean of Euclidean
+    distances, and a few turning or mismatched rows with 15-20 m residuals pulled the
+    squared-error fit off the typical row (on the recipe's validation split the mean 3 s error of
+    the matched rows was 3.69 m for the rule, 3.69 m for the squared-error fit, 3.32 m for this
+    one)."""
     from sklearn.ensemble import HistGradientBoostingClassifier, HistGradientBoostingRegressor
 
     from gmark_rdf.heads.learned.forest import fit_classifier, from_sklearn
 
     def reg(y: FloatArray) -> TreeEnsemble:
         est = HistGradientBoostingRegressor(
-            max_iter=100,
-            learning_rate=0.1,
-            max_leaf_nodes=15,
+            loss="absolute_error",
+            max_iter=200,
+            learning_rate=0.05,
+            max_leaf_nodes=7,
             min_samples_leaf=20,
             l2_regularization=1.0,
             early_stopping=False,
