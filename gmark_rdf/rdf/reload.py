@@ -21,6 +21,8 @@ field, arrays exactly, hypotheses in the same order) rather than the original it
   states in the order of the current hypotheses whose chains they are on (the history's other
   hypotheses, and frames older than the longest chain, are gone);
 * a detection's flags are a set: sorted, without repeats;
+* trust (``kg.trust``) is read from the graph, not computed again: an ego detection in a
+  history frame restores it, and the history frames are not in the graph;
 * an agent without a planned trajectory has no plan node, hence no time step: the default
   (``DEFAULT_TRAJECTORY_DT_S``) — nothing reads the step of an empty plan.
 
@@ -79,9 +81,12 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
         hyps = associate(ev, assoc)
         graph.check_hypotheses(scene_id, [[ev.observations[m].obs_id for m in s]
                                           for s in hyps.support], hyps.xy.tolist())
-        chains = [graph.chain(iri.hypothesis_iri(scene_id, iri.hyp_id(k)))
-                  for k in range(len(hyps))]
+        hyp_iris = [iri.hypothesis_iri(scene_id, iri.hyp_id(k)) for k in range(len(hyps))]
+        chains = [graph.chain(h) for h in hyp_iris]
         frames, predecessor = chain_frames(chains, hyps.class_index)
+        trust = np.array([graph.num(h, _T + "trust") for h in hyp_iris], dtype=np.float64)
+        conflicts = np.array([bool(graph.all(h, _T + "conflictsWithEgoFreeSpace"))
+                              for h in hyp_iris], dtype=bool)
     except (KeyError, ValueError, TypeError) as exc:  # a missing or malformed value
         raise StoredGraphError(
             f"the stored graph of scene {scene_id!r} cannot be read back into its KG "
@@ -101,7 +106,8 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
     links = TemporalLinks(frames=frames, predecessor=predecessor, track_xy=tuple(tracks),
                           age_s=age, track_velocity_mps=velocity, heading_rad=heading,
                           turn_rate_rad_s=turn)
-    return enrich(ev, hyps, cfg.enrichment, assoc, links)
+    kg = enrich(ev, hyps, cfg.enrichment, assoc, links)
+    return dataclasses.replace(kg, trust=trust, conflicts_ego_free_space=conflicts)
 
 
 def stored_form(kg: EnrichedKG) -> EnrichedKG:
@@ -173,7 +179,8 @@ _READ: Final = frozenset(
                         "agentId", "index", "x", "y", "z", "yaw", "vx", "vy", "sensorRange",
                         "latency", "hasPlannedTrajectory", "timeStep", "waypoint", "obsId",
                         "objectClass", "length", "width", "height", "confidence", "trackId",
-                        "flag", "usedGate", "gate", "hypId", "hasPredecessor")]
+                        "flag", "usedGate", "gate", "hypId", "hasPredecessor", "trust",
+                        "conflictsWithEgoFreeSpace")]
 )
 
 
