@@ -92,16 +92,22 @@ def test_bad_attacks_are_refused():
         AttackConfig(where="sky")
 
 
-def test_a_misreported_pose_is_answered_through_the_whole_chain(tmp_path):
+def test_other_cav_rows_keep_their_body_marks():
     """heads.notability.with_other_cav dropped rows without their body marks (ValueError on the
-    pose attack of the real dev kit, where the lying CAV's body row lies by another CAV row)."""
+    pose attack of the real dev kit: the CAV location the question states lay within 2 m of both
+    the lying CAV's reported body row and an object row, so two rows went and one came back)."""
     from gmark_rdf.heads.notability import OtherCav, with_other_cav
     from gmark_rdf.heads.objects import table_from_kg, with_cav_bodies
 
-    kg = build_kg(parse_scene(_raw()))
-    table = with_cav_bodies(table_from_kg(kg, "ego"))
-    assert table.body_of  # the partner's body row is marked
-    body = len(table) - 1
-    out = with_other_cav(table, OtherCav(name="cav1", xy=table.xy[body], plan_xy=np.empty((0, 2))),
-                         2.0)
-    assert len(out.body_of) == len(out) == len(table)
+    raw = _raw()
+    raw["agents"][0]["observations"].append(obs("e3", 33.5, 4.0))  # 3.5 m from p's body
+    table = with_cav_bodies(table_from_kg(build_kg(parse_scene(raw)), "ego"))
+    body = table.body_of.index("p")  # the partner's body row is marked
+    near = np.flatnonzero(np.hypot(*(table.xy - (31.75, 4.0)).T) < 2.0).tolist()
+    assert len(near) == 2 and body in near  # the body row and e3's row
+    out = with_other_cav(table, OtherCav(name="1", xy=np.array([31.75, 4.0]),
+                                         plan_xy=np.empty((0, 2))), 2.0)
+    assert len(out) == len(table) - 1
+    kept = [b for k, b in enumerate(table.body_of) if k not in near]
+    assert out.body_of == (*kept, "1")
+    assert out.n_objects == len(table) - 2  # the object rows left; the CAV's body follows them
