@@ -92,7 +92,13 @@ def load_manifest(bench_dir: Path) -> dict[str, Any]:
     path = bench_dir / "manifest.json"
     if not path.exists():
         raise InputError(f"{path} not found; build the folder with `gmark bench make` first")
-    manifest: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    try:
+        manifest: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise InputError(f"{path} is not JSON ({exc}); rebuild it with `gmark bench make`") from exc
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("scenes"), list):
+        raise InputError(f"{path} is not a bench manifest (no \"scenes\" list); "
+                         "rebuild it with `gmark bench make`")
     return manifest
 
 

@@ -217,19 +217,32 @@ def _trust(args: argparse.Namespace) -> int:
     from gmark_rdf.bench.attacks import AttackConfig
     from gmark_rdf.bench.run import bench_config
     from gmark_rdf.bench.trust import run_trust_bench
+    from gmark_rdf.errors import ConfigError, InputError, Problem
     from gmark_rdf.heads.learned.model_file import load_models
     from gmark_rdf.heads.retrieval import RetrievalConfig
 
-    try:
-        attack_cfg = AttackConfig(
-            n=args.n, ghost_range_m=args.ghost_range_m if args.ghost_range_m > 0 else None
+    def refuse(option: str, found: object, expected: str) -> InputError:
+        return InputError(
+            f"gmark bench trust: {option} {found} is not accepted; {expected}",
+            [Problem(pointer=option, found=str(found), expected=expected)],
         )
-    except ValueError as exc:
-        print(f"gmark bench trust: {exc}", file=sys.stderr)
-        return 2
+
+    if args.n < 1:
+        raise refuse("--n", args.n, "an integer >= 1 (boxes the liar invents, drops or moves)")
+    if not args.ghost_range_m >= 0:
+        raise refuse("--ghost-range-m", args.ghost_range_m,
+                     "metres >= 0 (0: the ego's whole sensor range)")
+    attack_cfg = AttackConfig(
+        n=args.n, ghost_range_m=args.ghost_range_m if args.ghost_range_m > 0 else None
+    )
     models = None
     if args.models:
-        models = load_models(args.models / f"gmark-{args.semantics}.json")
+        path = args.models / f"gmark-{args.semantics}.json"
+        try:
+            models = load_models(path)
+        except ConfigError as exc:
+            raise refuse("--models", args.models,
+                         f"a folder holding a gmark model file {path.name} ({exc})") from exc
     cfg = bench_config(
         retrieval=RetrievalConfig(semantics=args.semantics),
         heads="learned" if models else "rules",

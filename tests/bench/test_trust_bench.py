@@ -1,0 +1,170 @@
+"""``gmark bench trust`` end to end and ``bench.trust.run_trust_bench`` on a tiny simulated bench
+(and, with the shared data, the real dev sample): the report's keys, the flags' recall and false
+flags, the scores with and without trust, and refusals of bad input with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from gmark_rdf.bench.attacks import ATTACKS, AttackConfig
+from gmark_rdf.bench.run import bench_config, run_benchmark
+from gmark_rdf.bench.trust import run_trust_bench
+from gmark_rdf.cli.main import main
+
+DEV_KIT = (Path(__file__).resolve().parents[3] / "shared" / "data" / "v2vgot_real_dev"
+           / "test_dev.jsonl.gz")
+NODES = {f"nq{n}" for n in range(1, 10)}
+RULES = bench_config(heads="rules")
+
+
+def _make(kit: Path, out: Path) -> Path:
+    assert main(["bench", "make", "--kit", str(kit), "--profile", "realistic", "--seed", "0",
+                 "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """10 scenes of one simulated drive (ego + one partner)."""
+    root = tmp_path_factory.mktemp("trust")
+    assert main(["sim", "--scenes", "1", "--frames", "40", "--seed", "0", "--val-fraction", "0",
+                 "--out", str(root / "kit")]) == 0
+    return _make(root / "kit" / "train.jsonl.gz", root / "b")
+
+
+def test_cli_ghost_report_flags_ghosts_and_trust_restores_the_scores(bench, tmp_path, capsys):
+    out = tmp_path / "deep" / "trust.json"
+    assert main(["bench", "trust", "--bench", str(bench), "--attack", "ghost",
+                 "--out", str(out)]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    r = json.loads(out.read_text())
+    assert printed == {k: v for k, v in r.items() if k != "scores"}
+    assert r["attack"] == "ghost" and r["heads"] == "rules" and r["n_scenes"] == 10
+    assert r["attack_config"]["ghost_range_m"] == 25.0 and r["attack_config"]["n"] == 2
+    # two ghosts per scene, each its own partner-only hypothesis in the ego's free space
+    assert r["n_attacked_observations"] == r["n_attacked_hypotheses"] == 20
+    assert r["n_free_space_ghosts"] == 20 and r["recall_free_space"] == r["recall"]
+    assert r["recall"] == 1.0
+    # 3 of 54 on this tiny bench (the ≤ 5 % target is met on the full benches: README)
+    assert r["n_honest_partner_only"] > 0 and r["false_flag_rate"] <= 0.1
+    assert r["false_flag_rate"] == round(r["n_false_flags"] / r["n_honest_partner_only"], 4)
+    assert r["n_honest_hidden"] > 0 and r["false_flag_rate_hidden"] == 0.0
+
+    s = r["scores"]
+    for state in ("clean", "attacked"):
+        for trust in ("with_trust", "without_trust"):
+            assert set(s[state][trust]) == NODES
+    # without trust is what `bench run` / `bench eval` report for the KG method's rule heads
+    assert s["clean"]["without_trust"] == run_benchmark(bench, "gmark", RULES).report.to_dict()
+    attacked, clean = s["attacked"], s["clean"]["with_trust"]
+    assert attacked["without_trust"]["nq1"]["f1@0.5"] < attacked["with_trust"]["nq1"]["f1@0.5"]
+    # every ghost was flagged, so the Q1-Q4 candidates are the clean scenes' again
+    for node in ("nq1", "nq2", "nq3", "nq4"):
+        assert attacked["with_trust"][node] == clean[node]
+
+
+def test_every_attack_on_the_tiny_bench(bench):
+    reports = {a: run_trust_bench(bench, a, RULES, scores=False) for a in ATTACKS}
+    for a, r in reports.items():
+        assert "scores" not in r and r["attack"] == a and r["n_attacked_observations"] > 0
+        # honest partner-only hypotheses are those of the clean scenes: the same for every attack
+        assert r["false_flag_rate"] == reports["ghost"]["false_flag_rate"]
+    assert reports["remove"]["recall"] is None and reports["remove"]["n_attacked_hypotheses"] == 0
+    assert reports["remove"]["n_attacked_observations"] == 20  # 2 real boxes per scene
+    for a in ("shift", "pose"):
+        assert reports[a]["n_attacked_hypotheses"] > 0 and 0.0 <= reports[a]["recall"] <= 1.0
+        assert "recall_free_space" not in reports[a]
+    # the liar's every observation is attacked under pose: more than the 2 shifted ones a scene
+    assert reports["pose"]["n_attacked_observations"] > reports["shift"]["n_attacked_observations"]
+
+
+def test_reports_are_seeded(bench):
+    a = run_trust_bench(bench, "ghost", RULES, seed=1, scores=False)
+    assert a == run_trust_bench(bench, "ghost", RULES, seed=1, scores=False)
+    whole = run_trust_bench(bench, "ghost", RULES, seed=1, scores=False,
+                            attack_cfg=AttackConfig(ghost_range_m=None))
+    assert whole["attack_config"]["ghost_range_m"] is None
+    anywhere = run_trust_bench(bench, "ghost", RULES, scores=False,
+                               attack_cfg=AttackConfig(where="any"))
+    assert "recall_free_space" not in anywhere and anywhere["recall"] is not None
+
+
+def _bad(args: list[str], capsys: pytest.CaptureFixture[str]) -> dict:
+    capsys.readouterr()
+    assert main(["bench", "trust", *args]) == 2
+    err: dict = json.loads(capsys.readouterr().err)
+    return err
+
+
+def _copy(bench: Path, tmp_path: Path) -> Path:
+    return Path(shutil.copytree(bench, tmp_path / "copy"))
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("--n", "0"), ("--ghost-range-m", "-5"), ("--ghost-range-m", "nan")]
+)
+def test_bad_options_exit_2_naming_the_option(option, value, bench, tmp_path, capsys):
+    out = tmp_path / "t.json"
+    err = _bad(["--bench", str(bench), "--attack", "ghost", option, value, "--out", str(out)],
+               capsys)
+    assert err["problems"][0]["pointer"] == option and option in err["error"]
+    assert not out.exists()
+
+
+def test_a_models_folder_without_a_model_file_exits_2(bench, tmp_path, capsys):
+    err = _bad(["--bench", str(bench), "--attack", "ghost", "--models", str(tmp_path),
+                "--out", str(tmp_path / "t.json")], capsys)
+    assert err["problems"][0]["pointer"] == "--models" and "gmark-official.json" in err["error"]
+
+
+def test_an_unknown_attack_is_refused_by_the_parser(bench, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "trust", "--bench", str(bench), "--attack", "teleport",
+              "--out", str(tmp_path / "t.json")])
+    assert exc.value.code == 2 and "ghost" in capsys.readouterr().err
+
+
+def test_bad_bench_folders_exit_2(bench, tmp_path, capsys):
+    out = str(tmp_path / "t.json")
+    err = _bad(["--bench", str(tmp_path / "none"), "--attack", "ghost", "--out", out], capsys)
+    assert "manifest.json not found" in err["error"] and "gmark bench make" in err["error"]
+
+    b = _copy(bench, tmp_path)
+    manifest = json.loads((b / "manifest.json").read_text())
+    first = b / manifest["scenes"][0]["file"]
+    raw = json.loads(first.read_text())
+    raw["agents"] = [a for a in raw["agents"] if a["role"] == "ego"]
+    first.write_text(json.dumps(raw))
+    err = _bad(["--bench", str(b), "--attack", "shift", "--out", out], capsys)
+    assert "has no partner" in err["error"] and raw["scene_id"] in err["error"]
+
+    first.write_text("{not json")
+    err = _bad(["--bench", str(b), "--attack", "ghost", "--out", out], capsys)
+    assert "is not JSON" in err["error"] and first.name in err["error"]
+
+    first.unlink()
+    err = _bad(["--bench", str(b), "--attack", "ghost", "--out", out], capsys)
+    assert "cannot read the bench scene" in err["error"] and first.name in err["error"]
+
+    (b / "manifest.json").write_text(json.dumps({"version": "bench-2"}))
+    err = _bad(["--bench", str(b), "--attack", "ghost", "--out", out], capsys)
+    assert "not a bench manifest" in err["error"]
+    (b / "manifest.json").write_text("[")
+    err = _bad(["--bench", str(b), "--attack", "ghost", "--out", out], capsys)
+    assert "is not JSON" in err["error"]
+    assert not Path(out).exists()
+
+
+@pytest.mark.shared_data
+def test_ghosts_are_flagged_on_the_real_dev_sample(tmp_path):
+    """The issue's target on the real kit: ≥ 90 % recall at ≤ 5 % false flags."""
+    if not DEV_KIT.is_file():
+        pytest.skip(f"real V2V-GoT-QA development sample absent at {DEV_KIT} (../shared/data)")
+    r = run_trust_bench(_make(DEV_KIT, tmp_path / "dev"), "ghost", RULES, scores=False)
+    assert r["n_free_space_ghosts"] >= 40
+    assert r["recall_free_space"] >= 0.9 and r["false_flag_rate"] <= 0.05
+    assert r["false_flag_rate_hidden"] == 0.0
