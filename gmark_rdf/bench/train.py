@@ -101,13 +101,20 @@ def choose_thresholds(
     (ties: the lower threshold): the mean F1 over the official distance thresholds (Q1–Q3:
     greedy one-to-one, d < τ); for Q4, whose official localisation F1 only counts samples where
     both sides assert an object, the mean of that and the existence F1 — localisation alone
-    would reward answering "There is no notable object" whenever unsure."""
+    would reward answering "There is no notable object" whenever unsure. NQ5's threshold (at
+    least Q4's: NQ5 answers for objects NQ4 accepted) is Q4's probability scored against the NQ5
+    references by the one-to-one F1, which a doubtful extra object costs, unlike Q4's any-match
+    localisation (``heads.learned.retrieval``)."""
     out = {}
     for task in TASKS:
         items = [it for it in data.items if it[0] == task]
         score = _q4_score if task == "q4" else _grounding_score
         best = max(grid, key=lambda thr: (round(score(_picked(p, items, thr)), 12), -thr))
         out[task] = float(best)
+    if data.nq5_items:
+        above = [thr for thr in grid if thr >= out["q4"]]
+        out["q5"] = float(max(above, key=lambda thr: (
+            round(_grounding_score(_picked(p, data.nq5_items, thr)), 12), -thr)))
     return out
 
 

@@ -133,6 +133,10 @@ class RetrievalData:
     )
     n_rows: int = 0
     scene: list[int] = field(default_factory=list)  # per item, its scenario index
+    # per group with a Q4 item and an NQ5 record: that Q4 item's candidates and NQ5's references
+    nq5_items: list[tuple[str, np.ndarray, int, list[tuple[float, float]]]] = field(
+        default_factory=list
+    )
 
     def add(
         self,
@@ -175,6 +179,9 @@ def build_retrieval_data(groups: Sequence[Group], method: str, semantics: str) -
             tr = made[id(view)][task]
             points = view.table.xy[list(tr.rows)].reshape(-1, 2)
             data.add(task, tr, points, reference_points(g.records[int(task[1])]), g.key[0])
+            if task == "q4" and 5 in g.records:
+                _, _, start, _ = data.items[-1]
+                data.nq5_items.append(("q5", points, start, reference_points(g.records[5])))
     return data
 
 
@@ -330,6 +337,7 @@ def merge_retrieval(parts: Sequence[RetrievalData]) -> RetrievalData:
         out.x += p.x
         out.y += p.y
         out.items += [(t, pts, start + out.n_rows, ref) for t, pts, start, ref in p.items]
+        out.nq5_items += [(t, pts, start + out.n_rows, ref) for t, pts, start, ref in p.nq5_items]
         out.scene += p.scene
         out.n_rows += p.n_rows
     return out

@@ -24,7 +24,12 @@ from gmark_rdf.heads.learned.motion import FEATURES as MOTION_FEATURES
 from gmark_rdf.heads.learned.motion import compute_motion_rows, predict_futures
 from gmark_rdf.heads.learned.notability import compute_notability_row, predict_notable
 from gmark_rdf.heads.learned.retrieval import FEATURES as RETRIEVAL_FEATURES
-from gmark_rdf.heads.learned.retrieval import TaskRows, compute_task_rows, select_learned
+from gmark_rdf.heads.learned.retrieval import (
+    TaskRows,
+    compute_task_rows,
+    doubtful_rows,
+    select_learned,
+)
 from gmark_rdf.heads.learned.trajectory import compute_trajectory_row, predict_hold
 from gmark_rdf.heads.motion import MotionConfig
 from gmark_rdf.heads.notability import NotabilityConfig
@@ -125,6 +130,16 @@ def retrieval_rows(
     return rule_rows[task]
 
 
+def _doubtful(view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> set[int]:
+    """Rows the learned retrieval only just accepted for Q4 (below its NQ5 threshold)."""
+    models = _learned(cfg)
+    if models is None or models.retrieval is None or "q5" not in models.retrieval.thresholds:
+        return set()
+    retrieval_rows(4, view, cfg, cache)  # fills cache["rows"]
+    task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
+    return doubtful_rows(models.retrieval, task_rows["q4"])
+
+
 def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> str:
     rows = retrieval_rows(node, view, cfg, cache)
     points = answer_points(view.table, rows, cfg.retrieval)
@@ -160,7 +175,9 @@ def answer_node(
     if node <= 4:
         return _retrieval(node, view, cfg, cache)
     if node == 5:
-        return motion.answer_nq5(table, q, cfg.motion, _motion_predictor(view, cfg))
+        return motion.answer_nq5(
+            table, q, cfg.motion, _motion_predictor(view, cfg), _doubtful(view, cfg, cache)
+        )
     models = _learned(cfg)
     if node == 6:
         decide = None

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Literal
 
@@ -254,11 +254,21 @@ def answer_nq5(
     question: str,
     cfg: MotionConfig | None = None,
     predictor: RowPredictor | None = None,
+    doubtful: Collection[int] = (),
 ) -> str:
-    """NQ5 answer for the objects the question's context (predicted NQ4) lists."""
+    """NQ5 answer for the objects the question's context (predicted NQ4) lists, less those
+    whose row (nearest within ``row_match_m``; never another CAV) is in ``doubtful``."""
     cfg = cfg or MotionConfig()
     ctx = answer_part(context_of(question))
     locs = [o.location for o in T.parse_answer_objects(ctx, with_future=False)]
+    if doubtful:
+        locs = [
+            xy
+            for xy in locs
+            if matching_cav(table, np.asarray(xy, dtype=np.float64), cfg.cav_match_m) is not None
+            or nearest_row(table, np.asarray(xy, dtype=np.float64), cfg.row_match_m)
+            not in doubtful
+        ]
     return T.answer_nq5(predict_objects(table, locs, cfg, predictor))
 
 

@@ -75,6 +75,21 @@ def test_nq5_uses_context_locations_and_other_cav_plan():
     )
 
 
+def test_nq5_leaves_out_doubtful_rows_but_never_another_cav():
+    other = cav("cav1", (-30.0, 0.0), [(-30 + 5 * k, 0) for k in range(1, 7)])
+    t = table([(10.0, 0.0, 10.0, 0.0), (-29.5, 0.2, 8.0, 0.0), (20.0, 3.0, 0.0, 0.0)],
+              others=[other])
+    q = (
+        "I am CAV_EGO at (0.0,0.0). Where? Context: Is there anything? "
+        "There is a car at (-30.0,0.0). There is a car at (10.0,0.0). "
+        "There is a car at (20.0,3.0). "
+    )
+    kept = answer_nq5(t, q, doubtful={1, 2})  # row 1 lies under cav1's location
+    assert kept == answer_nq5(t, q.replace("There is a car at (20.0,3.0). ", ""))
+    assert "(20.0,3.0)" not in kept and "(-30.0,0.0)" in kept and "(10.0,0.0)" in kept
+    assert answer_nq5(t, q, doubtful={0, 1, 2}).count("There is a car") == 1  # the CAV
+
+
 def test_nq7_takes_cav_plan_only_when_nq6_says_notable():
     t = table([(10.0, 0.0, 10.0, 0.0)])
     base = (

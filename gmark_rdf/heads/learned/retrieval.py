@@ -11,6 +11,12 @@ distance, whether the rule itself would answer it, and the asker. The answer to 
 candidates scoring at least the task's threshold (chosen on a validation split), at most 3, best
 first, in sentence order. Every answer object is still a hypothesis row (IRI, support).
 
+NQ5 (where the notable objects will be) lists the objects its context, the predicted NQ4, names;
+each is one-to-one matched to a reference object there, however far, so an object NQ4 only
+just accepted costs NQ5 a false pair *and* metres of L2. The NQ5 threshold ``thresholds["q5"]``
+(at least Q4's, chosen on the same out-of-fold probabilities against the NQ5 references) marks
+the Q4 candidates below it as doubtful, and the NQ5 head leaves them out (``doubtful_rows``).
+
 Training labels: a candidate is positive for a task when it is matched (greedy nearest, < 2 m)
 to an object of that task's reference answer.
 """
@@ -141,6 +147,16 @@ def select_learned(
         keep = [tr.rows[i] for i in order if p[i] >= model.thresholds[task]][:MAX_ANSWER_OBJECTS]
         out[task] = sentence_order(table, keep)
     return out
+
+
+def doubtful_rows(model: RetrievalModel, q4: TaskRows) -> set[int]:
+    """Q4 candidate rows whose acceptance probability is below the NQ5 threshold (none when the
+    model has no NQ5 threshold)."""
+    thr = model.thresholds.get("q5")
+    if thr is None or not q4.rows:
+        return set()
+    p = model.ensemble.predict_proba(q4.x)[:, 1]
+    return {row for row, pk in zip(q4.rows, p, strict=True) if pk < thr}
 
 
 def fit_retrieval(x: FloatArray, y: np.ndarray, seed: int) -> TreeEnsemble:

@@ -191,3 +191,20 @@ def test_code_hash_covers_every_module_the_learned_heads_import() -> None:
     seen.discard("heads/learned/__init__.py")
     missing = sorted(seen - set(model_file.HASHED_MODULES) - UNHASHED)
     assert not missing, f"add to HASHED_MODULES (or UNHASHED with a reason): {missing}"
+
+
+def test_nq5_threshold_drops_what_q4_only_just_accepted() -> None:
+    """A second candidate that Q4's any-match localisation rewards but that NQ5's one-to-one
+    matching pairs with a far reference object: NQ5's threshold rises above it, Q4's does not."""
+    from gmark_rdf.bench.train import choose_thresholds
+    from gmark_rdf.bench.train_data import RetrievalData
+
+    data = RetrievalData()
+    points = np.array([[0.0, 0.0], [10.0, 0.0]])
+    for g in range(10):
+        data.items.append(("q4", points, 2 * g, [(0.0, 0.0), (10.0, 0.0)]))
+        data.nq5_items.append(("q5", points, 2 * g, [(0.0, 0.0), (40.0, 0.0)]))
+    p = np.tile([0.9, 0.5], 10)
+    thr = choose_thresholds(p, data)
+    assert thr["q4"] == pytest.approx(0.05) and thr["q5"] == pytest.approx(0.55)
+    assert "q5" not in choose_thresholds(p, replace(data, nq5_items=[]))
