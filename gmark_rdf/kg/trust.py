@@ -1,6 +1,6 @@
 """Stage 3b, trust: how far the ego's own view backs a hypothesis that only partners claim.
 
-A partner may lie (``gmark_rdf.scene.attacks``). The ego cannot check what it cannot see, but it
+A partner may lie (``gmark_rdf.bench.attacks`` makes such partners). The ego cannot check what it cannot see, but it
 can check claims inside space it observes as free. For a partner-only hypothesis h that is not
 the ego's own body, lies inside the ego's sensor range and is not occluded from the ego
 (vis(h, ego) = uncertain, ``kg.enrich``'s shadow test):
@@ -22,8 +22,10 @@ h *conflicts with the ego's free space* (``gmark:conflictsWithEgoFreeSpace``) wh
 Choices: the ego's misses in successive frames are *not* treated as independent looks (the real
 kit's ego annotations miss the same objects frame after frame, V2V4Real's ego labelled about
 half of the ground truth), so history only ever raises trust; a partner's confidence and track
-are what an attacker controls, so they do not enter trust at all; the defaults (π = 0.8, flag
-below 0.35, i.e. p_d > 0.88 · … ≈ a fully visible car within ~25 m) are set so that
+are what an attacker controls, so they do not enter trust at all; the defaults (π = 0.85, flag
+below 0.5, i.e. p_d > 0.82: a fully visible car within about 27.5 m, a truck or bus within about
+34.5 m; a motorcycle, bicycle or pedestrian, whose top detection probability is at most 0.79,
+is never flagged) are set so that
 ``gmark bench trust`` keeps false flags on honest partner-only hypotheses ≤ 5 % on the simulated
 and the real dev benches (README, "Trust").
 """
