@@ -111,8 +111,12 @@ def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> Objec
     """The table with one row for the body of each *other* CAV no row already lies within
     ``radius_m`` of: a CAV is an object at its shared location whether or not anyone's detector
     reported it (the labels count the other CAV's box when the asker annotated it). Body rows
-    follow the object rows: confidence 1, not detected by the asker, the CAV's shared velocity,
-    a car's footprint, no track."""
+    follow the object rows: confidence 1, visible to the asker, the CAV's shared velocity, a
+    car's footprint, no track. Visible, because in the labels a CAV's body is an object only
+    when another CAV annotated it — of two CAVs, the asker — so the asker's own detector
+    missing it does not make it invisible (marked invisible, the body was a false NQ3 answer
+    for CAV_1 on most real dev frames; rule heads, realistic detections: NQ1 F1 0.646 -> 0.723
+    there, and 0.785 -> 0.815, NQ3 0.219 -> 0.252 on a simulated val split)."""
     bodies = [  # by agent id: the same rows whatever order the CAVs were read in
         c
         for c in sorted(table.others, key=lambda c: c.agent_id)
@@ -132,7 +136,7 @@ def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> Objec
         size_m=np.vstack([table.size_m, np.tile(AGENT_BODY_SIZE_M, (m, 1))]),
         yaw_rad=np.append(table.yaw_rad, [c.yaw_rad for c in bodies]),
         confidence=np.append(table.confidence, np.ones(m)),
-        visible=np.append(table.visible, np.zeros(m, dtype=bool)),
+        visible=np.append(table.visible, np.ones(m, dtype=bool)),
         history=(*table.history, *(np.empty((0, 3)) for _ in bodies)),
         labels=(*table.labels, *(f"agent:{c.agent_id}" for c in bodies)) if table.labels else (),
         body_of=(*(table.body_of or ("",) * n), *(c.agent_id for c in bodies)),

@@ -1,9 +1,9 @@
 """Stage 3b, trust: how far the ego's own view backs a hypothesis that only partners claim.
 
-A partner may lie (``gmark_rdf.bench.attacks`` makes such partners). The ego cannot check what it cannot see, but it
-can check claims inside space it observes as free. For a partner-only hypothesis h that is not
-the ego's own body, lies inside the ego's sensor range and is not occluded from the ego
-(vis(h, ego) = uncertain, ``kg.enrich``'s shadow test):
+A partner may lie (``gmark_rdf.bench.attacks`` makes such partners). The ego cannot check what
+it cannot see, but it can check claims inside space it observes as free. For a partner-only
+hypothesis h that is not the ego's own body, lies inside the ego's sensor range and is not
+occluded from the ego (vis(h, ego) = uncertain, ``kg.enrich``'s shadow test):
 
 * clear_h = share of h's box outline (4 corners + centre) that no other box shadows from the
   ego, by the same corner-sector test (``kg.geometry.compute_shadowing``);
