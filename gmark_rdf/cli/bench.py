@@ -162,7 +162,7 @@ def _run(args: argparse.Namespace) -> int:
     manifest = load_manifest(args.bench)
     runs = []
     retrieval = RetrievalConfig(semantics=args.semantics)
-    heads = args.heads or ("learned" if args.models else "rules")
+    heads = _heads(args, args.method)
     for method in args.method:
         models = None
         if heads == "learned":
@@ -191,13 +191,30 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _heads(args: argparse.Namespace, methods: list[str]) -> str:
+    """``--heads``, else learned when every method's model file is in ``--models`` (or the
+    shipped folder), else rules — said on stderr, so a run without models is not mistaken for
+    one with them."""
+    from gmark_rdf.heads.learned.model_file import default_model_path
+
+    if args.heads:
+        return str(args.heads)
+    folder = args.models or default_model_path("gmark", args.semantics).parent
+    missing = [m for m in methods if not (folder / f"{m}-{args.semantics}.json").is_file()]
+    if args.models or not missing:
+        return "learned"
+    print(f"no model files {', '.join(f'{m}-{args.semantics}.json' for m in missing)} in "
+          f"{folder}: answering with the rule heads (gmark train builds them)", file=sys.stderr)
+    return "rules"
+
+
 def _comm(args: argparse.Namespace) -> int:
     from gmark_rdf.bench.comm import format_comm_summary, run_comm_bench
     from gmark_rdf.bench.run import bench_config
     from gmark_rdf.heads.learned.model_file import load_models
     from gmark_rdf.heads.retrieval import RetrievalConfig
 
-    heads = args.heads or ("learned" if args.models else "rules")
+    heads = _heads(args, ["gmark"])
     models = None
     if heads == "learned":
         from gmark_rdf.heads.learned.model_file import default_model_path
@@ -326,7 +343,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--heads",
         choices=("learned", "rules"),
         help="learned: the trained models (gmark train); rules: the deterministic rule heads "
-        "(default: learned when --models is given, else rules)",
+        "(default: learned when the model files are found, else rules)",
     )
     r.add_argument(
         "--models",
@@ -343,7 +360,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     cm.add_argument("--semantics", choices=SEMANTICS, default="official",
                     help="answer semantics of the heads (default official, as bench run)")
     cm.add_argument("--heads", choices=("learned", "rules"),
-                    help="default: learned when --models is given, else rules")
+                    help="default: learned when the model files are found, else rules")
     cm.add_argument("--models", type=Path, help="folder of gmark-<semantics>.json model files")
     cm.set_defaults(handler=_comm)
 

@@ -210,5 +210,8 @@ def test_another_cavs_body_is_an_object_even_if_no_detector_reported_it():
         body = q4.objects[0]
         assert body.iri.endswith("/bodies/agent/ego") and body.supporting_observations == ()
         assert answer_from_kg(sg.kg, "q4", "cav1", cfg) == q4
-        # not detected by CAV_1: Q3 under both semantics
-        assert answer_from_store(store, "bodies", "q3", "cav1", cfg).objects[0].kind == "agent"
+        # a body is an object of the labels because the asker annotated it: visible to CAV_1
+        # although no detector reported it, so never one of its invisible objects (Q3)
+        q3 = answer_from_store(store, "bodies", "q3", "cav1", cfg)
+        assert [o.kind for o in q3.objects] == ["hypothesis"] * len(q3.objects)
+        assert answer_from_kg(sg.kg, "q3", "cav1", cfg) == q3
