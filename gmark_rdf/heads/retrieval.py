@@ -142,25 +142,31 @@ def select_rows(
 def answer_points(
     table: ObjectTable, rows: list[int], cfg: RetrievalConfig
 ) -> list[tuple[tuple[float, float], str | None]]:
-    """Each row's reported location and the CAV it is located at (another CAV's body)."""
+    """Each row's reported location and the CAV it is located at (another CAV's body): the
+    first of ``table.others`` nearest the row within ``cfg.cav_match_m``, if any. One distance
+    array for all (row, CAV) pairs: per-CAV numpy calls on 2-vectors were most of the cost."""
+    if not rows:
+        return []
+    xy = table.xy[rows]
+    points = xy.tolist()
+    others = table.others
+    if not others:
+        return [((p[0], p[1]), None) for p in points]
+    cav_xy = np.array([c.xy for c in others], dtype=np.float64).reshape(len(others), 2)
+    diff = cav_xy[None] - xy[:, None]  # (R, C, 2): each CAV's location minus the row's
+    dist = np.hypot(diff[..., 0], diff[..., 1]).tolist()
     out: list[tuple[tuple[float, float], str | None]] = []
-    for k in rows:
-        xy = table.xy[k]
-        cav = _matching_cav(table.others, xy, cfg.cav_match_m)
-        if cav is None:
-            out.append(((float(xy[0]), float(xy[1])), None))
+    for p, row_d in zip(points, dist, strict=True):
+        best, best_d = -1, cfg.cav_match_m
+        for c, d in enumerate(row_d):
+            if d < best_d:
+                best, best_d = c, d
+        if best < 0:
+            out.append(((p[0], p[1]), None))
         else:
-            out.append(((float(cav.xy[0]), float(cav.xy[1])), cav.agent_id))
+            cx, cy = cav_xy[best].tolist()
+            out.append(((cx, cy), others[best].agent_id))
     return out
-
-
-def _matching_cav(others: tuple[CavState, ...], xy: np.ndarray, radius_m: float) -> CavState | None:
-    best, best_d = None, radius_m
-    for cav in others:
-        d = float(np.hypot(*(cav.xy - xy)))
-        if d < best_d:
-            best, best_d = cav, d
-    return best
 
 
 # ---------------------------------------------------------------- in-memory path
@@ -186,14 +192,15 @@ def answer_all_from_kg(
     a = asker_index(kg, asker_id)
     table = with_cav_bodies(table_from_kg(kg, asker_id))
     rows_of = select_rows(table, checked, cfg)
+    picked = sorted({k for rows in rows_of.values() for k in rows})
+    # each row once: Q4's rows are Q1's and Q3's (immutable answer objects, shared)
+    object_of = {
+        k: kg_object(kg, k, a, xy, at)
+        for k, (xy, at) in zip(picked, answer_points(table, picked, cfg), strict=True)
+    }
     answers = []
     for task in checked:
-        objects = tuple(
-            kg_object(kg, k, a, xy, at)
-            for k, (xy, at) in zip(
-                rows_of[task], answer_points(table, rows_of[task], cfg), strict=True
-            )
-        )
+        objects = tuple(object_of[k] for k in rows_of[task])
         answers.append(
             Answer(
                 task=task,
