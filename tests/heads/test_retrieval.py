@@ -1,3 +1,6 @@
+from dataclasses import replace
+
+import numpy as np
 import pytest
 
 from gmark_rdf.errors import InputError, NotFoundError
@@ -8,9 +11,13 @@ from gmark_rdf.heads.retrieval import (
     answer_all_from_store,
     answer_from_kg,
     answer_from_store,
+    answer_points,
 )
+from gmark_rdf.heads.objects import table_from_kg
+from gmark_rdf.kg import build_kg
 from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf.store import OxigraphStore
+from gmark_rdf.scene import parse_scene
 from tests.conftest import agent, obs, random_scene, scene
 
 
@@ -215,3 +222,42 @@ def test_another_cavs_body_is_an_object_even_if_no_detector_reported_it():
         q3 = answer_from_store(store, "bodies", "q3", "cav1", cfg)
         assert [o.kind for o in q3.objects] == ["hypothesis"] * len(q3.objects)
         assert answer_from_kg(sg.kg, "q3", "cav1", cfg) == q3
+
+
+def _nearest_cav_one_at_a_time(table, xy, radius_m):
+    """The other-CAV match as a loop over the CAVs, one 2-vector at a time (the reference)."""
+    best, best_d = None, radius_m
+    for cav in table.others:
+        d = float(np.hypot(*(cav.xy - xy)))
+        if d < best_d:
+            best, best_d = cav, d
+    return ((float(xy[0]), float(xy[1])), None) if best is None else (
+        (float(best.xy[0]), float(best.xy[1])), best.agent_id)
+
+
+@pytest.mark.parametrize("semantics", ["official", "corrected"])
+@pytest.mark.parametrize("seed", range(6))
+def test_answer_points_match_the_nearest_other_cav_as_one_at_a_time(semantics, seed):
+    """Rows scattered around the other CAVs (some within reach of two, one equidistant from
+    two: the first CAV wins) get the location and CAV the per-CAV rule gives."""
+    kg = build_kg(parse_scene(random_scene(seed, 4, 12, p_detect=0.8, span_m=(-30, 60))))
+    table = table_from_kg(kg, kg.scene.ego.agent_id)
+    cavs = np.array([c.xy for c in table.others])
+    rng = np.random.default_rng(seed)
+    near = cavs[rng.integers(0, len(cavs), 40)] + rng.normal(scale=0.8, size=(40, 2))
+    tie = (cavs[0] + cavs[1]) / 2.0 + (cavs[1] - cavs[0])[::-1] * np.array([1.0, -1.0]) * 1e-3
+    rows = np.vstack([near, tie, cavs[2]])
+    n = len(rows)
+    table = replace(
+        table, xy=rows, velocity_mps=np.zeros((n, 2)), size_m=np.ones((n, 2)),
+        yaw_rad=np.zeros(n), confidence=np.ones(n), visible=np.ones(n, bool),
+        history=tuple(np.empty((0, 3)) for _ in range(n)), labels=(), body_of=(),
+    )
+    cfg = RetrievalConfig(semantics=semantics)
+    got = answer_points(table, list(range(len(rows))), cfg)
+    expected = [_nearest_cav_one_at_a_time(table, xy, cfg.cav_match_m) for xy in rows]
+    assert got == expected
+    assert sum(at is not None for _, at in got) >= 10
+    assert answer_points(replace(table, others=()), [0, 1], cfg) == [
+        ((float(x), float(y)), None) for x, y in rows[:2]
+    ]
