@@ -17,9 +17,11 @@ The RDF target is per triple (≤ 1 ms + 2.5 µs per triple for KG + RDF + store
 the script prints the least-squares fit a + b·triples over the 2-CAV scenes and how many meet it.
 
 ``--compare-with REV`` measures the working tree against the package at git revision REV
-(``git archive`` into a temporary directory): two worker processes parse the same scenes and take
-turns, one round each, so machine load falls on both alike; the time is each worker's own CPU
-time (``time.thread_time``), which other processes' time slices do not inflate. Per scene it
+(``git archive`` into a temporary directory): two worker processes, pinned to the same CPU, parse
+the same scenes and take turns every ``CHUNK_SCENES`` scenes, so machine load falls on both alike
+(taking turns by whole rounds, and on whichever CPU each landed, an A/A run of identical trees
+gave 0.84-1.13; by chunks on one CPU 0.98-1.05); the time is each worker's own CPU time
+(``time.thread_time``), which other processes' time slices do not inflate. Per scene it
 times three steps: the in-memory path (KG + Q1–Q4), writing the N-Triples (``to_text``) and
 ingesting them into an in-memory Oxigraph store (``put_scene``); it prints both medians per
 scene and their ratio, per set and step, with the median triple counts.
@@ -261,11 +263,13 @@ def fit_per_triple(rows: list[dict[str, float]]) -> tuple[float, float]:
 
 
 STEPS = ("kg_answers", "write", "ingest")
+_PIN_CPU_ENV = "GMARK_BENCH_PIN_CPU"
+_CAN_PIN = hasattr(os, "sched_setaffinity")
 
 
 def memory_worker(scenes_path: str) -> None:
-    """Worker of --compare-with: per line on stdin, one round over the scenes, printed as JSON
-    {set: {step: [CPU ms per scene]}} (``STEPS``, plus ``triples``). Uses only API the older
+    """Worker of --compare-with: per line ``SET START STOP`` on stdin, those scenes once, printed
+    as JSON {step: [CPU ms per scene]} (``STEPS``, plus ``triples``). Uses only API the older
     revisions have too."""
     from gmark_rdf.heads.retrieval import TASKS, answer_all_from_kg
     from gmark_rdf.kg import build_kg_timed
@@ -273,32 +277,37 @@ def memory_worker(scenes_path: str) -> None:
     from gmark_rdf.rdf.store import OxigraphStore
     from gmark_rdf.scene import parse_scene
 
+    cpu = os.environ.get(_PIN_CPU_ENV)
+    if cpu is not None:
+        os.sched_setaffinity(0, {int(cpu)})
     with open(scenes_path) as f:
         sets = {k: [parse_scene(r) for r in v] for k, v in json.load(f).items()}
 
-    def one_round() -> dict[str, dict[str, list[float]]]:
-        out: dict[str, dict[str, list[float]]] = {}
-        for name, scenes in sets.items():
-            times: dict[str, list[float]] = {k: [] for k in (*STEPS, "triples")}
-            for scene in scenes:
-                t0 = time.thread_time()
-                kg, _ = build_kg_timed(scene)
-                answer_all_from_kg(kg, scene.ego.agent_id, TASKS)
-                t1 = time.thread_time()
-                text = to_text(kg)
-                t2 = time.thread_time()
-                OxigraphStore().put_scene(scene.scene_id, text)
-                t3 = time.thread_time()
-                for step, ms in zip(STEPS, (t1 - t0, t2 - t1, t3 - t2), strict=True):
-                    times[step].append(ms * 1e3)
-                times["triples"].append(float(text.triples))
-            out[name] = times
-        return out
+    def run(name: str, start: int, stop: int) -> dict[str, list[float]]:
+        times: dict[str, list[float]] = {k: [] for k in (*STEPS, "triples")}
+        for scene in sets[name][start:stop]:
+            t0 = time.thread_time()
+            kg, _ = build_kg_timed(scene)
+            answer_all_from_kg(kg, scene.ego.agent_id, TASKS)
+            t1 = time.thread_time()
+            text = to_text(kg)
+            t2 = time.thread_time()
+            OxigraphStore().put_scene(scene.scene_id, text)
+            t3 = time.thread_time()
+            for step, ms in zip(STEPS, (t1 - t0, t2 - t1, t3 - t2), strict=True):
+                times[step].append(ms * 1e3)
+            times["triples"].append(float(text.triples))
+        return times
 
-    one_round()  # warm-up
+    for name, scenes in sets.items():  # warm-up
+        run(name, 0, len(scenes))
     print("ready", flush=True)
-    for _ in sys.stdin:
-        print(json.dumps(one_round()), flush=True)
+    for line in sys.stdin:
+        name, start, stop = line.split()
+        print(json.dumps(run(name, int(start), int(stop))), flush=True)
+
+
+CHUNK_SCENES = 4  # the workers take turns every this many scenes
 
 
 def compare_with(rev: str, sets: dict[str, list[dict[str, Any]]], rounds: int) -> None:
@@ -310,42 +319,52 @@ def compare_with(rev: str, sets: dict[str, list[dict[str, Any]]], rounds: int) -
         scenes_path = Path(tmp) / "scenes.json"
         scenes_path.write_text(json.dumps(sets))
         cmd = [sys.executable, str(Path(__file__).resolve()), "--memory-worker", str(scenes_path)]
+        # both workers on one CPU: on a shared machine (hyperthread siblings, a job pinned to a
+        # core) a worker that happens to land on the busier CPU pays more CPU time for the same
+        # work; pinned, they take turns on the same one
+        pin = {_PIN_CPU_ENV: str(max(os.sched_getaffinity(0)))} if _CAN_PIN else {}
 
         def spawn(pythonpath: str) -> subprocess.Popen[str]:
-            env = {**os.environ, "PYTHONPATH": pythonpath}
+            env = {**os.environ, "PYTHONPATH": pythonpath, **pin}
             return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                     text=True, env=env)
 
         workers = {rev: spawn(tmp), "working tree": spawn(str(root))}
         for w in workers.values():
             assert w.stdout is not None and w.stdout.readline().strip() == "ready"
-        times: dict[str, list[dict[str, dict[str, list[float]]]]] = {k: [] for k in workers}
+        # times[worker][set][step]: per round, per scene
+        times = {k: {n: {s: [[] for _ in range(rounds)] for s in (*STEPS, "triples")}
+                     for n in sets} for k in workers}
+        turn = 0
         for r in range(rounds):
-            for name in list(workers)[:: 1 if r % 2 else -1]:  # alternate who goes first
-                w = workers[name]
-                assert w.stdin is not None and w.stdout is not None
-                w.stdin.write("run\n")
-                w.stdin.flush()
-                times[name].append(json.loads(w.stdout.readline()))
+            for name, raws in sets.items():
+                for start in range(0, len(raws), CHUNK_SCENES):
+                    turn += 1
+                    for who in list(workers)[:: 1 if turn % 2 else -1]:  # alternate who goes first
+                        w = workers[who]
+                        assert w.stdin is not None and w.stdout is not None
+                        w.stdin.write(f"{name} {start} {start + CHUNK_SCENES}\n")
+                        w.stdin.flush()
+                        for step, ms in json.loads(w.stdout.readline()).items():
+                            times[who][name][step][r].extend(ms)
         for w in workers.values():
             assert w.stdin is not None
             w.stdin.close()
             w.wait()
     load = os.getloadavg()
-    print(f"CPU ms per scene (median over scenes of the median of {rounds} rounds); load "
-          f"average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    print(f"CPU ms per scene (median over scenes of the median of {rounds} rounds; the workers "
+          f"take turns every {CHUNK_SCENES} scenes{', on one CPU' if pin else ''}); load average "
+          f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     old, new = times[rev], times["working tree"]
     for name in sets:
-        tri_old = statistics.median(old[0][name]["triples"])
-        tri_new = statistics.median(new[0][name]["triples"])
+        tri_old = statistics.median(old[name]["triples"][0])
+        tri_new = statistics.median(new[name]["triples"][0])
         print(f"  {name:5s} {len(sets[name]):4d} scenes, median triples {rev}: {tri_old:.0f}"
               f"  working tree: {tri_new:.0f}")
         for step in STEPS:
-            per_old = [statistics.median(t)
-                       for t in zip(*(r[name][step] for r in old), strict=True)]
-            per_new = [statistics.median(t)
-                       for t in zip(*(r[name][step] for r in new), strict=True)]
-            mo, mn = statistics.median(per_old), statistics.median(per_new)
+            mo, mn = (statistics.median(statistics.median(t) for t in zip(*side[name][step],
+                                                                          strict=True))
+                      for side in (old, new))
             print(f"    {step:10s} {rev}: {mo:.3f}  working tree: {mn:.3f}  ratio {mn / mo:.3f}")
 
 
