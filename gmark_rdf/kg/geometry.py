@@ -183,11 +183,23 @@ def compute_occluder_sectors(
     """Bearing, distance and corner sector of boxes (``outline`` (2, 5, O), see
     :func:`compute_box_outline`) seen from (A, 2) viewpoints; boxes that may not block a
     viewpoint (``blockers`` (A, O) false) get an empty sector (``lo`` = inf)."""
-    rel = outline[:, None] - viewpoints.T[:, :, None, None]  # (2, A, 5, O)
-    polar = np.empty(rel.shape)  # angle, distance
+    polar = _polar(viewpoints, outline.reshape(2, -1))
+    polar = polar.reshape(2, len(viewpoints), *outline.shape[1:])
+    return _sectors_from_polar(polar, blockers)
+
+
+def _polar(viewpoints: FloatArray, points: FloatArray) -> FloatArray:
+    """(2, A, P) bearing (radians) and distance of (2, P) points seen from (A, 2) viewpoints."""
+    rel = points[:, None] - viewpoints.T[:, :, None]  # (2, A, P)
+    polar = np.empty(rel.shape)
+    np.arctan2(rel[1], rel[0], out=polar[0])
+    np.hypot(rel[0], rel[1], out=polar[1])
+    return polar
+
+
+def _sectors_from_polar(polar: FloatArray, blockers: BoolArray) -> OccluderSectors:
+    """:func:`compute_occluder_sectors` from the (2, A, 5, O) polar outline."""
     angle, dist = polar
-    np.arctan2(rel[1], rel[0], out=angle)
-    np.hypot(rel[0], rel[1], out=dist)
     delta = wrap_angle(angle[:, :4] - angle[:, 4:5])  # (A, 4, O)
     sector = np.empty((3, *blockers.shape))
     np.minimum.reduce(delta, axis=1, out=sector[0], initial=np.inf, where=blockers[:, None])
@@ -223,11 +235,17 @@ def compute_shadowing(
     (A, T, O) array of the occluders' centre distances where they shadow the target and ``inf``
     elsewhere, so ``argmin`` along the last axis names the nearest occluder.
     """
-    outline = np.empty((2, 5, len(centres)))
+    n_box = len(centres)
+    # the outline points (4 corners, centre: (2, 5, O)), then the targets, in one polar pass
+    points = np.empty((2, 5 * n_box + len(targets)))
+    outline = points[:, : 5 * n_box].reshape(2, 5, n_box)
     outline[:, :4] = corners.transpose(2, 1, 0)
     outline[:, 4] = centres.T
-    sectors = compute_occluder_sectors(viewpoints, outline, blockers)
-    rel_t = targets.T[:, None] - viewpoints.T[:, :, None]  # (2, A, T)
-    target = np.stack((np.arctan2(rel_t[1], rel_t[0]), np.hypot(rel_t[0], rel_t[1])))
+    points[:, 5 * n_box :] = targets.T
+    polar = _polar(viewpoints, points)
+    sectors = _sectors_from_polar(
+        polar[:, :, : 5 * n_box].reshape(2, len(viewpoints), 5, n_box), blockers
+    )
+    target = polar[:, :, 5 * n_box :]  # (2, A, T)
     hit = compute_shadow_hits(sectors.take(np.s_[:, None, :]), target)
     return np.where(hit, sectors.centre[1][:, None, :], np.inf)
