@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from gmark_rdf.errors import InputError, NotFoundError
+from gmark_rdf.heads.objects import table_from_kg
 from gmark_rdf.heads.retrieval import (
     TASKS,
     RetrievalConfig,
@@ -13,7 +14,6 @@ from gmark_rdf.heads.retrieval import (
     answer_from_store,
     answer_points,
 )
-from gmark_rdf.heads.objects import table_from_kg
 from gmark_rdf.kg import build_kg
 from gmark_rdf.pipeline import build_scene_graph
 from gmark_rdf.rdf.store import OxigraphStore
