@@ -183,13 +183,14 @@ def compute_occluder_sectors(
     """Bearing, distance and corner sector of boxes (``outline`` (2, 5, O), see
     :func:`compute_box_outline`) seen from (A, 2) viewpoints; boxes that may not block a
     viewpoint (``blockers`` (A, O) false) get an empty sector (``lo`` = inf)."""
-    polar = _polar(viewpoints, outline.reshape(2, -1))
+    polar = compute_polar(viewpoints, outline.reshape(2, -1))
     polar = polar.reshape(2, len(viewpoints), *outline.shape[1:])
     return _sectors_from_polar(polar, blockers)
 
 
-def _polar(viewpoints: FloatArray, points: FloatArray) -> FloatArray:
-    """(2, A, P) bearing (radians) and distance of (2, P) points seen from (A, 2) viewpoints."""
+def compute_polar(viewpoints: FloatArray, points: FloatArray) -> FloatArray:
+    """(2, A, P) bearing (radians) and distance (metres) of (2, P) points seen from (A, 2)
+    viewpoints: the polar coordinates every shadow test compares."""
     rel = points[:, None] - viewpoints.T[:, :, None]  # (2, A, P)
     polar = np.empty(rel.shape)
     np.arctan2(rel[1], rel[0], out=polar[0])
@@ -242,7 +243,7 @@ def compute_shadowing(
     outline[:, :4] = corners.transpose(2, 1, 0)
     outline[:, 4] = centres.T
     points[:, 5 * n_box :] = targets.T
-    polar = _polar(viewpoints, points)
+    polar = compute_polar(viewpoints, points)
     sectors = _sectors_from_polar(
         polar[:, :, : 5 * n_box].reshape(2, len(viewpoints), 5, n_box), blockers
     )
