@@ -40,8 +40,8 @@ def three_cav_scene() -> dict[str, Any]:
 
 
 def test_q1_q9_for_every_asker_equal_the_answers_from_the_scene(
-        make_client: Any, three_cav_scene: dict[str, Any]) -> None:
-    client = make_client()
+        make_client: Any, three_cav_scene: dict[str, Any], tmp_path: Path) -> None:
+    client = make_client(models_dir=tmp_path)  # no models: the rule heads by default
     raw = three_cav_scene
     post(client, raw)
     for asker in ("ego", "cav1", "cav2"):
@@ -55,8 +55,10 @@ def test_q1_q9_for_every_asker_equal_the_answers_from_the_scene(
     assert q9 == expected(raw, "ego", "q9") and len(q9["waypoints"]) == 6
 
 
-def test_official_semantics_and_the_task_fields(client: TestClient,
-                                                three_cav_scene: dict[str, Any]) -> None:
+def test_official_semantics_and_the_task_fields(make_client: Any,
+                                                three_cav_scene: dict[str, Any],
+                                                tmp_path: Path) -> None:
+    client = make_client(models_dir=tmp_path)  # no models: the rule heads by default
     raw = three_cav_scene
     post(client, raw)
     sid = raw["scene_id"]
