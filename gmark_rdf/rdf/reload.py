@@ -74,6 +74,9 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
         raise NotFoundError(f"no scene {scene_id!r} in the store")
     cfg = cfg or KGConfig()
     graph = _Graph(quads)
+    if not graph.all(iri.scene_graph_iri(scene_id), _T + "hasAgent"):  # as the SPARQL heads say
+        raise NotFoundError(f"scene {scene_id!r} has no CAVs in the store: its graph is not a "
+                            "gmark scene graph")
     try:
         scene = graph.scene(scene_id)
         assoc = graph.association(cfg.association)

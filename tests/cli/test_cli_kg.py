@@ -146,7 +146,7 @@ def test_answer_all_tasks_both_engines_agree(tmp_path, capsys):
         outs[engine] = json.loads(stdout)
     assert outs["sparql"] == outs["memory"]
     assert [a["task"] for a in outs["sparql"]] == [f"q{n}" for n in range(1, 10)]
-    assert {a["heads"] for a in outs["sparql"]} == {"rules"}  # no models are installed
+    assert {a["heads"] for a in outs["sparql"]} == {"learned"}  # the shipped models
     code, _, stderr = run(capsys, "answer", str(scene), "--task", "q1", "--asker", "zz")
     assert code == 2 and "no agent" in stderr
     code, _, stderr = run(capsys, "answer", str(scene), "--task", "q10")
@@ -174,7 +174,10 @@ def test_answer_prints_what_the_service_answers_from_the_stored_graph(tmp_path, 
 
 def test_answer_with_learned_heads_needs_models(tmp_path, capsys):
     scene = write(tmp_path, "s.json", random_scene(5))
-    code, _, stderr = run(capsys, "answer", str(scene), "--task", "q5", "--heads", "learned")
+    empty = tmp_path / "models"
+    empty.mkdir()
+    code, _, stderr = run(capsys, "answer", str(scene), "--task", "q5", "--heads", "learned",
+                          "--models", str(empty))
     assert code == 2 and "gmark train" in stderr and "--heads rules" in stderr
     code, _, stderr = run(capsys, "answer", str(scene), "--task", "q5", "--models",
                           str(tmp_path / "nowhere"))

@@ -232,10 +232,11 @@ def test_answers_match_in_memory_head(client: TestClient, task: str) -> None:
     raw = make_scene("ans", objects=6, seed=3)
     post(client, raw)
     expected = answer_from_kg(build_scene_graph(raw).kg, task, "ego").to_dict()
-    r = client.get(f"/kg/ans/answers/{task}", params={"asker": "ego"})
+    r = client.get(f"/kg/ans/answers/{task}", params={"asker": "ego", "heads": "rules"})
     assert r.status_code == 200
     assert r.json() == expected
-    assert client.get(f"/kg/ans/answers/{task}").json() == expected  # default asker: the ego
+    # default asker: the ego
+    assert client.get(f"/kg/ans/answers/{task}", params={"heads": "rules"}).json() == expected
 
 
 def test_post_with_answers(client: TestClient) -> None:

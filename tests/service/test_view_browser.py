@@ -24,6 +24,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -65,15 +66,20 @@ def chromium_path() -> str:
 
 
 class GmarkServer:
-    """``gmark serve --memory`` on a free 127.0.0.1 port, stopped by PID."""
+    """``gmark serve --memory`` on a free 127.0.0.1 port, stopped by PID. It answers with the
+    rule heads (an empty models folder): the page draws whatever the API answers, and these
+    tests pick scenes whose rule answers have objects to highlight."""
 
     def __init__(self) -> None:
         exe = Path(sys.executable).with_name("gmark")
         cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "gmark_rdf.cli.main"]
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
+        self._models = tempfile.TemporaryDirectory(prefix="gmark-no-models-")
+        env = os.environ | {"GMARK_MODELS_DIR": self._models.name}
         self.proc = subprocess.Popen([*cmd, "serve", "--memory", "--port", str(self.port)],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                     env=env)
         wait_http(self.url + "/healthz", proc=self.proc)
 
     def post(self, scene: dict[str, Any]) -> str:
@@ -93,6 +99,7 @@ class GmarkServer:
 
     def stop(self) -> None:
         stop_process(self.proc)
+        self._models.cleanup()
 
 
 @pytest.fixture(scope="module")
