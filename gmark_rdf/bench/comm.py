@@ -34,7 +34,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from gmark_rdf.bench.run import load_manifest, run_benchmark
+from gmark_rdf.bench.run import load_manifest, read_bench_scene, run_benchmark
 from gmark_rdf.comm.codec import decode_message, message_to_readable, peek_station_id
 from gmark_rdf.comm.envelope import message_bytes, message_set_to_scene, scene_to_message_set
 from gmark_rdf.heads.chain import HeadsConfig
@@ -85,7 +85,7 @@ def run_comm_bench(bench_dir: str | Path, cfg: HeadsConfig, method: str = "gmark
         shutil.copy(bench / "manifest.json", rebuilt / "manifest.json")
         shutil.copy(bench / manifest["questions"], rebuilt / manifest["questions"])
         for s in manifest["scenes"]:
-            raw = json.loads((bench / s["file"]).read_text(encoding="utf-8"))
+            raw = read_bench_scene(bench / s["file"])
             uper, as_json, turtle, scene = measure_sample(raw)
             per_sample["message"].append(sum(uper))
             per_sample["message_json"].append(sum(as_json))

@@ -99,7 +99,24 @@ def load_manifest(bench_dir: Path) -> dict[str, Any]:
     if not isinstance(manifest, dict) or not isinstance(manifest.get("scenes"), list):
         raise InputError(f"{path} is not a bench manifest (no \"scenes\" list); "
                          "rebuild it with `gmark bench make`")
+    questions = manifest.get("questions")
+    if not isinstance(questions, str) or not (bench_dir / questions).is_file():
+        raise InputError(f"{path} names the questions file {questions!r}, which is not in "
+                         f"{bench_dir}; rebuild the folder with `gmark bench make`")
     return manifest
+
+
+def read_bench_scene(path: Path) -> dict[str, Any]:
+    """A bench folder's scene JSON; InputError naming the file when it is missing or not JSON."""
+    try:
+        raw: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"cannot read the bench scene {path}: {exc.strerror}; "
+                         "rebuild the folder with `gmark bench make`") from exc
+    except ValueError as exc:
+        raise InputError(f"the bench scene {path} is not JSON ({exc}); "
+                         "rebuild the folder with `gmark bench make`") from exc
+    return raw
 
 
 def run_benchmark(
@@ -144,7 +161,7 @@ def run_benchmark(
         name = files.get((scen, local))
         if name is None:
             raise InputError(f"no scene file for scenario {scen} frame {local} in the manifest")
-        raw = json.loads((bench / name).read_text(encoding="utf-8"))
+        raw = read_bench_scene(bench / name)
         for node, (q, out) in answer_frame(raw, by_node, view_method, cfg).items():
             done[(node, by_node[node].id)] = (q, out)
     wall = time.perf_counter() - start

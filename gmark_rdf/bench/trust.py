@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from gmark_rdf.bench.attacks import ATTACKS, AttackConfig, attack_scene
-from gmark_rdf.bench.run import load_manifest, run_benchmark
+from gmark_rdf.bench.run import load_manifest, read_bench_scene, run_benchmark
 from gmark_rdf.errors import InputError
 from gmark_rdf.heads.chain import HeadsConfig
 from gmark_rdf.kg.features import TRUST
@@ -71,19 +71,6 @@ def supported_by_obs(kg: EnrichedKG, obs_ids: set[str]) -> np.ndarray:
     return out
 
 
-def _read_scene(path: Path) -> dict[str, Any]:
-    """A bench folder's scene JSON; InputError naming the file when it is missing or not JSON."""
-    try:
-        raw: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"cannot read the bench scene {path}: {exc.strerror}; "
-                         "rebuild the folder with `gmark bench make`") from exc
-    except ValueError as exc:
-        raise InputError(f"the bench scene {path} is not JSON ({exc}); "
-                         "rebuild the folder with `gmark bench make`") from exc
-    return raw
-
-
 def _rate(flags: list[bool]) -> float | None:
     return round(sum(flags) / len(flags), 4) if flags else None
 
@@ -113,7 +100,7 @@ def run_trust_bench(
         for name in (manifest["questions"], "manifest.json"):
             shutil.copy(bench / name, copy / name)
         for s in manifest["scenes"]:
-            raw = _read_scene(bench / s["file"])
+            raw = read_bench_scene(bench / s["file"])
             clean = build_kg(parse_scene(raw))
             honest = honest_partner_only(clean)
             honest_flags += clean.conflicts_ego_free_space[honest].tolist()

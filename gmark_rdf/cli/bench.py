@@ -34,6 +34,7 @@ import json
 import sys
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 # heavy modules (numpy, the heads) are imported inside the functions that use them: see
 # gmark_rdf.cli.main on start-up
@@ -154,22 +155,22 @@ def _run(args: argparse.Namespace) -> int:
         run_benchmark,
         run_label,
     )
-    from gmark_rdf.heads.learned.model_file import default_model_path, load_models
+    from gmark_rdf.errors import InputError
     from gmark_rdf.heads.retrieval import RetrievalConfig
 
     out = args.out or args.bench
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file; bench run writes a folder of answers and "
+                         "reports: give a folder")
     manifest = load_manifest(args.bench)
     runs = []
     retrieval = RetrievalConfig(semantics=args.semantics)
     heads = _heads(args, args.method)
+    all_models = _learned_models(args, heads, args.method)
     for method in args.method:
-        models = None
-        if heads == "learned":
-            folder = args.models or default_model_path(method, args.semantics).parent
-            models = load_models(folder / f"{method}-{args.semantics}.json")
-        cfg = bench_config(retrieval=retrieval, heads=heads, models=models)
+        cfg = bench_config(retrieval=retrieval, heads=heads, models=all_models.get(method))
         run = run_benchmark(args.bench, method, cfg)
+        out.mkdir(parents=True, exist_ok=True)  # once there is something to write
         save_answers(run.records, run.outputs, out / f"answers_{method}.jsonl")
         (out / f"report_{method}.json").write_text(
             json.dumps(run.report.to_dict(), indent=2), encoding="utf-8"
@@ -189,6 +190,33 @@ def _run(args: argparse.Namespace) -> int:
     )
     print(table)
     return 0
+
+
+def _out_file(path: Path) -> Path:
+    """``--out`` as a file to write, checked before any work: not a folder."""
+    from gmark_rdf.errors import InputError
+
+    if path.is_dir():
+        raise InputError(f"--out {path} is a folder; give the file to write (e.g. {path}/out.json)")
+    return path
+
+
+def _learned_models(args: argparse.Namespace, heads: str, methods: list[str]) -> dict[str, Any]:
+    """Every method's model file, all read before any run (a missing one is an input error
+    naming it, before hours of answering are thrown away); empty for the rule heads."""
+    from gmark_rdf.errors import ConfigError, InputError
+    from gmark_rdf.heads.learned.model_file import default_model_path, load_models
+
+    if heads != "learned":
+        return {}
+    folder = args.models or default_model_path("gmark", args.semantics).parent
+    out = {}
+    for method in methods:
+        try:
+            out[method] = load_models(folder / f"{method}-{args.semantics}.json")
+        except ConfigError as exc:
+            raise InputError(f"{exc}; or answer with the rule heads (--heads rules)") from exc
+    return out
 
 
 def _heads(args: argparse.Namespace, methods: list[str]) -> str:
@@ -211,21 +239,16 @@ def _heads(args: argparse.Namespace, methods: list[str]) -> str:
 def _comm(args: argparse.Namespace) -> int:
     from gmark_rdf.bench.comm import format_comm_summary, run_comm_bench
     from gmark_rdf.bench.run import bench_config
-    from gmark_rdf.heads.learned.model_file import load_models
     from gmark_rdf.heads.retrieval import RetrievalConfig
 
+    out = _out_file(Path(args.out))
     heads = _heads(args, ["gmark"])
-    models = None
-    if heads == "learned":
-        from gmark_rdf.heads.learned.model_file import default_model_path
-
-        folder = args.models or default_model_path("gmark", args.semantics).parent
-        models = load_models(folder / f"gmark-{args.semantics}.json")
+    models = _learned_models(args, heads, ["gmark"]).get("gmark")
     cfg = bench_config(retrieval=RetrievalConfig(semantics=args.semantics), heads=heads,
                        models=models)
     result = run_comm_bench(args.bench, cfg)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2), encoding="utf-8")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2), encoding="utf-8")
     print(format_comm_summary(result))
     return 0
 
@@ -244,9 +267,12 @@ def _trust(args: argparse.Namespace) -> int:
             [Problem(pointer=option, found=str(found), expected=expected)],
         )
 
+    _out_file(args.out)
     if args.n < 1:
         raise refuse("--n", args.n, "an integer >= 1 (boxes the liar invents, drops or moves)")
-    if not args.ghost_range_m >= 0:
+    if args.seed < 0:
+        raise refuse("--seed", args.seed, "an integer >= 0")
+    if not 0 <= args.ghost_range_m < float("inf"):
         raise refuse("--ghost-range-m", args.ghost_range_m,
                      "metres >= 0 (0: the ego's whole sensor range)")
     attack_cfg = AttackConfig(

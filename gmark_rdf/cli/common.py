@@ -50,6 +50,10 @@ def read_scene(path: str) -> Any:
 
 
 def write_atomic(path: Path, data: bytes) -> None:
+    """``data`` into ``path`` whole or not at all; a folder at ``path`` is an input error (and
+    leaves no temporary file behind)."""
+    if path.is_dir():
+        raise InputError(f"{path} is a folder; give the file to write")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(data)

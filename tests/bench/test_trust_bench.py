@@ -105,7 +105,9 @@ def _copy(bench: Path, tmp_path: Path) -> Path:
 
 
 @pytest.mark.parametrize(
-    ("option", "value"), [("--n", "0"), ("--ghost-range-m", "-5"), ("--ghost-range-m", "nan")]
+    ("option", "value"),
+    [("--n", "0"), ("--ghost-range-m", "-5"), ("--ghost-range-m", "nan"),
+     ("--ghost-range-m", "inf"), ("--seed", "-5")],
 )
 def test_bad_options_exit_2_naming_the_option(option, value, bench, tmp_path, capsys):
     out = tmp_path / "t.json"
@@ -168,3 +170,63 @@ def test_ghosts_are_flagged_on_the_real_dev_sample(tmp_path):
     assert r["n_free_space_ghosts"] >= 40
     assert r["recall_free_space"] >= 0.9 and r["false_flag_rate"] <= 0.05
     assert r["false_flag_rate_hidden"] == 0.0
+
+
+#: every bench command that reads a bench folder, with what it needs besides --bench and --out
+READERS = {"run": ["--method", "gmark", "--heads", "rules"], "comm": ["--heads", "rules"],
+           "trust": ["--attack", "ghost"]}
+
+
+def _refused(command: str, bench: Path, out: Path, capsys: pytest.CaptureFixture[str],
+             *extra: str) -> str:
+    capsys.readouterr()
+    code = main(["bench", command, "--bench", str(bench), *READERS[command], *extra,
+                 "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    return err
+
+
+@pytest.mark.parametrize("command", sorted(READERS))
+def test_every_bench_reader_refuses_a_broken_folder_with_exit_2(command, bench, tmp_path,
+                                                                capsys):
+    """No traceback for a folder without its questions, with a scene that is not JSON or is
+    gone, and nothing written."""
+    out = tmp_path / ("r" if command == "run" else "r.json")
+    b = _copy(bench, tmp_path)
+    manifest = json.loads((b / "manifest.json").read_text())
+    (b / manifest["questions"]).rename(b / "elsewhere.json")
+    assert "names the questions file" in _refused(command, b, out, capsys)
+    (b / "elsewhere.json").rename(b / manifest["questions"])
+    first = b / manifest["scenes"][0]["file"]
+    first.write_text("{")
+    assert "is not JSON" in _refused(command, b, out, capsys)
+    first.unlink()
+    assert "cannot read the bench scene" in _refused(command, b, out, capsys)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", sorted(READERS))
+def test_an_out_of_the_wrong_kind_is_refused_before_any_work(command, bench, tmp_path, capsys):
+    if command == "run":  # a folder of results: an existing file is not one
+        (tmp_path / "f").write_text("x")
+        assert "is a file" in _refused(command, bench, tmp_path / "f", capsys)
+    else:  # a file: a folder is not one
+        assert "is a folder" in _refused(command, bench, tmp_path, capsys)
+
+
+@pytest.mark.parametrize("command", ["run", "comm"])
+def test_a_models_folder_without_the_files_is_an_input_error(command, bench, tmp_path, capsys):
+    """Exit 2 naming the file, before any method is answered (bench run used to answer the
+    first method, then fail with exit 1 on the second's missing file)."""
+    only = tmp_path / "only"
+    only.mkdir()
+    capsys.readouterr()
+    args = ["bench", command, "--bench", str(bench), "--models", str(only),
+            "--out", str(tmp_path / ("r" if command == "run" else "r.json"))]
+    if command == "run":
+        args[4:4] = ["--method", "gmark", "late-fusion"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "gmark-official.json" in err and "--heads rules" in err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "r.json").exists()
