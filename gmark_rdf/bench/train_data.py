@@ -11,7 +11,6 @@ reference answers and reference fields (never features).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,7 @@ from gmark_rdf.bench.metrics import (
     compute_first_collision,
 )
 from gmark_rdf.bench.records import QARecord, load_questions
-from gmark_rdf.bench.run import ASKER_AGENT, load_manifest
+from gmark_rdf.bench.run import ASKER_AGENT, load_manifest, read_bench_scene
 from gmark_rdf.heads.control import compute_control_inputs, parse_asker_location, parse_asker_plan
 from gmark_rdf.heads.learned.control import FEATURES as CONTROL_FEATURES
 from gmark_rdf.heads.learned.control import (
@@ -111,7 +110,7 @@ def iter_groups(bench_dir: str | Path) -> Iterator[Group]:
         name = files[key[:2]]
         if name not in cache:
             cache.clear()
-            cache[name] = (json.loads((bench / name).read_text(encoding="utf-8")), [])
+            cache[name] = (read_bench_scene(bench / name), [])
         raw, parsed = cache[name]
         yield Group(key=key, raw=raw, records=groups[key], parsed=parsed)
 

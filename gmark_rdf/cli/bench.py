@@ -201,19 +201,26 @@ def _out_file(path: Path) -> Path:
     return path
 
 
+def _model_path(args: argparse.Namespace, method: str) -> Path:
+    """``method``'s model file for ``--semantics``: in ``--models``, else the shipped one."""
+    from gmark_rdf.heads.learned.model_file import default_model_path
+
+    path = default_model_path(method, args.semantics)
+    return args.models / path.name if args.models else path
+
+
 def _learned_models(args: argparse.Namespace, heads: str, methods: list[str]) -> dict[str, Any]:
     """Every method's model file, all read before any run (a missing one is an input error
     naming it, before hours of answering are thrown away); empty for the rule heads."""
     from gmark_rdf.errors import ConfigError, InputError
-    from gmark_rdf.heads.learned.model_file import default_model_path, load_models
+    from gmark_rdf.heads.learned.model_file import load_models
 
     if heads != "learned":
         return {}
-    folder = args.models or default_model_path("gmark", args.semantics).parent
     out = {}
     for method in methods:
         try:
-            out[method] = load_models(folder / f"{method}-{args.semantics}.json")
+            out[method] = load_models(_model_path(args, method))
         except ConfigError as exc:
             raise InputError(f"{exc}; or answer with the rule heads (--heads rules)") from exc
     return out
@@ -223,16 +230,13 @@ def _heads(args: argparse.Namespace, methods: list[str]) -> str:
     """``--heads``, else learned when every method's model file is in ``--models`` (or the
     shipped folder), else rules — said on stderr, so a run without models is not mistaken for
     one with them."""
-    from gmark_rdf.heads.learned.model_file import default_model_path
-
     if args.heads:
         return str(args.heads)
-    folder = args.models or default_model_path("gmark", args.semantics).parent
-    missing = [m for m in methods if not (folder / f"{m}-{args.semantics}.json").is_file()]
+    missing = [p for p in (_model_path(args, m) for m in methods) if not p.is_file()]
     if args.models or not missing:
         return "learned"
-    print(f"no model files {', '.join(f'{m}-{args.semantics}.json' for m in missing)} in "
-          f"{folder}: answering with the rule heads (gmark train builds them)", file=sys.stderr)
+    print(f"no model files {', '.join(p.name for p in missing)} in {missing[0].parent}: "
+          "answering with the rule heads (gmark train builds them)", file=sys.stderr)
     return "rules"
 
 
