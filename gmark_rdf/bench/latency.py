@@ -145,7 +145,8 @@ def _measure_scene(
     store.put_scene(scene.scene_id, text)
     t4 = time.perf_counter()
     for asker in askers:
-        answer_all_from_store(store, scene.scene_id, asker, TASKS, cfg.retrieval)
+        answer_all_from_store(store, scene.scene_id, asker, TASKS, cfg.retrieval,
+                              trust=cfg.trust)
     t5 = time.perf_counter()
     row |= {"rdf_text": (t3 - t2) * 1e3, "store_load": (t4 - t3) * 1e3,
             "sparql_q1_q4": (t5 - t4) * 1e3}

@@ -117,6 +117,7 @@ class ReportSpec:
     methods: tuple[str, ...] = METHODS
     semantics: tuple[str, ...] = ("official",)
     heads: str = "rules"
+    trust: bool = True  # the heads use the KG's trust (``HeadsConfig.trust``; --no-trust)
     model_files: Mapping[tuple[str, str], Path] = field(default_factory=dict)
     ablations: tuple[str, ...] = tuple(ABLATIONS)
     latency_scenes: int = 200
@@ -186,6 +187,7 @@ class ReportRow:
             "method": self.run.method,
             "ablation": self.run.ablation,
             "heads": self.run.heads,
+            "trust": self.run.trust,
             "semantics": self.semantics,
             "label": self.label,
             "table": dict(zip([c for c, _, _ in COLUMNS], self.values(), strict=True)),
@@ -250,6 +252,7 @@ class ReportData:
                 "methods": list(spec.methods),
                 "semantics": list(spec.semantics),
                 "heads": spec.heads,
+                "trust": spec.trust,
                 "model_files": [
                     {"method": m, "semantics": s, "path": str(p), "sha256": _sha256(p)}
                     for (m, s), p in sorted(spec.model_files.items())
@@ -276,7 +279,7 @@ def heads_config(spec: ReportSpec, method: str, semantics: str) -> HeadsConfig:
     """The heads ``method`` answers with under ``semantics`` (its model file loaded)."""
     models = load_models(spec.model_files[(method, semantics)]) if spec.heads == "learned" else None
     return bench_config(retrieval=RetrievalConfig(semantics=semantics), heads=spec.heads,
-                        models=models)
+                        models=models, trust=spec.trust)
 
 
 Progress = Callable[[str], None]
@@ -297,10 +300,12 @@ def _bench_rows(spec: ReportSpec, configs: Mapping[tuple[str, str], HeadsConfig]
         for method in spec.methods:
             run = run_benchmark(bench, method, configs[(method, sem)])
             add(ReportRow(bench=tag, kind="method", semantics=sem, run=run,
-                          label=prefix + run_label(method, manifest, retrieval, run.heads)))
+                          label=prefix + run_label(method, manifest, retrieval, run.heads,
+                                                   run.trust)))
         for name in spec.ablations:
             run = run_benchmark(bench, "gmark", configs[("gmark", sem)], ablation=name)
-            label = f"{run_label('gmark', manifest, retrieval, run.heads)}, ablation {name}"
+            label = (f"{run_label('gmark', manifest, retrieval, run.heads, run.trust)}, "
+                     f"ablation {name}")
             add(ReportRow(bench=tag, kind="ablation", semantics=sem, run=run,
                           label=prefix + label))
     pc = run_plan_copy(bench)

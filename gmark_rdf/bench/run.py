@@ -12,8 +12,10 @@ strings, …). The NQ8 context phrase states the asker's plan; it is taken from 
 own text, not from ``future_trajectory_str_in_ego`` (which equals the NQ9 reference).
 
 Heads: the learned ones (``gmark train`` models, ``heads.learned``) or the rules, under
-``official`` answer semantics by default (``bench_config``). The method (``bench.baselines``)
-only decides what evidence the heads see; each method has its own fitted models.
+``official`` answer semantics by default (``bench_config``), using the KG's trust unless
+``HeadsConfig.trust`` is off (``--no-trust``; ``MethodRun.trust`` and the results say which).
+The method (``bench.baselines``) only decides what evidence the heads see; each method has its
+own fitted models.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ class MethodRun:
     report: Report
     wall_s: float
     ablation: str | None = None
+    trust: bool | None = None  # the heads used the KG's trust (None: no heads)
 
 
 # --- one (frame, asker) ----------------------------------------------------------------------
@@ -176,6 +179,7 @@ def run_benchmark(
         report=report,
         wall_s=wall,
         ablation=ablation,
+        trust=cfg.trust,
     )
 
 
@@ -253,9 +257,11 @@ def run_label(
     manifest: Mapping[str, Any],
     retrieval: RetrievalConfig | None = None,
     heads: str = "rules",
+    trust: bool | None = True,
 ) -> str:
     """A row's label: the method, the bench's inputs, and the heads and answer semantics it ran
-    with (none for an answerer without heads, ``heads="none"``)."""
+    with (none for an answerer without heads, ``heads="none"``), "without trust" when the heads
+    did not use the KG's trust (``HeadsConfig.trust``)."""
     base = (
         f"{METHOD_TITLES[method]} — {describe_kit_inputs(manifest)}, {manifest['rules']} rules, "
         f"seed {manifest['seed']}"
@@ -265,7 +271,7 @@ def run_label(
     rc = retrieval or RetrievalConfig(semantics=OFFICIAL)
     return (
         f"{base}, {'learned' if heads == 'learned' else 'rule'} heads, "
-        f"{rc.semantics} answer semantics"
+        f"{rc.semantics} answer semantics{'' if trust is not False else ', without trust'}"
     )
 
 
@@ -302,8 +308,9 @@ def results_json(
         "runs": [
             {
                 "method": r.method,
-                "label": run_label(r.method, manifest, retrieval, r.heads),
+                "label": run_label(r.method, manifest, retrieval, r.heads, r.trust),
                 "heads": r.heads,
+                "trust": r.trust,
                 "wall_s": round(r.wall_s, 2),
                 "table": dict(
                     zip([c for c, _, _ in COLUMNS], compute_table_values(r.report), strict=True)

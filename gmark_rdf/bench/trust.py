@@ -16,11 +16,11 @@ clean and of the attacked scene is built:
   them occluded from the ego (the point of cooperation; 0 by construction, reported as a check).
 
 Scores: the attacked scenes are written to a temporary copy of the bench folder (same questions
-and manifest) and answered by ``bench.run.run_benchmark`` with the KG method twice — *with
-trust*: rule heads drop flagged hypotheses from the Q1–Q4 candidates (``HeadsConfig
-.drop_untrusted``), learned heads get the trust ψ columns; *without*: the rule candidates keep
-them, the learned heads get those columns masked to their training medians (``HeadsConfig
-.masked``). ``scores`` are keyed ``clean`` and ``attacked``, each ``with_trust`` /
+and manifest) and answered by ``bench.run.run_benchmark`` with the KG method twice, whatever
+``cfg.trust`` says — *with trust* (``HeadsConfig.trust``, the default everywhere else): rule heads
+drop flagged hypotheses from the Q1–Q4 candidates, learned heads get the trust ψ columns;
+*without*: the rule candidates keep them, the learned heads get those columns masked to their
+training medians. ``scores`` are keyed ``clean`` and ``attacked``, each ``with_trust`` /
 ``without_trust``, each ``nq1`` … ``nq9`` as in ``bench eval``'s report.
 """
 
@@ -39,7 +39,6 @@ from gmark_rdf.bench.attacks import ATTACKS, AttackConfig, attack_scene
 from gmark_rdf.bench.run import load_manifest, read_bench_scene, run_benchmark
 from gmark_rdf.errors import InputError
 from gmark_rdf.heads.chain import HeadsConfig
-from gmark_rdf.kg.features import TRUST
 from gmark_rdf.kg.model import EnrichedKG, Status, Visibility
 from gmark_rdf.kg.pipeline import build_kg
 from gmark_rdf.scene.parse import parse_scene
@@ -147,15 +146,7 @@ def run_trust_bench(
 
 def _scores(bench: Path, cfg: HeadsConfig) -> dict[str, Any]:
     """Every node's score with and without trust (module docstring)."""
-    if cfg.heads == "learned":
-        with_cfg, without_cfg = replace(cfg, masked=cfg.masked - set(TRUST)), replace(
-            cfg, masked=cfg.masked | set(TRUST)
-        )
-    else:
-        with_cfg, without_cfg = replace(cfg, drop_untrusted=True), replace(
-            cfg, drop_untrusted=False
-        )
     return {
-        "with_trust": run_benchmark(bench, "gmark", with_cfg).report.to_dict(),
-        "without_trust": run_benchmark(bench, "gmark", without_cfg).report.to_dict(),
+        name: run_benchmark(bench, "gmark", replace(cfg, trust=trust)).report.to_dict()
+        for name, trust in (("with_trust", True), ("without_trust", False))
     }

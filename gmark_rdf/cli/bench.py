@@ -7,8 +7,9 @@
     gmark bench assets-export --kit KIT --out NPY_DIR
     gmark bench make --kit KIT --profile realistic|oracle [--rules official|corrected]
                      [--seed S] [--history H] [--min-history M] --out DIR
-    gmark bench run --bench DIR --method gmark|ego-only|late-fusion|flat [...] [--out DIR]
-    gmark bench comm --bench DIR --out comm.json [--models DIR] [--semantics ...]
+    gmark bench run --bench DIR --method gmark|ego-only|late-fusion|flat [...] [--no-trust]
+                    [--out DIR]
+    gmark bench comm --bench DIR --out comm.json [--models DIR] [--semantics ...] [--no-trust]
     gmark bench trust --bench DIR --attack ghost|remove|shift|pose [--models DIR] --out T.json
 
 ``eval`` prints one table line per node and, with ``--out``, writes the JSON report. The NQ9
@@ -168,7 +169,8 @@ def _run(args: argparse.Namespace) -> int:
     heads = _heads(args, args.method)
     all_models = _learned_models(args, heads, args.method)
     for method in args.method:
-        cfg = bench_config(retrieval=retrieval, heads=heads, models=all_models.get(method))
+        cfg = bench_config(retrieval=retrieval, heads=heads, models=all_models.get(method),
+                           trust=args.trust)
         run = run_benchmark(args.bench, method, cfg)
         out.mkdir(parents=True, exist_ok=True)  # once there is something to write
         save_answers(run.records, run.outputs, out / f"answers_{method}.jsonl")
@@ -180,7 +182,8 @@ def _run(args: argparse.Namespace) -> int:
         runs.append(run)
     table = format_results_markdown(
         [
-            (run_label(r.method, manifest, retrieval, r.heads), compute_table_values(r.report))
+            (run_label(r.method, manifest, retrieval, r.heads, r.trust),
+             compute_table_values(r.report))
             for r in runs
         ]
     )
@@ -249,7 +252,7 @@ def _comm(args: argparse.Namespace) -> int:
     heads = _heads(args, ["gmark"])
     models = _learned_models(args, heads, ["gmark"]).get("gmark")
     cfg = bench_config(retrieval=RetrievalConfig(semantics=args.semantics), heads=heads,
-                       models=models)
+                       models=models, trust=args.trust)
     result = run_comm_bench(args.bench, cfg)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2), encoding="utf-8")
@@ -304,6 +307,7 @@ def _trust(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     from gmark_rdf.bench.baselines import METHODS
+    from gmark_rdf.cli.common import add_trust_argument
     from gmark_rdf.heads.retrieval import SEMANTICS
     from gmark_rdf.perception.detection import PROFILES
     from gmark_rdf.qa.rules import RULE_SETS
@@ -380,6 +384,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         type=Path,
         help="folder of <method>-<semantics>.json model files (default: the shipped models)",
     )
+    add_trust_argument(r)
     r.set_defaults(handler=_run)
 
     cm = sub.add_parser("comm", help="bytes per sample of the V2X evidence message (beside JSON "
@@ -392,6 +397,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     cm.add_argument("--heads", choices=("learned", "rules"),
                     help="default: learned when the model files are found, else rules")
     cm.add_argument("--models", type=Path, help="folder of gmark-<semantics>.json model files")
+    add_trust_argument(cm)
     cm.set_defaults(handler=_comm)
 
     t = sub.add_parser("trust", help="a lying partner: trust flags, scores with and without")

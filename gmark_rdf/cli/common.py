@@ -77,3 +77,12 @@ def add_engine_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--engine", choices=SHACL_ENGINES, default="auto",
                    help="SHACL engine: auto (default) = the Rust shacl engine when installed, "
                         "else pyshacl (the reference); the JSON output names the one that ran")
+
+
+def add_trust_argument(p: argparse.ArgumentParser) -> None:
+    """``--no-trust`` of the commands that answer (``heads.chain.HeadsConfig.trust``)."""
+    p.add_argument("--no-trust", dest="trust", action="store_false",
+                   help="do not use the KG's trust: the rule heads keep the hypotheses that "
+                        "conflict with the ego's free space (a claim of partners alone where the "
+                        "ego sees nothing) as Q1-Q4 candidates, the learned heads get the trust "
+                        "features masked (default: trust is used; answers and results say which)")

@@ -9,7 +9,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gmark_rdf.cli.common import SUFFIX_FORMATS, add_engine_argument, print_json, read_scene
+from gmark_rdf.cli.common import (
+    SUFFIX_FORMATS,
+    add_engine_argument,
+    add_trust_argument,
+    print_json,
+    read_scene,
+)
 from gmark_rdf.errors import InputError, NotFoundError, Problem
 
 COMMANDS = {
@@ -85,6 +91,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="folder of gmark-<semantics>.json model files (default: the shipped models); "
         "implies --heads learned",
     )
+    add_trust_argument(p)
     p.set_defaults(handler=cmd_answer)
 
     p = sub.add_parser("schema", help=COMMANDS["schema"])
@@ -243,7 +250,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
 
     tasks = TASKS if args.task.lower() == "all" else check_tasks((args.task,))
     heads = args.heads or ("learned" if args.models else None)  # --models: use them
-    cfg = heads_config(args.semantics, heads, args.models)
+    cfg = heads_config(args.semantics, heads, args.models, args.trust)
     scene = parse_scene(read_scene(args.scene))
     asker = args.asker or scene.ego.agent_id
     if args.trajectory is not None:

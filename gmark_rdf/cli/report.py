@@ -2,7 +2,7 @@
 
     gmark report --bench DIR [DIR ...] --out REPORT_DIR [--heads learned|rules] [--models DIR]
                  [--semantics official corrected] [--methods M ...] [--ablations all|none|A ...]
-                 [--latency-scenes N] [--seed S]
+                 [--latency-scenes N] [--seed S] [--no-trust]
 
 Answers every question of each folder (``gmark bench make``) with every method, the KG method's
 ablations and the plan-copy answerer, scores them, times the KG method's stages on the folder's
@@ -12,7 +12,8 @@ bench run`` are not reused: everything is answered afresh with the heads given h
 
 Heads: ``--heads learned`` (the model files of ``--models DIR``, default the shipped ones),
 ``--heads rules``; without ``--heads``, learned when every model file is found, else exit 2 with
-what to pass. Exit codes: 0 written, 2 bad input (a folder, a model file, an option), 1 a
+what to pass. The heads use the KG's trust unless ``--no-trust`` (``HeadsConfig.trust``).
+Exit codes: 0 written, 2 bad input (a folder, a model file, an option), 1 a
 model file that does not fit this code.
 """
 
@@ -22,6 +23,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from gmark_rdf.cli.common import add_trust_argument
 
 COMMANDS = {"report": "Markdown report with figures: every method, ablations, latency"}
 SEMANTICS_NAMES = ("official", "corrected")
@@ -53,6 +56,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="scenes of each folder the latency is measured on (0: none; default 200)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
                    help="picks the latency scenes when a folder has more (default 0)")
+    add_trust_argument(p)
     p.set_defaults(handler=cmd_report)
 
 
@@ -89,10 +93,11 @@ def cmd_report(args: argparse.Namespace) -> int:
         args.models,
     )
     spec = ReportSpec(benches=tuple(args.bench), methods=methods, semantics=semantics,
-                      heads=heads, model_files=files, ablations=ablations,
+                      heads=heads, trust=args.trust, model_files=files, ablations=ablations,
                       latency_scenes=args.latency_scenes, seed=args.seed)
     data = build_report(spec, progress=lambda line: print(line, file=sys.stderr))
     written = write_report(data, args.out)
-    print(json.dumps({"out": str(args.out), "heads": heads, "rows": len(data.rows),
+    print(json.dumps({"out": str(args.out), "heads": heads, "trust": args.trust,
+                      "rows": len(data.rows),
                       "written": [p.name for p in written]}, indent=2))
     return 0

@@ -6,8 +6,8 @@ answered in graph-of-thoughts order by the heads, every answer traced back to th
     scene_questions(table) -> {node: text}    the nine questions (NQ6 with its context phrase)
     answer_tasks(kg, asker_id, tasks, cfg) -> [Answer]
     answer_stored(store, scene_id, asker_id, tasks, cfg) -> [Answer]   from a stored graph alone
-    heads_config(semantics, heads, models_dir) -> HeadsConfig   the heads the service and
-                                              ``gmark answer`` run (rules, or installed models)
+    heads_config(semantics, heads, models_dir, trust) -> HeadsConfig   the heads the service
+                                              and ``gmark answer`` run (rules, or installed models)
 
 The questions (``qa.text``) are the benchmark's, stated from the scene:
 
@@ -47,7 +47,10 @@ the KG rebuilt from that graph (``rdf.reload.load_kg``): nothing but the graph i
 Heads (``heads_config``): ``rules``, or ``learned`` — the models of method ``gmark`` for the
 answer semantics (``<models_dir>/gmark-<semantics>.json``, default the shipped folder,
 ``heads.learned.model_file``); unless asked, learned when that file is installed, else rules.
-Learned heads without a usable file are a :class:`ModelsUnavailableError`.
+Learned heads without a usable file are a :class:`ModelsUnavailableError`. Trust
+(``HeadsConfig.trust``, on unless ``trust=False``: ``--no-trust``, ``trust=false``): the rule
+heads leave out the hypotheses that conflict with the ego's free space, the learned ones get the
+trust ψ columns; every answer's ``trust`` says which applied.
 """
 
 from __future__ import annotations
@@ -117,7 +120,10 @@ MODELS_METHOD: Final = "gmark"  # the KG method's models answer for the service 
 
 
 def heads_config(
-    semantics: str = "corrected", heads: str | None = None, models_dir: Path | None = None
+    semantics: str = "corrected",
+    heads: str | None = None,
+    models_dir: Path | None = None,
+    trust: bool = True,
 ) -> HeadsConfig:
     """The heads to answer with (see the module docstring); bad values are input errors."""
     if semantics not in SEMANTICS:
@@ -132,8 +138,9 @@ def heads_config(
     if models_dir is not None:
         path = Path(models_dir) / path.name
     if (heads or ("learned" if path.is_file() else "rules")) == "rules":
-        return HeadsConfig(retrieval=retrieval)
-    return HeadsConfig(retrieval=retrieval, heads="learned", models=load_installed(path, semantics))
+        return HeadsConfig(retrieval=retrieval, trust=trust)
+    return HeadsConfig(retrieval=retrieval, heads="learned", models=load_installed(path, semantics),
+                       trust=trust)
 
 
 def load_installed(path: Path, semantics: str) -> HeadModels:
@@ -225,7 +232,7 @@ def answer_tasks(
             objects, extra = shape.of(node, text)
         out.append(Answer(task=task, scene_id=kg.scene.scene_id, asker_id=asker_id,
                           objects=objects, sentence=text, semantics=cfg.retrieval.semantics,
-                          heads=cfg.heads, extra=extra))
+                          heads=cfg.heads, trust=cfg.trust, extra=extra))
     return out
 
 
@@ -239,7 +246,8 @@ def answer_stored(
     from_kg = tuple(t for t in checked if t not in by_sparql)
     answers: dict[str, Answer] = {}
     if by_sparql:
-        found = answer_all_from_store(store, scene_id, asker_id, by_sparql, cfg.retrieval)
+        found = answer_all_from_store(store, scene_id, asker_id, by_sparql, cfg.retrieval,
+                                      trust=cfg.trust)
         answers.update(zip(by_sparql, found, strict=True))
     if from_kg:
         found = answer_tasks(load_kg(store, scene_id), asker_id, from_kg, cfg)

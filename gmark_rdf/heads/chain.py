@@ -34,9 +34,9 @@ from gmark_rdf.heads.learned.trajectory import compute_trajectory_row, predict_h
 from gmark_rdf.heads.motion import MotionConfig
 from gmark_rdf.heads.notability import NotabilityConfig
 from gmark_rdf.heads.objects import MethodView, ObjectTable
-from gmark_rdf.heads.retrieval import RetrievalConfig, answer_points, select_rows
+from gmark_rdf.heads.retrieval import RetrievalConfig, answer_points, select_rows, without_flagged
 from gmark_rdf.heads.trajectory import GapConfig
-from gmark_rdf.kg.model import EnrichedKG
+from gmark_rdf.kg.features import TRUST
 from gmark_rdf.qa import text as T
 from gmark_rdf.qa.chain import PARENTS, chain_context
 
@@ -61,8 +61,11 @@ class HeadsConfig:
     models: HeadModels | None = None
     #: features a learned head does not get (an ablation): each is its training median
     masked: frozenset[str] = frozenset()
-    #: the Q1–Q4 rule candidates leave out hypotheses that conflict with the ego's free space
-    drop_untrusted: bool = False
+    #: the heads use the KG's trust (``kg.trust``): the Q1–Q4 rule candidates leave out the
+    #: hypotheses that conflict with the ego's free space, the learned heads get the trust ψ
+    #: columns; False: the rule candidates keep them, the learned heads get those columns
+    #: masked to their training medians (``gmark bench trust``'s *without trust*)
+    trust: bool = True
 
     def __post_init__(self) -> None:
         if self.heads not in HEAD_KINDS:
@@ -75,6 +78,11 @@ class HeadsConfig:
 
 def _learned(cfg: HeadsConfig) -> HeadModels | None:
     return cfg.models if cfg.heads == "learned" else None
+
+
+def _masked(cfg: HeadsConfig) -> frozenset[str]:
+    """The features a learned head does not get: the ablation's, and trust's when it is off."""
+    return cfg.masked if cfg.trust else cfg.masked | frozenset(TRUST)
 
 
 def mask_features(
@@ -92,17 +100,6 @@ def mask_features(
     return out
 
 
-def without_untrusted(table: ObjectTable, kg: EnrichedKG) -> ObjectTable:
-    """``table`` with the hypotheses flagged ``conflicts_ego_free_space`` at confidence 0, below
-    every candidate threshold (rows keep their indices; CAV body rows follow the hypotheses)."""
-    flagged = np.flatnonzero(kg.conflicts_ego_free_space)
-    if not len(flagged):
-        return table
-    confidence = table.confidence.copy()
-    confidence[flagged] = 0.0
-    return replace(table, confidence=confidence)
-
-
 def retrieval_rows(
     node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]
 ) -> list[int]:
@@ -115,7 +112,7 @@ def retrieval_rows(
             rows_of = compute_task_rows(view.table, view.kg, cfg.retrieval.rules)
             cache["rows"] = {
                 t: replace(
-                    tr, x=mask_features(tr.x, "retrieval", RETRIEVAL_FEATURES, models, cfg.masked)
+                    tr, x=mask_features(tr.x, "retrieval", RETRIEVAL_FEATURES, models, _masked(cfg))
                 )
                 for t, tr in rows_of.items()
             }
@@ -123,8 +120,8 @@ def retrieval_rows(
         return select_learned(models.retrieval, view.table, {task: task_rows[task]})[task]
     if "rule_rows" not in cache:
         table = view.table
-        if cfg.drop_untrusted and view.kg is not None:
-            table = without_untrusted(table, view.kg)
+        if cfg.trust and view.kg is not None:
+            table = without_flagged(table, np.flatnonzero(view.kg.conflicts_ego_free_space))
         cache["rule_rows"] = select_rows(table, tuple(_RETRIEVAL_FORMAT), cfg.retrieval)
     rule_rows: dict[str, list[int]] = cache["rule_rows"]  # type: ignore[assignment]
     return rule_rows[task]
@@ -150,7 +147,7 @@ def _motion_predictor(view: MethodView, cfg: HeadsConfig) -> motion.RowPredictor
     models = _learned(cfg)
     if models is None or models.motion is None:
         return None
-    model, masked = models.motion, cfg.masked
+    model, masked = models.motion, _masked(cfg)
 
     def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
         m = compute_motion_rows(table, view.kg, rows)

@@ -6,6 +6,11 @@ Two engines, one rule: the SPARQL path reads the scene's boxes and CAVs from the
 in-memory path takes the same table from the KG (``heads.objects.table_from_kg``); both run
 ``compute_candidates`` and the same selection, and tests hold the answers equal.
 
+Trust (``trust=True``, the default): the hypotheses that conflict with the ego's free space
+(``kg.trust``: claimed by partners alone where the ego sees free space; the SPARQL path reads
+them with ``queries/untrusted.rq``) are left out of the candidates (``without_flagged``);
+``trust=False`` keeps them. Every answer says which applied (``Answer.trust``).
+
 Semantics (``RetrievalConfig.semantics``), the generator's rule sets (``gmark_rdf.qa.rules``,
 the table in ``gmark_rdf/heads/candidates.py``): ``official`` answers what the V2V-GoT-QA labels
 mean, quirks included (``gmark bench run`` uses it); ``corrected`` is what a vehicle should be
@@ -17,7 +22,7 @@ corrected: 2 m) of another CAV is reported at that CAV's location, as the labels
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Final
 
 import numpy as np
@@ -106,6 +111,7 @@ class Answer:
     sentence: str
     semantics: str = "corrected"
     heads: str = "rules"  # "rules" or "learned" (``heads.chain.HeadsConfig.heads``)
+    trust: bool = True  # the heads used the KG's trust (``heads.chain.HeadsConfig.trust``)
     extra: dict[str, Any] = field(default_factory=dict)  # a task's own fields (Q8: speed…)
 
     def to_dict(self) -> dict[str, Any]:
@@ -115,6 +121,7 @@ class Answer:
             "asker": self.asker_id,
             "semantics": self.semantics,
             "heads": self.heads,
+            "trust": self.trust,
             "answer": self.sentence,
             "objects": [o.to_dict() for o in self.objects],
             **self.extra,
@@ -137,6 +144,17 @@ def select_rows(
     """Rows of the table answering each task, in sentence order (the rule head)."""
     cand: Candidates = compute_candidates(table, cfg.rules, cfg.candidates)
     return {t: rule_answer(table, cand, t, cfg.candidates) for t in tasks}
+
+
+def without_flagged(table: ObjectTable, rows: np.ndarray) -> ObjectTable:
+    """``table`` with ``rows`` (hypotheses that conflict with the ego's free space) at confidence
+    0, below every candidate threshold: rows keep their indices, so answers still name the KG's
+    hypotheses (CAV body rows follow the hypotheses and are never flagged)."""
+    if not len(rows):
+        return table
+    confidence = table.confidence.copy()
+    confidence[rows] = 0.0
+    return replace(table, confidence=confidence)
 
 
 def answer_points(
@@ -173,10 +191,15 @@ def answer_points(
 
 
 def answer_from_kg(
-    kg: EnrichedKG, task: str, asker_id: str | None = None, cfg: RetrievalConfig | None = None
+    kg: EnrichedKG,
+    task: str,
+    asker_id: str | None = None,
+    cfg: RetrievalConfig | None = None,
+    *,
+    trust: bool = True,
 ) -> Answer:
     """Answer ``task`` for ``asker_id`` (default: the ego) from the in-memory KG."""
-    return answer_all_from_kg(kg, asker_id, (task,), cfg)[0]
+    return answer_all_from_kg(kg, asker_id, (task,), cfg, trust=trust)[0]
 
 
 def answer_all_from_kg(
@@ -184,13 +207,18 @@ def answer_all_from_kg(
     asker_id: str | None = None,
     tasks: tuple[str, ...] = TASKS,
     cfg: RetrievalConfig | None = None,
+    *,
+    trust: bool = True,
 ) -> list[Answer]:
-    """Answer several tasks for one asker (the candidates are computed once)."""
+    """Answer several tasks for one asker (the candidates are computed once; ``trust``: see the
+    module docstring)."""
     checked = tuple(check_task(t) for t in tasks)
     cfg = cfg or _DEFAULT_RETRIEVAL
     asker_id = asker_id or kg.scene.ego.agent_id
     a = asker_index(kg, asker_id)
     table = with_cav_bodies(table_from_kg(kg, asker_id))
+    if trust:
+        table = without_flagged(table, np.flatnonzero(kg.conflicts_ego_free_space))
     rows_of = select_rows(table, checked, cfg)
     picked = sorted({k for rows in rows_of.values() for k in rows})
     # each row once: Q4's rows are Q1's and Q3's (immutable answer objects, shared)
@@ -209,6 +237,7 @@ def answer_all_from_kg(
                 objects=objects,
                 sentence=_sentence(task, objects),
                 semantics=cfg.semantics,
+                trust=trust,
             )
         )
     return answers
@@ -266,10 +295,16 @@ _CLASS_NAMES: Final = {f"https://w3id.org/gmark/ns#{c.capitalize()}": c for c in
 
 
 def answer_from_store(
-    store: SceneStore, scene_id: str, task: str, asker_id: str, cfg: RetrievalConfig | None = None
+    store: SceneStore,
+    scene_id: str,
+    task: str,
+    asker_id: str,
+    cfg: RetrievalConfig | None = None,
+    *,
+    trust: bool = True,
 ) -> Answer:
     """Answer ``task`` for ``asker_id`` by the SPARQL head over the stored scene graph."""
-    return answer_all_from_store(store, scene_id, asker_id, (task,), cfg)[0]
+    return answer_all_from_store(store, scene_id, asker_id, (task,), cfg, trust=trust)[0]
 
 
 def answer_all_from_store(
@@ -278,9 +313,11 @@ def answer_all_from_store(
     asker_id: str,
     tasks: tuple[str, ...] = TASKS,
     cfg: RetrievalConfig | None = None,
+    *,
+    trust: bool = True,
 ) -> list[Answer]:
-    """Answer several tasks for one asker from the stored graph (two queries for the table,
-    one for the support of the answer objects)."""
+    """Answer several tasks for one asker from the stored graph (two queries for the table, one
+    for the flagged hypotheses with ``trust``, one for the support of the answer objects)."""
     checked = tuple(check_task(t) for t in tasks)
     cfg = cfg or _DEFAULT_RETRIEVAL
     if not store.has_scene(scene_id):
@@ -288,6 +325,8 @@ def answer_all_from_store(
     graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
     try:  # the rows come from a graph SPARQL updates may have changed
         table, nodes, vis = store_table(store, graph, scene_id, asker_id, cfg)
+        if trust:
+            table = without_flagged(table, _untrusted_rows(store, graph, nodes))
         rows_of = select_rows(table, checked, cfg)
         support = _support(
             store, graph, {nodes[k] for rows in rows_of.values() for k in rows if vis[k]}
@@ -307,6 +346,7 @@ def answer_all_from_store(
                     objects=objects,
                     sentence=_sentence(task, objects),
                     semantics=cfg.semantics,
+                    trust=trust,
                 )
             )
     except (ValueError, KeyError, TypeError) as exc:  # a literal the model does not allow
@@ -439,6 +479,14 @@ def _store_object(
         supporting_observations=tuple(sorted(o for o, _ in obs)),
         located_at_agent=at,
     )
+
+
+def _untrusted_rows(
+    store: SceneStore, graph: ox.NamedNode, nodes: list[ox.NamedNode]
+) -> np.ndarray:
+    """The table rows (``nodes``: their IRIs) that conflict with the ego's free space."""
+    flagged = {r["h"].value for r in store.select(load_query("untrusted"), {"scene": graph})}
+    return np.array([k for k, n in enumerate(nodes) if n.value in flagged], dtype=np.intp)
 
 
 def _support(

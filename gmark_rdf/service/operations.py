@@ -108,6 +108,7 @@ class IngestOptions:
     tasks: tuple[str, ...] = ()
     asker: str | None = None
     messages: bool = False  # the body is a V2X message set (application/vnd.gmark.v2x+json)
+    trust: bool = True  # the answers leave out hypotheses that conflict with the ego's free space
 
 
 def parse_tasks(text: str | None) -> tuple[str, ...]:
@@ -250,7 +251,8 @@ class SceneService:
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")
         answers = (
-            [a.to_dict() for a in answer_all_from_store(self.store, sid, asker, tuple(opts.tasks))]
+            [a.to_dict() for a in answer_all_from_store(self.store, sid, asker, tuple(opts.tasks),
+                                                        trust=opts.trust)]
             if opts.tasks
             else []
         )
@@ -303,14 +305,15 @@ class SceneService:
         return str(rows[0]["id"].value)
 
     def answer(self, scene_id: str, task: str, asker: str | None,
-               semantics: str = "corrected", heads: str | None = None) -> dict[str, Any]:
+               semantics: str = "corrected", heads: str | None = None,
+               trust: bool = True) -> dict[str, Any]:
         """Answer one of Q1–Q9 for ``asker`` (default: the ego) from the stored graph alone
         (``heads.answers.answer_stored``)."""
         t = task.lower()
         if t not in ANSWER_TASKS:
             raise NotFoundError(f"no task {task!r}; tasks: {', '.join(ANSWER_TASKS)}")
         self.require(scene_id)
-        cfg = heads_config(semantics, heads, self.models_dir)
+        cfg = heads_config(semantics, heads, self.models_dir, trust)
         who = asker or self.ego_id(scene_id)
         return answer_stored(self.store, scene_id, who, (t,), cfg)[0].to_dict()
 

@@ -36,8 +36,10 @@ _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
                                              "message set)"}})
 async def post_scene(request: Request, service: ServiceDep, settings: SettingsDep,
                validate: bool | None = None, answers: str | None = None,
-               asker: str | None = None) -> JSONResponse:
-    """Build, validate (core shapes unless ``validate=false``), store durably, answer.
+               asker: str | None = None, trust: bool = True) -> JSONResponse:
+    """Build, validate (core shapes unless ``validate=false``), store durably, answer
+    (``answers=q1,q4``: by the rule heads, without the hypotheses that conflict with the ego's
+    free space unless ``trust=false``).
 
     The body is a scene JSON (``application/json``) or a set of V2X evidence messages
     (``application/vnd.gmark.v2x+json``, written by ``gmark msg encode``), decoded into one; a
@@ -53,7 +55,7 @@ async def post_scene(request: Request, service: ServiceDep, settings: SettingsDe
                                  "application/json' --data-binary @scene.json)")
     opts = IngestOptions(validate=settings.validate_default if validate is None else validate,
                          level=settings.validation_level, tasks=parse_tasks(answers), asker=asker,
-                         messages=kind == MESSAGE_SET_MEDIA)
+                         messages=kind == MESSAGE_SET_MEDIA, trust=trust)
     out = await service.ingest_async(await request.body(), opts)
     return JSONResponse(out, status_code=201, headers={"Location": scene_path(out["scene_id"])})
 
@@ -104,15 +106,17 @@ def get_validation(scene_id: str, service: ServiceDep, settings: SettingsDep,
 def get_answer(scene_id: str, task: str, service: ServiceDep, accept: AcceptHeader = None,
                asker: str | None = None,
                semantics: Literal["corrected", "official"] = "corrected",
-               heads: Literal["learned", "rules"] | None = None) -> Any:
+               heads: Literal["learned", "rules"] | None = None, trust: bool = True) -> Any:
     """Answer ``task`` (q1 … q9) for ``asker`` (default: the ego): the sentence, the objects
     traced to their hypotheses, and the task's own fields (q5/q7 futures and actions, q6
     notability, q8 classes, q9 waypoints). ``semantics``: corrected (what the asker should be
     told) or official (what the V2V-GoT-QA labels mean); ``heads``: learned (the installed
-    models) or rules, by default learned when models are installed."""
+    models) or rules, by default learned when models are installed; ``trust``: the heads use the
+    KG's trust (default; the rule heads leave out hypotheses that conflict with the ego's free
+    space, the learned ones get the trust features), ``trust=false``: they do not."""
     if (full := _shadowed(service, scene_id, f"answers/{task}")) is not None:
         return get_scene(full, service, accept)
-    return service.answer(scene_id, task, asker, semantics, heads)
+    return service.answer(scene_id, task, asker, semantics, heads, trust)
 
 
 @router.get("/kg/{scene_id:path}/overview", response_model=OverviewOut)

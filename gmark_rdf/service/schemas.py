@@ -69,6 +69,9 @@ class AnswerOut(_Open):
     asker: str
     semantics: str  # "corrected" (what the asker should be told) or "official" (the labels')
     heads: str  # "rules" or "learned"
+    trust: bool = Field(True, description="the heads used the KG's trust: the rule heads left out "
+                        "hypotheses that conflict with the ego's free space, the learned ones got "
+                        "the trust features")
     answer: str
     objects: list[AnswerObjectOut]
     other_cav: str | None = Field(None, description="q6: the CAV asked about (null: none)")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -58,8 +59,11 @@ def test_cli_ghost_report_flags_ghosts_and_trust_restores_the_scores(bench, tmp_
     for state in ("clean", "attacked"):
         for trust in ("with_trust", "without_trust"):
             assert set(s[state][trust]) == NODES
-    # without trust is what `bench run` / `bench eval` report for the KG method's rule heads
-    assert s["clean"]["without_trust"] == run_benchmark(bench, "gmark", RULES).report.to_dict()
+    # with trust is what `bench run` / `bench eval` report for the KG method's rule heads (the
+    # default), without trust what they report with --no-trust
+    assert s["clean"]["with_trust"] == run_benchmark(bench, "gmark", RULES).report.to_dict()
+    assert s["clean"]["without_trust"] == run_benchmark(
+        bench, "gmark", replace(RULES, trust=False)).report.to_dict()
     attacked, clean = s["attacked"], s["clean"]["with_trust"]
     assert attacked["without_trust"]["nq1"]["f1@0.5"] < attacked["with_trust"]["nq1"]["f1@0.5"]
     # every ghost was flagged, so the Q1-Q4 candidates are the clean scenes' again

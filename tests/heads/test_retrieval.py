@@ -210,18 +210,20 @@ def test_another_cavs_body_is_an_object_even_if_no_detector_reported_it():
         scene_id="bodies",
     )
     sg, store = stored(raw)
+    # c1, a car only CAV_1 reports 12 m from the ego in its clear view, conflicts with the ego's
+    # free space: without trust it is kept (with trust: the next test)
     for cfg in (RetrievalConfig(), RetrievalConfig(semantics="official")):
-        q4 = answer_from_store(store, "bodies", "q4", "cav1", cfg)
+        q4 = answer_from_store(store, "bodies", "q4", "cav1", cfg, trust=False)
         assert [(o.kind, o.x_m, o.y_m) for o in q4.objects] == [
             ("agent", 0.0, 0.0), ("hypothesis", -12.0, 3.0)]
         body = q4.objects[0]
         assert body.iri.endswith("/bodies/agent/ego") and body.supporting_observations == ()
-        assert answer_from_kg(sg.kg, "q4", "cav1", cfg) == q4
+        assert answer_from_kg(sg.kg, "q4", "cav1", cfg, trust=False) == q4
         # a body is an object of the labels because the asker annotated it: visible to CAV_1
         # although no detector reported it, so never one of its invisible objects (Q3)
-        q3 = answer_from_store(store, "bodies", "q3", "cav1", cfg)
+        q3 = answer_from_store(store, "bodies", "q3", "cav1", cfg, trust=False)
         assert [o.kind for o in q3.objects] == ["hypothesis"] * len(q3.objects)
-        assert answer_from_kg(sg.kg, "q3", "cav1", cfg) == q3
+        assert answer_from_kg(sg.kg, "q3", "cav1", cfg, trust=False) == q3
 
 
 def _nearest_cav_one_at_a_time(table, xy, radius_m):

@@ -141,3 +141,23 @@ def test_the_openapi_document_describes_the_answers() -> None:
     assert {"heads", "waypoints", "speed", "steering", "other_cav", "notable"} <= set(props)
     obj = doc["components"]["schemas"]["AnswerObjectOut"]["properties"]
     assert {"iri", "class", "future", "action"} <= set(obj)
+
+
+def test_answers_use_trust_unless_trust_false(make_client: Any, tmp_path: Path) -> None:
+    """A car only CAV_1 reports 12 m from the ego in its clear view conflicts with the ego's free
+    space: the service's answers leave it out (POST /kg?answers= and GET …/answers/q4) and say
+    so; ``trust=false`` keeps it."""
+    from tests.conftest import agent, obs, scene
+
+    raw = scene([agent("ego", "ego", planned_trajectory=[[5, 0], [10, 0]]),
+                 agent("cav1", x=-30.0, y=0.0, planned_trajectory=[[-20, 0], [-10, 0], [0, 0]],
+                       observations=[obs("c1", -12.0, 3.0)])], scene_id="ghost/trust")
+    client = make_client(models_dir=tmp_path)
+    for trust, kept in (("true", False), ("false", True)):
+        posted = post(client, raw, f"?answers=q4&asker=cav1&trust={trust}")["answers"][0]
+        got = client.get("/kg/ghost/trust/answers/q4",
+                         params={"asker": "cav1", "heads": "rules", "trust": trust}).json()
+        for answer in (posted, got):
+            assert answer["trust"] is not kept
+            assert ([-12.0, 3.0] in [[o["x_m"], o["y_m"]] for o in answer["objects"]]) is kept
+    assert client.get("/kg/ghost/trust/answers/q4", params={"asker": "cav1"}).json()["trust"]

@@ -59,6 +59,9 @@ HASHED_MODULES = (
     "qa/classes.py",
     "qa/rules.py",
 )
+#: queries no learned head reads (every other ``queries/*.rq`` is hashed): the flagged
+#: hypotheses the *rule* heads leave out; the learned heads see trust as ψ columns (kg/trust.py)
+UNHASHED_QUERIES = frozenset({"untrusted.rq"})
 FEATURE_NAMES: Mapping[str, tuple[str, ...]] = {
     "retrieval": retrieval.FEATURES,
     "motion": motion.FEATURES,
@@ -70,10 +73,12 @@ FEATURE_NAMES: Mapping[str, tuple[str, ...]] = {
 
 @cache
 def code_hash() -> str:
-    """SHA-256 of the hashed modules and every ``queries/*.rq`` (line endings normalised)."""
+    """SHA-256 of the hashed modules and the ``queries/*.rq`` but ``UNHASHED_QUERIES`` (line
+    endings normalised)."""
     root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
-    files = [root / m for m in HASHED_MODULES] + sorted(resource_dir("queries").glob("*.rq"))
+    queries = [q for q in resource_dir("queries").glob("*.rq") if q.name not in UNHASHED_QUERIES]
+    files = [root / m for m in HASHED_MODULES] + sorted(queries)
     for path in files:
         h.update(path.name.encode())
         h.update(path.read_bytes().replace(b"\r\n", b"\n"))
