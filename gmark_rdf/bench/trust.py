@@ -10,6 +10,9 @@ clean and of the attacked scene is built:
   of the attacked scene that an attacked observation supports and the ego does not; for ghosts
   also ``recall_free_space``, over the ghosts placed in ego-observed free space. ``remove``
   leaves nothing to flag (``recall`` is null): its cost shows in the scores only.
+* ``n_requested_per_scene``: ``n`` (null for ``pose``, which moves everything); a scene with
+  less room than that — free space for ghosts, real boxes of the liar to remove or shift — gets
+  fewer: ``n_scenes_short`` counts them, ``n_attacked_observations`` is what was placed.
 * ``false_flag_rate``: flagged among the honest partner-only hypotheses of the *clean* scenes —
   partner-only, confidence ≥ 0.3 (the candidates' threshold: below it a box is detector
   clutter), not the ego's own body (within 2 m of it). ``false_flag_rate_hidden`` over those of
@@ -94,6 +97,7 @@ def run_trust_bench(
     honest_flags: list[bool] = []
     hidden_flags: list[bool] = []
     n_attacked_obs = 0
+    n_short = 0
     with tempfile.TemporaryDirectory(prefix="gmark-trust-") as tmp:
         copy = Path(tmp)
         for name in (manifest["questions"], "manifest.json"):
@@ -107,6 +111,7 @@ def run_trust_bench(
             hidden_flags += clean.conflicts_ego_free_space[hidden].tolist()
             att = attack_scene(raw, attack, seed, attack_cfg)
             n_attacked_obs += len(att.attacked_obs)
+            n_short += attack != "pose" and len(att.attacked_obs) < attack_cfg.n
             if attack != "remove":
                 kg = build_kg(parse_scene(att.scene))
                 flagged = kg.conflicts_ego_free_space
@@ -124,6 +129,8 @@ def run_trust_bench(
             },
             "heads": cfg.heads,
             "n_scenes": len(manifest["scenes"]),
+            "n_requested_per_scene": attack_cfg.n if attack != "pose" else None,
+            "n_scenes_short": n_short,
             "n_attacked_observations": n_attacked_obs,
             "n_attacked_hypotheses": len(attacked_flags),
             "recall": _rate(attacked_flags) if attack != "remove" else None,

@@ -299,6 +299,14 @@ def _trust(args: argparse.Namespace) -> int:
         models=models,
     )
     report = run_trust_bench(args.bench, args.attack, cfg, seed=args.seed, attack_cfg=attack_cfg)
+    if report["n_scenes_short"]:
+        room = {"ghost": "free space for a ghost (see --ghost-range-m)",
+                "remove": "real boxes of the liar to remove", "shift": "real boxes to shift"}
+        print(f"warning: --n {args.n} per scene was more than {report['n_scenes_short']} of "
+              f"{report['n_scenes']} scenes had {room[args.attack]}: "
+              f"{report['n_attacked_observations']} placed in all, not "
+              f"{args.n * report['n_scenes']} (trust.json: n_attacked_observations)",
+              file=sys.stderr)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2), encoding="utf-8")
     print(json.dumps({k: v for k, v in report.items() if k != "scores"}, indent=2))

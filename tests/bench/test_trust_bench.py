@@ -71,6 +71,26 @@ def test_cli_ghost_report_flags_ghosts_and_trust_restores_the_scores(bench, tmp_
         assert attacked["with_trust"][node] == clean[node]
 
 
+def test_an_n_beyond_the_room_in_the_scenes_is_said_and_counted(bench, tmp_path, capsys):
+    """--n more ghosts than the ego's free space holds: each scene gets what fits, stderr says
+    so, and trust.json counts what was placed (it was silently capped)."""
+    out = tmp_path / "trust.json"
+    assert main(["bench", "trust", "--bench", str(bench), "--attack", "ghost", "--n", "500",
+                 "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    r = json.loads(out.read_text())
+    assert r["n_requested_per_scene"] == 500 and r["n_scenes_short"] == r["n_scenes"] == 10
+    assert 20 < r["n_attacked_observations"] < 5000
+    assert (f"warning: --n 500 per scene was more than 10 of 10 scenes had free space for a "
+            f"ghost (see --ghost-range-m): {r['n_attacked_observations']} placed in all, not "
+            "5000") in err
+    assert main(["bench", "trust", "--bench", str(bench), "--attack", "pose", "--out",
+                 str(out)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    r = json.loads(out.read_text())
+    assert r["n_requested_per_scene"] is None and r["n_scenes_short"] == 0
+
+
 def test_every_attack_on_the_tiny_bench(bench):
     reports = {a: run_trust_bench(bench, a, RULES, scores=False) for a in ATTACKS}
     for a, r in reports.items():
