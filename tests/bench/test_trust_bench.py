@@ -71,6 +71,19 @@ def test_cli_ghost_report_flags_ghosts_and_trust_restores_the_scores(bench, tmp_
         assert attacked["with_trust"][node] == clean[node]
 
 
+def test_bench_run_says_whether_trust_applied(bench, tmp_path, capsys):
+    for flag, trust in (([], True), (["--no-trust"], False)):
+        out = tmp_path / str(trust)
+        assert main(["bench", "run", "--bench", str(bench), "--method", "gmark", "--heads",
+                     "rules", "--out", str(out), *flag]) == 0
+        run = json.loads((out / "results.json").read_text())["runs"][0]
+        assert run["trust"] is trust
+        assert run["label"].endswith("without trust") is not trust
+        assert run["report"] == run_benchmark(
+            bench, "gmark", replace(RULES, trust=trust)).report.to_dict()
+    capsys.readouterr()
+
+
 def test_an_n_beyond_the_room_in_the_scenes_is_said_and_counted(bench, tmp_path, capsys):
     """--n more ghosts than the ego's free space holds: each scene gets what fits, stderr says
     so, and trust.json counts what was placed (it was silently capped)."""
