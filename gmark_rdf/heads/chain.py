@@ -63,8 +63,9 @@ class HeadsConfig:
     masked: frozenset[str] = frozenset()
     #: the heads use the KG's trust (``kg.trust``): the Q1–Q4 rule candidates leave out the
     #: hypotheses that conflict with the ego's free space, the learned heads get the trust ψ
-    #: columns; False: the rule candidates keep them, the learned heads get those columns
-    #: masked to their training medians (``gmark bench trust``'s *without trust*)
+    #: columns and their Q1–Q4 answers leave those hypotheses out too; False: the rule
+    #: candidates and learned answers keep them, the learned heads get those columns masked to
+    #: their training medians (``gmark bench trust``'s *without trust*)
     trust: bool = True
 
     def __post_init__(self) -> None:
@@ -100,6 +101,18 @@ def mask_features(
     return out
 
 
+def _trusted(rows: list[int], view: MethodView, cfg: HeadsConfig) -> list[int]:
+    """The learned retrieval's ``rows`` without the hypotheses that conflict with the ego's free
+    space (with trust). The flag is among its features, but the models were fitted on clean
+    scenes, where a flagged hypothesis is rare and real, so the trees keep most ghosts (README,
+    "Misbehaving partners and trust"); they are left out after the ranking, so on clean scenes
+    the answers stay the trees' own."""
+    if not cfg.trust or view.kg is None:
+        return rows
+    flagged = view.kg.conflicts_ego_free_space
+    return [k for k in rows if k >= len(flagged) or not flagged[k]]
+
+
 def retrieval_rows(
     node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]
 ) -> list[int]:
@@ -117,7 +130,8 @@ def retrieval_rows(
                 for t, tr in rows_of.items()
             }
         task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
-        return select_learned(models.retrieval, view.table, {task: task_rows[task]})[task]
+        return _trusted(select_learned(models.retrieval, view.table, {task: task_rows[task]})[task],
+                        view, cfg)
     if "rule_rows" not in cache:
         table = view.table
         if cfg.trust and view.kg is not None:

@@ -89,3 +89,17 @@ def test_learned_heads_without_trust_get_the_trust_columns_masked():
     cfg = HeadsConfig(masked=frozenset({"support"}))
     assert _masked(cfg) == {"support"}
     assert _masked(replace(cfg, trust=False)) == {"support", *TRUST}
+
+
+def test_the_learned_heads_leave_a_flagged_ghost_out_unless_trust_is_off(ghost_scene):
+    """The shipped models keep the ghost (fitted on clean scenes, they never learned what the
+    flag means): with trust their Q1–Q4 answers leave it out, without trust they keep it."""
+    sg = build_scene_graph(ghost_scene)
+    tasks = ("q1", "q2", "q3", "q4")
+    for semantics in ("official", "corrected"):
+        cfg = heads_config(semantics, "learned")
+        with_trust = answer_tasks(sg.kg, "cav1", tasks, cfg)
+        assert GHOST not in _points(with_trust) and TRUSTED in _points(with_trust)
+        assert all(a.heads == "learned" and a.trust for a in with_trust)
+        without = answer_tasks(sg.kg, "cav1", tasks, replace(cfg, trust=False))
+        assert GHOST in _points(without)
