@@ -7,6 +7,7 @@ from an invalid scene.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Iterator
@@ -174,20 +175,9 @@ def _semantic_problems(raw: dict[str, Any]) -> list[Problem]:
     frames += [(f"/history/{i}", f) for i, f in enumerate(raw.get("history", []))]
     for base, frame in frames:
         problems += _frame_problems(base, frame, raw["coordinates"])
-    t_now = raw["timestamp_s"]
-    previous = -math.inf
+    problems += _history_order_problems([f["timestamp_s"] for f in raw.get("history", [])],
+                                        raw["timestamp_s"])
     for i, frame in enumerate(raw.get("history", [])):
-        t = frame["timestamp_s"]
-        if not previous < t < t_now:
-            problems.append(
-                Problem(
-                    pointer=f"/history/{i}/timestamp_s",
-                    found=_show(t),
-                    expected=f"strictly older than the scene ({t_now}) and than the next "
-                    "history frame (history is oldest first)",
-                )
-            )
-        previous = max(previous, t)
         for name in ("scene_id", "coordinates"):  # a frame is read in the scene's terms
             if frame.get(name, raw[name]) != raw[name]:
                 problems.append(
@@ -198,6 +188,57 @@ def _semantic_problems(raw: dict[str, Any]) -> list[Problem]:
                     )
                 )
     return problems
+
+
+def _history_order_problems(times: list[float], t_now: float) -> list[Problem]:
+    """The history frames that break "oldest first, each strictly older than the next and than
+    the scene": a frame not older than the scene, and the fewest others whose removal leaves the
+    rest in order (a longest strictly increasing run of times is kept; of several, the one of the
+    earliest frames, so of two swapped frames the later is named). A frame that is too late or
+    too early is thus named itself, not the valid frames after it."""
+    if all(a < b for a, b in itertools.pairwise([*times, t_now])):
+        return []  # the usual case, in order: O(n)
+    older = [i for i, t in enumerate(times) if t < t_now]
+    kept = [older[k] for k in _earliest_increasing_run([times[i] for i in older])]
+    expected = (f"history is oldest first: every frame strictly older than the next one and "
+                f"than the scene (timestamp_s {_show(t_now)})")
+    problems = []
+    for i, t in enumerate(times):
+        if i in kept:
+            continue
+        before = [f"/history/{k} at {_show(times[k])}" for k in kept if k < i][-1:]
+        after = [f"/history/{k} at {_show(times[k])}" for k in kept if k > i][:1]
+        why = ("not older than the scene" if t >= t_now
+               else f"not between {before[0]} and {after[0]}" if before and after
+               else f"not later than {before[0]}" if before
+               else f"not earlier than {after[0]}")
+        problems.append(Problem(pointer=f"/history/{i}/timestamp_s",
+                                found=f"{_show(t)}: out of order, {why}", expected=expected))
+    return problems
+
+
+def _earliest_increasing_run(values: list[float]) -> list[int]:
+    """Indices of a longest strictly increasing subsequence of ``values``; of several, the one
+    whose indices come first (lexicographically). O(n log n)."""
+    import bisect
+
+    n = len(values)
+    longest_from = [0] * n  # length of the longest increasing run starting at i
+    tails: list[float] = []  # tails[k]: the largest start value of a run of length k + 1
+    for i in range(n - 1, -1, -1):  # right to left: increasing runs are decreasing -values
+        k = bisect.bisect_left(tails, -values[i])
+        if k == len(tails):
+            tails.append(-values[i])
+        else:
+            tails[k] = -values[i]
+        longest_from[i] = k + 1
+    out: list[int] = []
+    need = max(longest_from, default=0)
+    for i in range(n):
+        if longest_from[i] == need and (not out or values[i] > values[out[-1]]):
+            out.append(i)
+            need -= 1
+    return out
 
 
 def _frame_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[Problem]:

@@ -172,6 +172,31 @@ def test_history_must_be_oldest_first(example):
     assert "/history/1/timestamp_s" in pointers(example)
 
 
+def _history(example, times):
+    example["history"] = [copy.deepcopy({"timestamp_s": t, "agents": example["agents"]})
+                          for t in times]
+    return [p for p in check_scene_json(example) if p.pointer.startswith("/history")]
+
+
+@pytest.mark.parametrize(
+    ("times", "offending"),
+    [
+        ([10.0, 11.9, 10.5, 11.0], [1]),  # one frame too late: the later, valid ones are fine
+        ([10.0, 10.5, 9.0, 11.0, 11.5], [2]),  # one frame too early
+        ([10.0, 10.5, 10.5, 11.0], [2]),  # a repeated time: the second one
+        ([10.0, 12.3, 11.0], [1]),  # not older than the scene (12.3)
+        ([11.5, 11.0], [1]),  # two swapped: either could move; the later one is named
+    ],
+)
+def test_history_order_names_the_frame_that_breaks_it(example, times, offending):
+    problems = _history(example, times)
+    assert [p.pointer for p in problems] == [f"/history/{i}/timestamp_s" for i in offending]
+    for p in problems:
+        assert "oldest first" in p.expected and "12.3" in p.expected
+    if times == [10.0, 11.9, 10.5, 11.0]:
+        assert "/history/0" in problems[0].found and "/history/2" in problems[0].found
+
+
 def test_schema_is_valid_json_schema():
     from jsonschema import Draft202012Validator
 
