@@ -18,8 +18,11 @@ id itself travels as the message's station label.
 
 Refusals (:class:`~gmark_rdf.errors.MessageError`) name the message (``/frames/F/messages/M``
 and its station) and the field; a set with any bad message is refused whole, so a frame is
-never half-applied. Scene-contract problems of the decoded scene are reported at the message
-and field they come from (``/frames/F/messages/M/observations/3/confidence``).
+never half-applied. The decoded scene is parsed as the scene contract reads it, and each of
+its problems is reported at the message and the message's own field (gmark-v2x.asn) it comes
+from (``/frames/F/messages/M/perceivedObjects/objects/3/confidence``), the error naming the
+first one's message, station id and label; envelope fields keep their pointer (``/scene_id``,
+``/frames/F/timestamp_s``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import zlib
 from typing import Any, Final
 
 from gmark_rdf.comm.codec import (
+    MessageContent,
     decode_message,
     encode_agent,
     message_to_agent,
@@ -89,7 +93,9 @@ def message_bytes(envelope: dict[str, Any]) -> list[list[bytes]]:
     """The messages of each frame as bytes (the envelope's shape checked)."""
     problems = _envelope_problems(envelope)
     if problems:
-        raise MessageError(f"the message set is not valid ({len(problems)} problem(s))", problems)
+        raise MessageError(f"the message set is not valid ({len(problems)} problem(s)); first: "
+                           f"{problems[0].pointer}: {problems[0].found}, expected "
+                           f"{problems[0].expected}", problems)
     out = []
     for f, frame in enumerate(envelope["frames"]):
         row = []
@@ -105,11 +111,12 @@ def message_bytes(envelope: dict[str, Any]) -> list[list[bytes]]:
 
 
 def message_set_to_scene(envelope: dict[str, Any]) -> dict[str, Any]:
-    """The scene JSON (``coordinates: "ego"``) the message set describes, checked against the
-    contract with every problem reported at its message."""
+    """The scene JSON (``coordinates: "ego"``) the message set describes, parsed as the scene
+    contract reads it with every problem reported at its message and field."""
     frames_bytes = message_bytes(envelope)
     ego = envelope["ego_station_id"]
     frames: list[dict[str, Any]] = []
+    decoded: list[list[MessageContent]] = []
     for f, row in enumerate(frames_bytes):
         contents = [decode_message(data, f"/frames/{f}/messages/{m}") for m, data in
                     enumerate(row)]
@@ -127,12 +134,13 @@ def message_set_to_scene(envelope: dict[str, Any]) -> dict[str, Any]:
                 pointer=f"/frames/{f}/messages/{dup}/management/stationLabel", found=labels[dup],
                 expected="one message per agent in a frame")])
         frames.append({"timestamp_s": t, "agents": agents})
+        decoded.append(contents)
     *history, current = frames
     scene = {"version": 1, "scene_id": envelope["scene_id"], "timestamp_s":
              current["timestamp_s"], "coordinates": "ego", "agents": current["agents"]}
     if history:
         scene["history"] = history
-    _check_scene(scene, len(frames))
+    _check_scene(scene, _Where(envelope, decoded))
     return scene
 
 
@@ -152,27 +160,99 @@ def _check_stations(f: int, stations: list[int], ego: int) -> None:
             expected=f"a message of the ego station {ego} (ego_station_id) in every frame")])
 
 
-def _check_scene(scene: dict[str, Any], n_frames: int) -> None:
-    from gmark_rdf.scene import check_scene_json
+def _check_scene(scene: dict[str, Any], where: _Where) -> None:
+    """Parse the decoded scene as ``parse_scene`` does (the contract, then what only parsing
+    finds: latency compensation past 1 km), its problems moved to the messages."""
+    from gmark_rdf.scene import parse_scene
 
-    problems = check_scene_json(scene)
-    if problems:
-        mapped = [Problem(pointer=_message_pointer(p.pointer, n_frames), found=p.found,
-                          expected=p.expected) for p in problems]
+    try:
+        parse_scene(scene)
+    except SceneError as exc:
+        mapped = [Problem(pointer=where.pointer(p.pointer), found=p.found, expected=p.expected)
+                  for p in exc.problems]
+        first = mapped[0]
         raise MessageError(f"the messages do not make a valid scene ({len(mapped)} "
-                           f"problem(s)): {mapped[0].pointer}", mapped)
+                           f"problem(s)); first: {where.name(first.pointer)}: {first.found}",
+                           mapped) from None
 
 
-def _message_pointer(pointer: str, n_frames: int) -> str:
-    """``/history/1/agents/2/x`` → ``/frames/1/messages/2/x``; ``/agents/0/x`` →
-    ``/frames/<last>/messages/0/x``."""
-    parts = pointer.split("/")[1:]
-    frame = n_frames - 1
-    if parts[:1] == ["history"] and len(parts) > 1 and parts[1].isdigit():
-        frame, parts = int(parts[1]), parts[2:]
-    if parts[:1] == ["agents"]:
-        return "/".join([f"/frames/{frame}/messages", *parts[1:]])
-    return f"/frames/{frame}" + ("/" + "/".join(parts) if parts else "")
+# Scene-JSON fields of an agent / an observation -> the message's fields (gmark-v2x.asn) that
+# carry them; "*" maps any list index.
+_AGENT_FIELDS: Final = {
+    "agent_id": "management/stationLabel", "role": "header/stationId",
+    "pose": "management/referencePose", "pose/x_m": "management/referencePose/x",
+    "pose/y_m": "management/referencePose/y", "pose/yaw_rad": "management/referencePose/yaw",
+    "timestamp_s": "management/referenceTime", "velocity_mps": "management/stationVelocity",
+    "velocity_mps/0": "management/stationVelocity/vx",
+    "velocity_mps/1": "management/stationVelocity/vy",
+    "sensor_range_m": "sensorInformation/range", "trajectory_dt_s": "plan/timeStep",
+    "planned_trajectory": "plan/waypoints", "planned_trajectory/*": "plan/waypoints/*",
+    "planned_trajectory/*/0": "plan/waypoints/*/dx",
+    "planned_trajectory/*/1": "plan/waypoints/*/dy",
+    "observations": "perceivedObjects/objects",
+}
+_OBJECT_FIELDS: Final = {
+    "": "position", "class": "classification", "x_m": "position/xOffset",
+    "y_m": "position/yOffset", "z_m": "position/z", "length_m": "dimensions/length",
+    "width_m": "dimensions/width", "height_m": "dimensions/height", "yaw_rad": "yaw",
+    "confidence": "confidence", "velocity_mps": "velocity", "velocity_mps/0": "velocity/vx",
+    "velocity_mps/1": "velocity/vy", "track_id": "trackId", "flags": "flags",
+}
+
+
+class _Where:
+    """Pointers into the decoded scene -> pointers into the message set (the message and its
+    own field), and the name of a message (its index, station id and label)."""
+
+    def __init__(self, envelope: dict[str, Any], decoded: list[list[MessageContent]]) -> None:
+        self.envelope, self.decoded = envelope, decoded
+
+    def pointer(self, pointer: str) -> str:
+        """``/history/1/agents/2/pose/x_m`` -> ``/frames/1/messages/2/management/referencePose/
+        x``; ``/agents/0/…`` -> ``/frames/<last>/messages/0/…``; ``/scene_id`` stays."""
+        parts = [p for p in pointer.split("/") if p]
+        if parts in (["scene_id"], ["history"]):
+            return "/frames" if parts == ["history"] else pointer
+        frame = len(self.decoded) - 1
+        if parts[:1] == ["history"] and len(parts) > 1 and parts[1].isdigit():
+            frame, parts = int(parts[1]), parts[2:]
+        if parts[:1] == ["agents"] and len(parts) > 1 and parts[1].isdigit():
+            field = self._field(frame, int(parts[1]), parts[2:]) if parts[2:] else ""
+            return f"/frames/{frame}/messages/{parts[1]}" + (f"/{field}" if field else "")
+        if parts == ["agents"]:
+            return f"/frames/{frame}/messages"
+        if parts == ["timestamp_s"] and self.envelope["frames"][frame].get("timestamp_s") is None:
+            ego = next(m for m, c in enumerate(self.decoded[frame])
+                       if c["header"]["stationId"] == self.envelope["ego_station_id"])
+            return f"/frames/{frame}/messages/{ego}/management/referenceTime"  # the frame's time
+        return f"/frames/{frame}" + "".join(f"/{p}" for p in parts)
+
+    def _field(self, frame: int, m: int, parts: list[str]) -> str:
+        if parts[:1] == ["observations"] and len(parts) > 1 and parts[1].isdigit():
+            rest = "/".join(parts[2:])
+            if rest == "obs_id":
+                objects = self.decoded[frame][m]["perceivedObjects"]["objects"]
+                j = int(parts[1])
+                rest = "objectLabel" if j < len(objects) and "objectLabel" in objects[j] \
+                    else "objectId"
+            return f"perceivedObjects/objects/{parts[1]}/" + _OBJECT_FIELDS.get(rest, rest)
+        exact = "/".join(parts)
+        if exact in _AGENT_FIELDS or len(parts) < 2 or not parts[1].isdigit():
+            return _AGENT_FIELDS.get(exact, exact)
+        starred = _AGENT_FIELDS.get("/".join([parts[0], "*", *parts[2:]]))  # a list item
+        return exact if starred is None else starred.replace("*", parts[1])
+
+    def name(self, pointer: str) -> str:
+        """A pointer of the message set for people: ``message /frames/F/messages/M (station S,
+        'label'), field f/g`` for a message's pointer, else the pointer itself."""
+        parts = pointer.split("/")
+        if len(parts) < 5 or parts[1:4:2] != ["frames", "messages"]:
+            return pointer
+        content = self.decoded[int(parts[2])][int(parts[4])]
+        field = "/".join(parts[5:])
+        return (f"message /frames/{parts[2]}/messages/{parts[4]} (station "
+                f"{content['header']['stationId']}, {station_label(content)!r})"
+                + (f", field {field}" if field else ""))
 
 
 _ENVELOPE_FIELDS: Final = ("format", "version", "scene_id", "ego_station_id", "frames")

@@ -189,5 +189,51 @@ def test_scene_problems_point_at_the_message():
     env["frames"][1]["timestamp_s"] = 4.0  # older than the history frame
     with pytest.raises(MessageError) as err:
         message_set_to_scene(env)
-    assert err.value.problems[0].pointer == "/frames/1/messages/0/timestamp_s"
+    assert [p.pointer for p in err.value.problems] == [
+        "/frames/1/messages/0/management/referenceTime",  # later than its frame's time
+        "/frames/1/messages/1/management/referenceTime",
+        "/frames/0/timestamp_s"]  # the older frame is not older than the current one
     assert json.dumps(err.value.to_dict())
+
+
+def _replace_partner(env: dict, frame: int, partner: dict) -> dict:
+    t = env["frames"][frame]["timestamp_s"]
+    data = encode_agent(partner, t, station_id("cav1"), "ego", "/agents/1")
+    env["frames"][frame]["messages"][1] = base64.b64encode(data).decode()
+    return env
+
+
+def test_a_decoded_scene_problem_names_the_message_its_station_and_the_message_field():
+    """Each scene-contract problem of the decoded scene is at the message and the message's own
+    field (gmark-v2x.asn), and the error names the message and its station."""
+    raw = _grid_scene()
+    partner = copy.deepcopy(raw["agents"][1])
+    partner["observations"] = [obs("cav1/0", 10.0, 1.0), obs("cav1/0", 12.0, 1.0)]
+    env = _replace_partner(scene_to_message_set(raw), 1, partner)
+    with pytest.raises(MessageError) as err:
+        message_set_to_scene(env)
+    assert [p.pointer for p in err.value.problems] == [
+        "/frames/1/messages/1/perceivedObjects/objects/1/objectId"]
+    assert f"/frames/1/messages/1 (station {station_id('cav1')}, 'cav1')" in str(err.value)
+    assert "objectId" in str(err.value)
+
+
+def test_a_problem_found_after_decoding_is_a_message_refusal_too():
+    """Latency compensation (found while parsing, after the contract's checks) moves positions
+    past 1 km: the message time is to blame, named at the message, not at /agents/1."""
+    env = scene_to_message_set(_grid_scene())
+    env["frames"][1]["timestamp_s"] = 300.0  # the messages are ~295 s old: km at 8-13 m/s
+    with pytest.raises(MessageError) as err:
+        message_set_to_scene(env)
+    pointers = [p.pointer for p in err.value.problems]
+    assert "/frames/1/messages/1/management/referenceTime" in pointers
+    assert all(p.endswith("/management/referenceTime") for p in pointers)
+    assert "station " in str(err.value)
+
+
+def test_envelope_fields_keep_their_envelope_pointer():
+    env = scene_to_message_set(_grid_scene())
+    env["scene_id"] = "no spaces allowed"
+    with pytest.raises(MessageError) as err:
+        message_set_to_scene(env)
+    assert [p.pointer for p in err.value.problems] == ["/scene_id"]

@@ -85,6 +85,38 @@ def test_post_kg_takes_a_message_set_and_refuses_a_bad_one(message_set):
             "requestBody"]["content"]
 
 
+def _stale(message_set: Path) -> Path:
+    """The set with its current frame ~1,000 s after its messages: latency compensation (found
+    while parsing the decoded scene) moves the partners' positions kilometres away."""
+    env = json.loads(message_set.read_text())
+    env["frames"][-1]["timestamp_s"] += 1000.0
+    message_set.write_text(json.dumps(env))
+    return message_set
+
+
+def test_cli_names_the_message_and_its_field_for_a_problem_of_the_decoded_scene(
+        message_set, capsys):
+    capsys.readouterr()
+    for command in (["answer", str(_stale(message_set)), "--task", "q1", "--heads", "rules"],
+                    ["build", str(message_set)]):
+        assert main(command) == 2
+        err = json.loads(capsys.readouterr().err)
+        pointers = [p["pointer"] for p in err["problems"]]
+        assert pointers and all(p.startswith("/frames/0/messages/") and
+                                p.endswith("/management/referenceTime") for p in pointers)
+        assert "(station " in err["error"] and "field management/referenceTime" in err["error"]
+
+
+def test_post_kg_refuses_a_problem_of_the_decoded_scene_as_a_message(message_set):
+    with TestClient(create_app(Settings(memory=True, ingest_processes=0))) as client:
+        r = client.post("/kg", content=_stale(message_set).read_bytes(),
+                        headers={"Content-Type": V2X})
+    assert r.status_code == 422
+    assert r.json()["type"].endswith("/message-refused")
+    assert r.json()["problems"][0]["pointer"].startswith("/frames/0/messages/")
+    assert "(station " in r.json()["detail"]
+
+
 def _bench(tmp: Path, kit: Path) -> Path:
     out = tmp / "b"
     assert main(["bench", "make", "--kit", str(kit), "--profile", "realistic", "--seed", "0",
