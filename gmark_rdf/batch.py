@@ -2,7 +2,8 @@
 each one, in this process or in worker processes, and hand the results back in input order.
 
 Inputs (:func:`plan_inputs`): a ``.json`` file is one scene; ``-`` is one scene from stdin; a
-``.jsonl`` or ``.jsonl.gz`` file holds one scene per line (blank lines are skipped, lines are
+``.jsonl`` or ``.jsonl.gz`` file holds one scene per line (each may also be a V2X message set,
+``gmark msg encode``, decoded into its scene) (blank lines are skipped, lines are
 numbered from 1); a folder stands for its ``*.json``, ``*.jsonl`` and ``*.jsonl.gz`` files
 (not its sub-folders), in name order.
 
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import gzip
+import json
 import multiprocessing
 import sys
 import zlib
@@ -34,8 +36,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Final, Literal
 
-from gmark_rdf.errors import GmarkError, InputError
-from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
+from gmark_rdf.errors import GmarkError, InputError, SceneError
+from gmark_rdf.pipeline import SceneGraph, build_scene_graph, validate_scene_graph
 from gmark_rdf.rdf.materialize import SceneText
 from gmark_rdf.rdf.shacl import Level
 
@@ -165,7 +167,7 @@ def build_source(source: SceneSource, validate: bool, level: Level, engine: str
             "kind": "input", "error": f"cannot read {source.where()}: {source.reason}",
             "problems": []})
     try:
-        sg = build_scene_graph(source.data)
+        sg = _build_scene_or_message_set(source.data)
         scene_id = sg.scene.scene_id
         validate_ms = None
         if validate:
@@ -182,6 +184,23 @@ def build_source(source: SceneSource, validate: bool, level: Level, engine: str
         return BuildOutcome(**where, failure={"kind": "error", "error": repr(exc),
                                               "problems": []})
     return BuildOutcome(**where, scene_id=scene_id, text=sg.text, validate_ms=validate_ms)
+
+
+def _build_scene_or_message_set(data: bytes) -> SceneGraph:
+    """The graph of a scene JSON, or of a message set (``gmark msg encode``) decoded into one;
+    the JSON is decoded again, by its shape, only when it is not a valid scene."""
+    try:
+        return build_scene_graph(data)
+    except SceneError:
+        from gmark_rdf.comm.envelope import body_kind, message_set_to_scene
+
+        try:
+            doc = json.loads(data)
+        except ValueError:
+            doc = None
+        if body_kind(doc) != "messages":
+            raise
+        return build_scene_graph(message_set_to_scene(doc))
 
 
 def _build_chunk(sources: list[SceneSource], validate: bool, level: Level, engine: str

@@ -45,6 +45,11 @@ class MessageError(InputError):
     oversized, of another version or malformed; or a scene value a message cannot carry."""
 
 
+class MediaTypeError(InputError):
+    """A request body is evidently in the other format than its Content-Type says (a message
+    set sent as a scene JSON, or the reverse); the message says which type to send."""
+
+
 class QueryError(InputError):
     """A SPARQL query was refused (syntax, forbidden operation) or its bindings were wrong."""
 

@@ -41,12 +41,10 @@ def read_json(path: str) -> Any:
 
 def read_scene(path: str) -> Any:
     """A scene JSON document, or a V2X message set (``gmark msg encode``) decoded into one."""
-    raw = read_json(path)
-    if isinstance(raw, dict) and raw.get("format") == "gmark-v2x-set":
-        from gmark_rdf.comm.envelope import message_set_to_scene
+    from gmark_rdf.comm.envelope import body_kind, message_set_to_scene
 
-        return message_set_to_scene(raw)
-    return raw
+    raw = read_json(path)
+    return message_set_to_scene(raw) if body_kind(raw) == "messages" else raw
 
 
 def write_atomic(path: Path, data: bytes) -> None:

@@ -4,6 +4,7 @@
     scene_to_message_set(raw_scene) -> envelope dict       (gmark msg encode)
     message_set_to_scene(envelope) -> scene JSON dict      (what the parser then reads)
     is_message_set(raw) -> bool
+    body_kind(raw) -> "messages" | "scene" | None           what a document evidently is
 
 The envelope is what a receiver holds when it fuses: for each frame (oldest first, the current
 frame last) its time and the messages received for it, one per CAV, and which station is the
@@ -55,6 +56,19 @@ def station_id(agent_id: str) -> int:
 
 def is_message_set(raw: Any) -> bool:
     return isinstance(raw, dict) and raw.get("format") == FORMAT
+
+
+def body_kind(raw: Any) -> str | None:
+    """What a decoded JSON document evidently is, by its top-level shape, however broken
+    inside: ``"messages"`` (its ``format`` is :data:`FORMAT`, or it has ``frames`` and no
+    ``agents``), ``"scene"`` (``agents`` and neither ``frames`` nor ``format``), else None."""
+    if not isinstance(raw, dict):
+        return None
+    if raw.get("format") == FORMAT or ("frames" in raw and "agents" not in raw):
+        return "messages"
+    if "agents" in raw and "frames" not in raw and "format" not in raw:
+        return "scene"
+    return None
 
 
 def scene_to_message_set(raw: dict[str, Any]) -> dict[str, Any]:
@@ -348,7 +362,8 @@ def describe_message_set(envelope: dict[str, Any]) -> dict[str, Any]:
             "ego_station_id": envelope["ego_station_id"], "frames": frames}
 
 
-__all__ = ["FORMAT", "MEDIA_TYPE", "VERSION", "describe_message_set", "is_message_set",
-           "message_bytes", "message_set_bytes_to_scene", "message_set_json_schema",
+__all__ = ["FORMAT", "MEDIA_TYPE", "VERSION", "body_kind", "describe_message_set",
+           "is_message_set", "message_bytes", "message_set_bytes_to_scene",
+           "message_set_json_schema",
            "message_set_to_scene", "peek_station_id", "scene_to_message_set",
            "station_id"]

@@ -6,6 +6,7 @@ itself lives here or in ``queries/*.rq``, with values bound as typed terms, neve
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 import zlib
@@ -17,7 +18,7 @@ from typing import Any, Final
 import pyoxigraph as ox
 from starlette.concurrency import run_in_threadpool
 
-from gmark_rdf.errors import InputError, NotFoundError, Problem
+from gmark_rdf.errors import InputError, MediaTypeError, NotFoundError, Problem
 from gmark_rdf.heads.answers import TASKS as ANSWER_TASKS
 from gmark_rdf.heads.answers import answer_stored, heads_config
 from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store
@@ -78,11 +79,18 @@ def prepare_scene(raw: Any, validate: bool, level: Level, engine: str,
     """Parse, build, materialize and (``validate``) check one scene JSON (``messages``: a V2X
     message set, decoded into one); raises :class:`InputError` for a scene that breaks the
     contract or a message that is refused — before anything is stored."""
-    if messages:
-        from gmark_rdf.comm.envelope import message_set_bytes_to_scene
+    try:
+        if messages:
+            from gmark_rdf.comm.envelope import message_set_bytes_to_scene
 
-        raw = message_set_bytes_to_scene(raw)
-    sg = build_scene_graph(raw)
+            sg = build_scene_graph(message_set_bytes_to_scene(raw))
+        else:
+            sg = build_scene_graph(raw)
+    except InputError as exc:
+        mixed = content_type_mix_up(raw, messages)
+        if mixed is not None:
+            raise mixed from exc
+        raise
     timings = dict(sg.timings_ms)
     report = None
     if validate:
@@ -91,6 +99,33 @@ def prepare_scene(raw: Any, validate: bool, level: Level, engine: str,
                          agent_ids=tuple(a.agent_id for a in sg.scene.agents),
                          ego_id=sg.scene.ego.agent_id, text=sg.text, counts=sg.counts(),
                          timings_ms=timings, report=report)
+
+
+def content_type_mix_up(body: Any, messages: bool) -> MediaTypeError | None:
+    """The refusal of a body that evidently is the other format than its Content-Type says
+    (``comm.envelope.body_kind``), else None; asked only once the body was refused, so a good
+    body is decoded once."""
+    from gmark_rdf.comm.envelope import MEDIA_TYPE, body_kind
+
+    try:
+        doc = json.loads(body) if isinstance(body, bytes | str) else body
+    except ValueError:
+        return None
+    kind = body_kind(doc)
+    if kind == ("scene" if messages else "messages"):
+        looks, send, file = (("scene JSON", "application/json", "scene.json") if messages
+                             else ("message set", MEDIA_TYPE, "set.json"))
+        shape = ("agents and no frames" if messages
+                 else "format 'gmark-v2x-set'" if doc.get("format") else "frames and no agents")
+        return MediaTypeError(
+            f"this looks like a {looks} (it has {shape}), sent as "
+            f"{MEDIA_TYPE if messages else 'application/json'}; send it with Content-Type: "
+            f"{send} (curl: -H 'Content-Type: {send}' --data-binary @{file})",
+            [Problem(pointer="/", found=f"a {looks} sent as "
+                     f"{MEDIA_TYPE if messages else 'application/json'}",
+                     expected=f"Content-Type: application/json for a scene JSON, {MEDIA_TYPE} "
+                              "for a message set (gmark msg encode)")])
+    return None
 
 
 def warm_up(level: Level, engine: str) -> None:

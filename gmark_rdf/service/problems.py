@@ -14,6 +14,7 @@ from gmark_rdf.errors import (
     ConfigError,
     GmarkError,
     InputError,
+    MediaTypeError,
     MessageError,
     ModelsUnavailableError,
     NotFoundError,
@@ -31,6 +32,7 @@ TYPE_BASE: Final = "https://w3id.org/gmark/problems/"
 
 # (error class, status, type slug, title) — most specific first.
 _TABLE: Final[tuple[tuple[type[GmarkError], int, str, str], ...]] = (
+    (MediaTypeError, 415, "content-type-mismatch", "Body does not match its Content-Type"),
     (ValidationFailedError, 422, "scene-invalid", "Scene graph does not conform to the shapes"),
     (SceneError, 422, "scene-contract", "Scene JSON breaks the scene contract"),
     (MessageError, 422, "message-refused", "V2X message refused"),

@@ -33,7 +33,8 @@ _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
              openapi_extra={"requestBody": scene_body_schema()},
              responses={415: {"description": "the body is not sent as application/json (a "
                                              "scene) or application/vnd.gmark.v2x+json (a "
-                                             "message set)"}})
+                                             "message set), or is evidently the other one of "
+                                             "the two (content-type-mismatch)"}})
 async def post_scene(request: Request, service: ServiceDep, settings: SettingsDep,
                validate: bool | None = None, answers: str | None = None,
                asker: str | None = None, trust: bool = True) -> JSONResponse:

@@ -85,6 +85,52 @@ def test_post_kg_takes_a_message_set_and_refuses_a_bad_one(message_set):
             "requestBody"]["content"]
 
 
+def test_post_kg_says_when_a_body_is_sent_as_the_other_content_type(message_set, tmp_path):
+    """A message set posted as application/json, or a scene as the message-set type, is a 415
+    saying what the body looks like and which Content-Type to send (not a list of field errors
+    of the other format); nothing is stored."""
+    scene = (tmp_path / "scene.json").read_bytes()
+    with TestClient(create_app(Settings(memory=True, ingest_processes=0))) as client:
+        for body, sent_as, looks, send in ((message_set.read_bytes(), "application/json",
+                                            "message set", V2X),
+                                           (scene, V2X, "scene JSON", "application/json")):
+            r = client.post("/kg", content=body, headers={"Content-Type": sent_as})
+            assert r.status_code == 415, r.text
+            assert r.headers["content-type"].startswith("application/problem+json")
+            assert r.json()["type"].endswith("/content-type-mismatch")
+            assert f"this looks like a {looks}" in r.json()["detail"]
+            assert f"Content-Type: {send}" in r.json()["detail"]
+            assert [p["pointer"] for p in r.json()["problems"]] == ["/"]
+        assert client.get("/kg").json()["total"] == 0
+        # a broken body of the right type still gets its own problems
+        r = client.post("/kg", content=b'{"agents": 3}', headers={"Content-Type": V2X})
+        assert r.status_code == 415  # a scene's shape, however broken
+        r = client.post("/kg", json={"format": "gmark-v2x-set", "version": 2})
+        assert r.status_code == 415 and V2X in r.json()["detail"]
+        r = client.post("/kg", json={"scene_id": "x"})  # no evident shape: the contract's list
+        assert r.status_code == 422 and r.json()["type"].endswith("/scene-contract")
+
+
+def test_cli_reads_a_set_with_a_broken_envelope_as_a_message_set(message_set, capsys):
+    env = json.loads(message_set.read_text())
+    env["format"] = "gmark-v2x"  # a typo: still evidently a message set (frames, no agents)
+    message_set.write_text(json.dumps(env))
+    capsys.readouterr()
+    assert main(["build", str(message_set)]) == 2
+    err = json.loads(capsys.readouterr().err)
+    assert [p["pointer"] for p in err["problems"]] == ["/format"]
+
+
+def test_a_batch_build_takes_a_message_set(message_set, tmp_path, capsys):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "a.json").write_bytes(message_set.read_bytes())
+    (folder / "b.json").write_bytes((tmp_path / "scene.json").read_bytes())
+    capsys.readouterr()
+    assert main(["build", str(folder)]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] == 2
+
+
 def _stale(message_set: Path) -> Path:
     """The set with its current frame ~1,000 s after its messages: latency compensation (found
     while parsing the decoded scene) moves the partners' positions kilometres away."""
