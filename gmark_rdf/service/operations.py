@@ -21,7 +21,7 @@ from starlette.concurrency import run_in_threadpool
 from gmark_rdf.errors import InputError, MediaTypeError, NotFoundError, Problem
 from gmark_rdf.heads.answers import TASKS as ANSWER_TASKS
 from gmark_rdf.heads.answers import answer_stored, heads_config
-from gmark_rdf.heads.retrieval import TASKS, answer_all_from_store
+from gmark_rdf.heads.chain import HeadsConfig
 from gmark_rdf.pipeline import SceneGraph, build_scene_graph
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.materialize import SceneText
@@ -140,23 +140,27 @@ def warm_up(level: Level, engine: str) -> None:
 class IngestOptions:
     validate: bool = True
     level: Level = "core"
-    tasks: tuple[str, ...] = ()
-    asker: str | None = None
-    messages: bool = False  # the body is a V2X message set (application/vnd.gmark.v2x+json)
+    tasks: tuple[str, ...] = ()  # answered once stored, as GET /kg/{id}/answers/{task} does:
+    asker: str | None = None  # for this asker (default the ego),
+    semantics: str = "corrected"  # under these answer semantics,
+    heads: str | None = None  # with these heads (None: learned when installed, else rules)
     trust: bool = True  # the answers leave out hypotheses that conflict with the ego's free space
+    messages: bool = False  # the body is a V2X message set (application/vnd.gmark.v2x+json)
 
 
 def parse_tasks(text: str | None) -> tuple[str, ...]:
-    """``"q1,q3"`` → ``("q1", "q3")``; ``"all"`` → every task; unknown names are an input error."""
+    """``"q1,q5"`` → ``("q1", "q5")``; ``"all"`` → every task (Q1–Q9); unknown names are an
+    input error."""
     if not text:
         return ()
     names = [t.strip().lower() for t in text.split(",") if t.strip()]
     if names == ["all"]:
-        return TASKS
-    bad = [n for n in names if n not in TASKS]
+        return ANSWER_TASKS
+    bad = [n for n in names if n not in ANSWER_TASKS]
     if bad:
         raise InputError(f"unknown task(s) {', '.join(bad)}", [Problem(
-            pointer="/answers", found=text, expected="comma-separated " + ", ".join(TASKS))])
+            pointer="/answers", found=text,
+            expected="comma-separated " + ", ".join(ANSWER_TASKS) + ", or all")])
     return tuple(dict.fromkeys(names))
 
 
@@ -236,19 +240,21 @@ class SceneService:
     def ingest(self, raw: Any, opts: IngestOptions) -> dict[str, Any]:
         """Build, validate, store (durably), then answer; raises before anything is stored."""
         t0 = time.perf_counter()
+        cfg = self.heads_for(opts)
         try:
             prepared = prepare_scene(raw, opts.validate, opts.level, self.validation_engine,
                                      opts.messages)
         except InputError:
             self._count("rejected")
             raise
-        return self.store_prepared(prepared, opts, t0)
+        return self.store_prepared(prepared, opts, t0, cfg)
 
     async def ingest_async(self, raw: Any, opts: IngestOptions) -> dict[str, Any]:
         """:meth:`ingest` for an event loop: the scene is built in an ingest worker process
         when there are any (else in a thread), and only the store step runs in a thread (a
         remote store does network I/O)."""
         t0 = time.perf_counter()
+        cfg = self.heads_for(opts)
         args = (raw, opts.validate, opts.level, self.validation_engine, opts.messages)
         try:
             if self._ingest_workers is None:
@@ -258,11 +264,17 @@ class SceneService:
         except InputError:
             self._count("rejected")
             raise
-        return await run_in_threadpool(self.store_prepared, prepared, opts, t0)
+        return await run_in_threadpool(self.store_prepared, prepared, opts, t0, cfg)
 
-    def store_prepared(self, prepared: PreparedScene, opts: IngestOptions, t0: float
-                       ) -> dict[str, Any]:
-        """Check, store (durably) and answer a prepared scene (the second half of ingest)."""
+    def heads_for(self, opts: IngestOptions) -> HeadsConfig | None:
+        """The heads the ingest's answers use (None: no answers asked), chosen before anything
+        is stored so that unusable models refuse the request whole."""
+        return self.heads_config(opts.semantics, opts.heads, opts.trust) if opts.tasks else None
+
+    def store_prepared(self, prepared: PreparedScene, opts: IngestOptions, t0: float,
+                       cfg: HeadsConfig | None = None) -> dict[str, Any]:
+        """Check, store (durably) and answer (with ``cfg``, :meth:`heads_for`) a prepared scene
+        (the second half of ingest)."""
         timings = dict(prepared.timings_ms)
         validation: dict[str, Any] | None = None
         report = prepared.report
@@ -285,16 +297,13 @@ class SceneService:
         self.wait_durable()
         timings["store_ms"] = (time.perf_counter() - t1) * 1e3
         self._count("replaced" if replaced else "stored")
-        answers = (
-            [a.to_dict() for a in answer_all_from_store(self.store, sid, asker, tuple(opts.tasks),
-                                                        trust=opts.trust)]
-            if opts.tasks
-            else []
-        )
+        answers = ([a.to_dict() for a in answer_stored(self.store, sid, asker, opts.tasks, cfg)]
+                   if cfg is not None else [])
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
         return {"scene_id": sid, "graph": iri.scene_graph_iri(sid), "replaced": replaced,
                 "counts": {**prepared.counts, "triples": triples}, "timings_ms": timings,
-                "validation": validation, "answers": answers}
+                "validation": validation, "answers": answers,
+                "heads": cfg.heads if cfg is not None else None}
 
     def delete(self, scene_id: str) -> None:
         with self._lock_for(scene_id):
@@ -339,6 +348,13 @@ class SceneService:
             raise NotFoundError(f"no scene {scene_id!r} in the store")
         return str(rows[0]["id"].value)
 
+    def heads_config(self, semantics: str = "corrected", heads: str | None = None,
+                     trust: bool = True) -> HeadsConfig:
+        """The heads every answer of the service uses (GET answers and ``POST /kg?answers=``):
+        ``heads`` (None: learned when this service's models folder holds the file for
+        ``semantics``, else rules), with or without the KG's ``trust``."""
+        return heads_config(semantics, heads, self.models_dir, trust)
+
     def answer(self, scene_id: str, task: str, asker: str | None,
                semantics: str = "corrected", heads: str | None = None,
                trust: bool = True) -> dict[str, Any]:
@@ -348,7 +364,7 @@ class SceneService:
         if t not in ANSWER_TASKS:
             raise NotFoundError(f"no task {task!r}; tasks: {', '.join(ANSWER_TASKS)}")
         self.require(scene_id)
-        cfg = heads_config(semantics, heads, self.models_dir, trust)
+        cfg = self.heads_config(semantics, heads, trust)
         who = asker or self.ego_id(scene_id)
         return answer_stored(self.store, scene_id, who, (t,), cfg)[0].to_dict()
 

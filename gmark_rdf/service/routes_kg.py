@@ -27,6 +27,8 @@ from gmark_rdf.service.schemas import (
 router = APIRouter(tags=["kg"], responses=PROBLEM_RESPONSES)
 MESSAGE_SET_MEDIA = "application/vnd.gmark.v2x+json"  # = gmark_rdf.comm.envelope.MEDIA_TYPE
 _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
+Semantics = Literal["corrected", "official"]  # the answers' query parameters, GET and POST
+Heads = Literal["learned", "rules"] | None
 
 
 @router.post("/kg", status_code=201, response_model=IngestOut,
@@ -36,11 +38,15 @@ _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
                                              "message set), or is evidently the other one of "
                                              "the two (content-type-mismatch)"}})
 async def post_scene(request: Request, service: ServiceDep, settings: SettingsDep,
-               validate: bool | None = None, answers: str | None = None,
-               asker: str | None = None, trust: bool = True) -> JSONResponse:
-    """Build, validate (core shapes unless ``validate=false``), store durably, answer
-    (``answers=q1,q4``: by the rule heads, without the hypotheses that conflict with the ego's
-    free space unless ``trust=false``).
+                     validate: bool | None = None, answers: str | None = None,
+                     asker: str | None = None, semantics: Semantics = "corrected",
+                     heads: Heads = None, trust: bool = True) -> JSONResponse:
+    """Build, validate (core shapes unless ``validate=false``), store durably, answer.
+
+    ``answers`` (``q1,q5`` or ``all``) are answered once stored for ``asker`` as ``GET
+    /kg/{id}/answers/{task}`` answers them (same ``semantics``, ``heads`` and ``trust``, same
+    defaults); the response's ``heads`` says which answered. Unusable learned heads refuse the
+    request (409) before anything is stored.
 
     The body is a scene JSON (``application/json``) or a set of V2X evidence messages
     (``application/vnd.gmark.v2x+json``, written by ``gmark msg encode``), decoded into one; a
@@ -56,7 +62,8 @@ async def post_scene(request: Request, service: ServiceDep, settings: SettingsDe
                                  "application/json' --data-binary @scene.json)")
     opts = IngestOptions(validate=settings.validate_default if validate is None else validate,
                          level=settings.validation_level, tasks=parse_tasks(answers), asker=asker,
-                         messages=kind == MESSAGE_SET_MEDIA, trust=trust)
+                         semantics=semantics, heads=heads, messages=kind == MESSAGE_SET_MEDIA,
+                         trust=trust)
     out = await service.ingest_async(await request.body(), opts)
     return JSONResponse(out, status_code=201, headers={"Location": scene_path(out["scene_id"])})
 
@@ -105,9 +112,8 @@ def get_validation(scene_id: str, service: ServiceDep, settings: SettingsDep,
                                  "schema": PROBLEM_RESPONSES[400]["content"][
                                      "application/problem+json"]["schema"]}}}})
 def get_answer(scene_id: str, task: str, service: ServiceDep, accept: AcceptHeader = None,
-               asker: str | None = None,
-               semantics: Literal["corrected", "official"] = "corrected",
-               heads: Literal["learned", "rules"] | None = None, trust: bool = True) -> Any:
+               asker: str | None = None, semantics: Semantics = "corrected",
+               heads: Heads = None, trust: bool = True) -> Any:
     """Answer ``task`` (q1 … q9) for ``asker`` (default: the ego): the sentence, the objects
     traced to their hypotheses, and the task's own fields (q5/q7 futures and actions, q6
     notability, q8 classes, q9 waypoints). ``semantics``: corrected (what the asker should be

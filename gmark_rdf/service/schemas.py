@@ -21,6 +21,8 @@ class IngestOut(_Open):
     timings_ms: dict[str, float]
     validation: dict[str, Any] | None
     answers: list[dict[str, Any]]
+    heads: str | None = Field(None, description="the heads that answered (learned or rules, "
+                                                "as GET's default); null: no answers asked")
 
 
 class SceneListOut(_Open):

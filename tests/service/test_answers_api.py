@@ -111,6 +111,30 @@ def test_learned_heads_without_models_are_a_409_that_says_how_to_get_them(
         assert client.get("/kg/m/answers/q5", params={"heads": "rules"}).status_code == 200
 
 
+def test_post_answers_pick_heads_as_get_does(three_cav_scene: dict[str, Any],
+                                             tmp_path: Path) -> None:
+    """``POST /kg?answers=`` answers any of Q1–Q9 with the heads ``GET`` would use (the shipped
+    models by default, ``heads=`` and ``semantics=`` as GET takes them) and says which."""
+    raw = three_cav_scene
+    sid = raw["scene_id"]
+    with TestClient(create_app(Settings(memory=True, ingest_processes=0))) as client:
+        body = post(client, raw, "?answers=q1,q5,q9")
+        assert body["heads"] == "learned"  # the shipped models, as GET's default
+        assert [a["heads"] for a in body["answers"]] == ["learned"] * 3
+        assert body["answers"] == [client.get(f"/kg/{sid}/answers/{t}").json()
+                                   for t in ("q1", "q5", "q9")]
+        body = post(client, raw, "?answers=q4&heads=rules&semantics=official&asker=cav1")
+        assert body["heads"] == "rules"
+        assert body["answers"] == [expected(raw, "cav1", "q4", "official")]
+        r = client.post("/kg?answers=q4&heads=neural", json=named(raw, "never"))
+        assert r.status_code == 422 and r.json()["problems"][0]["pointer"] == "/query/heads"
+        assert post(client, named(raw, "plain"))["heads"] is None  # no answers asked
+    with TestClient(create_app(Settings(memory=True, models_dir=tmp_path))) as client:
+        r = client.post("/kg?answers=q1&heads=learned", json=named(raw, "nomodels"))
+        assert r.status_code == 409 and r.json()["type"].endswith("/models-unavailable")
+        assert client.get("/kg/nomodels").status_code == 404  # refused before it was stored
+
+
 @pytest.mark.slow
 def test_installed_models_answer_by_default(trained_models: Path,
                                             three_cav_scene: dict[str, Any]) -> None:

@@ -241,7 +241,7 @@ def test_answers_match_in_memory_head(client: TestClient, task: str) -> None:
 
 def test_post_with_answers(client: TestClient) -> None:
     raw = make_scene("pa", objects=6)
-    body = post(client, raw, "?answers=q4,q1&asker=cav1")
+    body = post(client, raw, "?answers=q4,q1&asker=cav1&heads=rules")
     kg = build_scene_graph(raw).kg
     assert body["answers"] == [answer_from_kg(kg, t, "cav1").to_dict() for t in ("q4", "q1")]
     assert body["answers"][0]["objects"], "the partner should be aware of some objects"
