@@ -136,6 +136,12 @@ def heads_config(
     retrieval = RetrievalConfig(semantics=semantics)
     path = default_model_path(MODELS_METHOD, semantics)
     if models_dir is not None:
+        if heads != "rules" and not Path(models_dir).is_dir():  # e.g. removed since start-up
+            raise ModelsUnavailableError(
+                f"the models folder {models_dir} (GMARK_MODELS_DIR, --models) "
+                f"{'is not a folder' if Path(models_dir).exists() else 'does not exist'}: "
+                "point it at the folder `gmark train --out DIR` wrote, or ask for the rule "
+                "heads (heads=rules, --heads rules)")
         path = Path(models_dir) / path.name
     if (heads or ("learned" if path.is_file() else "rules")) == "rules":
         return HeadsConfig(retrieval=retrieval, trust=trust)

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -53,8 +53,21 @@ class Settings(BaseSettings):
     max_page: int = Field(default=1000, ge=1)  # GET /kg page size cap
     # folder of the learned heads' model files (gmark-<semantics>.json, `gmark train --out`);
     # None = the models shipped in the package. Answers use them unless asked heads=rules.
+    # It must exist (start-up fails otherwise); a semantics without its file answers by rules.
     models_dir: Path | None = None
     cors_origins: list[str] = Field(default_factory=list)  # CORS off unless listed
+
+    @field_validator("models_dir")
+    @classmethod
+    def _models_folder(cls, value: Path | None) -> Path | None:
+        # a folder that is not there would answer with the rule heads unannounced (the default
+        # is learned when the folder holds the models): refused at start-up instead
+        if value is not None and not value.is_dir():
+            raise ValueError(
+                f"{'not a folder' if value.exists() else 'no folder'} at {value}: give the "
+                "folder of the learned heads' model files (gmark-<semantics>.json, written by "
+                "`gmark train --out DIR`), or unset it for the models shipped in the package")
+        return value
 
     @model_validator(mode="after")
     def _one_backend(self) -> Settings:

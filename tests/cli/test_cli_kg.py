@@ -181,7 +181,7 @@ def test_answer_with_learned_heads_needs_models(tmp_path, capsys):
     assert code == 2 and "gmark train" in stderr and "--heads rules" in stderr
     code, _, stderr = run(capsys, "answer", str(scene), "--task", "q5", "--models",
                           str(tmp_path / "nowhere"))
-    assert code == 2 and "not installed" in stderr
+    assert code == 2 and "does not exist" in stderr and "--heads rules" in stderr
 
 
 @pytest.mark.slow

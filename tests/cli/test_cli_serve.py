@@ -29,3 +29,23 @@ def test_a_store_in_use_is_refused(tmp_path, capsys):
         assert "in use by another process" in json.loads(capsys.readouterr().err)["error"]
     finally:
         holder.close()
+
+
+def test_a_models_folder_that_does_not_exist_is_refused_at_start(monkeypatch, tmp_path, capsys):
+    """GMARK_MODELS_DIR naming no folder would answer with the rule heads unannounced (the
+    default is learned when the folder holds the models): refused before serving."""
+    import uvicorn
+
+    served: list[object] = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: served.append(app))  # never serve
+    missing = tmp_path / "no-such-models"
+    monkeypatch.setenv("GMARK_MODELS_DIR", str(missing))
+    assert main(["serve", "--memory", "--port", "1"]) != 0
+    err = json.loads(capsys.readouterr().err)["error"]
+    assert f"GMARK_MODELS_DIR='{missing}'" in err
+    assert "no folder" in err and "gmark train --out" in err and "unset" in err
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("GMARK_MODELS_DIR", str(tmp_path / "file"))
+    assert main(["serve", "--memory", "--port", "1"]) != 0
+    assert "not a folder" in json.loads(capsys.readouterr().err)["error"]
+    assert not served

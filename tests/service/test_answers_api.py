@@ -135,6 +135,23 @@ def test_post_answers_pick_heads_as_get_does(three_cav_scene: dict[str, Any],
         assert client.get("/kg/nomodels").status_code == 404  # refused before it was stored
 
 
+def test_a_models_folder_that_does_not_exist_is_refused_by_the_settings(tmp_path: Path
+                                                                         ) -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="models_dir"):
+        create_app(Settings(memory=True, models_dir=tmp_path / "missing"))
+    (tmp_path / "gone").mkdir()
+    app = create_app(Settings(memory=True, models_dir=tmp_path / "gone"))
+    (tmp_path / "gone").rmdir()
+    with TestClient(app) as client:  # a folder removed after start-up: said, not guessed around
+        raw = named(synth_scene(seed=2), "later")
+        post(client, raw)
+        r = client.get("/kg/later/answers/q1")
+        assert r.status_code == 409 and "GMARK_MODELS_DIR" in r.json()["detail"]
+        assert client.get("/kg/later/answers/q1", params={"heads": "rules"}).status_code == 200
+
+
 @pytest.mark.slow
 def test_installed_models_answer_by_default(trained_models: Path,
                                             three_cav_scene: dict[str, Any]) -> None:
