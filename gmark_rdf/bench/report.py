@@ -7,11 +7,12 @@
 For each bench folder (``gmark bench make``) and each answer semantics asked for, every method
 (``bench.baselines.METHODS``) and every ablation of the KG method (``ABLATIONS``, its heads
 fixed) is answered afresh by ``bench.run.run_benchmark`` — results of an earlier ``gmark bench
-run`` in the folder are not reused: they do not record which model files answered them, so the
-report cannot tell whether they match its configuration. The plan-copy answerer
-(``bench.plan_copy``; no heads, so once per folder) and the per-stage latency of the KG method on
-the folder's own scenes (``bench.latency``, the heads of the first semantics) are added. The
-Markdown page and its figures are written by ``bench.report_page`` from :class:`ReportData`.
+run`` in the folder are not reused, so every row comes from the report's own configuration
+(both name their model files the same way, ``bench.run.describe_model_files``). The plan-copy
+answerer (``bench.plan_copy``; no heads, so once per folder) and the per-stage latency of the KG
+method on the folder's own scenes (``bench.latency``, the heads of the first semantics) are
+added. The Markdown page and its figures are written by ``bench.report_page`` from
+:class:`ReportData`.
 
 Heads are the same for the whole report: the learned heads (one model file per method and
 semantics, ``gmark train``) or the rule heads. Without ``--heads`` the learned ones are used
@@ -20,7 +21,6 @@ when every model file is found, else the report refuses to start and says how to
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +38,7 @@ from gmark_rdf.bench.run import (
     MethodRun,
     bench_config,
     compute_table_values,
+    describe_model_files,
     load_manifest,
     run_benchmark,
     run_label,
@@ -63,10 +64,6 @@ BYTES_PER_SAMPLE_NOTE = (
     "defines one and measures its bytes per sample). The figure needs that size; none is "
     "invented here."
 )
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def resolve_model_files(
@@ -253,10 +250,7 @@ class ReportData:
                 "semantics": list(spec.semantics),
                 "heads": spec.heads,
                 "trust": spec.trust,
-                "model_files": [
-                    {"method": m, "semantics": s, "path": str(p), "sha256": _sha256(p)}
-                    for (m, s), p in sorted(spec.model_files.items())
-                ],
+                "model_files": describe_model_files(spec.model_files),
                 "ablations": list(spec.ablations),
                 "latency_scenes": spec.latency_scenes,
                 "seed": spec.seed,

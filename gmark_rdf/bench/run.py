@@ -20,6 +20,7 @@ own fitted models.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Mapping, Sequence
@@ -299,11 +300,25 @@ def format_results_markdown(
     return table + "\n" + PUBLISHED_FIELDS_NOTE + "\n" if published else table
 
 
+def describe_model_files(files: Mapping[tuple[str, str], Path]) -> list[dict[str, str]]:
+    """The model files that answer, as ``bench run``'s results.json and ``gmark report``'s
+    report.json name them: method, semantics, path and sha256, sorted."""
+    return [{"method": m, "semantics": s, "path": str(p),
+             "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+            for (m, s), p in sorted(files.items())]
+
+
 def results_json(
-    runs: Sequence[MethodRun], manifest: Mapping[str, Any], retrieval: RetrievalConfig | None = None
+    runs: Sequence[MethodRun],
+    manifest: Mapping[str, Any],
+    retrieval: RetrievalConfig | None = None,
+    model_files: Sequence[Mapping[str, str]] = (),
 ) -> dict[str, Any]:
+    """``bench run``'s results.json; ``model_files``: :func:`describe_model_files` of the files
+    that answered (none for the rule heads)."""
     return {
         "bench": {k: manifest[k] for k in ("kit", "profile", "rules", "seed", "history_frames")},
+        "model_files": [dict(f) for f in model_files],
         "columns": [{"column": c, "node": n, "field": k} for c, n, k in COLUMNS],
         "runs": [
             {

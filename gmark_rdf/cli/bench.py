@@ -23,7 +23,8 @@ records as exact / within one rounding step / other (``gmark_rdf.bench.compare``
 ``make`` writes scene JSON files, questions and a manifest (``gmark_rdf.bench.make``); ``run``
 answers every question with each method given (``gmark_rdf.bench.run``), writes
 ``answers_<method>.jsonl`` (record + ``outputs``), ``report_<method>.json`` and
-``results.md`` / ``results.json`` (our rows beside the published ones) into ``--out``
+``results.md`` / ``results.json`` (our rows beside the published ones; the model files that
+answered with their sha256) into ``--out``
 (default: the bench folder), and prints the Markdown table.
 """
 
@@ -150,6 +151,7 @@ def _run(args: argparse.Namespace) -> int:
     from gmark_rdf.bench.run import (
         bench_config,
         compute_table_values,
+        describe_model_files,
         format_results_markdown,
         load_manifest,
         results_json,
@@ -168,6 +170,8 @@ def _run(args: argparse.Namespace) -> int:
     retrieval = RetrievalConfig(semantics=args.semantics)
     heads = _heads(args, args.method)
     all_models = _learned_models(args, heads, args.method)
+    model_files = describe_model_files({(m, args.semantics): _model_path(args, m)
+                                        for m in all_models})  # as read, before the runs
     for method in args.method:
         cfg = bench_config(retrieval=retrieval, heads=heads, models=all_models.get(method),
                            trust=args.trust)
@@ -189,7 +193,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     (out / "results.md").write_text(table, encoding="utf-8")
     (out / "results.json").write_text(
-        json.dumps(results_json(runs, manifest, retrieval), indent=2), encoding="utf-8"
+        json.dumps(results_json(runs, manifest, retrieval, model_files), indent=2),
+        encoding="utf-8"
     )
     print(table)
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -11,6 +12,7 @@ import pytest
 from gmark_rdf.bench.records import load_questions
 from gmark_rdf.bench.run import PUBLISHED, run_benchmark
 from gmark_rdf.cli.main import main
+from gmark_rdf.heads.learned.model_file import default_model_path
 
 METHODS = ("gmark", "ego-only", "late-fusion", "flat")
 
@@ -81,6 +83,12 @@ def test_run_every_method_writes_answers_and_table(bench_dir: Path, tmp_path: Pa
     res = json.loads((out / "results.json").read_text())
     runs = {r["method"]: r for r in res["runs"]}
     assert set(runs) == set(METHODS)
+    # the shipped model files answered (the default): each named with its sha256
+    assert {r["heads"] for r in res["runs"]} == {"learned"}
+    assert res["model_files"] == [
+        {"method": m, "semantics": "official", "path": str(default_model_path(m, "official")),
+         "sha256": hashlib.sha256(default_model_path(m, "official").read_bytes()).hexdigest()}
+        for m in sorted(METHODS)]
     g = runs["gmark"]["report"]
     # the asker's plan is the NQ9 reference: an unobstructed plan must come back nearly exact
     assert g["nq9"]["l2_avg"] < 1.0
