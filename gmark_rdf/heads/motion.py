@@ -256,11 +256,24 @@ def answer_nq5(
     predictor: RowPredictor | None = None,
     doubtful: Collection[int] = (),
 ) -> str:
-    """NQ5 answer for the objects the question's context (predicted NQ4) lists, less those
-    whose row (nearest within ``row_match_m``; never another CAV) is in ``doubtful``."""
+    """NQ5 answer for the objects the question's context (predicted NQ4) lists, less the asker's
+    own body and those whose row (nearest within ``row_match_m``; never another CAV) is in
+    ``doubtful``.
+
+    The asker's own body (within ``cav_match_m`` of its location) is an object of the official
+    NQ4 labels when the other CAV annotated it (``heads.objects.with_cav_bodies``), but NQ5 does
+    not name it: the official L2 pairs every named object with a reference one however far, and
+    on the simulated val split (learned heads) the labels had the body in 67 of the 112 NQ5
+    answers that named it — 0 m when right, 56 m on average when wrong — so naming it raised the
+    NQ5 L2 mean from 3.87 to 5.37 m. Its future is the asker's plan, which the asker knows."""
     cfg = cfg or MotionConfig()
     ctx = answer_part(context_of(question))
-    locs = [o.location for o in T.parse_answer_objects(ctx, with_future=False)]
+    locs = [
+        o.location
+        for o in T.parse_answer_objects(ctx, with_future=False)
+        if math.hypot(o.location[0] - table.asker.xy[0], o.location[1] - table.asker.xy[1])
+        >= cfg.cav_match_m
+    ]
     if doubtful:
         locs = [
             xy

@@ -108,38 +108,54 @@ def cav_states_from_agents(agents: Sequence[Agent]) -> tuple[CavState, ...]:
 
 
 def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> ObjectTable:
-    """The table with one row for the body of each *other* CAV no row already lies within
-    ``radius_m`` of: a CAV is an object at its shared location whether or not anyone's detector
-    reported it (the labels count the other CAV's box when the asker annotated it). Body rows
-    follow the object rows: confidence 1, visible to the asker, the CAV's shared velocity, a
-    car's footprint, no track. Visible, because in the labels a CAV's body is an object only
-    when another CAV annotated it — of two CAVs, the asker — so the asker's own detector
-    missing it does not make it invisible (marked invisible, the body was a false NQ3 answer
-    for CAV_1 on most real dev frames; rule heads, realistic detections: NQ1 F1 0.646 -> 0.723
-    there, and 0.785 -> 0.815, NQ3 0.219 -> 0.252 on a simulated val split)."""
-    bodies = [  # by agent id: the same rows whatever order the CAVs were read in
-        c
-        for c in sorted(table.others, key=lambda c: c.agent_id)
-        if not len(table.xy) or np.min(np.linalg.norm(table.xy - c.xy, axis=1)) >= radius_m
-    ]
-    if not bodies:
-        return table
-    n, m = len(table), len(bodies)
+    """The table with the CAVs' bodies where they are: a CAV knows its own position (the question
+    gives the asker's, the others share theirs) better than another's detector sees its body.
+
+    * The row nearest a CAV's position within ``radius_m`` — asker or other — is that CAV's body
+      as someone detected it; it is placed at the CAV's position (its other values stay the
+      detection's). In the labels a CAV's box is its pose; a detection of it lies 0.2–0.6 m off,
+      which misses at the official 0.5 m threshold, and, for the asker's own body (an object of
+      the official labels, ``qa.rules``' asker-exclusion quirk), falls behind the asker (x < its
+      x, skipped) about half the time.
+    * Each *other* CAV no row lies within ``radius_m`` of gets a row of its own: a CAV is an
+      object at its shared location whether or not anyone's detector reported it (the labels
+      count the other CAV's box when the asker annotated it). Body rows follow the object rows:
+      confidence 1, visible to the asker, the CAV's shared velocity, a car's footprint, no track.
+      Visible, because in the labels a CAV's body is an object only when another CAV annotated
+      it — of two CAVs, the asker — so the asker's own detector missing it does not make it
+      invisible (marked invisible, the body was a false NQ3 answer for CAV_1 on most real dev
+      frames; rule heads, realistic detections: NQ1 F1 0.646 -> 0.723 there, and 0.785 ->
+      0.815, NQ3 0.219 -> 0.252 on a simulated val split)."""
+    n = len(table)
+    xy = table.xy
+    missing = []
+    for c in sorted((table.asker, *table.others), key=lambda c: c.agent_id):
+        d = np.linalg.norm(xy - c.xy, axis=1) if n else np.empty(0)
+        if n and d.min() < radius_m:
+            k = int(d.argmin())
+            if not np.array_equal(xy[k], c.xy):
+                xy = xy.copy() if xy is table.xy else xy
+                xy[k] = c.xy
+        elif c is not table.asker:
+            missing.append(c)
+    if not missing:
+        return table if xy is table.xy else replace(table, xy=xy)
+    m = len(missing)
     vel = np.array(
-        [c.velocity_mps if c.velocity_mps is not None else (np.nan, np.nan) for c in bodies],
+        [c.velocity_mps if c.velocity_mps is not None else (np.nan, np.nan) for c in missing],
         dtype=np.float64,
     ).reshape(m, 2)
     return replace(
         table,
-        xy=np.vstack([table.xy, [c.xy for c in bodies]]),
+        xy=np.vstack([xy, [c.xy for c in missing]]),
         velocity_mps=np.vstack([table.velocity_mps, vel]),
         size_m=np.vstack([table.size_m, np.tile(AGENT_BODY_SIZE_M, (m, 1))]),
-        yaw_rad=np.append(table.yaw_rad, [c.yaw_rad for c in bodies]),
+        yaw_rad=np.append(table.yaw_rad, [c.yaw_rad for c in missing]),
         confidence=np.append(table.confidence, np.ones(m)),
         visible=np.append(table.visible, np.ones(m, dtype=bool)),
-        history=(*table.history, *(np.empty((0, 3)) for _ in bodies)),
-        labels=(*table.labels, *(f"agent:{c.agent_id}" for c in bodies)) if table.labels else (),
-        body_of=(*(table.body_of or ("",) * n), *(c.agent_id for c in bodies)),
+        history=(*table.history, *(np.empty((0, 3)) for _ in missing)),
+        labels=(*table.labels, *(f"agent:{c.agent_id}" for c in missing)) if table.labels else (),
+        body_of=(*(table.body_of or ("",) * n), *(c.agent_id for c in missing)),
     )
 
 

@@ -97,7 +97,7 @@ def test_official_semantics_reproduce_the_label_quirks(road):
 
 
 def test_the_askers_own_body_seen_by_another_cav_is_notable_only_officially():
-    # the ego reports CAV_1's body 0.2 m ahead of its LiDAR (x >= its x: not "behind")
+    # the ego reports CAV_1's body 0.2 m ahead of its LiDAR; it is reported where CAV_1 is
     raw = scene(
         [
             agent("ego", "ego", observations=[obs("e1", -39.8, 3.4)]),
@@ -107,14 +107,15 @@ def test_the_askers_own_body_seen_by_another_cav_is_notable_only_officially():
     )
     sg, store = stored(raw)
     official = RetrievalConfig(semantics="official")
-    for cfg, expected in ((official, [(-39.8, 3.4)]), (RetrievalConfig(), [])):
+    for cfg, expected in ((official, [(-40.0, 3.5)]), (RetrievalConfig(), [])):
         q3 = answer_from_store(store, "body", "q3", "cav1", cfg)
         assert [(o.x_m, o.y_m) for o in q3.objects] == expected
         assert answer_from_kg(sg.kg, "q3", "cav1", cfg) == q3
 
 
 def test_an_object_at_another_cav_is_reported_at_that_cavs_location():
-    # CAV_1 sees a car 1.5 m from the ego: corrected (2 m) names it the ego, official (1 m) not
+    # CAV_1 sees a car 1.5 m from the ego: the ego's body, which the asker's table places at the
+    # ego's location (heads.objects.with_cav_bodies), so both semantics name it the ego
     raw = scene(
         [
             agent("ego", "ego", planned_trajectory=[[5, 0], [10, 0]]),
@@ -127,7 +128,7 @@ def test_an_object_at_another_cav_is_reported_at_that_cavs_location():
     corrected = answer_from_store(store, "at", "q4", "cav1")
     assert [(o.x_m, o.y_m, o.located_at_agent) for o in corrected.objects] == [(0.0, 0.0, "ego")]
     official = answer_from_store(store, "at", "q4", "cav1", RetrievalConfig(semantics="official"))
-    assert [(o.x_m, o.y_m, o.located_at_agent) for o in official.objects] == [(1.5, 0.0, None)]
+    assert [(o.x_m, o.y_m, o.located_at_agent) for o in official.objects] == [(0.0, 0.0, "ego")]
 
 
 def test_partner_asker(road):
