@@ -261,11 +261,12 @@ def answer_nq5(
     ``doubtful``.
 
     The asker's own body (within ``cav_match_m`` of its location) is an object of the official
-    NQ4 labels when the other CAV annotated it (``heads.objects.with_cav_bodies``), but NQ5 does
-    not name it: the official L2 pairs every named object with a reference one however far, and
-    on the simulated val split (learned heads) the labels had the body in 67 of the 112 NQ5
-    answers that named it — 0 m when right, 56 m on average when wrong — so naming it raised the
-    NQ5 L2 mean from 3.87 to 5.37 m. Its future is the asker's plan, which the asker knows."""
+    NQ4 labels when the other CAV annotated it, but NQ5 does not name it: the official L2 pairs
+    every named object with a reference one however far, and the labels have the body only in
+    some of the frames where another CAV detects it. Measured: rule heads, realistic
+    detections, real dev sample, NQ5 L2 5.91 -> 5.58 m; on a simulated val split (learned
+    heads) an own body named in NQ5 was 0 m off when the labels had it (67 of 112) and 56 m on
+    average when they did not. Its future is the asker's plan, which the asker knows."""
     cfg = cfg or MotionConfig()
     ctx = answer_part(context_of(question))
     locs = [

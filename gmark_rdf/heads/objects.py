@@ -108,16 +108,18 @@ def cav_states_from_agents(agents: Sequence[Agent]) -> tuple[CavState, ...]:
 
 
 def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> ObjectTable:
-    """The table with the CAVs' bodies where they are: a CAV knows its own position (the question
-    gives the asker's, the others share theirs) better than another's detector sees its body.
+    """The table with the other CAVs' bodies where they are: a partner shares its position, and
+    the labels print an object at another CAV as that CAV's location.
 
-    * The row nearest a CAV's position within ``radius_m`` — asker or other — is that CAV's body
-      as someone detected it; it is placed at the CAV's position (its other values stay the
-      detection's). In the labels a CAV's box is its pose; a detection of it lies 0.2–0.6 m off,
-      which misses at the official 0.5 m threshold, and, for the asker's own body (an object of
-      the official labels, ``qa.rules``' asker-exclusion quirk), falls behind the asker (x < its
-      x, skipped) about half the time.
-    * Each *other* CAV no row lies within ``radius_m`` of gets a row of its own: a CAV is an
+    * The row nearest another CAV's position within ``radius_m`` is that CAV's body as someone
+      detected it; it is placed at the CAV's position (its other values stay the detection's).
+      A detection of a car lies 0.2–0.6 m off it, which misses at the official 0.5 m threshold
+      (rule heads, realistic detections, real dev sample: NQ1 F1 0.723 -> 0.741, NQ4 0.776 ->
+      0.793). The asker's own body as another CAV detected it keeps the detection's position:
+      the labels place it at the annotator's box, whose offset from the pose decides the
+      official "behind" test (placed at the pose, oracle detections on the real dev sample
+      lost CAV_1's NQ3 F1 1.0 -> 0.39).
+    * Each other CAV no row lies within ``radius_m`` of gets a row of its own: a CAV is an
       object at its shared location whether or not anyone's detector reported it (the labels
       count the other CAV's box when the asker annotated it). Body rows follow the object rows:
       confidence 1, visible to the asker, the CAV's shared velocity, a car's footprint, no track.
@@ -129,14 +131,14 @@ def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> Objec
     n = len(table)
     xy = table.xy
     missing = []
-    for c in sorted((table.asker, *table.others), key=lambda c: c.agent_id):
+    for c in sorted(table.others, key=lambda c: c.agent_id):
         d = np.linalg.norm(xy - c.xy, axis=1) if n else np.empty(0)
         if n and d.min() < radius_m:
             k = int(d.argmin())
             if not np.array_equal(xy[k], c.xy):
                 xy = xy.copy() if xy is table.xy else xy
                 xy[k] = c.xy
-        elif c is not table.asker:
+        else:
             missing.append(c)
     if not missing:
         return table if xy is table.xy else replace(table, xy=xy)
