@@ -31,15 +31,21 @@ def test_a_detected_body_is_placed_where_the_cav_is() -> None:
     assert base.xy[0].tolist() == [20.3, 0.8]  # the input table is not changed
 
 
-def test_the_askers_own_body_is_placed_at_the_askers_location() -> None:
-    """The other CAV's detection of the asker is an object of the official labels (the asker-
-    exclusion quirk keeps it), at the asker's pose; only the nearest of two rows moves, and the
-    asker never gets a body row of its own."""
+def test_the_askers_own_body_keeps_the_detections_position() -> None:
+    """The other CAV's detection of the asker is an object of the official labels at the
+    annotator's box, not at the asker's pose (the box's offset decides the official "behind"
+    test), so it is not moved; the asker never gets a body row of its own."""
     plan = [(5 * k, 0) for k in range(1, 7)]
-    base = make_table([(0.4, -0.3, 0.0, 0.0), (1.5, 0.9, 0.0, 0.0)], plan=plan)
-    t = with_cav_bodies(base)
-    assert t.xy.tolist() == [[0.0, 0.0], [1.5, 0.9]]
+    base = make_table([(0.4, -0.3, 0.0, 0.0)], plan=plan)
+    assert with_cav_bodies(base).xy.tolist() == [[0.4, -0.3]]
     assert len(with_cav_bodies(make_table([(9.0, 0.0, 0.0, 0.0)], plan=plan))) == 1
+
+
+def test_only_the_nearest_row_is_the_other_cavs_body() -> None:
+    plan = [(5 * k, 0) for k in range(1, 7)]
+    base = make_table([(21.5, 0.9, 0.0, 0.0), (20.4, 1.3, 0.0, 0.0)], plan=plan,
+                      others=[cav("cav1", (20.0, 1.0))])
+    assert with_cav_bodies(base).xy.tolist() == [[21.5, 0.9], [20.0, 1.0]]
 
 
 def test_nq5_does_not_name_the_askers_own_body() -> None:

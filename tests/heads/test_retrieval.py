@@ -97,7 +97,7 @@ def test_official_semantics_reproduce_the_label_quirks(road):
 
 
 def test_the_askers_own_body_seen_by_another_cav_is_notable_only_officially():
-    # the ego reports CAV_1's body 0.2 m ahead of its LiDAR; it is reported where CAV_1 is
+    # the ego reports CAV_1's body 0.2 m ahead of its LiDAR (x >= its x: not "behind")
     raw = scene(
         [
             agent("ego", "ego", observations=[obs("e1", -39.8, 3.4)]),
@@ -107,7 +107,7 @@ def test_the_askers_own_body_seen_by_another_cav_is_notable_only_officially():
     )
     sg, store = stored(raw)
     official = RetrievalConfig(semantics="official")
-    for cfg, expected in ((official, [(-40.0, 3.5)]), (RetrievalConfig(), [])):
+    for cfg, expected in ((official, [(-39.8, 3.4)]), (RetrievalConfig(), [])):
         q3 = answer_from_store(store, "body", "q3", "cav1", cfg)
         assert [(o.x_m, o.y_m) for o in q3.objects] == expected
         assert answer_from_kg(sg.kg, "q3", "cav1", cfg) == q3
