@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from gmark_rdf.heads.objects import with_cav_bodies
 from tests.heads.tables import cav, make_table
 
