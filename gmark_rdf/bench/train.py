@@ -1,11 +1,12 @@
 """Training the learned heads: fit, choose thresholds on data the models did not see, write files.
 
-    train_heads(train_groups, val_groups, method=..., semantics=..., seed=...) -> HeadModels
+    train_methods(bench_dirs, methods=..., semantics=..., ...) -> the model files written
+    train_heads(parts, method=..., semantics=..., seed=...) -> HeadModels
     choose_thresholds / choose_override_threshold / choose_hold_threshold
 
 Thresholds follow the official metrics. Q1–Q4: the acceptance model is fitted on every scene
 (``train`` and ``val``) and its thresholds are chosen on out-of-fold probabilities (three folds by
-scene, ``fit_retrieval_cv``): Q1–Q3 the mean over τ ∈ {0.5, 1, 2, 4} m of the micro F1, Q4 that
+scene, ``_out_of_fold``): Q1–Q3 the mean over τ ∈ {0.5, 1, 2, 4} m of the micro F1, Q4 that
 and its existence F1 (see ``choose_thresholds``). The other heads are fitted on ``train`` and
 their thresholds chosen on ``val`` (scenes never used to fit them): Q5/Q7 action and Q8 accuracy,
 Q9 the collision rate, then L2.
@@ -13,8 +14,9 @@ Q9 the collision rate, then L2.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +44,7 @@ from gmark_rdf.bench.train_data import (
     merge_retrieval,
     merge_trajectory,
 )
+from gmark_rdf.bench.train_workers import PartWorkers
 from gmark_rdf.errors import InputError
 from gmark_rdf.heads.learned.control import FEATURES as CONTROL_FEATURES
 from gmark_rdf.heads.learned.control import NEVER as CONTROL_NEVER
@@ -70,28 +73,23 @@ from gmark_rdf.heads.learned.trajectory import (
     fit_trajectory,
 )
 from gmark_rdf.heads.objects import MethodView
+from gmark_rdf.qa.geometry import MAX_ANSWER_OBJECTS
 
 Item = tuple[str, np.ndarray, int, list[tuple[float, float]]]
 CV_FOLDS = 3
 
 
-def fit_retrieval_cv(
-    data: RetrievalData, seed: int, folds: int = CV_FOLDS
-) -> tuple[TreeEnsemble, dict[str, float]]:
-    """The acceptance model fitted on all of ``data`` and thresholds chosen on out-of-fold
-    probabilities: scenes split into ``folds`` by scenario index, each fold scored by a model
-    fitted on the others. A held-out split of a few scenes chose thresholds that did not carry
-    to other scenes (Q3's F1 over thresholds is flat and noisy on ~250 objects); every
-    training scene scored once is what a threshold can rely on."""
-    x, y = data.stacked()
-    fold = data.row_scenes() % folds
+def _out_of_fold(x: np.ndarray, fold: np.ndarray, models: Mapping[int, TreeEnsemble]) -> np.ndarray:
+    """Q1–Q4 thresholds are chosen on out-of-fold probabilities: every row scored by the model
+    fitted without its fold (scenes split into ``CV_FOLDS`` by scenario index). A held-out split
+    of a few scenes chose thresholds that did not carry to other scenes (Q3's F1 over
+    thresholds is flat and noisy on ~250 objects); every training scene scored once is what a
+    threshold can rely on. Rows of a fold without a model (all rows in one fold) score 0."""
     p = np.zeros(len(x))
-    for f in range(folds):
+    for f, model in models.items():
         test = fold == f
-        if test.any() and (~test).any():
-            p[test] = fit_retrieval(x[~test], y[~test], seed).predict_proba(x[test])[:, 1]
-    return fit_retrieval(x, y, seed), choose_thresholds(p, data)
-
+        p[test] = model.predict_proba(x[test])[:, 1]
+    return p
 
 
 def choose_thresholds(
@@ -104,55 +102,80 @@ def choose_thresholds(
     would reward answering "There is no notable object" whenever unsure. NQ5's threshold (at
     least Q4's: NQ5 answers for objects NQ4 accepted) is Q4's probability scored against the NQ5
     references by the one-to-one F1, which a doubtful extra object costs, unlike Q4's any-match
-    localisation (``heads.learned.retrieval``)."""
+    localisation (``heads.learned.retrieval``).
+
+    An item's answer at a threshold is a prefix of its candidates by descending probability (at
+    most 3), so each item's counts are computed once per prefix length (0–3) and every threshold
+    of the grid only adds them up."""
     out = {}
     for task in TASKS:
         items = [it for it in data.items if it[0] == task]
-        score = _q4_score if task == "q4" else _grounding_score
-        best = max(grid, key=lambda thr: (round(score(_picked(p, items, thr)), 12), -thr))
+        table = _PrefixTable(p, items, any_match=task == "q4")
+        score = table.q4_score if task == "q4" else table.grounding_score
+        best = max(grid, key=lambda thr: (round(score(thr), 12), -thr))
         out[task] = float(best)
     if data.nq5_items:
+        table = _PrefixTable(p, data.nq5_items, any_match=False)
         above = [thr for thr in grid if thr >= out["q4"]]
-        out["q5"] = float(max(above, key=lambda thr: (
-            round(_grounding_score(_picked(p, data.nq5_items, thr)), 12), -thr)))
+        out["q5"] = float(
+            max(above, key=lambda thr: (round(table.grounding_score(thr), 12), -thr))
+        )
     return out
 
 
-def _picked(p: np.ndarray, items: list[Item], thr: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(predicted points, reference points) per item: the 3 most probable candidates >= thr."""
-    out = []
-    for _, points, start, ref in items:
-        pk = p[start : start + len(points)]
-        order = [i for i in np.argsort(-pk, kind="stable") if pk[i] >= thr][:3]
-        out.append((points[order], np.asarray(ref, dtype=np.float64).reshape(-1, 2)))
-    return out
+class _PrefixTable:
+    """Per item: its candidates' probabilities sorted descending and, per prefix length k = 0..3
+    and official distance threshold τ, the counts the scores need."""
 
+    def __init__(self, p: np.ndarray, items: list[Item], *, any_match: bool) -> None:
+        n_tau = len(DISTANCE_THRESHOLDS_M)
+        # (items, 3) each item's probabilities, descending, padded with -inf
+        self.sorted_p = np.full((len(items), MAX_ANSWER_OBJECTS), -np.inf)
+        self.n_gt = np.array([len(ref) for *_, ref in items], dtype=np.int64)
+        # (items, 4, τ): one-to-one hits (grounding) or (ok_pred, ok_gt) any-match counts (Q4)
+        self.hits = np.zeros((len(items), MAX_ANSWER_OBJECTS + 1, n_tau), dtype=np.int64)
+        self.ok_gt = np.zeros_like(self.hits)
+        for n, (_, points, start, ref) in enumerate(items):
+            pk = p[start : start + len(points)]
+            order = np.argsort(-pk, kind="stable")[:MAX_ANSWER_OBJECTS]
+            self.sorted_p[n, : len(order)] = pk[order]
+            gt = np.asarray(ref, dtype=np.float64).reshape(-1, 2)
+            for k in range(1, len(order) + 1):
+                pred = points[order[:k]]
+                if any_match:
+                    for t, tau in enumerate(DISTANCE_THRESHOLDS_M):
+                        self.hits[n, k, t], self.ok_gt[n, k, t] = compute_any_match_counts(
+                            pred, gt, tau
+                        )
+                else:
+                    d = np.array([d for _, _, d in compute_greedy_matches(pred, gt)])
+                    self.hits[n, k] = [int(np.sum(d < tau)) for tau in DISTANCE_THRESHOLDS_M]
 
-def _grounding_score(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
-    n_pred = sum(len(pr) for pr, _ in pairs)
-    n_gt = sum(len(g) for _, g in pairs)
-    hits = dict.fromkeys(DISTANCE_THRESHOLDS_M, 0)
-    for pred, gt in pairs:
-        for _, _, d in compute_greedy_matches(pred, gt):
-            for tau in DISTANCE_THRESHOLDS_M:
-                hits[tau] += int(d < tau)
-    return float(
-        np.mean([compute_prf(hits[t], n_pred, hits[t], n_gt).f1 for t in DISTANCE_THRESHOLDS_M])
-    )
+    def picks(self, thr: float) -> np.ndarray:
+        """(items,) how many candidates each item answers at ``thr``."""
+        return np.count_nonzero(self.sorted_p >= thr, axis=1)
 
+    def grounding_score(self, thr: float) -> float:
+        k = self.picks(thr)
+        hits = self.hits[np.arange(len(k)), k].sum(axis=0)
+        n_pred, n_gt = int(k.sum()), int(self.n_gt.sum())
+        return float(
+            np.mean([compute_prf(int(h), n_pred, int(h), n_gt).f1 for h in hits])
+        )
 
-def _q4_score(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
-    exist = compute_existence(
-        np.array([len(g) > 0 for _, g in pairs]), np.array([len(pr) > 0 for pr, _ in pairs])
-    )
-    both = [(pr, g) for pr, g in pairs if len(pr) and len(g)]
-    f1 = []
-    for tau in DISTANCE_THRESHOLDS_M:
-        counts = [compute_any_match_counts(pr, g, tau) for pr, g in both]
-        ok_p, ok_g = sum(c[0] for c in counts), sum(c[1] for c in counts)
-        n_p, n_g = sum(len(pr) for pr, _ in both), sum(len(g) for _, g in both)
-        f1.append(compute_prf(ok_p, n_p, ok_g, n_g).f1 if both else 0.0)
-    return (float(np.mean(f1)) + exist.f1) / 2
+    def q4_score(self, thr: float) -> float:
+        k = self.picks(thr)
+        exist = compute_existence(self.n_gt > 0, k > 0)
+        both = (k > 0) & (self.n_gt > 0)
+        rows = np.flatnonzero(both)
+        ok_p = self.hits[rows, k[rows]].sum(axis=0)
+        ok_g = self.ok_gt[rows, k[rows]].sum(axis=0)
+        n_p, n_g = int(k[rows].sum()), int(self.n_gt[rows].sum())
+        f1 = [
+            compute_prf(int(a), n_p, int(b), n_g).f1 if both.any() else 0.0
+            for a, b in zip(ok_p, ok_g, strict=True)
+        ]
+        return (float(np.mean(f1)) + exist.f1) / 2
 
 
 def choose_override_threshold(
@@ -192,19 +215,9 @@ def _medians(x: np.ndarray) -> tuple[float, ...]:
     return tuple(float(v) for v in np.median(x, axis=0))
 
 
-_SHARED: dict[str, Any] = {}  # what forked data workers read (set before the pool starts)
-
-
-def _chunks(n: int, parts: int) -> list[range]:
-    size = -(-n // parts) if n else 0
-    return [range(i, min(n, i + size)) for i in range(0, n, size)] if size else []
-
-
-def _phase1(part: range) -> tuple[RetrievalData, RetrievalData, MotionData, MotionData, Any, Any]:
-    train, val = _SHARED["train"], _SHARED["val"]
-    method, semantics, split = _SHARED["method"], _SHARED["semantics"], _SHARED["split"]
-    fit = [train[i] for i in part if i < split]
-    held = [val[i - split] for i in part if i >= split]
+def _phase1(
+    fit: list[Group], held: list[Group], method: str, semantics: str
+) -> tuple[RetrievalData, RetrievalData, MotionData, MotionData, Any, Any]:
     return (
         build_retrieval_data(fit, method, semantics),
         build_retrieval_data(held, method, semantics),
@@ -215,120 +228,129 @@ def _phase1(part: range) -> tuple[RetrievalData, RetrievalData, MotionData, Moti
     )
 
 
-def _phase2(part: range) -> tuple[TrajectoryData, TrajectoryData]:
-    train, val, method, split = (
-        _SHARED["train"],
-        _SHARED["val"],
-        _SHARED["method"],
-        _SHARED["split"],
-    )
-    model = _SHARED["motion"]
-
+def _phase2(
+    fit: list[Group], held: list[Group], method: str, motion_model: Any
+) -> tuple[TrajectoryData, TrajectoryData]:
     def predictor_of(view: MethodView) -> Any:
-        return learned_motion_predictor(model, view.kg)
+        return learned_motion_predictor(motion_model, view.kg)
 
-    fit = [train[i] for i in part if i < split]
-    held = [val[i - split] for i in part if i >= split]
     return (
         build_trajectory_data(fit, method, predictor_of),
         build_trajectory_data(held, method, predictor_of),
     )
 
 
-def _run_parts(fn: Any, n: int, workers: int) -> list[Any]:
-    """``fn`` over contiguous parts of the groups, in order (forked workers when > 1): the
-    concatenation equals one serial pass."""
-    parts = _chunks(n, max(1, workers))
-    if workers <= 1 or len(parts) <= 1:
-        return [fn(p) for p in parts]
+_JOBS: list[Callable[[], Any]] = []  # what a forked fitting process runs (set before the fork)
+
+
+def _run_job(k: int) -> Any:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):  # a forked child does not keep the parent's limit
+        return _JOBS[k]()
+
+
+def _fit_all(jobs: list[Callable[[], Any]], workers: int) -> list[Any]:
+    """Every independent fit, in order, by up to ``workers`` forked processes (each fit is
+    seeded and single-threaded: the same models whatever the count)."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [job() for job in jobs]
     import multiprocessing
 
-    with multiprocessing.get_context("fork").Pool(len(parts)) as pool:
-        return pool.map(fn, parts)
+    _JOBS[:] = jobs
+    try:
+        with multiprocessing.get_context("fork").Pool(min(workers, len(jobs))) as pool:
+            return pool.map(_run_job, range(len(jobs)), chunksize=1)
+    finally:
+        _JOBS.clear()
 
 
 def train_heads(
-    train: Sequence[Group],
-    val: Sequence[Group],
+    parts: PartWorkers,
     *,
     method: str,
     semantics: str,
     seed: int,
     training: Mapping[str, Any] | None = None,
     workers: int = 1,
+    progress: Callable[[str], None] | None = None,
 ) -> HeadModels:
-    """Fit every learned head of ``method`` on ``train``; thresholds on ``val``. The feature
-    rows are built by ``workers`` forked processes (the same rows, in the same order); models
-    are fitted with one thread (scikit-learn's OpenMP threads spin-wait: on a shared 2-core
+    """Fit every learned head of ``method`` on the parts' fitting groups; thresholds on their
+    held-out groups. The feature rows are built by the parts' workers (the same rows, in the same
+    order, as one serial pass) and the independent fits run in ``workers`` processes; each model
+    is fitted with one thread (scikit-learn's OpenMP threads spin-wait: on a shared 2-core
     machine two threads fit a 12,500-row model in 20 s, one in 2.7 s — and one thread gives the
     same bytes on any machine)."""
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
         return _train_heads(
-            train,
-            val,
-            method=method,
-            semantics=semantics,
-            seed=seed,
-            training=training,
-            workers=workers,
+            parts, method=method, semantics=semantics, seed=seed, training=training,
+            workers=workers, say=progress or (lambda _: None),
         )
 
 
 def _train_heads(
-    train: Sequence[Group],
-    val: Sequence[Group],
+    parts: PartWorkers,
     *,
     method: str,
     semantics: str,
     seed: int,
     training: Mapping[str, Any] | None,
     workers: int,
+    say: Callable[[str], None],
 ) -> HeadModels:
-    n = len(train) + len(val)
-    _SHARED.update(
-        train=list(train), val=list(val), method=method, semantics=semantics, split=len(train)
-    )
-    try:
-        p1 = _run_parts(_phase1, n, workers)
-        ret, ret_val = merge_retrieval([p[0] for p in p1]), merge_retrieval([p[1] for p in p1])
-        mot, mot_val = merge_motion([p[2] for p in p1]), merge_motion([p[3] for p in p1])
-        nx = np.vstack([p[4][0][0] for p in p1])
-        ny = np.concatenate([p[4][0][1] for p in p1])
-        cx = np.vstack([p[4][1][0] for p in p1])
-        speed = np.concatenate([p[4][1][1] for p in p1])
-        steering = np.concatenate([p[4][1][2] for p in p1])
-        vx = np.vstack([p[5][0] for p in p1])
-        vspeed = np.concatenate([p[5][1] for p in p1])
-        vsteer = np.concatenate([p[5][2] for p in p1])
+    p1 = parts.map(_phase1, method, semantics)
+    say(f"{method}-{semantics}: feature rows built")
+    ret, ret_val = merge_retrieval([p[0] for p in p1]), merge_retrieval([p[1] for p in p1])
+    mot, mot_val = merge_motion([p[2] for p in p1]), merge_motion([p[3] for p in p1])
+    nx = np.vstack([p[4][0][0] for p in p1])
+    ny = np.concatenate([p[4][0][1] for p in p1])
+    cx = np.vstack([p[4][1][0] for p in p1])
+    speed = np.concatenate([p[4][1][1] for p in p1])
+    steering = np.concatenate([p[4][1][2] for p in p1])
+    vx = np.vstack([p[5][0] for p in p1])
+    vspeed = np.concatenate([p[5][1] for p in p1])
+    vsteer = np.concatenate([p[5][2] for p in p1])
 
-        ret_all = merge_retrieval([ret, ret_val])
-        accept, thresholds = fit_retrieval_cv(ret_all, seed)
-        x, _ = ret_all.stacked()
-        mx, along, across, action = mot.stacked()
-        motion_model = fit_motion(mx, along, across, action, seed)
-        vmx, _, _, vaction = mot_val.stacked()
-        motion_model = replace(
-            motion_model,
-            action_threshold=choose_override_threshold(
-                motion_model.action, vmx, mot_val.rule_actions(), vaction
-            ),
-        )
-        ctl = fit_control(cx, speed, steering, seed)
-        ctl = replace(
-            ctl,
-            speed_threshold=choose_override_threshold(
-                ctl.speed, vx, vx[:, CONTROL_FEATURES.index("held_speed")], vspeed
-            ),
-            steering_threshold=choose_override_threshold(
-                ctl.steering, vx, vx[:, CONTROL_FEATURES.index("held_steering")], vsteer
-            ),
-        )
-        _SHARED["motion"] = motion_model
-        p2 = _run_parts(_phase2, n, workers)
-    finally:
-        _SHARED.clear()
+    ret_all = merge_retrieval([ret, ret_val])
+    x, y = ret_all.stacked()
+    fold = ret_all.row_scenes() % CV_FOLDS
+    folds = [f for f in range(CV_FOLDS) if (fold == f).any() and (fold != f).any()]
+    mx, along, across, action = mot.stacked()
+    fitted = _fit_all(
+        [
+            *(partial(fit_retrieval, x[fold != f], y[fold != f], seed) for f in folds),
+            partial(fit_retrieval, x, y, seed),
+            partial(fit_motion, mx, along, across, action, seed),
+            partial(fit_control, cx, speed, steering, seed),
+            partial(fit_notability, nx, ny, seed),
+        ],
+        workers,
+    )
+    *fold_models, accept, motion_model, ctl, notability = fitted
+    say(f"{method}-{semantics}: {len(fitted)} models fitted")
+    oof = _out_of_fold(x, fold, dict(zip(folds, fold_models, strict=True)))
+    thresholds = choose_thresholds(oof, ret_all)
+    vmx, _, _, vaction = mot_val.stacked()
+    motion_model = replace(
+        motion_model,
+        action_threshold=choose_override_threshold(
+            motion_model.action, vmx, mot_val.rule_actions(), vaction
+        ),
+    )
+    ctl = replace(
+        ctl,
+        speed_threshold=choose_override_threshold(
+            ctl.speed, vx, vx[:, CONTROL_FEATURES.index("held_speed")], vspeed
+        ),
+        steering_threshold=choose_override_threshold(
+            ctl.steering, vx, vx[:, CONTROL_FEATURES.index("held_steering")], vsteer
+        ),
+    )
+    say(f"{method}-{semantics}: thresholds chosen")
+    p2 = parts.map(_phase2, method, motion_model)
+    say(f"{method}-{semantics}: trajectory rows built")
     tdata, tval = merge_trajectory([p[0] for p in p2]), merge_trajectory([p[1] for p in p2])
     collision = fit_trajectory(tdata.x, tdata.plan_collides, seed)
     traj = TrajectoryModel(collision=collision)
@@ -348,7 +370,7 @@ def _train_heads(
         },
         retrieval=RetrievalModel(ensemble=accept, thresholds=thresholds),
         motion=motion_model,
-        notability=fit_notability(nx, ny, seed),
+        notability=notability,
         control=ctl,
         trajectory=TrajectoryModel(collision=collision, threshold=hold),
         training=dict(training or {}),
@@ -432,27 +454,30 @@ def train_methods(
     frame_stride: int,
     out_dir: Path,
     training: Mapping[str, Any],
-    progress: Any = None,
+    progress: Callable[[str], None] | None = None,
     workers: int = 1,
 ) -> list[Path]:
     """Train and write ``<method>-<semantics>.json`` for every pair; returns the files."""
     groups = [g for b in bench_dirs for g in iter_groups(b)]
     fit, val = split_groups(groups, val_every, frame_stride)
+    if progress is not None:
+        progress(f"read {len(groups)} (frame, asker) groups: {len(fit)} fit, {len(val)} choose "
+                 f"thresholds")
     written = []
-    for method in methods:
-        for sem in semantics:
-            models = train_heads(
-                fit,
-                val,
-                method=method,
-                semantics=sem,
-                seed=seed,
-                training={**training, "fit_groups": len(fit), "threshold_groups": len(val)},
-                workers=workers,
-            )
-            written.append(save_models(models, out_dir / f"{method}-{sem}.json"))
-            if progress is not None:
-                progress(written[-1])
-        for g in groups:  # a method's views are not reused by the next one
-            g.views.clear()
+    with PartWorkers(fit, val, workers) as parts:
+        for method in methods:
+            for sem in semantics:
+                models = train_heads(
+                    parts,
+                    method=method,
+                    semantics=sem,
+                    seed=seed,
+                    training={**training, "fit_groups": len(fit), "threshold_groups": len(val)},
+                    workers=workers,
+                    progress=progress,
+                )
+                written.append(save_models(models, out_dir / f"{method}-{sem}.json"))
+                if progress is not None:
+                    progress(f"wrote {written[-1]}")
+            parts.clear_views()  # a method's views are not reused by the next one
     return written

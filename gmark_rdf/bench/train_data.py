@@ -61,13 +61,21 @@ RawScene = dict[str, Any]
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Group:
-    """The questions of one (frame, asker) and the scene they are about."""
+    """The questions of one (frame, asker) and the scene they are about (read on first use:
+    ``gmark train``'s workers read their own groups' scenes)."""
 
     key: tuple[int, int, str]  # (scenario_index, local_timestamp_index, asker_cav_id)
-    raw: RawScene
+    path: Path  # the bench scene JSON
     records: Mapping[int, QARecord]
+    loaded: list[RawScene] = field(default_factory=list)  # the scene JSON, shared by the askers
     parsed: list[Scene] = field(default_factory=list)  # parse_scene(raw), shared by the askers
     views: dict[tuple[object, ...], MethodView] = field(default_factory=dict)
+
+    @property
+    def raw(self) -> RawScene:
+        if not self.loaded:
+            self.loaded.append(read_bench_scene(self.path))
+        return self.loaded[0]
 
     def view(self, method: str, node: int) -> MethodView:
         """The method's evidence as ``gmark bench run`` builds it for ``node``'s question: with
@@ -105,14 +113,16 @@ def iter_groups(bench_dir: str | Path) -> Iterator[Group]:
         groups.setdefault((r.scenario_index, r.local_timestamp_index, r.asker_cav_id), {})[
             r.node
         ] = r
-    cache: dict[str, tuple[RawScene, list[Scene]]] = {}
+    shared: dict[str, tuple[list[RawScene], list[Scene]]] = {}  # one scene, both askers
     for key in sorted(groups):
         name = files[key[:2]]
-        if name not in cache:
-            cache.clear()
-            cache[name] = (read_bench_scene(bench / name), [])
-        raw, parsed = cache[name]
-        yield Group(key=key, raw=raw, records=groups[key], parsed=parsed)
+        if name not in shared:
+            shared.clear()
+            shared[name] = ([], [])
+        loaded, parsed = shared[name]
+        yield Group(
+            key=key, path=bench / name, records=groups[key], loaded=loaded, parsed=parsed
+        )
 
 
 def reference_points(record: QARecord) -> list[tuple[float, float]]:

@@ -65,8 +65,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise InputError("--frame-stride must be >= 1")
     started = time.perf_counter()
 
-    def report(path: Path) -> None:
-        print(f"wrote {path} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    def report(message: str) -> None:
+        print(f"{message} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
 
     with tempfile.TemporaryDirectory(prefix="gmark-train-") as tmp:
         if args.bench:
