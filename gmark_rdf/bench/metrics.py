@@ -22,6 +22,8 @@ from gmark_rdf.bench.constants import EGO_BOX_LENGTH_M, EGO_BOX_WIDTH_M, L2_HORI
 from gmark_rdf.bench.geometry import compute_boxes_overlap
 from gmark_rdf.qa.geometry import compute_box_corners_bev
 
+_AABB_MARGIN_M = 1e-6  # metres of slack on the bounding-rectangle pre-test of a collision
+
 
 def _ratio(num: float, den: float) -> float:
     return float(num) / float(den) if den else 0.0
@@ -123,6 +125,14 @@ def compute_first_collision(
             np.array([pts[i][0], pts[i][1], EGO_BOX_LENGTH_M, EGO_BOX_WIDTH_M, yaw])
         )[0]
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-        if len(b) and any(compute_boxes_overlap(ego, c) for c in compute_box_corners_bev(b)):
+        if not len(b):
+            continue
+        corners = compute_box_corners_bev(b)
+        # only boxes whose bounding rectangle comes within a hair of the asker box's can overlap
+        # it (the separating-axis test decides; the margin keeps float ties for that test)
+        lo, hi = corners.min(axis=1), corners.max(axis=1)
+        e_lo, e_hi = ego.min(axis=0) - _AABB_MARGIN_M, ego.max(axis=0) + _AABB_MARGIN_M
+        near = np.all((lo < e_hi) & (hi > e_lo), axis=1)
+        if any(compute_boxes_overlap(ego, c) for c in corners[near]):
             return i
     return -1

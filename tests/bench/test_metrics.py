@@ -74,3 +74,36 @@ def test_first_collision() -> None:
     boxes[0] = np.array([[5.0, 2.5, 4.0, 2.0, 0.0]])
     assert M.compute_first_collision(traj, boxes, [0.0] * 6) == -1
     assert M.compute_first_collision(traj, boxes, [np.pi / 2] * 6) == 0
+
+
+def test_first_collision_pre_test_skips_only_boxes_that_cannot_overlap() -> None:
+    """The bounding-rectangle pre-test gives the separating-axis test's answer on every waypoint:
+    random boxes around random trajectories, many touching or just apart (rounded coordinates)."""
+    from gmark_rdf.bench.geometry import compute_boxes_overlap
+    from gmark_rdf.qa.geometry import compute_box_corners_bev
+
+    def every_box(traj: np.ndarray, boxes: list[np.ndarray], yaws: list[float]) -> int:
+        for i, b in enumerate(boxes):
+            ego = compute_box_corners_bev(np.array([*traj[i], 4.0, 2.0, yaws[i]]))[0]
+            if any(compute_boxes_overlap(ego, c) for c in compute_box_corners_bev(b)):
+                return i
+        return -1
+
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(400):
+        traj = np.round(rng.uniform(-6, 6, (6, 2)), 1)
+        yaws = list(rng.choice([0.0, np.pi / 2, rng.uniform(-np.pi, np.pi)], 6))
+        boxes = [
+            np.column_stack([
+                np.round(traj[i] + rng.uniform(-6, 6, (5, 2)), 1),
+                rng.choice([4.0, 2.0, 1.0], (5, 1)),
+                rng.choice([2.0, 1.0], (5, 1)),
+                rng.choice([0.0, np.pi / 2, 0.3], (5, 1)),
+            ])
+            for i in range(6)
+        ]
+        want = every_box(traj, boxes, yaws)
+        seen.add(want)
+        assert M.compute_first_collision(traj, boxes, yaws) == want
+    assert -1 in seen and len(seen) > 3
