@@ -77,6 +77,8 @@ from gmark_rdf.qa.geometry import MAX_ANSWER_OBJECTS
 
 Item = tuple[str, np.ndarray, int, list[tuple[float, float]]]
 CV_FOLDS = 3
+#: F1 within this of the best is as good for NQ5's threshold, which then minimises pair distance
+NQ5_F1_SLACK = 0.01
 
 
 def _out_of_fold(x: np.ndarray, fold: np.ndarray, models: Mapping[int, TreeEnsemble]) -> np.ndarray:
@@ -102,7 +104,10 @@ def choose_thresholds(
     would reward answering "There is no notable object" whenever unsure. NQ5's threshold (at
     least Q4's: NQ5 answers for objects NQ4 accepted) is Q4's probability scored against the NQ5
     references by the one-to-one F1, which a doubtful extra object costs, unlike Q4's any-match
-    localisation (``heads.learned.retrieval``).
+    localisation (``heads.learned.retrieval``); among the thresholds within ``NQ5_F1_SLACK`` of
+    the best F1, the one with the lowest mean distance over the official greedy pairs (NQ5's
+    ``l2_0s``: the metric pairs an object with a reference however far, so a wrong one costs
+    metres where it costs F1 one false object in thousands; ties: the lower threshold).
 
     An item's answer at a threshold is a prefix of its candidates by descending probability (at
     most 3), so each item's counts are computed once per prefix length (0–3) and every threshold
@@ -117,9 +122,9 @@ def choose_thresholds(
     if data.nq5_items:
         table = _PrefixTable(p, data.nq5_items, any_match=False)
         above = [thr for thr in grid if thr >= out["q4"]]
-        out["q5"] = float(
-            max(above, key=lambda thr: (round(table.grounding_score(thr), 12), -thr))
-        )
+        f1 = {thr: round(table.grounding_score(thr), 12) for thr in above}
+        near_best = [thr for thr in above if f1[thr] >= max(f1.values()) - NQ5_F1_SLACK]
+        out["q5"] = float(min(near_best, key=lambda thr: (round(table.pair_l2(thr), 12), thr)))
     return out
 
 
@@ -135,6 +140,8 @@ class _PrefixTable:
         # (items, 4, τ): one-to-one hits (grounding) or (ok_pred, ok_gt) any-match counts (Q4)
         self.hits = np.zeros((len(items), MAX_ANSWER_OBJECTS + 1, n_tau), dtype=np.int64)
         self.ok_gt = np.zeros_like(self.hits)
+        self.pair_m = np.zeros((len(items), MAX_ANSWER_OBJECTS + 1))  # Σ greedy pair distances
+        self.n_pairs = np.zeros((len(items), MAX_ANSWER_OBJECTS + 1), dtype=np.int64)
         for n, (_, points, start, ref) in enumerate(items):
             pk = p[start : start + len(points)]
             order = np.argsort(-pk, kind="stable")[:MAX_ANSWER_OBJECTS]
@@ -150,6 +157,7 @@ class _PrefixTable:
                 else:
                     d = np.array([d for _, _, d in compute_greedy_matches(pred, gt)])
                     self.hits[n, k] = [int(np.sum(d < tau)) for tau in DISTANCE_THRESHOLDS_M]
+                    self.pair_m[n, k], self.n_pairs[n, k] = float(d.sum()), len(d)
 
     def picks(self, thr: float) -> np.ndarray:
         """(items,) how many candidates each item answers at ``thr``."""
@@ -162,6 +170,13 @@ class _PrefixTable:
         return float(
             np.mean([compute_prf(int(h), n_pred, int(h), n_gt).f1 for h in hits])
         )
+
+    def pair_l2(self, thr: float) -> float:
+        """Mean distance over the greedy pairs (0 without pairs)."""
+        k = self.picks(thr)
+        rows = np.arange(len(k))
+        n = int(self.n_pairs[rows, k].sum())
+        return float(self.pair_m[rows, k].sum()) / n if n else 0.0
 
     def q4_score(self, thr: float) -> float:
         k = self.picks(thr)

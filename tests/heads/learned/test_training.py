@@ -208,3 +208,25 @@ def test_nq5_threshold_drops_what_q4_only_just_accepted() -> None:
     thr = choose_thresholds(p, data)
     assert thr["q4"] == pytest.approx(0.05) and thr["q5"] == pytest.approx(0.55)
     assert "q5" not in choose_thresholds(p, replace(data, nq5_items=[]))
+
+
+def test_nq5_threshold_prefers_the_lower_pair_distance_when_f1_is_as_good() -> None:
+    """A second candidate that is right in one sample and wrong in another (paired by the official
+    greedy matching with a reference 30 m away): F1 barely moves (0.9904 with it, 0.9903 without),
+    the pair distance does; NQ5's threshold leaves the doubtful candidates out."""
+    from gmark_rdf.bench.train import NQ5_F1_SLACK, choose_thresholds
+    from gmark_rdf.bench.train_data import RetrievalData
+
+    data = RetrievalData()
+    p: list[float] = []
+    for _ in range(100):  # one sure, right object
+        data.nq5_items.append(("q5", np.array([[0.0, 0.0]]), len(p), [(0.0, 0.0)]))
+        p.append(0.9)
+    two = np.array([[0.0, 0.0], [10.0, 0.0]])
+    for ref in ([(0.0, 0.0), (10.0, 0.0)], [(0.0, 0.0), (40.0, 0.0)]):  # second right / wrong
+        data.nq5_items.append(("q5", two, len(p), ref))
+        p += [0.9, 0.5]
+    data.items.extend(("q4", pts, start, ref) for _, pts, start, ref in data.nq5_items)
+    thr = choose_thresholds(np.asarray(p), data)
+    assert NQ5_F1_SLACK > 0.0001 and thr["q4"] == pytest.approx(0.05)
+    assert thr["q5"] == pytest.approx(0.55)
