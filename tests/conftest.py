@@ -20,7 +20,44 @@ DATA = Path(__file__).parent / "data"
 os.environ.setdefault("GMARK_INGEST_PROCESSES", "0")
 
 
-__all__ = ["agent", "load_example", "obs", "random_scene", "scene"]
+__all__ = ["agent", "load_example", "moving_scene", "obs", "random_scene", "scene"]
+
+
+def moving_scene(seed: int, n_frames: int = 5, grid_m: float = 0.0) -> dict[str, Any]:
+    """``random_scene(seed, ...)`` with ``n_frames`` history frames (0.1 s apart, oldest first):
+    every object moves along x at a speed of its own, each detection is dropped now and then,
+    most carry a track id of their agent's tracker and a few trade it with another; positions
+    on a ``grid_m`` grid when > 0 (equal distances: the tie orders of the linker)."""
+    import random
+
+    rng = random.Random(seed)
+    now = random_scene(seed, 1 + seed % 3, 6 + (5 * seed) % 25, p_detect=0.8, span_m=(-30, 60))
+    speed = {k: rng.choice([0.0, 3.0, 10.0, 15.0]) for k in range(64)}
+    tracked = {(a["agent_id"], o["obs_id"]) for a in now["agents"] for o in a["observations"]
+               if rng.random() < 0.7}
+
+    def frame(t: float) -> dict[str, Any]:
+        f = copy.deepcopy({"timestamp_s": t, "agents": now["agents"]})
+        for a in f["agents"]:
+            kept = []
+            for o in a["observations"]:
+                if t < 10.0 and rng.random() < 0.15:
+                    continue
+                k = int(o["obs_id"].split("/")[1]) if o["obs_id"][-1].isdigit() else 63
+                o["x_m"] -= speed[k % 64] * (10.0 - t)
+                if grid_m > 0:
+                    o["x_m"], o["y_m"] = (round(v / grid_m) * grid_m for v in (o["x_m"], o["y_m"]))
+                if (a["agent_id"], o["obs_id"]) in tracked:
+                    swap = t < 10.0 and rng.random() < 0.05
+                    o["track_id"] = f"t{rng.randrange(40) if swap else o['obs_id']}"
+                kept.append(o)
+            a["observations"] = kept
+        return f
+
+    out = frame(10.0)
+    out.update(version=1, scene_id=now["scene_id"], coordinates="ego")
+    out["history"] = [frame(10.0 - 0.1 * k) for k in range(n_frames, 0, -1)]
+    return out
 
 
 def load_example() -> dict[str, Any]:

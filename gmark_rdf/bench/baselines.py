@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -58,9 +58,10 @@ from gmark_rdf.kg.evidence import build_local_evidence, collect_track_history
 from gmark_rdf.kg.features import COLUMNS as PSI
 from gmark_rdf.kg.features import DIS, PROV, UNC, VIS
 from gmark_rdf.kg.geometry import compute_box_corners
+from gmark_rdf.kg.pipeline import track_hypotheses_once
 from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.edit import with_agent_state, without_observations
-from gmark_rdf.scene.model import FloatArray, Scene
+from gmark_rdf.scene.model import FloatArray, Frame, Scene
 
 RawScene = dict[str, Any]  # scene JSON at the boundary (SCENE_FORMAT.md)
 METHODS: tuple[str, ...] = ("gmark", "ego-only", "late-fusion", "flat")
@@ -96,14 +97,32 @@ def with_question_asker(
 # --- methods --------------------------------------------------------------------------------
 
 
-def _gmark(scene: Scene, asker_id: str) -> MethodView:
-    kg = build_kg(scene)
+def _asker_only(scene: Scene, asker_id: str) -> Scene:
+    """``scene`` with only ``asker_id``'s observations, in every frame: the ``ego-only`` scene
+    from a parsed one (as ``parse_scene(prepare_scene(raw, drop_others=True))``: each agent's
+    message is parsed and latency-compensated on its own)."""
+
+    def frame(f: Frame) -> Frame:
+        agents = tuple(
+            a if a.agent_id == asker_id else replace(a, observations=()) for a in f.agents
+        )
+        return replace(f, agents=agents)
+
+    return replace(scene, current=frame(scene.current), history=tuple(map(frame, scene.history)))
+
+
+# Each builder gets the question's scene (``base`` with the asker's stated location and plan) and
+# ``base``, whose asker-independent KG work (``track_hypotheses_once``) every view shares.
+
+
+def _gmark(scene: Scene, asker_id: str, base: Scene) -> MethodView:
+    kg = build_kg(scene, tracked=track_hypotheses_once(base))
     return MethodView(table=table_from_kg(kg, asker_id), kg=kg)
 
 
-def _gmark_without_candidates(scene: Scene, asker_id: str) -> MethodView:
+def _gmark_without_candidates(scene: Scene, asker_id: str, base: Scene) -> MethodView:
     """The KG without its candidates: the detections no other CAV confirmed are dropped."""
-    kg = build_kg(scene)
+    kg = build_kg(scene, tracked=track_hypotheses_once(base))
     alone = {
         kg.evidence.observations[m].obs_id
         for members, cand in zip(kg.hypotheses.support, kg.hypotheses.is_candidate, strict=True)
@@ -175,12 +194,12 @@ def _own_tracks(scene: Scene) -> tuple[FloatArray, ...]:
     )
 
 
-BUILDERS: dict[str, Callable[[Scene, str], MethodView]] = {
+BUILDERS: dict[str, Callable[[Scene, str, Scene], MethodView]] = {
     "gmark": _gmark,
     "gmark-no-candidates": _gmark_without_candidates,
     "ego-only": _gmark,
-    "late-fusion": lambda s, a: MethodView(table=_kg_free_table(s, a, fuse=True), kg=None),
-    "flat": lambda s, a: MethodView(table=_kg_free_table(s, a, fuse=False), kg=None),
+    "late-fusion": lambda s, a, _: MethodView(table=_kg_free_table(s, a, fuse=True), kg=None),
+    "flat": lambda s, a, _: MethodView(table=_kg_free_table(s, a, fuse=False), kg=None),
 }
 
 
@@ -194,14 +213,21 @@ def build_method_view(
     parsed: Scene | None = None,
 ) -> MethodView:
     """The method's evidence for one question (``method`` in :data:`METHODS`); ``parsed`` is
-    ``parse_scene(raw)`` when the caller has it (both askers of a frame share it)."""
+    ``parse_scene(raw)`` when the caller has it: every view built from one parsed scene (both
+    askers', every question's) shares the work that no asker's location or plan changes (the
+    association and temporal links, ``kg.pipeline.track_hypotheses_once``; for ``ego-only``, the
+    asker's own scene too)."""
     if method not in BUILDERS:
         raise ValueError(f"method must be one of {tuple(BUILDERS)}, got {method!r}")
-    if method == "ego-only" or parsed is None:
+    if parsed is None:
         prepared = prepare_scene(raw, asker_id=asker_id, drop_others=method == "ego-only")
-        parsed = parse_scene(prepared)
-    scene = with_question_asker(parsed, asker_id, asker_xy, asker_plan)
-    view = BUILDERS[method](scene, asker_id)
+        base = parse_scene(prepared)
+    elif method == "ego-only":
+        base = parsed.derived(("bench.ego-only", asker_id), lambda s: _asker_only(s, asker_id))
+    else:
+        base = parsed
+    scene = with_question_asker(base, asker_id, asker_xy, asker_plan)
+    view = BUILDERS[method](scene, asker_id, base)
     return MethodView(table=with_cav_bodies(view.table), kg=view.kg)
 
 

@@ -1,7 +1,7 @@
 """Benchmark runner: answer every question of a ``bench make`` folder with one method, score it.
 
     run_benchmark(bench_dir, method, cfg=None) -> MethodRun
-    answer_frame(raw_scene, records_by_node, method, cfg) -> {node: output text}
+    answer_frame(raw_scene, records_by_node, method, cfg, parsed=None) -> {node: output text}
 
 Graph of thoughts at test time (``heads.chain.answer_chain``): the nine nodes of one (frame,
 asker) are answered in order, and each question's context is rebuilt from *this method's
@@ -40,6 +40,8 @@ from gmark_rdf.heads.chain import HeadsConfig, answer_chain
 from gmark_rdf.heads.learned.model_file import default_model_path, load_models
 from gmark_rdf.heads.objects import MethodView
 from gmark_rdf.heads.retrieval import RetrievalConfig
+from gmark_rdf.scene import parse_scene
+from gmark_rdf.scene.model import Scene
 
 ASKER_AGENT: Mapping[str, str] = {"ego": "ego", "1": "cav1"}
 OFFICIAL = "official"
@@ -66,11 +68,16 @@ class MethodRun:
 
 
 def answer_frame(
-    raw: RawScene, records: Mapping[int, QARecord], method: str, cfg: HeadsConfig
+    raw: RawScene,
+    records: Mapping[int, QARecord],
+    method: str,
+    cfg: HeadsConfig,
+    parsed: Scene | None = None,
 ) -> dict[int, tuple[QARecord, str]]:
     """Answer the nodes of one (frame, asker) in chain order: {node: (question asked, output)};
     each question's evidence is the method's view (a ``BUILDERS`` key) with the asker location
-    and plan it states."""
+    and plan it states; ``parsed``: ``parse_scene(raw)``, whose shared work every view reuses
+    (``build_method_view``)."""
     asker = ASKER_AGENT[next(iter(records.values())).asker_cav_id]
     views: dict[tuple[object, ...], MethodView] = {}
 
@@ -81,7 +88,7 @@ def answer_frame(
         key = (loc, None if plan is None else plan.round(2).tobytes())
         if key not in views:
             views[key] = build_method_view(
-                raw, method, asker_id=asker, asker_xy=loc, asker_plan=plan
+                raw, method, asker_id=asker, asker_xy=loc, asker_plan=plan, parsed=parsed
             )
         return views[key]
 
@@ -161,12 +168,15 @@ def run_benchmark(
         ] = r
     start = time.perf_counter()
     done: dict[tuple[int, int], tuple[QARecord, str]] = {}
+    scene: tuple[str, RawScene, Scene] | None = None  # the frame both askers' groups share
     for (scen, local, _), by_node in sorted(groups.items()):
         name = files.get((scen, local))
         if name is None:
             raise InputError(f"no scene file for scenario {scen} frame {local} in the manifest")
-        raw = read_bench_scene(bench / name)
-        for node, (q, out) in answer_frame(raw, by_node, view_method, cfg).items():
+        if scene is None or scene[0] != name:
+            raw = read_bench_scene(bench / name)
+            scene = (name, raw, parse_scene(raw))
+        for node, (q, out) in answer_frame(scene[1], by_node, view_method, cfg, scene[2]).items():
             done[(node, by_node[node].id)] = (q, out)
     wall = time.perf_counter() - start
     asked = tuple(done[r.key][0] for r in qs)

@@ -8,8 +8,9 @@ of the ego vehicle at the scene's timestamp, whatever ``coordinates`` the input 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
-from typing import Final, Literal
+from typing import Final, Literal, TypeVar, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -17,6 +18,7 @@ import numpy.typing as npt
 from gmark_rdf.scene.schema import CLASSES as CLASSES  # re-exported: defined with the schema
 
 FloatArray = npt.NDArray[np.float64]
+_T = TypeVar("_T")
 
 
 # Box size (length, width, height) in metres used when an observation gives none.
@@ -122,6 +124,21 @@ class Scene:
     coordinates: Coordinates
     current: Frame
     history: tuple[Frame, ...] = field(default=())
+    # work computed from this scene object alone (``derived``): not part of its value
+    _derived: dict[Hashable, object] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+
+    def derived(self, key: Hashable, make: Callable[[Scene], _T]) -> _T:
+        """``make(self)``, computed on the first call with ``key`` and kept with this scene
+        object, so everything that holds the scene shares it (every question's view of one frame:
+        ``kg.pipeline.track_hypotheses``). A scene is immutable, so what was derived from it stays
+        valid; an edited copy (``scene.edit``, ``dataclasses.replace``) is another object and
+        starts with nothing derived. ``key`` must name ``make`` and every parameter it closes
+        over; the result is never shared with another scene object."""
+        if key not in self._derived:
+            self._derived[key] = make(self)
+        return cast(_T, self._derived[key])
 
     @property
     def timestamp_s(self) -> float:
