@@ -149,31 +149,42 @@ def _link(prev: _Frame | None, cur: _Frame, gates: FloatArray, slack: FloatArray
     out = np.full(len(cur.xy), -1, dtype=np.int64)
     if prev is None or len(prev.xy) == 0 or len(cur.xy) == 0:
         return out
+    link = [-1] * len(cur.xy)
     taken: set[int] = set()
-    # 1. shared track ids: most shared first, then nearest
-    pairs: list[tuple[int, float, int, int]] = []
+    cur_cls, prev_cls = cur.cls.tolist(), prev.cls.tolist()
+    # 1. shared track ids: most shared first, then nearest (prev's hypotheses found by id)
+    owners: dict[tuple[str, str], list[int]] = {}
+    for j, tj in enumerate(prev.tracks):
+        for t in tj:
+            owners.setdefault(t, []).append(j)
+    found: list[tuple[int, int, int]] = []  # (shared, i, j)
     for i, ti in enumerate(cur.tracks):
-        if not ti:
-            continue
-        for j, tj in enumerate(prev.tracks):
-            shared = len(ti & tj)
-            if shared and cur.cls[i] == prev.cls[j]:
-                gap = float(np.hypot(*(cur.xy[i] - prev.xy[j])))
-                pairs.append((-shared, gap, i, j))
-    for _, _, i, j in sorted(pairs):
-        if out[i] < 0 and j not in taken:
-            out[i] = j
-            taken.add(j)
+        shared: dict[int, int] = {}
+        for t in ti:
+            for j in owners.get(t, ()):
+                shared[j] = shared.get(j, 0) + 1
+        found += [(n, i, j) for j, n in shared.items() if cur_cls[i] == prev_cls[j]]
+    if found:
+        n_sh, ii, jj = np.array(found, dtype=np.int64).T
+        gap = np.hypot(*(cur.xy[ii] - prev.xy[jj]).T).tolist()
+        pairs = sorted(zip((-n_sh).tolist(), gap, ii.tolist(), jj.tolist(), strict=True))
+        for _, _, i, j in pairs:
+            if link[i] < 0 and j not in taken:
+                link[i] = j
+                taken.add(j)
     # 2. gated by position, the predecessor brought forward by its chain velocity
     dt = cur.t_s - prev.t_s
     predicted = prev.xy + prev.velocity * dt
     d = np.hypot(cur.xy[:, None, 0] - predicted[:, 0], cur.xy[:, None, 1] - predicted[:, 1])
     limit = gates[cur.cls] + slack[cur.cls] * dt
     ok = (cur.cls[:, None] == prev.cls) & (d < limit[:, None])
-    for i, j in sorted(zip(*ok.nonzero(), strict=True), key=lambda p: (d[p], p)):
-        if out[i] < 0 and int(j) not in taken:
-            out[i] = j
-            taken.add(int(j))
+    gi, gj = ok.nonzero()
+    order = np.lexsort((gj, gi, d[gi, gj]))  # by distance, then (i, j)
+    for i, j in zip(gi[order].tolist(), gj[order].tolist(), strict=True):
+        if link[i] < 0 and j not in taken:
+            link[i] = j
+            taken.add(j)
+    out[:] = link
     return out
 
 

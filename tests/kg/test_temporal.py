@@ -10,7 +10,7 @@ import pytest
 from gmark_rdf.kg import build_kg
 from gmark_rdf.kg.temporal import compute_chain_motion
 from gmark_rdf.scene import parse_scene
-from tests.conftest import agent, obs, scene
+from tests.conftest import agent, moving_scene, obs, scene
 
 
 def frame(t: float, observations: list[dict], partner: list[dict] | None = None) -> dict:
@@ -101,3 +101,56 @@ def test_a_scene_without_history_has_no_links():
     kg = build_kg(parse_scene(scene([agent("ego", "ego", observations=[obs("a", 5.0, 0.0)])])))
     assert kg.temporal.predecessor.tolist() == [-1] and kg.temporal.frames == ()
     assert np.isnan(kg.velocity_mps).all() and kg.temporal.age_s.tolist() == [0.0]
+
+
+def _reference_link(prev, cur, gates, slack):
+    """The linker's rule written pair by pair (every (i, j) compared, sorted by the rule's keys):
+    what ``temporal._link``'s indexed version must give exactly."""
+    out = np.full(len(cur.xy), -1, dtype=np.int64)
+    if prev is None or len(prev.xy) == 0 or len(cur.xy) == 0:
+        return out
+    taken: set[int] = set()
+    pairs = []
+    for i, ti in enumerate(cur.tracks):
+        for j, tj in enumerate(prev.tracks):
+            shared = len(ti & tj)
+            if shared and cur.cls[i] == prev.cls[j]:
+                pairs.append((-shared, float(np.hypot(*(cur.xy[i] - prev.xy[j]))), i, j))
+    for _, _, i, j in sorted(pairs):
+        if out[i] < 0 and j not in taken:
+            out[i] = j
+            taken.add(j)
+    dt = cur.t_s - prev.t_s
+    predicted = prev.xy + prev.velocity * dt
+    d = np.hypot(cur.xy[:, None, 0] - predicted[:, 0], cur.xy[:, None, 1] - predicted[:, 1])
+    ok = (cur.cls[:, None] == prev.cls) & (d < (gates[cur.cls] + slack[cur.cls] * dt)[:, None])
+    for i, j in sorted(zip(*ok.nonzero(), strict=True), key=lambda p: (d[p], p)):
+        if out[i] < 0 and int(j) not in taken:
+            out[i] = j
+            taken.add(int(j))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_indexed_linker_links_exactly_as_the_pairwise_rule(monkeypatch, seed):
+    """Track ids found through an index of the older frame's ids, gated pairs ordered by one
+    lexsort: the same predecessors and chain motion, bit for bit, as comparing every pair (on a
+    0.5 m grid every other seed, so equal distances test the tie order)."""
+    from gmark_rdf.kg import temporal
+
+    scene_ = parse_scene(moving_scene(seed, grid_m=0.5 if seed % 2 else 0.0))
+    fast = build_kg(scene_).temporal
+    monkeypatch.setattr(temporal, "_link", _reference_link)
+    ref = build_kg(scene_).temporal
+    for a, b in zip(fast.frames, ref.frames, strict=True):
+        assert a.predecessor.tolist() == b.predecessor.tolist()
+    assert fast.predecessor.tolist() == ref.predecessor.tolist()
+    for name in ("age_s", "track_velocity_mps", "heading_rad", "turn_rate_rad_s"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name))
+    assert all(map(np.array_equal, fast.track_xy, ref.track_xy))
+
+
+def test_the_moving_scenes_link_by_track_id_and_by_gate():
+    linked = [build_kg(parse_scene(moving_scene(s))).temporal for s in range(40)]
+    assert sum(int((t.predecessor >= 0).sum()) for t in linked) > 300
+    assert any(len(c) >= 5 for t in linked for c in t.track_xy)
