@@ -157,17 +157,33 @@ def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, o
     return _RETRIEVAL_FORMAT[f"q{node}"]([xy for xy, _ in points])
 
 
-def _motion_predictor(view: MethodView, cfg: HeadsConfig) -> motion.RowPredictor | None:
+def _motion_predictor(
+    view: MethodView, cfg: HeadsConfig, cache: dict[str, object]
+) -> motion.RowPredictor | None:
+    """The learned motion head as a row predictor of ``view``'s table; a row's prediction is its
+    own (its features and trees only), so each row is predicted once per view, for NQ5, NQ7 and
+    NQ9 alike (``cache``: the view's)."""
     models = _learned(cfg)
     if models is None or models.motion is None:
         return None
     model, masked = models.motion, _masked(cfg)
+    known: dict[int, tuple[tuple[float, float], int]] = cache.setdefault(  # type: ignore[assignment]
+        "motion", {}
+    )
 
-    def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
+    def compute(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
         m = compute_motion_rows(table, view.kg, rows)
         m = replace(m, x=mask_features(m.x, "motion", MOTION_FEATURES, models, masked))
         future, action = predict_futures(model, m)
         return [((float(f[0]), float(f[1])), int(a)) for f, a in zip(future, action, strict=True)]
+
+    def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
+        if table is not view.table:  # another table's rows: nothing known of them
+            return compute(table, rows)
+        missing = list(dict.fromkeys(k for k in rows if k not in known))
+        if missing:
+            known.update(zip(missing, compute(table, missing), strict=True))
+        return [known[k] for k in rows]
 
     return predict
 
@@ -187,7 +203,7 @@ def answer_node(
         return _retrieval(node, view, cfg, cache)
     if node == 5:
         return motion.answer_nq5(
-            table, q, cfg.motion, _motion_predictor(view, cfg), _doubtful(view, cfg, cache)
+            table, q, cfg.motion, _motion_predictor(view, cfg, cache), _doubtful(view, cfg, cache)
         )
     models = _learned(cfg)
     if node == 6:
@@ -200,7 +216,7 @@ def answer_node(
 
         return notability.answer_nq6(table, q, cfg.notability, decide)
     if node == 7:
-        return motion.answer_nq7(table, q, cfg.motion, _motion_predictor(view, cfg))
+        return motion.answer_nq7(table, q, cfg.motion, _motion_predictor(view, cfg, cache))
     if node == 8:
         pick = None
         if models is not None and models.control is not None:
@@ -217,7 +233,8 @@ def answer_node(
         def hold(inputs: trajectory.TrajectoryInputs) -> bool:
             return predict_hold(tm, compute_trajectory_row(inputs, ego))
 
-    return trajectory.answer_nq9(table, cfg.gap, cfg.motion, hold, _motion_predictor(view, cfg))
+    predictor = _motion_predictor(view, cfg, cache)
+    return trajectory.answer_nq9(table, cfg.gap, cfg.motion, hold, predictor)
 
 
 def answer_chain(

@@ -78,37 +78,41 @@ def _compute_psi(table: ObjectTable, kg: EnrichedKG | None) -> FloatArray:
             return psi
         # other CAVs' body rows follow the hypotheses (``heads.objects.with_cav_bodies``): what
         # a table can tell of them, as for a method without a KG
-        return np.vstack([psi, _table_psi(table)[len(psi) :]])
+        return np.vstack([psi, _table_psi(table, len(psi))])
     return _table_psi(table)
 
 
-def _table_psi(table: ObjectTable) -> FloatArray:
-    n = len(table)
+def _table_psi(table: ObjectTable, start: int = 0) -> FloatArray:
+    """ψ of the table's rows from ``start`` on (each row's own: a row's values do not depend on
+    the other rows)."""
+    n = len(table) - start
     out = np.zeros((n, len(PSI)))
-    if n == 0:
+    if n <= 0:
         return out
     col = {c: i for i, c in enumerate(PSI)}
-    vel = table.velocity_mps
+    xy, yaw = table.xy[start:], table.yaw_rad[start:]
+    vel = table.velocity_mps[start:]
     has_vel = np.isfinite(vel[:, 0])
     v0 = np.where(has_vel[:, None], vel, 0.0)
-    rel = table.xy - table.asker.xy
+    rel = xy - table.asker.xy
     c, s = np.cos(table.asker.yaw_rad), np.sin(table.asker.yaw_rad)
-    path = compute_path_distance(table)
+    path = _path_distance(table, xy)
+    history = table.history[start:]
     values = {
-        "x_m": table.xy[:, 0],
-        "y_m": table.xy[:, 1],
-        "range_from_ego_m": np.hypot(table.xy[:, 0], table.xy[:, 1]),
-        "length_m": table.size_m[:, 0],
-        "width_m": table.size_m[:, 1],
-        "cos_yaw": np.cos(table.yaw_rad),
-        "sin_yaw": np.sin(table.yaw_rad),
+        "x_m": xy[:, 0],
+        "y_m": xy[:, 1],
+        "range_from_ego_m": np.hypot(xy[:, 0], xy[:, 1]),
+        "length_m": table.size_m[start:, 0],
+        "width_m": table.size_m[start:, 1],
+        "cos_yaw": np.cos(yaw),
+        "sin_yaw": np.sin(yaw),
         "vx_mps": v0[:, 0],
         "vy_mps": v0[:, 1],
         "speed_mps": np.hypot(v0[:, 0], v0[:, 1]),
         "has_velocity": has_vel.astype(float),
-        "history_len": np.array([len(h) for h in table.history], dtype=float),
-        "confidence": table.confidence,
-        "asker_visible": table.visible.astype(float),
+        "history_len": np.array([len(h) for h in history], dtype=float),
+        "confidence": table.confidence[start:],
+        "asker_visible": table.visible[start:].astype(float),
         "asker_distance_m": np.hypot(rel[:, 0], rel[:, 1]),
         "asker_longitudinal_m": rel[:, 0] * c + rel[:, 1] * s,
         "asker_lateral_m": -rel[:, 0] * s + rel[:, 1] * c,
@@ -116,9 +120,9 @@ def _table_psi(table: ObjectTable) -> FloatArray:
     }
     for name, v in values.items():
         out[:, col[name]] = v
-    for k, track in enumerate(table.history):  # a row's own tracker history, as a chain
-        m = compute_chain_motion(track, (table.t_s, *table.xy[k])) if len(track) else None
-        heading = table.yaw_rad[k] if m is None or m.heading_rad is None else m.heading_rad
+    for k, track in enumerate(history):  # a row's own tracker history, as a chain
+        m = compute_chain_motion(track, (table.t_s, *xy[k])) if len(track) else None
+        heading = yaw[k] if m is None or m.heading_rad is None else m.heading_rad
         v = np.zeros(2) if m is None else np.nan_to_num(m.velocity_mps)
         out[k, col["track_age_s"]] = 0.0 if m is None else m.age_s
         out[k, col["track_vx_mps"]], out[k, col["track_vy_mps"]] = v
@@ -128,11 +132,12 @@ def _table_psi(table: ObjectTable) -> FloatArray:
     return out
 
 
-def compute_path_distance(table: ObjectTable) -> FloatArray:
-    """(N,) each row's closest distance to the asker's planned positions at 0.1 … 3.0 s."""
-    if len(table) == 0:
+def _path_distance(table: ObjectTable, xy: FloatArray) -> FloatArray:
+    """(N,) the closest distance of each point ``xy`` (N, 2) to the asker's planned positions at
+    0.1 … 3.0 s."""
+    if len(xy) == 0:
         return np.empty(0)
     te = compute_future_samples(table.asker)
-    d = np.linalg.norm(table.xy[:, None, :] - te[None, :, :], axis=2)
+    d = np.linalg.norm(xy[:, None, :] - te[None, :, :], axis=2)
     out: FloatArray = d.min(axis=1)
     return out

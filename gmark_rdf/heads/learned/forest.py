@@ -57,34 +57,40 @@ class TreeEnsemble:
         out = np.tile(np.asarray(self.baseline, dtype=np.float64), (n, 1))
         if n == 0 or self.n_trees == 0:
             return out
-        feature, threshold, missing, left, right, leaf, value, roots = self._flat
-        # flat node ids t * M + node: one take per array and level, on all rows and trees at once
+        feature, threshold, missing_right, child, value, roots = self._flat
+        # flat node ids t * M + node: one take per array and level, on all rows and trees at once;
+        # a leaf is its own child, so a row that reached one stays there
         node = np.tile(roots, n)  # (N * T,)
         base = np.repeat(np.arange(n) * x.shape[1], self.n_trees)
         flat_x = x.ravel()
+        nan_x = np.isnan(flat_x)
+        has_nan = bool(nan_x.any())
         for _ in range(self.depth):
-            v = flat_x.take(base + feature.take(node))
-            go_left = v <= threshold.take(node)
-            nan = np.isnan(v)
-            if nan.any():
-                go_left = np.where(nan, missing.take(node), go_left)
-            nxt = np.where(go_left, left.take(node), right.take(node))
-            node = np.where(leaf.take(node), node, nxt)
+            at = base + feature.take(node)
+            go_right = flat_x.take(at) > threshold.take(node)  # NaN: False, then as trained
+            if has_nan:
+                nan = nan_x.take(at)
+                if nan.any():
+                    go_right = np.where(nan, missing_right.take(node), go_right)
+            node = child.take(2 * node + go_right)
         out += value.take(node).reshape(n, -1, self.n_outputs).sum(axis=1)
         return out
 
     @cached_property
     def _flat(self) -> tuple[np.ndarray, ...]:
-        """The node arrays flattened, children as flat ids (computed once per ensemble)."""
+        """The node arrays flattened, with flat ids t * M + node (computed once per ensemble):
+        feature, threshold, missing values go right, children (2 t M + 2 node + went right; a
+        leaf's both are itself), value, roots."""
         m = self.feature.shape[1]
         offset = np.arange(self.n_trees)[:, None] * m
+        own = np.arange(self.n_trees * m).reshape(self.n_trees, m)
+        left = np.where(self.is_leaf, own, self.left + offset)
+        right = np.where(self.is_leaf, own, self.right + offset)
         return (
             self.feature.ravel(),
             self.threshold.ravel(),
-            self.missing_left.ravel(),
-            (self.left + offset).ravel(),
-            (self.right + offset).ravel(),
-            self.is_leaf.ravel(),
+            ~self.missing_left.ravel(),
+            np.stack([left.ravel(), right.ravel()], axis=1).ravel(),
             self.value.ravel(),
             np.arange(self.n_trees) * m,
         )

@@ -73,3 +73,38 @@ def test_empty_input_and_fixed_json() -> None:
     a = json.dumps(e.to_dict(), sort_keys=True)
     b = json.dumps(roundtrip(e).to_dict(), sort_keys=True)
     assert a == b
+
+
+def _walk(e: TreeEnsemble, row: np.ndarray) -> np.ndarray:
+    """Raw scores of one row, tree by tree and node by node (the rule the arrays implement)."""
+    out = np.asarray(e.baseline, dtype=np.float64).copy()
+    leaves = np.empty((e.n_trees,))
+    for t in range(e.n_trees):
+        k = 0
+        while not e.is_leaf[t, k]:
+            v = row[e.feature[t, k]]
+            left = bool(e.missing_left[t, k]) if np.isnan(v) else v <= e.threshold[t, k]
+            k = int(e.left[t, k] if left else e.right[t, k])
+        leaves[t] = e.value[t, k]
+    out += leaves.reshape(-1, e.n_outputs).sum(axis=0)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["binary", "multiclass"])
+def test_the_array_traversal_reaches_the_leaves_a_node_walk_reaches(kind: str) -> None:
+    """All rows and trees traversed together give every row the leaves a walk down each tree
+    gives it: values exactly at a threshold go left, NaN where training sent missing values,
+    a row alone or among others alike."""
+    x, t = data(1)
+    y = (t > 1).astype(int) if kind == "binary" else np.digitize(t, [-0.5, 1.0, 2.5])
+    e = from_sklearn(HistGradientBoostingClassifier(max_iter=20, random_state=0).fit(x, y), x)
+    thresholds = e.threshold[~e.is_leaf]
+    rng = np.random.default_rng(2)
+    rows = rng.choice(thresholds, size=(60, x.shape[1]))  # on a threshold: goes left
+    rows[rng.random(rows.shape) < 0.15] = np.nan
+    rows[:20] = np.nextafter(rows[:20], np.inf)  # just above: goes right
+    batch = e.raw(rows)
+    for k, row in enumerate(rows):
+        want = _walk(e, row)
+        np.testing.assert_allclose(batch[k], want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(e.raw(row[None])[0], batch[k])
