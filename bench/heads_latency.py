@@ -6,7 +6,10 @@ For each (frame, asker) of a ``gmark bench make`` folder: the scene's KG for the
 questions (parse + KG, ``bench.baselines.build_method_view``) and the nine answers in chain order
 (``heads.chain.answer_chain``), timed apart, one core. Prints the medians and p90 per (frame,
 asker) and per scene (both askers), for the rule heads and the learned heads side by side, with
-the load average (the machine may be shared: compare the two columns, measured in turn).
+the load average (the machine may be shared: compare the two columns, measured in turn), in wall
+time and in this thread's CPU time (``time.thread_time``: what waiting for a shared core does
+not inflate). The views of one scene share its parse and its asker-independent KG work
+(``build_method_view(parsed=...)``), as ``gmark bench run`` builds them.
 """
 
 from __future__ import annotations
@@ -39,18 +42,20 @@ def _viewer(
     views: dict[tuple[object, ...], MethodView],
     kg_ms: list[float],
 ) -> Callable[[str], MethodView]:
-    """``answer_chain``'s view_for, as ``gmark bench run`` builds views, timing them."""
+    """``answer_chain``'s view_for, as ``gmark bench run`` builds views, timing them
+    (``kg_ms``: [wall, thread])."""
 
     def view_for(question: str) -> MethodView:
         loc = control.parse_asker_location(question)
         plan = control.parse_asker_plan(question)
         k = (loc, None if plan is None else plan.round(2).tobytes())
         if k not in views:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             views[k] = build_method_view(
                 raw, method, asker_id=asker, asker_xy=loc, asker_plan=plan, parsed=parsed
             )
             kg_ms[0] += (time.perf_counter() - t0) * 1e3
+            kg_ms[1] += (time.thread_time() - c0) * 1e3
         return views[k]
 
     return view_for
@@ -85,28 +90,31 @@ def main(argv: list[str] | None = None) -> int:
         "learned": bench_config(heads="learned", models=load_models(path)),
     }
     load_before = os.getloadavg()
-    times: dict[str, dict[str, list[float]]] = {
-        k: {"kg_ms": [], "heads_ms": [], "scene_ms": []} for k in configs
-    }
+    names = ("kg_ms", "heads_ms", "scene_ms")
+    times: dict[str, dict[str, list[float]]] = {k: {m: [] for m in names} for k in configs}
+    cpu: dict[str, dict[str, list[float]]] = {k: {m: [] for m in names} for k in configs}
     for key in keys:
         raw = json.loads((args.bench / files[key]).read_text(encoding="utf-8"))
         for kind, cfg in configs.items():  # in turn, so load affects both alike
-            t_scene = time.perf_counter()
+            t_scene, c_scene = time.perf_counter(), time.thread_time()
             parsed = parse_scene(raw)
-            kg_ms = [(time.perf_counter() - t_scene) * 1e3]  # parsing counts as evidence
+            # parsing counts as evidence (of the first asker's views)
+            kg_ms = [(time.perf_counter() - t_scene) * 1e3, (time.thread_time() - c_scene) * 1e3]
             for asker, questions in sorted(groups[key].items()):
                 views: dict[tuple[object, ...], MethodView] = {}
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 answer_chain(
                     questions,
                     _viewer(raw, parsed, args.method, ASKER_AGENT[asker], views, kg_ms),
                     cfg,
                 )
-                total = (time.perf_counter() - t0) * 1e3
-                times[kind]["kg_ms"].append(kg_ms[0])
-                times[kind]["heads_ms"].append(total - kg_ms[0])
-                kg_ms[0] = 0.0
+                total = ((time.perf_counter() - t0) * 1e3, (time.thread_time() - c0) * 1e3)
+                for acc, i in ((times[kind], 0), (cpu[kind], 1)):
+                    acc["kg_ms"].append(kg_ms[i])
+                    acc["heads_ms"].append(total[i] - kg_ms[i])
+                kg_ms = [0.0, 0.0]
             times[kind]["scene_ms"].append((time.perf_counter() - t_scene) * 1e3)
+            cpu[kind]["scene_ms"].append((time.thread_time() - c_scene) * 1e3)
     out = {
         "command": "python bench/heads_latency.py "
         + " ".join(sys.argv[1:] if argv is None else argv),
@@ -123,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                 "p90": round(_p90(t["scene_ms"]), 3),
             }
             for k, t in times.items()
+        },
+        "thread_cpu_median_ms (per asker: kg, heads; per scene)": {
+            k: {m: round(statistics.median(v), 3) for m, v in t.items()} for k, t in cpu.items()
         },
     }
     print(json.dumps(out, indent=2))
