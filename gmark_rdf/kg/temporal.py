@@ -215,32 +215,38 @@ def compute_chain_motion(
     """Age, velocity, heading and turn rate of a chain ``track`` (M, 3) ending at ``now``
     (t_s, x_m, y_m); see the module docstring."""
     cfg = cfg or _DEFAULT
-    pts = np.vstack([track[-cfg.fit_points :], [now]])
+    full = np.empty((len(track) + 1, 3))
+    full[:-1], full[-1] = track, now
+    pts = full[-(cfg.fit_points + 1) :]
     t = pts[:, 0] - now[0]
     velocity = np.full(2, np.nan)
     heading = None
-    tc = t - t.mean()
+    # means as sum / count (ndarray.mean's own arithmetic, without its Python overhead)
+    tc = t - np.add.reduce(t) / len(t)
     if (den := float(tc @ tc)) > 0:  # least-squares slope (np.polyfit's, without its overhead)
-        velocity = tc @ (pts[:, 1:] - pts[:, 1:].mean(axis=0)) / den
-        if math.hypot(velocity[0], velocity[1]) >= cfg.min_heading_speed_mps:
-            heading = math.atan2(velocity[1], velocity[0])
+        xy = pts[:, 1:]
+        velocity = tc @ (xy - np.add.reduce(xy, axis=0) / len(xy)) / den
+        vx, vy = velocity.tolist()
+        if math.hypot(vx, vy) >= cfg.min_heading_speed_mps:
+            heading = math.atan2(vy, vx)
     return ChainMotion(
         age_s=now[0] - float(track[0, 0]) if len(track) else 0.0,
         velocity_mps=velocity,
         heading_rad=heading,
-        turn_rate_rad_s=_turn_rate(np.vstack([track, [now]]), cfg),
+        turn_rate_rad_s=_turn_rate(full.tolist(), cfg),
     )
 
 
-def _turn_rate(full: FloatArray, cfg: TemporalConfig) -> float:
+def _turn_rate(full: list[list[float]], cfg: TemporalConfig) -> float:
+    """Heading change of the chain rows ``full`` (t_s, x_m, y_m), see the module docstring."""
     if len(full) < 3:
         return 0.0
     mid = len(full) // 2
-    d_old = full[mid, 1:] - full[0, 1:]
-    d_new = full[-1, 1:] - full[mid, 1:]
+    (t0, x0, y0), (tm, xm, ym), (t1, x1, y1) = full[0], full[mid], full[-1]
+    d_old, d_new = (xm - x0, ym - y0), (x1 - xm, y1 - ym)
     if min(math.hypot(*d_old), math.hypot(*d_new)) < cfg.min_turn_displacement_m:
         return 0.0
     turn = math.atan2(d_new[1], d_new[0]) - math.atan2(d_old[1], d_old[0])
     turn = (turn + math.pi) % (2 * math.pi) - math.pi
-    span = ((full[-1, 0] + full[mid, 0]) - (full[mid, 0] + full[0, 0])) / 2
+    span = ((t1 + tm) - (tm + t0)) / 2
     return turn / span if span > 0 else 0.0

@@ -154,3 +154,18 @@ def test_the_moving_scenes_link_by_track_id_and_by_gate():
     linked = [build_kg(parse_scene(moving_scene(s))).temporal for s in range(40)]
     assert sum(int((t.predecessor >= 0).sum()) for t in linked) > 300
     assert any(len(c) >= 5 for t in linked for c in t.track_xy)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_chain_velocity_is_the_least_squares_slope(seed):
+    """Over the last fit_points positions and the current one (np.polyfit's slope)."""
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 9))
+    t = np.sort(rng.uniform(0.0, 0.9, m))
+    track = np.column_stack([t, rng.normal(0, 3, (m, 2)).cumsum(axis=0)])
+    now = (1.0, *rng.normal(0, 3, 2))
+    got = compute_chain_motion(track, now)
+    pts = np.vstack([track[-5:], [now]])
+    want = [np.polyfit(pts[:, 0], pts[:, c], 1)[0] for c in (1, 2)]
+    assert got.velocity_mps == pytest.approx(want, rel=1e-9, abs=1e-9)
+    assert got.age_s == pytest.approx(1.0 - t[0])
