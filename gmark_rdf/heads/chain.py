@@ -25,7 +25,9 @@ from gmark_rdf.heads.learned.motion import compute_motion_rows, predict_futures
 from gmark_rdf.heads.learned.notability import compute_notability_row, predict_notable
 from gmark_rdf.heads.learned.retrieval import FEATURES as RETRIEVAL_FEATURES
 from gmark_rdf.heads.learned.retrieval import (
+    RetrievalModel,
     TaskRows,
+    compute_acceptance,
     compute_task_rows,
     doubtful_rows,
     select_learned,
@@ -130,8 +132,9 @@ def retrieval_rows(
                 for t, tr in rows_of.items()
             }
         task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
-        return _trusted(select_learned(models.retrieval, view.table, {task: task_rows[task]})[task],
-                        view, cfg)
+        p = _acceptance(models.retrieval, task_rows, cache)
+        rows = select_learned(models.retrieval, view.table, {task: task_rows[task]}, p)[task]
+        return _trusted(rows, view, cfg)
     if "rule_rows" not in cache:
         table = view.table
         if cfg.trust and view.kg is not None:
@@ -148,7 +151,18 @@ def _doubtful(view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> s
         return set()
     retrieval_rows(4, view, cfg, cache)  # fills cache["rows"]
     task_rows: dict[str, TaskRows] = cache["rows"]  # type: ignore[assignment]
-    return doubtful_rows(models.retrieval, task_rows["q4"])
+    p = _acceptance(models.retrieval, task_rows, cache)
+    return doubtful_rows(models.retrieval, task_rows["q4"], p["q4"])
+
+
+def _acceptance(
+    model: RetrievalModel, task_rows: dict[str, TaskRows], cache: dict[str, object]
+) -> dict[str, np.ndarray]:
+    """The view's acceptance probabilities of every task's candidates, computed once."""
+    if "acceptance" not in cache:
+        cache["acceptance"] = compute_acceptance(model, task_rows)
+    p: dict[str, np.ndarray] = cache["acceptance"]  # type: ignore[assignment]
+    return p
 
 
 def _retrieval(node: int, view: MethodView, cfg: HeadsConfig, cache: dict[str, object]) -> str:

@@ -132,30 +132,49 @@ class RetrievalModel:
     thresholds: Mapping[str, float]
 
 
+def compute_acceptance(
+    model: RetrievalModel, task_rows: dict[str, TaskRows]
+) -> dict[str, FloatArray]:
+    """(len(rows),) acceptance probability of each task's candidates, all tasks in one ensemble
+    call (a row's probability is its own: the tasks' rows are simply stacked)."""
+    xs = [tr.x for tr in task_rows.values()]
+    p = model.ensemble.predict_proba(np.vstack(xs))[:, 1] if any(map(len, xs)) else np.empty(0)
+    out: dict[str, FloatArray] = {}
+    start = 0
+    for task, x in zip(task_rows, xs, strict=True):
+        out[task] = p[start : start + len(x)]
+        start += len(x)
+    return out
+
+
 def select_learned(
-    model: RetrievalModel, table: ObjectTable, task_rows: dict[str, TaskRows]
+    model: RetrievalModel,
+    table: ObjectTable,
+    task_rows: dict[str, TaskRows],
+    acceptance: Mapping[str, FloatArray] | None = None,
 ) -> dict[str, list[int]]:
     """Rows answering each task: candidates with p ≥ the task's threshold, the 3 most probable,
-    in sentence order."""
+    in sentence order (``acceptance``: the tasks' ``compute_acceptance``, when known)."""
+    p_of = acceptance if acceptance is not None else compute_acceptance(model, task_rows)
     out: dict[str, list[int]] = {}
     for task, tr in task_rows.items():
         if not tr.rows:
             out[task] = []
             continue
-        p = model.ensemble.predict_proba(tr.x)[:, 1]
+        p = p_of[task]
         order = sorted(range(len(tr.rows)), key=lambda i: (-p[i], i))
         keep = [tr.rows[i] for i in order if p[i] >= model.thresholds[task]][:MAX_ANSWER_OBJECTS]
         out[task] = sentence_order(table, keep)
     return out
 
 
-def doubtful_rows(model: RetrievalModel, q4: TaskRows) -> set[int]:
-    """Q4 candidate rows whose acceptance probability is below the NQ5 threshold (none when the
-    model has no NQ5 threshold)."""
+def doubtful_rows(model: RetrievalModel, q4: TaskRows, p: FloatArray | None = None) -> set[int]:
+    """Q4 candidate rows whose acceptance probability (``p``, when known) is below the NQ5
+    threshold (none when the model has no NQ5 threshold)."""
     thr = model.thresholds.get("q5")
     if thr is None or not q4.rows:
         return set()
-    p = model.ensemble.predict_proba(q4.x)[:, 1]
+    p = compute_acceptance(model, {"q4": q4})["q4"] if p is None else p
     return {row for row, pk in zip(q4.rows, p, strict=True) if pk < thr}
 
 
