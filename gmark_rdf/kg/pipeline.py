@@ -13,8 +13,11 @@ one frame built from one parsed scene share it. ``build_kg`` alone computes ever
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
+
+import numpy as np
 
 from gmark_rdf.kg.associate import associate
 from gmark_rdf.kg.config import AssociationConfig, KGConfig, TemporalConfig
@@ -90,6 +93,8 @@ def track_hypotheses(scene: Scene, cfg: KGConfig | None = None) -> TrackedHypoth
     cfg = cfg or _DEFAULT_CONFIG
     ev = build_local_evidence(scene)
     hyps = associate(ev, cfg.association)
+    links = link_history(scene, hyps, ev, cfg.temporal, cfg.association)
+    _read_only(hyps, links)  # shared by every KG built from them: none may write into another's
     return TrackedHypotheses(
         scene_id=scene.scene_id,
         t_s=scene.timestamp_s,
@@ -99,8 +104,19 @@ def track_hypotheses(scene: Scene, cfg: KGConfig | None = None) -> TrackedHypoth
         association=cfg.association,
         temporal=cfg.temporal,
         hypotheses=hyps,
-        links=link_history(scene, hyps, ev, cfg.temporal, cfg.association),
+        links=links,
     )
+
+
+def _read_only(*values: object) -> None:
+    """Every numpy array in ``values`` (dataclasses and tuples of them, recursively) read-only."""
+    for v in values:
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+        elif isinstance(v, tuple):
+            _read_only(*v)
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+            _read_only(*(getattr(v, f.name) for f in dataclasses.fields(v)))
 
 
 def track_hypotheses_once(scene: Scene, cfg: KGConfig | None = None) -> TrackedHypotheses:

@@ -11,6 +11,7 @@ from gmark_rdf.bench.baselines import build_method_view
 from gmark_rdf.bench.records import load_questions
 from gmark_rdf.bench.run import answer_frame, bench_config, load_manifest, read_bench_scene
 from gmark_rdf.heads import chain
+from gmark_rdf.heads.chain import HeadsConfig
 from gmark_rdf.heads.learned.model_file import load_models
 from gmark_rdf.heads.retrieval import RetrievalConfig
 from gmark_rdf.scene import parse_scene
@@ -27,12 +28,17 @@ def _frames(bench: Path, n: int) -> list[tuple[dict, dict[int, object]]]:
     return [(read_bench_scene(bench / files[k[:2]]), groups[k]) for k in sorted(groups)[:n]]
 
 
+def _learned(models: Path) -> HeadsConfig:
+    """The learned heads of the ``trained_models`` fixture (corrected semantics)."""
+    return bench_config(heads="learned", retrieval=RetrievalConfig(semantics="corrected"),
+                        models=load_models(models / "gmark-corrected.json"))
+
+
 @pytest.mark.slow
 def test_each_row_is_predicted_once_per_view_and_the_answers_do_not_change(
     trained_models: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    cfg = bench_config(heads="learned", retrieval=RetrievalConfig(semantics="corrected"),
-                       models=load_models(trained_models / "gmark-corrected.json"))
+    cfg = _learned(trained_models)
     frames = _frames(trained_models.parent / "bench", 40)  # the fixture's bench
     asked: list[tuple[object, list[int]]] = []  # (table, rows): the tables kept alive
     rows_of = chain.compute_motion_rows
@@ -64,8 +70,7 @@ def test_each_row_is_predicted_once_per_view_and_the_answers_do_not_change(
 def test_a_views_motion_predictor_computes_only_rows_it_has_not_predicted(
     trained_models: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    cfg = bench_config(heads="learned", retrieval=RetrievalConfig(semantics="corrected"),
-                       models=load_models(trained_models / "gmark-corrected.json"))
+    cfg = _learned(trained_models)
     raw, _ = _frames(trained_models.parent / "bench", 1)[0]
     view = build_method_view(raw, "gmark", asker_id="ego", parsed=parse_scene(raw))
     n = len(view.table)

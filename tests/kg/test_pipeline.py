@@ -97,3 +97,14 @@ def test_tracks_are_computed_once_per_scene_object_and_never_for_a_copy():
     assert track_hypotheses_once(scene, other) is not once
     assert track_hypotheses_once(scene, other).temporal == other.temporal
     assert_same_kg(build_kg(edited, tracked=once), build_kg(edited))
+
+
+def test_shared_tracks_are_read_only():
+    """One KG's consumer cannot write into the arrays every other view of the scene shares."""
+    tracked = track_hypotheses(parse_scene(moving_scene(2)))
+    with pytest.raises(ValueError, match="read-only"):
+        tracked.hypotheses.xy[0, 0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        tracked.links.track_xy[0][...] = 0.0
+    with pytest.raises(ValueError, match="read-only"):
+        tracked.links.frames[-1].predecessor[0] = 3
