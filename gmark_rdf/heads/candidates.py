@@ -16,16 +16,20 @@ official generator's, head by head.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from gmark_rdf.heads.objects import CavState, ObjectTable
 from gmark_rdf.qa.geometry import (
+    LOOP_OCCLUDER_BOXES,
     MAX_ANSWER_OBJECTS,
     NOTABLE_RADIUS_M,
+    box_corners_loop,
     compute_box_corners_bev,
     compute_notable_ranking,
     compute_occluders,
+    occluders_loop,
 )
 from gmark_rdf.qa.rules import Rules
 from gmark_rdf.scene.model import FloatArray
@@ -62,16 +66,30 @@ class Candidates:
     viewpoint: FloatArray  # (2,) where the sweep looked from
 
 
+@lru_cache(maxsize=8)
+def _sample_times(horizon_s: float) -> FloatArray:
+    """(30,) the sample times of :func:`compute_future_samples` (read-only)."""
+    t = np.asarray(STEP_S * np.arange(1, HORIZON_STEPS + 1) * (horizon_s / 3.0), np.float64)
+    t.flags.writeable = False
+    return t
+
+
 def compute_future_samples(asker: CavState, horizon_s: float = 3.0) -> FloatArray:
     """(30, 2) the asker's planned positions at 0.1 … 3.0 s: linear between its location (t = 0)
     and its waypoints (every ``plan_dt_s``), the last waypoint held; its location without a
     plan."""
-    t = STEP_S * np.arange(1, HORIZON_STEPS + 1) * (horizon_s / 3.0)
+    t = _sample_times(horizon_s)
     if len(asker.plan_xy) == 0:
         return np.repeat(asker.xy[None], HORIZON_STEPS, axis=0)
-    times = asker.plan_dt_s * np.arange(len(asker.plan_xy) + 1)
-    pts = np.vstack([asker.xy, asker.plan_xy])
-    return np.stack([np.interp(t, times, pts[:, 0]), np.interp(t, times, pts[:, 1])], axis=1)
+    k = len(asker.plan_xy)
+    times = asker.plan_dt_s * np.arange(k + 1)
+    pts = np.empty((2, k + 1))  # x, y of the location and the waypoints
+    pts[:, 0] = asker.xy
+    pts[:, 1:] = asker.plan_xy.T
+    out = np.empty((HORIZON_STEPS, 2))
+    out[:, 0] = np.interp(t, times, pts[0])
+    out[:, 1] = np.interp(t, times, pts[1])
+    return out
 
 
 def sweep_viewpoint(table: ObjectTable, rules: Rules) -> FloatArray:
@@ -91,7 +109,7 @@ def compute_candidates(
     """Notable and occluder candidates of ``table`` for its asker under ``rules``."""
     cfg = cfg or CandidateConfig()
     rows = np.flatnonzero(table.confidence >= cfg.min_confidence)
-    heading = np.array([np.cos(table.asker.yaw_rad), np.sin(table.asker.yaw_rad)])
+    heading = (np.cos(table.asker.yaw_rad), np.sin(table.asker.yaw_rad))
     ranked = compute_notable_ranking(
         compute_future_samples(table.asker),
         table.xy[rows],
@@ -102,14 +120,18 @@ def compute_candidates(
         radius_m=cfg.candidate_radius_m,
     )[: cfg.max_candidates]
     viewpoint = sweep_viewpoint(table, rules)
-    boxes = np.column_stack([table.xy[rows], table.size_m[rows], table.yaw_rad[rows]])
-    occ = compute_occluders(
-        viewpoint,
-        table.xy[rows],
-        compute_box_corners_bev(boxes),
-        rules=rules,
-        limit=cfg.max_candidates,
-    )
+    xy = table.xy[rows]
+    if len(rows) <= LOOP_OCCLUDER_BOXES:  # on Python floats: the same values, fewer calls
+        xy_list = xy.tolist()
+        corners = box_corners_loop(
+            xy_list, table.size_m[rows].tolist(), table.yaw_rad[rows].tolist()
+        )
+        occ = occluders_loop(viewpoint.tolist(), xy_list, corners, rules, cfg.max_candidates)
+    else:
+        boxes = np.column_stack([xy, table.size_m[rows], table.yaw_rad[rows]])
+        occ = compute_occluders(
+            viewpoint, xy, compute_box_corners_bev(boxes), rules=rules, limit=cfg.max_candidates
+        )
     return Candidates(
         notable=tuple(n.object_id for n in ranked),
         notable_distance_m=tuple(n.distance_m for n in ranked),

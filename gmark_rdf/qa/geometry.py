@@ -11,6 +11,7 @@ y > 0 to the right). ``rules`` (``gmark_rdf.qa.rules``) switches every official 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,24 @@ def compute_box_corners_bev(boxes: np.ndarray) -> np.ndarray:
     return np.stack([x[:, None] + c * dx - s * dy, y[:, None] + s * dx + c * dy], axis=2)
 
 
+_LOCAL_CORNERS = ((0.5, 0.5), (0.5, -0.5), (-0.5, -0.5), (-0.5, 0.5))
+
+
+def box_corners_loop(
+    xy: list[list[float]], size: list[list[float]], yaw: list[float]
+) -> list[list[list[float]]]:
+    """:func:`compute_box_corners_bev` on Python floats (centres, [length, width], yaw per box):
+    the same expressions in the same order, for the small-table path of the occluder sweep."""
+    out = []
+    for (x, y), (length, w), t in zip(xy, size, yaw, strict=True):
+        c, s = math.cos(t), math.sin(t)
+        out.append([
+            [x + c * (lx * length) - s * (ly * w), y + s * (lx * length) + c * (ly * w)]
+            for lx, ly in _LOCAL_CORNERS
+        ])
+    return out
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Notable:
     """A notable object: index into the frame's boxes, min distance to a waypoint, its step."""
@@ -54,7 +73,7 @@ def compute_notable_objects(
     asker_xy: np.ndarray,
     *,
     rules: Rules,
-    asker_heading: np.ndarray | None = None,
+    asker_heading: np.ndarray | tuple[float, float] | None = None,
     radius_m: float = NOTABLE_RADIUS_M,
     limit: int = MAX_ANSWER_OBJECTS,
 ) -> list[Notable]:
@@ -80,7 +99,7 @@ def compute_notable_ranking(
     asker_xy: np.ndarray,
     *,
     rules: Rules,
-    asker_heading: np.ndarray | None = None,
+    asker_heading: np.ndarray | tuple[float, float] | None = None,
     radius_m: float = NOTABLE_RADIUS_M,
 ) -> list[Notable]:
     """Every box passing the notable tests of ``compute_notable_objects`` (min distance to a
@@ -90,7 +109,8 @@ def compute_notable_ranking(
     if len(cen) == 0 or len(te) == 0:
         return []
     ax, ay = float(asker_xy[0]), float(asker_xy[1])
-    d = np.linalg.norm(cen[:, None, :] - te[None, :, :], axis=2)  # (N, S)
+    diff = cen[:, None, :] - te[None, :, :]
+    d = np.sqrt(np.add.reduce(diff * diff, axis=2))  # (N, S): np.linalg.norm's expression
     step = d.argmin(axis=1)
     dmin = d[np.arange(len(cen)), step]
     gx, gy = cen[:, 0], cen[:, 1]
@@ -104,43 +124,55 @@ def compute_notable_ranking(
         behind = (gx - ax) * asker_heading[0] + (gy - ay) * asker_heading[1] < 0
     ok = (dmin < radius_m) & ~near & ~behind
     best: dict[int, Notable] = {}
+    steps, dmins, id_list = step.tolist(), dmin.tolist(), np.asarray(ids).tolist()
     # by (first step reaching the min, distance): the order the official loop inserts ids in
-    for i in sorted(np.flatnonzero(ok).tolist(), key=lambda i: (int(step[i]), float(dmin[i]))):
-        oid = int(ids[i])
-        if oid not in best or float(dmin[i]) < best[oid].distance_m:
-            best[oid] = Notable(
-                index=i, object_id=oid, distance_m=float(dmin[i]), step=int(step[i])
-            )
+    for i in sorted(ok.nonzero()[0].tolist(), key=lambda i: (steps[i], dmins[i])):
+        oid = int(id_list[i])
+        if oid not in best or dmins[i] < best[oid].distance_m:
+            best[oid] = Notable(index=i, object_id=oid, distance_m=dmins[i], step=steps[i])
     return sorted(best.values(), key=lambda n: n.distance_m)
 
 
 def _normalize(angles: np.ndarray) -> np.ndarray:
-    out = angles.copy()
-    out[out < -np.pi] += 2 * np.pi
-    out[out > np.pi] -= 2 * np.pi
-    return out
+    """Angles in [-pi, 2 pi] (a bearing plus a rotation) moved into [-pi, pi]: +2 pi below -pi,
+    then -2 pi above pi (the official generator's two in-place steps, as one expression)."""
+    two_pi = 2 * np.pi
+    return np.where(
+        angles < -np.pi, angles + two_pi, np.where(angles > np.pi, angles - two_pi, angles)
+    )
 
 
-def _sector(
+def compute_sectors(
     viewpoint: np.ndarray, corners: np.ndarray, rules: Rules
-) -> tuple[float, float, float, float] | None:
-    """(rotation, min angle, max angle, min distance) of the shadow behind one box, or None when
-    the box surrounds the viewpoint (all four quadrants; the official code asserts there)."""
-    ang = np.arctan2(corners[:, 1] - viewpoint[1], corners[:, 0] - viewpoint[0])
-    quad = set(((np.where(ang < 0, ang + 2 * np.pi, ang)) / (np.pi / 2)).astype(np.int64) + 1)
-    rot = 0.0
-    if 2 in quad and 3 in quad:
-        if 1 in quad and 4 in quad:
-            return None
-        if 1 in quad:
-            rot = np.pi
-        elif 4 in quad:
-            rot = 0.0 if rules.wrap_case_without_rotation else np.pi / 2
-        else:
-            rot = np.pi / 2
-    rotated = _normalize(ang + rot)
-    dmax = float(np.max(np.linalg.norm(corners - viewpoint, axis=1)))
-    return rot, float(rotated.min()), float(rotated.max()), dmax
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per box (N,): (rotation, min angle, max angle, farthest corner distance, valid) of the
+    shadow behind each of ``corners`` (N, 4, 2) seen from ``viewpoint`` (2,), all boxes at once;
+    ``valid`` is false where the box surrounds the viewpoint (its corners in all four quadrants;
+    the official code asserts there). The rotation brings a sector that straddles the ±pi cut
+    into one piece: pi when its corners lie in quadrants 1, 2 and 3, pi/2 in 2, 3 (and 4, unless
+    ``rules.wrap_case_without_rotation``)."""
+    rel_x = corners[:, :, 0] - viewpoint[0]
+    rel_y = corners[:, :, 1] - viewpoint[1]
+    ang = np.arctan2(rel_y, rel_x)  # (N, 4)
+    quad = (np.where(ang < 0, ang + 2 * np.pi, ang) / (np.pi / 2)).astype(np.int64)
+    has = (quad[:, :, None] == np.arange(4)).any(axis=1)  # (N, 4): quadrants 1..4 present
+    q1, q2, q3, q4 = has.T
+    wrap = q2 & q3
+    rot = np.where(
+        wrap & q1,
+        np.pi,
+        np.where(wrap & q4, 0.0 if rules.wrap_case_without_rotation else np.pi / 2,
+                 np.where(wrap, np.pi / 2, 0.0)),
+    )
+    rotated = _normalize(ang + rot[:, None])
+    far = np.sqrt(rel_x * rel_x + rel_y * rel_y).max(axis=1)
+    return rot, rotated.min(axis=1), rotated.max(axis=1), far, ~(wrap & q1 & q4)
+
+
+# Up to this many boxes the occluder sweep runs on Python floats (``math.atan2`` and ``sqrt``
+# give numpy's values bit for bit; tests hold both paths equal): numpy's per-call cost, not
+# arithmetic, is what a sweep over a few tens of boxes pays. Above it, on (N, N) arrays.
+LOOP_OCCLUDER_BOXES = 64
 
 
 def compute_occluders(
@@ -160,22 +192,84 @@ def compute_occluders(
     """
     vp = np.asarray(viewpoint, dtype=np.float64)
     cen = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
+    if len(cen) <= LOOP_OCCLUDER_BOXES:
+        return occluders_loop(
+            vp.tolist(), cen.tolist(), np.asarray(corners, np.float64).tolist(), rules, limit
+        )
+    return _occluders_array(vp, cen, np.asarray(corners, np.float64), rules, limit)
+
+
+def _occluders_array(
+    vp: np.ndarray, cen: np.ndarray, corners: np.ndarray, rules: Rules, limit: int
+) -> list[int]:
+    """:func:`compute_occluders` on arrays: every box's sector and what it would shadow at once
+    (N x N), then the sweep over lists."""
     dist = np.linalg.norm(cen - vp, axis=1)
     view = np.arctan2(cen[:, 1] - vp[1], cen[:, 0] - vp[0])
-    shadowed = np.zeros(len(cen), dtype=bool)
+    rot, lo, hi, far, valid = compute_sectors(vp, corners, rules)
+    a = view[None, :] + rot[:, None]  # (occluder, box)
+    if not rules.view_angle_not_normalized:
+        a = _normalize(a)
+    shadows = ((a >= lo[:, None]) & (a <= hi[:, None]) & (dist[None, :] > far[:, None])).tolist()
+    usable = (valid & (dist >= OCCLUDER_MIN_DIST_M)).tolist()
+    shadowed = [False] * len(cen)
     occluders: list[int] = []
-    for i in np.argsort(dist, kind="stable"):
-        if dist[i] < OCCLUDER_MIN_DIST_M or shadowed[i]:
+    for i in np.argsort(dist, kind="stable").tolist():
+        if not usable[i] or shadowed[i]:
             continue
-        sector = _sector(vp, np.asarray(corners[i], np.float64), rules)
-        if sector is None:
-            continue
-        occluders.append(int(i))
-        rot, lo, hi, dmin = sector
-        a = view + rot
-        if not rules.view_angle_not_normalized:
-            a = _normalize(a)
-        shadowed |= (a >= lo) & (a <= hi) & (dist > dmin)
+        occluders.append(i)
         if len(occluders) == limit:
             break
+        shadowed = [s or h for s, h in zip(shadowed, shadows[i], strict=True)]
     return occluders
+
+
+def occluders_loop(
+    vp: list[float],
+    centers: list[list[float]],
+    corners: list[list[list[float]]],
+    rules: Rules,
+    limit: int,
+) -> list[int]:
+    """:func:`compute_occluders` on Python floats (viewpoint, N centres, N x 4 corners): the
+    same expressions, a box's sector computed when the sweep reaches it."""
+    vx, vy = vp
+    pi, two_pi, quarter = math.pi, 2 * math.pi, math.pi / 2
+    normalize = not rules.view_angle_not_normalized
+    wrap_rot = 0.0 if rules.wrap_case_without_rotation else quarter
+    dist = [math.sqrt((x - vx) * (x - vx) + (y - vy) * (y - vy)) for x, y in centers]
+    view = [math.atan2(y - vy, x - vx) for x, y in centers]
+    shadowed = [False] * len(centers)
+    occluders: list[int] = []
+    for i in sorted(range(len(centers)), key=dist.__getitem__):
+        if dist[i] < OCCLUDER_MIN_DIST_M or shadowed[i]:
+            continue
+        ang = [math.atan2(y - vy, x - vx) for x, y in corners[i]]
+        quad = {int((a + two_pi if a < 0 else a) / quarter) for a in ang}
+        rot = 0.0
+        if 1 in quad and 2 in quad:
+            if 0 in quad and 3 in quad:
+                continue  # the box surrounds the viewpoint
+            rot = pi if 0 in quad else wrap_rot if 3 in quad else quarter
+        rotated = [_wrap_once(a + rot) for a in ang]
+        lo, hi = min(rotated), max(rotated)
+        far = max(math.sqrt((x - vx) * (x - vx) + (y - vy) * (y - vy)) for x, y in corners[i])
+        occluders.append(i)
+        if len(occluders) == limit:
+            break
+        for j, (b, d) in enumerate(zip(view, dist, strict=True)):
+            a = b + rot
+            if normalize:
+                a = _wrap_once(a)
+            if lo <= a <= hi and d > far:
+                shadowed[j] = True
+    return occluders
+
+
+def _wrap_once(a: float) -> float:
+    """:func:`_normalize` of one angle."""
+    if a < -math.pi:
+        return a + 2 * math.pi
+    if a > math.pi:
+        return a - 2 * math.pi
+    return a
