@@ -32,10 +32,11 @@ from gmark_rdf.kg.geometry import (
     compute_box_axes,
     compute_box_outline,
     compute_frame_offsets,
-    compute_occluder_sectors,
     compute_points_outside_boxes,
+    compute_polar,
     compute_shadow_hits,
     compute_vertices_distance,
+    sectors_from_polar,
 )
 from gmark_rdf.kg.model import (
     BoolArray,
@@ -122,7 +123,7 @@ def enrich(
         np.where(abs_theta >= 180.0 - front, _BEHIND, np.where(lat > 0, _RIGHT, _LEFT)),
     )
 
-    visibility, occluder = _visibility(hyps, supported, agent_t, distance)
+    visibility, occluder, polar = _visibility(hyps, supported, agent_t, distance)
     path_d, path_t = _paths(ev, hyps, agent_t)
 
     eps = gate_array(assoc)[hyps.class_index]
@@ -149,6 +150,7 @@ def enrich(
         velocity_mps=velocity,
         assoc=assoc,
         cfg=cfg.trust,
+        outline_polar=None if polar is None else polar[:, ego],
     )
     relevance = np.maximum(0.0, 1.0 - path_d[:, ego] / cfg.relevance_radius_m)
 
@@ -213,8 +215,10 @@ def _paths(
 
 def _visibility(
     hyps: Hypotheses, supported: BoolArray, agent_t: FloatArray, distance: FloatArray
-) -> tuple[IntArray, IntArray]:
-    """vis(h, a) codes and the nearest occluder (hypothesis index, or -2-k for agent k's body).
+) -> tuple[IntArray, IntArray, FloatArray | None]:
+    """vis(h, a) codes, the nearest occluder (hypothesis index, or -2-k for agent k's body) and
+    the (2, A, 5, H + A) polar coordinates of the boxes' outlines seen from each agent (None
+    when nothing is tested), which trust reuses.
 
     ``agent_t`` (4, A) holds each agent's x, y, yaw and sensor range. Only the (h, a) pairs an
     agent did not observe but could have (inside its sensor range) are tested for shadows.
@@ -225,7 +229,7 @@ def _visibility(
     tested = ~supported & (distance <= agent_t[3])
     ta, th = tested.T.nonzero()  # tested (agent, hypothesis) pairs
     if len(ta) == 0:
-        return visibility, occluder
+        return visibility, occluder, None
     pos = agent_t[0:2].T
     # the boxes: hypotheses, then the agents' own bodies; rows x, y, half length, half width, yaw
     boxes = np.empty((5, n_h + n_a))
@@ -241,16 +245,44 @@ def _visibility(
     outline = compute_box_outline(centres, half_length, half_width, axes)
     # boxes holding the viewpoint cast no shadow (an agent's own body, centred on it, among
     # them), nor do the hypotheses that coincide with the agent
-    blockers = compute_points_outside_boxes(pos, centres, half_length, half_width, axes, 0.5)
-    blockers[:, :n_h] &= (distance >= COINCIDE_M).T
-    sectors = compute_occluder_sectors(pos, outline, blockers)
+    if n_a * (n_h + n_a) <= LOOP_SHADOW_TESTS:
+        blockers = _blockers_loop(boxes, axes, agent_t, distance)
+    else:
+        blockers = compute_points_outside_boxes(pos, centres, half_length, half_width, axes, 0.5)
+        blockers[:, :n_h] &= (distance >= COINCIDE_M).T
+    polar = compute_polar(pos, outline.reshape(2, -1)).reshape(2, n_a, *outline.shape[1:])
+    sectors = sectors_from_polar(polar, blockers)
     if len(ta) * (n_h + n_a) <= LOOP_SHADOW_TESTS:
         h, a, o = _nearest_shadows_loop(sectors, ta, th)
     else:
         h, a, o = _nearest_shadows_array(sectors, ta, th)
     visibility[h, a] = _OCCLUDED
     occluder[h, a] = np.where(o < n_h, o, n_h - 2 - o)  # box n_h + j is agent j's body: -2-j
-    return visibility, occluder
+    return visibility, occluder, polar
+
+
+def _blockers_loop(
+    boxes: FloatArray, axes: FloatArray, agent_t: FloatArray, distance: FloatArray
+) -> BoolArray:
+    """(A, O) which boxes may shadow for each agent, on Python floats: the box does not hold the
+    agent's position (``kg.geometry.compute_points_outside_boxes``, 0.5 m margin, the same
+    expressions) and, for a hypothesis, does not coincide with the agent."""
+    x, y, half_length, half_width, _ = boxes.tolist()
+    ms, c, sn = axes.tolist()
+    n_h = len(distance)
+    far = (distance >= COINCIDE_M).T.tolist()
+    out = []
+    for a, (px, py) in enumerate(zip(agent_t[0].tolist(), agent_t[1].tolist(), strict=True)):
+        row = []
+        for o, (bx, by) in enumerate(zip(x, y, strict=True)):
+            dx, dy = px - bx, py - by
+            lat, lon = dx * ms[o] + dy * c[o], dx * c[o] + dy * sn[o]
+            row.append(
+                (abs(lat) > half_width[o] + 0.5 or abs(lon) > half_length[o] + 0.5)
+                and (o >= n_h or far[a][o])
+            )
+        out.append(row)
+    return np.array(out, dtype=bool).reshape(len(out), len(x))
 
 
 # Up to this many (tested pair, box) tests, the shadow test runs as a loop over Python lists:

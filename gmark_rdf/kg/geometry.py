@@ -185,7 +185,7 @@ def compute_occluder_sectors(
     viewpoint (``blockers`` (A, O) false) get an empty sector (``lo`` = inf)."""
     polar = compute_polar(viewpoints, outline.reshape(2, -1))
     polar = polar.reshape(2, len(viewpoints), *outline.shape[1:])
-    return _sectors_from_polar(polar, blockers)
+    return sectors_from_polar(polar, blockers)
 
 
 def compute_polar(viewpoints: FloatArray, points: FloatArray) -> FloatArray:
@@ -198,8 +198,9 @@ def compute_polar(viewpoints: FloatArray, points: FloatArray) -> FloatArray:
     return polar
 
 
-def _sectors_from_polar(polar: FloatArray, blockers: BoolArray) -> OccluderSectors:
-    """:func:`compute_occluder_sectors` from the (2, A, 5, O) polar outline."""
+def sectors_from_polar(polar: FloatArray, blockers: BoolArray) -> OccluderSectors:
+    """:func:`compute_occluder_sectors` from the (2, A, 5, O) polar outline
+    (:func:`compute_polar` of :func:`compute_box_outline`'s points)."""
     angle, dist = polar
     delta = wrap_angle(angle[:, :4] - angle[:, 4:5])  # (A, 4, O)
     sector = np.empty((3, *blockers.shape))
@@ -244,7 +245,7 @@ def compute_shadowing(
     outline[:, 4] = centres.T
     points[:, 5 * n_box :] = targets.T
     polar = compute_polar(viewpoints, points)
-    sectors = _sectors_from_polar(
+    sectors = sectors_from_polar(
         polar[:, :, : 5 * n_box].reshape(2, len(viewpoints), 5, n_box), blockers
     )
     target = polar[:, :, 5 * n_box :]  # (2, A, T)

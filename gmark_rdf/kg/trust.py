@@ -32,13 +32,20 @@ and the real dev benches (README, "Trust").
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import DEFAULT_MAX_SPEED_MPS, AssociationConfig, TrustConfig
-from gmark_rdf.kg.geometry import compute_box_axes, compute_box_outline, compute_shadowing
+from gmark_rdf.kg.geometry import (
+    compute_box_axes,
+    compute_box_outline,
+    compute_polar,
+    compute_shadow_hits,
+    sectors_from_polar,
+)
 from gmark_rdf.kg.model import BoolArray, Hypotheses, LocalEvidence
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, CLASSES, FloatArray
 
@@ -66,17 +73,24 @@ def compute_trust(
     velocity_mps: FloatArray,
     assoc: AssociationConfig,
     cfg: TrustConfig | None = None,
+    outline_polar: FloatArray | None = None,
 ) -> Trust:
     """Trust of every hypothesis. ``free_space`` (H,): partner-only, inside the ego's range and
     not occluded from it (``kg.enrich``); ``distance_m`` (H,) from the ego; ``velocity_mps``
-    (H, 2) the hypotheses' velocities (NaN unknown)."""
+    (H, 2) the hypotheses' velocities (NaN unknown); ``outline_polar`` (2, 5, H + A), when given,
+    the bearings and distances from the ego of the :func:`kg_boxes` outlines
+    (``kg.geometry.compute_box_outline``), which ``kg.enrich`` has computed for visibility."""
     cfg = cfg or _DEFAULT
     n_h = len(hyps)
     trust = np.ones(n_h)
     p_d = np.zeros(n_h)
     tested = np.flatnonzero(free_space & (distance_m >= COINCIDE_M))
     if len(tested):
-        clear = _clear_share(ev, hyps, ego, tested)
+        if outline_polar is None:
+            boxes = kg_boxes(ev, hyps)
+            clear = compute_clear_share(boxes[len(hyps) + ego, 0:2], boxes, boxes[tested], tested)
+        else:
+            clear = clear_share_from_polar(outline_polar, outline_polar[:, :, tested], tested)
         cls = [CLASSES[c] for c in hyps.class_index[tested]]
         pm = np.array([cfg.p_max[c] for c in cls])
         r50 = np.array([cfg.range50_m[c] for c in cls])
@@ -105,6 +119,14 @@ def kg_boxes(ev: LocalEvidence, hyps: Hypotheses) -> FloatArray:
     return out
 
 
+def compute_outline_polar(viewpoint: FloatArray, boxes: FloatArray) -> FloatArray:
+    """(2, 5, N) bearing and distance from ``viewpoint`` (2,) of the outline points (4 corners,
+    centre: ``kg.geometry.compute_box_outline``) of (N, 5) boxes x, y, length, width, yaw."""
+    axes = compute_box_axes(boxes[:, 4])
+    outline = compute_box_outline(boxes[:, 0:2], boxes[:, 2] / 2, boxes[:, 3] / 2, axes)
+    return compute_polar(viewpoint[None], outline.reshape(2, -1)).reshape(2, 5, len(boxes))
+
+
 def compute_clear_share(
     viewpoint: FloatArray, boxes: FloatArray, targets: FloatArray, skip: np.ndarray
 ) -> FloatArray:
@@ -113,29 +135,56 @@ def compute_clear_share(
     targets are (·, 5) rows x, y, length, width, yaw; ``skip`` (T,) is each target's own row in
     ``boxes`` (-1: none), which does not shadow it. Boxes within 2 m of the viewpoint (its own
     body, what coincides with it) cast no shadow."""
-    def outline(b: FloatArray) -> FloatArray:
-        axes = compute_box_axes(b[:, 4])
-        return compute_box_outline(b[:, 0:2], b[:, 2] / 2, b[:, 3] / 2, axes)  # (2, 5, n)
+    polar = compute_outline_polar(viewpoint, np.concatenate((boxes, targets)))
+    return clear_share_from_polar(polar[:, :, : len(boxes)], polar[:, :, len(boxes) :], skip)
 
-    corners = outline(boxes)[:, :4].transpose(2, 1, 0)  # (O, 4, 2)
-    target_points = outline(targets)
-    open_ = np.hypot(*(boxes[:, 0:2] - viewpoint).T) >= COINCIDE_M
-    out = np.empty(len(targets))
-    for j in range(len(targets)):
-        blockers = open_.copy()
-        if skip[j] >= 0:
-            blockers[skip[j]] = False
-        hit = compute_shadowing(
-            viewpoint[None], corners, boxes[:, 0:2], target_points[:, :, j].T, blockers[None]
-        )
-        out[j] = 1.0 - np.isfinite(hit[0]).any(axis=1).mean()
+
+# Up to this many (target point, box) tests the clear share is counted on Python floats (the
+# polar coordinates come from numpy: ``math.hypot`` is not ``np.hypot`` bit for bit); above it,
+# on arrays. Both evaluate the same expressions (tests hold them equal).
+LOOP_CLEAR_TESTS = 1024
+
+
+def clear_share_from_polar(
+    box_polar: FloatArray, target_polar: FloatArray, skip: np.ndarray
+) -> FloatArray:
+    """:func:`compute_clear_share` from the outlines' polar coordinates, (2, 5, O) of the boxes
+    and (2, 5, T) of the targets (:func:`compute_outline_polar`)."""
+    n_box, n_target = box_polar.shape[2], target_polar.shape[2]
+    if 5 * n_target * n_box <= LOOP_CLEAR_TESTS:
+        return _clear_share_loop(box_polar, target_polar, skip.tolist())
+    open_ = box_polar[1, 4] >= COINCIDE_M  # the centres' distances
+    sectors = sectors_from_polar(box_polar[:, None], open_[None])
+    hit = compute_shadow_hits(sectors.take(0), target_polar.transpose(0, 2, 1))  # (T, 5, O)
+    own = np.flatnonzero(skip >= 0)
+    hit[own, :, skip[own]] = False
+    out: FloatArray = 1.0 - hit.any(axis=2).mean(axis=1)
     return out
 
 
-def _clear_share(ev: LocalEvidence, hyps: Hypotheses, ego: int, tested: np.ndarray) -> FloatArray:
-    """(T,) :func:`compute_clear_share` of the tested hypotheses from the ego, among all boxes."""
-    boxes = kg_boxes(ev, hyps)
-    return compute_clear_share(boxes[len(hyps) + ego, 0:2], boxes, boxes[tested], tested)
+def _clear_share_loop(
+    box_polar: FloatArray, target_polar: FloatArray, skip: list[int]
+) -> FloatArray:
+    """:func:`clear_share_from_polar` on Python floats: the same hit test and count."""
+    (angle, dist), (t_angle, t_dist) = box_polar.tolist(), target_polar.tolist()
+    pi, two_pi = math.pi, 2.0 * math.pi
+    sectors = []  # (box, centre bearing, lo, hi, farthest corner) of the boxes that may shadow
+    for o, (centre, centre_d) in enumerate(zip(angle[4], dist[4], strict=True)):
+        if centre_d >= COINCIDE_M:
+            delta = [(angle[r][o] - centre + pi) % two_pi - pi for r in range(4)]
+            far = max(dist[0][o], dist[1][o], dist[2][o], dist[3][o])
+            sectors.append((o, centre, min(delta), max(delta), far))
+    out = np.empty(len(skip))
+    for j, own in enumerate(skip):
+        blocked = 0
+        for r in range(5):
+            tb, td = t_angle[r][j], t_dist[r][j]
+            for o, centre, lo, hi, far in sectors:
+                if o != own and td > far and lo <= (tb - centre + pi) % two_pi - pi <= hi:
+                    blocked += 1
+                    break
+        out[j] = 1.0 - blocked / 5
+    return out
 
 
 def _seen_by_ego_before(
@@ -150,13 +199,14 @@ def _seen_by_ego_before(
     its velocity; without one, up to s_max of its class allowed) in one of the last frames."""
     scene = ev.scene
     seen = np.zeros(len(tested), dtype=bool)
-    if n_frames == 0:
+    frames = scene.history[-n_frames:] if n_frames else ()
+    if not frames:
         return seen
     gates = gate_array(assoc)[hyps.class_index[tested]]
     s_max = np.array([DEFAULT_MAX_SPEED_MPS[CLASSES[c]] for c in hyps.class_index[tested]])
     v = velocity_mps[tested]
     known = ~np.isnan(v[:, 0])
-    for frame in scene.history[-n_frames:]:
+    for frame in frames:
         ego = next(a for a in frame.agents if a.role == "ego")
         if not ego.observations:
             continue
