@@ -12,6 +12,7 @@ evidence they build (``gmark_rdf.heads.candidates`` runs the Q1–Q4 label rules
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -130,16 +131,23 @@ def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> Objec
       0.815, NQ3 0.219 -> 0.252 on a simulated val split)."""
     n = len(table)
     xy = table.xy
+    # distances on Python floats (sqrt(dx² + dy²), what ``np.linalg.norm`` computes), the
+    # table's rows as a list that a placed body updates for the CAVs after it
+    rows = xy.tolist()
+    moved = False
     missing = []
     for c in sorted(table.others, key=lambda c: c.agent_id):
-        d = np.linalg.norm(xy - c.xy, axis=1) if n else np.empty(0)
-        if n and d.min() < radius_m:
-            k = int(d.argmin())
-            if not np.array_equal(xy[k], c.xy):
-                xy = xy.copy() if xy is table.xy else xy
-                xy[k] = c.xy
+        cx, cy = c.xy.tolist()
+        d = [math.sqrt((x - cx) * (x - cx) + (y - cy) * (y - cy)) for x, y in rows]
+        if n and min(d) < radius_m:
+            k = d.index(min(d))
+            if rows[k] != [cx, cy]:
+                rows[k] = [cx, cy]
+                moved = True
         else:
             missing.append(c)
+    if moved:
+        xy = np.array(rows, dtype=np.float64).reshape(n, 2)
     if not missing:
         return table if xy is table.xy else replace(table, xy=xy)
     m = len(missing)
@@ -149,12 +157,12 @@ def with_cav_bodies(table: ObjectTable, radius_m: float = ASKER_BODY_M) -> Objec
     ).reshape(m, 2)
     return replace(
         table,
-        xy=np.vstack([xy, [c.xy for c in missing]]),
-        velocity_mps=np.vstack([table.velocity_mps, vel]),
-        size_m=np.vstack([table.size_m, np.tile(AGENT_BODY_SIZE_M, (m, 1))]),
-        yaw_rad=np.append(table.yaw_rad, [c.yaw_rad for c in missing]),
-        confidence=np.append(table.confidence, np.ones(m)),
-        visible=np.append(table.visible, np.ones(m, dtype=bool)),
+        xy=np.concatenate((xy, [c.xy for c in missing])),
+        velocity_mps=np.concatenate((table.velocity_mps, vel)),
+        size_m=np.concatenate((table.size_m, [AGENT_BODY_SIZE_M] * m)),
+        yaw_rad=np.concatenate((table.yaw_rad, [c.yaw_rad for c in missing])),
+        confidence=np.concatenate((table.confidence, [1.0] * m)),
+        visible=np.concatenate((table.visible, [True] * m)),
         history=(*table.history, *(np.empty((0, 3)) for _ in missing)),
         labels=(*table.labels, *(f"agent:{c.agent_id}" for c in missing)) if table.labels else (),
         body_of=(*(table.body_of or ("",) * n), *(c.agent_id for c in missing)),
