@@ -1,11 +1,12 @@
-"""The cheaper small-array steps of issue 11 give the KG and the Q1–Q4 answers the code before
-them gave: their former forms are kept here as reference implementations, swapped in for the
-current ones, and every KG field, ψ column and answer must be equal bit for bit, on random,
-simulated and (when ../shared is present) real development frames."""
+"""The cheaper small-array steps of issue 11 (three passes) give the KG and the Q1–Q4 answers
+the code before them gave: their former forms are kept here as reference implementations,
+swapped in for the current ones, and every KG field, ψ column and answer must be equal bit for
+bit, on random, simulated and (when ../shared is present) real development frames."""
 
 from __future__ import annotations
 
 import importlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +26,17 @@ from gmark_rdf.kg.geometry import (
 )
 from gmark_rdf.kg.model import EnrichedKG
 from gmark_rdf.perception.detection import get_profile
+from gmark_rdf.qa.geometry import Notable, compute_box_corners_bev, compute_occluders
+from gmark_rdf.qa.rules import CORRECTED, OFFICIAL
 from gmark_rdf.scene import parse_scene
+from gmark_rdf.scene.model import AGENT_BODY_SIZE_M
 from tests.conftest import random_scene
 
 trust_module = importlib.import_module("gmark_rdf.kg.trust")
 retrieval_module = importlib.import_module("gmark_rdf.heads.retrieval")
+candidates_module = importlib.import_module("gmark_rdf.heads.candidates")
+enrich_module = importlib.import_module("gmark_rdf.kg.enrich")
+qa_geometry = importlib.import_module("gmark_rdf.qa.geometry")
 
 DEV = Path(__file__).resolve().parents[3] / "shared" / "data" / "v2vgot_real_dev"
 DEV_KIT = DEV / "test_dev.jsonl.gz"
@@ -46,6 +53,156 @@ def compute_shadowing_reference(viewpoints, corners, centres, targets, blockers)
     target = np.stack((np.arctan2(rel_t[1], rel_t[0]), np.hypot(rel_t[0], rel_t[1])))
     hit = compute_shadow_hits(sectors.take(np.s_[:, None, :]), target)
     return np.where(hit, sectors.centre[1][:, None, :], np.inf)
+
+
+def compute_clear_share_reference(viewpoint, boxes, targets, skip):
+    """``kg.trust.compute_clear_share`` before issue 11's third pass: one shadow test per
+    target, its own box left out of the blockers."""
+
+    def outline(b):
+        return compute_box_outline(b[:, 0:2], b[:, 2] / 2, b[:, 3] / 2, compute_box_axes(b[:, 4]))
+
+    corners = outline(boxes)[:, :4].transpose(2, 1, 0)
+    target_points = outline(targets)
+    open_ = np.hypot(*(boxes[:, 0:2] - viewpoint).T) >= trust_module.COINCIDE_M
+    out = np.empty(len(targets))
+    for j in range(len(targets)):
+        blockers = open_.copy()
+        if skip[j] >= 0:
+            blockers[skip[j]] = False
+        hit = compute_shadowing(
+            viewpoint[None], corners, boxes[:, 0:2], target_points[:, :, j].T, blockers[None]
+        )
+        out[j] = 1.0 - np.isfinite(hit[0]).any(axis=1).mean()
+    return out
+
+
+def _normalize_reference(angles):
+    out = angles.copy()
+    out[out < -np.pi] += 2 * np.pi
+    out[out > np.pi] -= 2 * np.pi
+    return out
+
+
+def _sector_reference(viewpoint, corners, rules):
+    ang = np.arctan2(corners[:, 1] - viewpoint[1], corners[:, 0] - viewpoint[0])
+    quad = set(((np.where(ang < 0, ang + 2 * np.pi, ang)) / (np.pi / 2)).astype(np.int64) + 1)
+    rot = 0.0
+    if 2 in quad and 3 in quad:
+        if 1 in quad and 4 in quad:
+            return None
+        if 1 in quad:
+            rot = np.pi
+        elif 4 in quad:
+            rot = 0.0 if rules.wrap_case_without_rotation else np.pi / 2
+        else:
+            rot = np.pi / 2
+    rotated = _normalize_reference(ang + rot)
+    dmax = float(np.max(np.linalg.norm(corners - viewpoint, axis=1)))
+    return rot, float(rotated.min()), float(rotated.max()), dmax
+
+
+def compute_occluders_reference(viewpoint, centers, corners, *, rules, limit=3):
+    """``qa.geometry.compute_occluders`` before issue 11's third pass: ~15 numpy calls per box
+    the sweep visits (its sector), ~6 per occluder (what it shadows)."""
+    vp = np.asarray(viewpoint, dtype=np.float64)
+    cen = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
+    dist = np.linalg.norm(cen - vp, axis=1)
+    view = np.arctan2(cen[:, 1] - vp[1], cen[:, 0] - vp[0])
+    shadowed = np.zeros(len(cen), dtype=bool)
+    occluders = []
+    for i in np.argsort(dist, kind="stable"):
+        if dist[i] < qa_geometry.OCCLUDER_MIN_DIST_M or shadowed[i]:
+            continue
+        sector = _sector_reference(vp, np.asarray(corners[i], np.float64), rules)
+        if sector is None:
+            continue
+        occluders.append(int(i))
+        rot, lo, hi, dmin = sector
+        a = view + rot
+        if not rules.view_angle_not_normalized:
+            a = _normalize_reference(a)
+        shadowed |= (a >= lo) & (a <= hi) & (dist > dmin)
+        if len(occluders) == limit:
+            break
+    return occluders
+
+
+def with_cav_bodies_reference(table, radius_m=2.0):
+    """``heads.objects.with_cav_bodies`` before issue 11's third pass: a numpy distance array
+    per other CAV."""
+    n = len(table)
+    xy = table.xy
+    missing = []
+    for c in sorted(table.others, key=lambda c: c.agent_id):
+        d = np.linalg.norm(xy - c.xy, axis=1) if n else np.empty(0)
+        if n and d.min() < radius_m:
+            k = int(d.argmin())
+            if not np.array_equal(xy[k], c.xy):
+                xy = xy.copy() if xy is table.xy else xy
+                xy[k] = c.xy
+        else:
+            missing.append(c)
+    if not missing:
+        return table if xy is table.xy else replace(table, xy=xy)
+    m = len(missing)
+    vel = np.array(
+        [c.velocity_mps if c.velocity_mps is not None else (np.nan, np.nan) for c in missing],
+        dtype=np.float64,
+    ).reshape(m, 2)
+    return replace(
+        table,
+        xy=np.vstack([xy, [c.xy for c in missing]]),
+        velocity_mps=np.vstack([table.velocity_mps, vel]),
+        size_m=np.vstack([table.size_m, np.tile(AGENT_BODY_SIZE_M, (m, 1))]),
+        yaw_rad=np.append(table.yaw_rad, [c.yaw_rad for c in missing]),
+        confidence=np.append(table.confidence, np.ones(m)),
+        visible=np.append(table.visible, np.ones(m, dtype=bool)),
+        history=(*table.history, *(np.empty((0, 3)) for _ in missing)),
+        labels=(*table.labels, *(f"agent:{c.agent_id}" for c in missing)) if table.labels else (),
+        body_of=(*(table.body_of or ("",) * n), *(c.agent_id for c in missing)),
+    )
+
+
+def compute_future_samples_reference(asker, horizon_s=3.0):
+    """``heads.candidates.compute_future_samples`` before issue 11's third pass."""
+    t = 0.1 * np.arange(1, 31) * (horizon_s / 3.0)
+    if len(asker.plan_xy) == 0:
+        return np.repeat(asker.xy[None], 30, axis=0)
+    times = asker.plan_dt_s * np.arange(len(asker.plan_xy) + 1)
+    pts = np.vstack([asker.xy, asker.plan_xy])
+    return np.stack([np.interp(t, times, pts[:, 0]), np.interp(t, times, pts[:, 1])], axis=1)
+
+
+def compute_notable_ranking_reference(te30, centers, ids, asker_xy, *, rules, asker_heading=None,
+                                      radius_m=10.0):
+    """``qa.geometry.compute_notable_ranking`` before issue 11's third pass."""
+    cen = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
+    te = np.asarray(te30, dtype=np.float64).reshape(-1, 2)
+    if len(cen) == 0 or len(te) == 0:
+        return []
+    ax, ay = float(asker_xy[0]), float(asker_xy[1])
+    d = np.linalg.norm(cen[:, None, :] - te[None, :, :], axis=2)
+    step = d.argmin(axis=1)
+    dmin = d[np.arange(len(cen)), step]
+    gx, gy = cen[:, 0], cen[:, 1]
+    if rules.asker_exclusion_quirk:
+        near = np.hypot(gx - ax - ay, gy - ay) < 2.0
+    else:
+        near = np.hypot(gx - ax, gy - ay) < 2.0
+    if rules.behind_along_ego_x or asker_heading is None:
+        behind = gx < ax
+    else:
+        behind = (gx - ax) * asker_heading[0] + (gy - ay) * asker_heading[1] < 0
+    ok = (dmin < radius_m) & ~near & ~behind
+    best = {}
+    for i in sorted(np.flatnonzero(ok).tolist(), key=lambda i: (int(step[i]), float(dmin[i]))):
+        oid = int(ids[i])
+        if oid not in best or float(dmin[i]) < best[oid].distance_m:
+            best[oid] = Notable(
+                index=i, object_id=oid, distance_m=float(dmin[i]), step=int(step[i])
+            )
+    return sorted(best.values(), key=lambda n: n.distance_m)
 
 
 def answer_points_reference(table: ObjectTable, rows: list[int], cfg: RetrievalConfig):
@@ -88,6 +245,60 @@ def test_shadowing_in_one_polar_pass_equals_two(n_view, n_box, n_target):
     np.testing.assert_array_equal(got, want)
     if n_target >= 5:
         assert np.isfinite(got).any()  # the case shadows something
+
+
+def _random_boxes(seed: int, n: int) -> np.ndarray:
+    """(n, 5) boxes x, y, length, width, yaw around the origin: long ones surround it or straddle
+    the ±pi cut, so every rotation case of the sector occurs."""
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(-30, 30, (n, 2)), rng.uniform(0.5, 12, n),
+                            rng.uniform(0.5, 4, n), rng.uniform(-4, 4, n)])
+
+
+@pytest.mark.parametrize("loop", [True, False])
+def test_occluders_equal_the_per_box_sweep(monkeypatch, loop):
+    if not loop:
+        monkeypatch.setattr(qa_geometry, "LOOP_OCCLUDER_BOXES", -1)
+    n_occluders = 0
+    for seed in range(300):
+        n = seed % 40
+        boxes = _random_boxes(seed, n)
+        vp = np.random.default_rng(seed).uniform(-5, 5, 2) if seed % 3 else np.zeros(2)
+        corners = compute_box_corners_bev(boxes) if n else np.empty((0, 4, 2))
+        for rules in (OFFICIAL, CORRECTED):
+            for limit in (3, 6, 100):
+                got = compute_occluders(vp, boxes[:, :2], corners, rules=rules, limit=limit)
+                want = compute_occluders_reference(vp, boxes[:, :2], corners, rules=rules,
+                                                   limit=limit)
+                assert got == want, (seed, rules, limit)
+                n_occluders += len(got)
+    assert n_occluders > 1000  # the boxes do occlude
+
+
+def test_python_corners_equal_the_array_corners():
+    for seed in range(50):
+        boxes = _random_boxes(seed, 1 + seed % 30)
+        loop = qa_geometry.box_corners_loop(boxes[:, :2].tolist(), boxes[:, 2:4].tolist(),
+                                            boxes[:, 4].tolist())
+        np.testing.assert_array_equal(np.array(loop), compute_box_corners_bev(boxes))
+
+
+def test_clear_share_equals_one_shadow_test_per_target():
+    tested = 0
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        n, m = 1 + seed % 40, 1 + seed % 7
+        boxes = _random_boxes(seed, n)
+        vp = boxes[rng.integers(n), :2] if seed % 2 else rng.uniform(-5, 5, 2)
+        own = rng.integers(0, n, m)
+        skip = np.where(rng.random(m) < 0.7, own, -1)
+        targets = np.where((skip >= 0)[:, None], boxes[own], _random_boxes(seed + 1, m))
+        got = trust_module.compute_clear_share(vp, boxes, targets, skip)
+        want = compute_clear_share_reference(vp, boxes, targets, skip)
+        assert got.dtype == want.dtype
+        np.testing.assert_array_equal(got, want)
+        tested += int(((got > 0) & (got < 1)).sum())
+    assert tested > 50  # partly shadowed targets occur
 
 
 def _random_raws() -> list[dict]:
@@ -154,7 +365,21 @@ def _outputs(raw: dict):
 
 def _check_equal_to_reference(monkeypatch, raws: list[dict]) -> None:
     current = [_outputs(raw) for raw in raws]
-    monkeypatch.setattr(trust_module, "compute_shadowing", compute_shadowing_reference)
+    monkeypatch.setattr(trust_module, "compute_clear_share", compute_clear_share_reference)
+    compute_trust = trust_module.compute_trust  # without enrichment's polar outlines
+
+    def compute_trust_from_scratch(*args, outline_polar=None, **kwargs):
+        return compute_trust(*args, **kwargs)
+
+    monkeypatch.setattr(enrich_module, "compute_trust", compute_trust_from_scratch)
+    monkeypatch.setattr(candidates_module, "LOOP_OCCLUDER_BOXES", -1)
+    monkeypatch.setattr(candidates_module, "compute_occluders", compute_occluders_reference)
+    monkeypatch.setattr(candidates_module, "compute_future_samples",
+                        compute_future_samples_reference)
+    monkeypatch.setattr(candidates_module, "compute_notable_ranking",
+                        compute_notable_ranking_reference)
+    monkeypatch.setattr(retrieval_module, "with_cav_bodies", with_cav_bodies_reference)
+    monkeypatch.setattr(enrich_module, "LOOP_SHADOW_TESTS", -1)  # visibility's array blockers
     monkeypatch.setattr(retrieval_module, "answer_points", answer_points_reference)
     reference = [_outputs(raw) for raw in raws]
     for (kg, answers, features), (kg_ref, answers_ref, features_ref) in zip(
