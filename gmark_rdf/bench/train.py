@@ -161,7 +161,8 @@ class _PrefixTable:
 
     def picks(self, thr: float) -> np.ndarray:
         """(items,) how many candidates each item answers at ``thr``."""
-        return np.count_nonzero(self.sorted_p >= thr, axis=1)
+        k: np.ndarray = np.count_nonzero(self.sorted_p >= thr, axis=1)
+        return k
 
     def grounding_score(self, thr: float) -> float:
         k = self.picks(thr)
