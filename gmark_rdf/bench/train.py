@@ -44,7 +44,7 @@ from gmark_rdf.bench.train_data import (
     merge_retrieval,
     merge_trajectory,
 )
-from gmark_rdf.bench.train_workers import PartWorkers
+from gmark_rdf.bench.train_workers import PartWorkers, run_forked, single_threaded
 from gmark_rdf.errors import InputError
 from gmark_rdf.heads.learned.control import FEATURES as CONTROL_FEATURES
 from gmark_rdf.heads.learned.control import NEVER as CONTROL_NEVER
@@ -224,6 +224,24 @@ def choose_hold_threshold(p: np.ndarray, data: TrajectoryData) -> float:
     return float(min(grid, key=cost))
 
 
+def _require_rows(counts: Mapping[str, tuple[int, int]]) -> None:
+    """InputError naming every head without rows to fit (or, where it has its own, to choose
+    its thresholds on): the benches lack that node's questions (or their reference fields)."""
+    missing = [
+        f"{head}: {n_fit} rows to fit, {n_held} to choose thresholds"
+        for head, (n_fit, n_held) in counts.items()
+        if not n_fit or not n_held
+    ]
+    if missing:
+        raise InputError(
+            "the benches give a head no training rows — "
+            + "; ".join(missing)
+            + " (the node's questions, with their reference fields, must be in both the fitting "
+            "and the threshold scenes: make the benches with `gmark bench make`, or lower "
+            "--val-every)"
+        )
+
+
 def _medians(x: np.ndarray) -> tuple[float, ...]:
     """Each column's median over the training rows (0 for a head without rows)."""
     if not len(x):
@@ -256,31 +274,6 @@ def _phase2(
     )
 
 
-_JOBS: list[Callable[[], Any]] = []  # what a forked fitting process runs (set before the fork)
-
-
-def _run_job(k: int) -> Any:
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):  # a forked child does not keep the parent's limit
-        return _JOBS[k]()
-
-
-def _fit_all(jobs: list[Callable[[], Any]], workers: int) -> list[Any]:
-    """Every independent fit, in order, by up to ``workers`` forked processes (each fit is
-    seeded and single-threaded: the same models whatever the count)."""
-    if workers <= 1 or len(jobs) <= 1:
-        return [job() for job in jobs]
-    import multiprocessing
-
-    _JOBS[:] = jobs
-    try:
-        with multiprocessing.get_context("fork").Pool(min(workers, len(jobs))) as pool:
-            return pool.map(_run_job, range(len(jobs)), chunksize=1)
-    finally:
-        _JOBS.clear()
-
-
 def train_heads(
     parts: PartWorkers,
     *,
@@ -297,9 +290,7 @@ def train_heads(
     is fitted with one thread (scikit-learn's OpenMP threads spin-wait: on a shared 2-core
     machine two threads fit a 12,500-row model in 20 s, one in 2.7 s — and one thread gives the
     same bytes on any machine)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):
+    with single_threaded():
         return _train_heads(
             parts, method=method, semantics=semantics, seed=seed, training=training,
             workers=workers, say=progress or (lambda _: None),
@@ -331,10 +322,19 @@ def _train_heads(
 
     ret_all = merge_retrieval([ret, ret_val])
     x, y = ret_all.stacked()
+    vmx, _, _, vaction = mot_val.stacked()
+    _require_rows(
+        {
+            "retrieval (NQ1–NQ4)": (len(x), 1),
+            "motion (NQ5)": (len(mot.stacked()[0]), len(vmx)),
+            "notability (NQ6)": (len(nx), 1),
+            "control (NQ8)": (len(cx), len(vx)),
+        }
+    )
     fold = ret_all.row_scenes() % CV_FOLDS
     folds = [f for f in range(CV_FOLDS) if (fold == f).any() and (fold != f).any()]
     mx, along, across, action = mot.stacked()
-    fitted = _fit_all(
+    fitted = run_forked(
         [
             *(partial(fit_retrieval, x[fold != f], y[fold != f], seed) for f in folds),
             partial(fit_retrieval, x, y, seed),
@@ -348,7 +348,6 @@ def _train_heads(
     say(f"{method}-{semantics}: {len(fitted)} models fitted")
     oof = _out_of_fold(x, fold, dict(zip(folds, fold_models, strict=True)))
     thresholds = choose_thresholds(oof, ret_all)
-    vmx, _, _, vaction = mot_val.stacked()
     motion_model = replace(
         motion_model,
         action_threshold=choose_override_threshold(
@@ -368,6 +367,7 @@ def _train_heads(
     p2 = parts.map(_phase2, method, motion_model)
     say(f"{method}-{semantics}: trajectory rows built")
     tdata, tval = merge_trajectory([p[0] for p in p2]), merge_trajectory([p[1] for p in p2])
+    _require_rows({"trajectory (NQ9)": (len(tdata.x), len(tval.x))})
     collision = fit_trajectory(tdata.x, tdata.plan_collides, seed)
     traj = TrajectoryModel(collision=collision)
     hold = choose_hold_threshold(collision_probability(traj, tval.x), tval)
@@ -477,8 +477,10 @@ def train_methods(
     groups = [g for b in bench_dirs for g in iter_groups(b)]
     fit, val = split_groups(groups, val_every, frame_stride)
     if progress is not None:
-        progress(f"read {len(groups)} (frame, asker) groups: {len(fit)} fit, {len(val)} choose "
-                 f"thresholds")
+        kept = len(fit) + len(val)
+        stride = f", {kept} kept by --frame-stride {frame_stride}" if frame_stride > 1 else ""
+        progress(f"read {len(groups)} (frame, asker) groups{stride}: {len(fit)} fit, "
+                 f"{len(val)} choose thresholds")
     written = []
     with PartWorkers(fit, val, workers) as parts:
         for method in methods:

@@ -230,3 +230,24 @@ def test_nq5_threshold_prefers_the_lower_pair_distance_when_f1_is_as_good() -> N
     thr = choose_thresholds(np.asarray(p), data)
     assert NQ5_F1_SLACK > 0.0001 and thr["q4"] == pytest.approx(0.05)
     assert thr["q5"] == pytest.approx(0.55)
+
+
+def test_a_bench_without_a_nodes_questions_is_an_input_error(
+    bench: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No NQ5 records: the motion head has nothing to learn from — exit 2 naming it (was a
+    scikit-learn traceback about an array with 0 samples)."""
+    import shutil
+
+    bad = tmp_path / "bench"
+    shutil.copytree(bench, bad)
+    manifest = json.loads((bad / "manifest.json").read_text())
+    qpath = bad / manifest["questions"]
+    records = json.loads(qpath.read_text())
+    qpath.write_text(json.dumps([r for r in records if r.get("qa_type_id") != 15]))
+    code = main(["train", "--bench", str(bad), "--method", "gmark", "--semantics", "official",
+                 "--val-every", "2", "--workers", "1", "--out", str(tmp_path / "m")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "motion (NQ5): 0 rows to fit, 0 to choose thresholds" in err
+    assert not (tmp_path / "m").exists()
