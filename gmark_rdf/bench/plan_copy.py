@@ -46,7 +46,6 @@ from gmark_rdf.bench.train_data import iter_groups
 from gmark_rdf.heads import control
 from gmark_rdf.qa import text as T
 from gmark_rdf.qa.chain import PARENTS, chain_context
-from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.model import FloatArray
 
 METHOD = "plan-copy"
@@ -107,9 +106,7 @@ def run_plan_copy(bench_dir: str | Path) -> MethodRun:
     for g in iter_groups(bench_dir):
         if not any(n in g.records for n in NODES):
             continue
-        if not g.parsed:
-            g.parsed.append(parse_scene(g.raw))
-        asker = g.parsed[0].current.agent(ASKER_AGENT[g.key[2]])
+        asker = g.scene.current.agent(ASKER_AGENT[g.key[2]])
         asked = answer_plan_copy(
             {n: r.question for n, r in g.records.items()},
             asker.pose.yaw_rad,

@@ -77,6 +77,13 @@ class Group:
             self.loaded.append(read_bench_scene(self.path))
         return self.loaded[0]
 
+    @property
+    def scene(self) -> Scene:
+        """``parse_scene(raw)``, parsed once for both askers."""
+        if not self.parsed:
+            self.parsed.append(parse_scene(self.raw))
+        return self.parsed[0]
+
     def view(self, method: str, node: int) -> MethodView:
         """The method's evidence as ``gmark bench run`` builds it for ``node``'s question: with
         the asker location and the plan that question states (the scene's plan when it states
@@ -89,15 +96,13 @@ class Group:
         return self.views[key]
 
     def _build_view(self, method: str, q: str) -> MethodView:
-        if not self.parsed:
-            self.parsed.append(parse_scene(self.raw))
         return build_method_view(
             self.raw,
             method,
             asker_id=ASKER_AGENT[self.key[2]],
             asker_xy=parse_asker_location(q),
             asker_plan=parse_asker_plan(q),
-            parsed=self.parsed[0],
+            parsed=self.scene,
         )
 
 
