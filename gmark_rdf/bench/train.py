@@ -224,13 +224,14 @@ def choose_hold_threshold(p: np.ndarray, data: TrajectoryData) -> float:
     return float(min(grid, key=cost))
 
 
-def _require_rows(counts: Mapping[str, tuple[int, int]]) -> None:
-    """InputError naming every head without rows to fit (or, where it has its own, to choose
-    its thresholds on): the benches lack that node's questions (or their reference fields)."""
+def _require_rows(counts: Mapping[str, tuple[int, int | None]]) -> None:
+    """InputError naming every head without rows to fit (or, where it has its own — ``None``:
+    it has none —, to choose its thresholds on): the benches lack that node's questions (or
+    their reference fields)."""
     missing = [
-        f"{head}: {n_fit} rows to fit, {n_held} to choose thresholds"
+        f"{head}: {n_fit} rows to fit, {n_held or 0} to choose thresholds"
         for head, (n_fit, n_held) in counts.items()
-        if not n_fit or not n_held
+        if not n_fit or n_held == 0
     ]
     if missing:
         raise InputError(
@@ -243,9 +244,7 @@ def _require_rows(counts: Mapping[str, tuple[int, int]]) -> None:
 
 
 def _medians(x: np.ndarray) -> tuple[float, ...]:
-    """Each column's median over the training rows (0 for a head without rows)."""
-    if not len(x):
-        return tuple(0.0 for _ in range(x.shape[1]))
+    """Each column's median over the training rows (``_require_rows``: there are some)."""
     return tuple(float(v) for v in np.median(x, axis=0))
 
 
@@ -322,18 +321,18 @@ def _train_heads(
 
     ret_all = merge_retrieval([ret, ret_val])
     x, y = ret_all.stacked()
+    mx, along, across, action = mot.stacked()
     vmx, _, _, vaction = mot_val.stacked()
     _require_rows(
         {
-            "retrieval (NQ1–NQ4)": (len(x), 1),
-            "motion (NQ5)": (len(mot.stacked()[0]), len(vmx)),
-            "notability (NQ6)": (len(nx), 1),
+            "retrieval (NQ1–NQ4)": (len(x), None),
+            "motion (NQ5)": (len(mx), len(vmx)),
+            "notability (NQ6)": (len(nx), None),
             "control (NQ8)": (len(cx), len(vx)),
         }
     )
     fold = ret_all.row_scenes() % CV_FOLDS
     folds = [f for f in range(CV_FOLDS) if (fold == f).any() and (fold != f).any()]
-    mx, along, across, action = mot.stacked()
     fitted = run_forked(
         [
             *(partial(fit_retrieval, x[fold != f], y[fold != f], seed) for f in folds),
