@@ -97,8 +97,9 @@ def _out_of_fold(x: np.ndarray, fold: np.ndarray, models: Mapping[int, TreeEnsem
 def choose_thresholds(
     p: np.ndarray, data: RetrievalData, grid: Sequence[float] = tuple(np.linspace(0.05, 0.95, 19))
 ) -> dict[str, float]:
-    """Per task, the threshold on the acceptance probability that maximises the split's score
-    (ties: the lower threshold): the mean F1 over the official distance thresholds (Q1–Q3:
+    """Per task, the threshold on the acceptance probability that maximises the split's score,
+    smoothed over the grid (each point's score averaged with its neighbours': ``_smoothed``;
+    ties: the lower threshold): the mean F1 over the official distance thresholds (Q1–Q3:
     greedy one-to-one, d < τ); for Q4, whose official localisation F1 only counts samples where
     both sides assert an object, the mean of that and the existence F1 — localisation alone
     would reward answering "There is no notable object" whenever unsure. NQ5's threshold (at
@@ -112,13 +113,15 @@ def choose_thresholds(
     An item's answer at a threshold is a prefix of its candidates by descending probability (at
     most 3), so each item's counts are computed once per prefix length (0–3) and every threshold
     of the grid only adds them up."""
+    grid = sorted(grid)
     out = {}
     for task in TASKS:
         items = [it for it in data.items if it[0] == task]
         table = _PrefixTable(p, items, any_match=task == "q4")
         score = table.q4_score if task == "q4" else table.grounding_score
-        best = max(grid, key=lambda thr: (round(score(thr), 12), -thr))
-        out[task] = float(best)
+        smooth = _smoothed([score(thr) for thr in grid])
+        best = max(range(len(grid)), key=lambda i: (round(smooth[i], 12), -grid[i]))
+        out[task] = float(grid[best])
     if data.nq5_items:
         table = _PrefixTable(p, data.nq5_items, any_match=False)
         above = [thr for thr in grid if thr >= out["q4"]]
@@ -126,6 +129,15 @@ def choose_thresholds(
         near_best = [thr for thr in above if f1[thr] >= max(f1.values()) - NQ5_F1_SLACK]
         out["q5"] = float(min(near_best, key=lambda thr: (round(table.pair_l2(thr), 12), thr)))
     return out
+
+
+def _smoothed(scores: Sequence[float]) -> list[float]:
+    """Each score averaged with its grid neighbours' (two at the ends). Why: Q4's score varies
+    by < 0.002 over thresholds 0.05–0.65 on the recipe's split, so its raw maximum is noise (a
+    change upstream of the heads moved it from 0.15 to 0.6 for a gain of 1e-4); a neighbourhood
+    mean prefers a threshold whose neighbours score well too."""
+    n = len(scores)
+    return [float(np.mean(scores[max(0, i - 1) : i + 2])) for i in range(n)]
 
 
 class _PrefixTable:

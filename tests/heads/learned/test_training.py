@@ -232,6 +232,19 @@ def test_nq5_threshold_prefers_the_lower_pair_distance_when_f1_is_as_good() -> N
     assert thr["q5"] == pytest.approx(0.55)
 
 
+def test_thresholds_maximise_the_score_smoothed_over_the_grid() -> None:
+    """A lone spike of the score (one grid point a hair above a plateau whose neighbours fall
+    away) loses to the middle of a broad plateau: each point is scored with its neighbours."""
+    from gmark_rdf.bench.train import _smoothed
+
+    assert _smoothed([1.0, 2.0, 3.0]) == pytest.approx([1.5, 2.0, 2.5])
+    grid = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+    raw = [0.80, 0.90, 0.90, 0.90, 0.70, 0.901, 0.70]
+    smooth = _smoothed(raw)
+    assert max(range(7), key=lambda i: raw[i]) == 5  # the spike at 0.6
+    assert grid[max(range(7), key=lambda i: (smooth[i], -grid[i]))] == 0.3
+
+
 def test_a_bench_without_a_nodes_questions_is_an_input_error(
     bench: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
