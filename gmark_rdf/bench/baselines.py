@@ -21,9 +21,10 @@ Methods:
   history) is dropped before the KG is built; the other CAV's pose and plan stay known (V2V
   intent sharing, and the NQ6 question states them anyway). What the asker alone could know.
 * ``late-fusion`` — a flat fused object list: the agents' detections are merged by the same
-  class gate and greedy one-to-one rule (``kg.associate``: confidence-weighted position,
-  noisy-or confidence, weighted reported velocity), then provenance, per-agent visibility and
-  track history are thrown away. Q1/Q3 then need a visibility proxy: an object counts as
+  class gate and greedy one-to-one rule (``kg.associate``: confidence-weighted position — a list
+  of boxes and scores does not say who saw a box from how far, which the KG's precision weights
+  use —, noisy-or confidence, weighted reported velocity), then provenance, per-agent visibility
+  and track history are thrown away. Q1/Q3 then need a visibility proxy: an object counts as
   visible to the asker iff it is inside the asker's sensor range and no nearer fused box
   shadows it from the asker's position (line of sight over the fused list). Same geometric
   rules for Q1–Q4 (``heads.objects.answer_retrieval_from_table``) and the same Q5–Q9 heads.
@@ -54,6 +55,7 @@ from gmark_rdf.heads.objects import (
 )
 from gmark_rdf.kg import build_kg
 from gmark_rdf.kg.associate import associate
+from gmark_rdf.kg.config import AssociationConfig
 from gmark_rdf.kg.evidence import build_local_evidence, collect_track_history
 from gmark_rdf.kg.features import COLUMNS as PSI
 from gmark_rdf.kg.features import DIS, PROV, UNC, VIS
@@ -64,6 +66,7 @@ from gmark_rdf.scene.edit import with_agent_state, without_observations
 from gmark_rdf.scene.model import FloatArray, Frame, Scene
 
 RawScene = dict[str, Any]  # scene JSON at the boundary (SCENE_FORMAT.md)
+_LATE_FUSION_ASSOCIATION = AssociationConfig(position_weights="confidence")
 METHODS: tuple[str, ...] = ("gmark", "ego-only", "late-fusion", "flat")
 
 
@@ -155,7 +158,7 @@ def _kg_free_table(scene: Scene, asker_id: str, *, fuse: bool) -> ObjectTable:
     asker = cavs[a]
     others = tuple(s for i, s in enumerate(cavs) if i != a)
     if fuse:
-        h = associate(ev)
+        h = associate(ev, _LATE_FUSION_ASSOCIATION)
         xy, size, yaw, conf = h.xy, h.size_m, h.yaw_rad, h.confidence
         vel = np.full((len(h), 2), np.nan)
         for k, members in enumerate(h.support):

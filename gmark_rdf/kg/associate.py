@@ -16,7 +16,14 @@ Hungarian optimum on almost every real scene (ties in affinity are broken by obs
 order, pair (i, j) before (i, j') before (i', ·) for i < i', j < j', so the result is
 deterministic).
 
-Fused position: confidence-weighted mean; confidence: noisy-or c_h = 1 − Π(1 − c_o).
+Fused position: the mean of the members weighted by precision, w_o = c_o / σ_o², where σ_o²
+is what the provenance says of the observation's position error (``AssociationConfig``): the
+detector's (σ₀ + σ₁ r_o)² at the range r_o from the CAV that made it, plus, for a partner's
+box, the partner pose's σ_p² + (σ_θ r_o)². A box the ego saw near itself thus outweighs the same
+car seen by a partner 40 m away (measured on the real dev sample, learned heads: NQ1/NQ4 F1
++0.02, NQ2 +0.003, NQ5 L2 −0.23 m against confidence weights). The merge test uses these fused
+positions too. Size: confidence-weighted mean; spread: the confidence-weighted RMS distance of
+the members to the fused position; confidence: noisy-or c_h = 1 − Π(1 − c_o).
 """
 
 from __future__ import annotations
@@ -114,10 +121,10 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
     n = len(ev.observations)
     pairs, alpha = compute_gated_pairs(ev, cfg)
     if len(pairs) == 0:  # nothing to merge: every observation is a candidate
-        return _fuse(ev, tuple((k,) for k in range(n)), list(range(n)))
+        return _fuse(ev, tuple((k,) for k in range(n)), list(range(n)), None)
     gate2 = [g**2 for g in gate_array(cfg)[ev.class_index[pairs[:, 0]]].tolist()]
     first, second = pairs[:, 0].tolist(), pairs[:, 1].tolist()
-    w = np.maximum(ev.confidence, _WEIGHT_FLOOR)
+    w = compute_position_weights(ev, cfg)
     parent = list(range(n))
     agents = [1 << a for a in ev.agent_index.tolist()]
     sw = w.tolist()
@@ -152,11 +159,29 @@ def associate(ev: LocalEvidence, cfg: AssociationConfig | None = None) -> Hypoth
     members: list[list[int]] = [[] for _ in number]
     for k, c in enumerate(cluster_of):
         members[c].append(k)
-    return _fuse(ev, tuple(tuple(m) for m in members), cluster_of)
+    return _fuse(ev, tuple(tuple(m) for m in members), cluster_of, w)
+
+
+def compute_position_weights(ev: LocalEvidence, cfg: AssociationConfig) -> np.ndarray:
+    """(N,) weight of each observation in its hypothesis' position (module docstring)."""
+    c = np.maximum(ev.confidence, _WEIGHT_FLOOR)
+    if cfg.position_weights == "confidence" or len(c) == 0:
+        return c
+    # the range each detection was measured at (fixed when parsed: a question that moves its
+    # asker does not move what the asker saw, so association stays independent of the poses)
+    r = ev.range_m
+    var = (cfg.detector_sigma_m + cfg.detector_sigma_per_m * r) ** 2
+    partner = np.array([a.role != "ego" for a in ev.agents]).take(ev.agent_index)
+    var += partner * (cfg.partner_pose_sigma_m**2 + (cfg.partner_yaw_sigma_rad * r) ** 2)
+    out: np.ndarray = c / var
+    return out
 
 
 def _fuse(
-    ev: LocalEvidence, support: tuple[tuple[int, ...], ...], cluster_of: list[int]
+    ev: LocalEvidence,
+    support: tuple[tuple[int, ...], ...],
+    cluster_of: list[int],
+    position_weight: np.ndarray | None,
 ) -> Hypotheses:
     """Fused state of each cluster, vectorized over clusters (segment sums in member order)."""
     h = len(support)
@@ -185,7 +210,12 @@ def _fuse(
     # x, y, length, width of the members; their confidence-weighted means per cluster
     state = np.concatenate((ev.xy, ev.size_m), axis=1).take(members, axis=0)
     mean = np.add.reduceat(w[:, None] * state, starts, axis=0) / wsum[:, None]
-    xy = mean[:, 0:2]
+    if position_weight is None:  # no merges: every position is its one observation's
+        xy = mean[:, 0:2]
+    else:
+        pw = position_weight[members]
+        xy = np.add.reduceat(pw[:, None] * state[:, 0:2], starts, axis=0)
+        xy /= np.add.reduceat(pw, starts)[:, None]
     # noisy-or; a candidate's is exactly its detection's own confidence
     conf = np.where(single, c[starts], 1.0 - np.multiply.reduceat(1.0 - c, starts))
     sq = np.add.reduce((state[:, 0:2] - xy.take(cluster, axis=0)) ** 2, axis=1)

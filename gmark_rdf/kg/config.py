@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Literal
 
 from gmark_rdf.scene.model import CLASSES
 
@@ -38,9 +39,25 @@ DEFAULT_GATE_M: Mapping[str, float] = MappingProxyType(
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class AssociationConfig:
-    """Conservative association: exact class match and distance below the class gate."""
+    """Conservative association: exact class match and distance below the class gate; how a
+    hypothesis' position weighs its observations.
+
+    ``position_weights="precision"`` (default) weighs each observation by its confidence over
+    its expected position variance, which the provenance gives: the detector's per-axis noise
+    grows with the range from the observing CAV (``detector_sigma_m`` + ``detector_sigma_per_m``
+    · r), and a partner's box also carries the error of the partner's pose as the ego knows it
+    (``partner_pose_sigma_m``, and ``partner_yaw_sigma_rad`` · r across the line of sight). The
+    defaults are the detection model of ``perception.detection.PROFILES["realistic"]`` (a test
+    holds them equal). ``"confidence"`` weighs by confidence alone (what a fused box list
+    without provenance can do: the ``late-fusion`` baseline).
+    """
 
     gate_m: Mapping[str, float] = field(default_factory=lambda: DEFAULT_GATE_M)
+    position_weights: Literal["precision", "confidence"] = "precision"
+    detector_sigma_m: float = 0.15
+    detector_sigma_per_m: float = 0.004
+    partner_pose_sigma_m: float = 0.08
+    partner_yaw_sigma_rad: float = 0.015
 
     def __post_init__(self) -> None:
         missing = [c for c in CLASSES if c not in self.gate_m]
@@ -49,6 +66,21 @@ class AssociationConfig:
         bad = {c: g for c, g in self.gate_m.items() if not g > 0}
         if bad:
             raise ValueError(f"gates must be > 0 metres; got {bad}")
+        if self.position_weights not in ("precision", "confidence"):
+            raise ValueError(
+                "position_weights must be 'precision' or 'confidence'; "
+                f"got {self.position_weights!r}"
+            )
+        if not self.detector_sigma_m > 0:
+            raise ValueError(f"detector_sigma_m must be > 0 metres; got {self.detector_sigma_m}")
+        noise = {
+            "detector_sigma_per_m": self.detector_sigma_per_m,
+            "partner_pose_sigma_m": self.partner_pose_sigma_m,
+            "partner_yaw_sigma_rad": self.partner_yaw_sigma_rad,
+        }
+        negative = {k: v for k, v in noise.items() if not v >= 0}
+        if negative:
+            raise ValueError(f"position noise terms must be >= 0; got {negative}")
 
 
 #: p_max and r50 (m) per class of ``perception.detection.REALISTIC``; ``unknown`` as a pedestrian

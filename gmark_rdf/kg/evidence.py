@@ -29,11 +29,12 @@ def build_local_evidence(scene: Scene) -> LocalEvidence:
             o.width_m,
             o.yaw_rad,
             *(o.velocity_mps if o.velocity_mps is not None else (np.nan, np.nan)),
+            o.range_m,
         )
         for o in observations
     ]
     # fromiter over the flattened rows: several times faster than np.array on a list of tuples
-    num = np.fromiter(chain.from_iterable(rows), np.float64, 8 * n).reshape(n, 8)
+    num = np.fromiter(chain.from_iterable(rows), np.float64, 9 * n).reshape(n, 9)
     return LocalEvidence(
         scene=scene,
         agents=agents,
@@ -45,6 +46,7 @@ def build_local_evidence(scene: Scene) -> LocalEvidence:
         size_m=num[:, 3:5],
         yaw_rad=num[:, 5],
         velocity_mps=num[:, 6:8],
+        range_m=num[:, 8],
     )
 
 

@@ -61,6 +61,7 @@ class LocalEvidence:
     size_m: FloatArray  # (N, 2) length, width
     yaw_rad: FloatArray  # (N,)
     velocity_mps: FloatArray  # (N, 2), NaN where unknown
+    range_m: FloatArray  # (N,) from the observing agent (Observation.range_m)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -69,7 +70,7 @@ class Hypotheses:
 
     support: tuple[tuple[int, ...], ...]  # observation indices of each hypothesis
     class_index: IntArray  # (H,)
-    xy: FloatArray  # (H, 2) confidence-weighted mean position
+    xy: FloatArray  # (H, 2) fused position (kg.associate: precision- or confidence-weighted)
     confidence: FloatArray  # (H,) noisy-or 1 - prod(1 - c)
     size_m: FloatArray  # (H, 2) confidence-weighted mean length, width
     yaw_rad: FloatArray  # (H,) yaw of the most confident support

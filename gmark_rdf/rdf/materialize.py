@@ -331,7 +331,14 @@ class _Writer:
         )
         block(
             f"<{root}association/plan>",
-            [f"{T.usedGate} <{root}association/plan/gate/{iri.seg(c)}>" for c in CLASSES],
+            [
+                *(f"{T.usedGate} <{root}association/plan/gate/{iri.seg(c)}>" for c in CLASSES),
+                f'{T.positionWeighting} "{assoc.position_weights}"',
+                f"{T.detectorSigma} {dbl(assoc.detector_sigma_m)}",
+                f"{T.detectorSigmaPerMetre} {dbl(assoc.detector_sigma_per_m)}",
+                f"{T.partnerPoseSigma} {dbl(assoc.partner_pose_sigma_m)}",
+                f"{T.partnerYawSigma} {dbl(assoc.partner_yaw_sigma_rad)}",
+            ],
             (T.AssociationPlan, f"{P.Plan}"),
         )
         for c, cls in zip(CLASSES, self.classes, strict=True):

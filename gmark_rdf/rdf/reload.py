@@ -28,8 +28,8 @@ field, arrays exactly, hypotheses in the same order) rather than the original it
 
 The enrichment and temporal settings are not in the graph: ``cfg`` (default ``KGConfig()``,
 what ``gmark build`` and the service use) must be the ones it was built with; the association
-gates are read from the graph's association plan. Reading is one ``scene_quads`` call, so it
-works on every store, a remote SPARQL store included.
+gates and position weighting are read from the graph's association plan. Reading is one
+``scene_quads`` call, so it works on every store, a remote SPARQL store included.
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ from gmark_rdf.scene.model import (
     Pose2D,
     Role,
     Scene,
+    observer_range,
 )
 
 _CLASS_OF: Final = {NS + term: cls for cls, term in CLASS_TERMS.items()}
@@ -182,9 +183,17 @@ _READ: Final = frozenset(
                         "agentId", "index", "x", "y", "z", "yaw", "vx", "vy", "sensorRange",
                         "latency", "hasPlannedTrajectory", "timeStep", "waypoint", "obsId",
                         "objectClass", "length", "width", "height", "confidence", "trackId",
-                        "flag", "usedGate", "gate", "hypId", "hasPredecessor", "trust",
-                        "conflictsWithEgoFreeSpace")]
+                        "flag", "usedGate", "gate", "positionWeighting", "detectorSigma",
+                        "detectorSigmaPerMetre", "partnerPoseSigma", "partnerYawSigma", "hypId",
+                        "hasPredecessor", "trust", "conflictsWithEgoFreeSpace")]
 )
+
+
+#: AssociationConfig field -> the plan's predicate (gmark: namespace)
+_NOISE_TERMS: Final = {"detector_sigma_m": "detectorSigma",
+                       "detector_sigma_per_m": "detectorSigmaPerMetre",
+                       "partner_pose_sigma_m": "partnerPoseSigma",
+                       "partner_yaw_sigma_rad": "partnerYawSigma"}
 
 
 class _Graph:
@@ -275,28 +284,30 @@ class _Graph:
             waypoints = np.array([(self.num(w, _T + "x"), self.num(w, _T + "y")) for w in wps],
                                  dtype=np.float64).reshape(-1, 2)
         latency = self.opt(ref, _T + "latency")
+        pose = Pose2D(x_m=self.num(ref, _T + "x"), y_m=self.num(ref, _T + "y"),
+                      yaw_rad=self.num(ref, _T + "yaw"))
         return Agent(
             agent_id=agent_id,
             role=role,
-            pose=Pose2D(x_m=self.num(ref, _T + "x"), y_m=self.num(ref, _T + "y"),
-                        yaw_rad=self.num(ref, _T + "yaw")),
+            pose=pose,
             velocity_mps=self.opt_pair(ref, _T + "vx", _T + "vy"),
             sensor_range_m=self.num(ref, _T + "sensorRange"),
             planned_trajectory=waypoints,
             trajectory_dt_s=dt,
-            observations=tuple(self._observation(d, agent_id) for d in detections),
+            observations=tuple(self._observation(d, agent_id, pose) for d in detections),
             timestamp_s=t_s,
             latency_s=0.0 if latency is None else float(latency),
         )
 
-    def _observation(self, node: str, agent_id: str) -> Observation:
+    def _observation(self, node: str, agent_id: str, pose: Pose2D) -> Observation:
         n = self.num
+        x, y = n(node, _T + "x"), n(node, _T + "y")
         return Observation(
             obs_id=self.one(node, _T + "obsId"),
             agent_id=agent_id,
             cls=_CLASS_OF[self.one(node, _T + "objectClass")],
-            x_m=n(node, _T + "x"),
-            y_m=n(node, _T + "y"),
+            x_m=x,
+            y_m=y,
             z_m=n(node, _T + "z"),
             length_m=n(node, _T + "length"),
             width_m=n(node, _T + "width"),
@@ -306,16 +317,24 @@ class _Graph:
             velocity_mps=self.opt_pair(node, _T + "vx", _T + "vy"),
             track_id=self.opt(node, _T + "trackId"),
             flags=tuple(sorted(set(self.all(node, _T + "flag")))),
+            range_m=observer_range(x, y, pose),
         )
 
     def association(self, cfg: AssociationConfig) -> AssociationConfig:
-        """``cfg`` with the class gates the graph's association plan names (if it has one)."""
+        """``cfg`` with the class gates and position weighting the graph's association plan
+        names (if it has one; a plan without a weighting was written with confidence weights)."""
         plans = self.typed.get(_T + "AssociationPlan", [])
         if not plans:
             return cfg
+        plan = plans[0]
         gates = {_CLASS_OF[self.one(g, _T + "objectClass")]: self.num(g, _T + "gate")
-                 for g in self.all(plans[0], _T + "usedGate")}
-        return dataclasses.replace(cfg, gate_m={**cfg.gate_m, **gates})
+                 for g in self.all(plan, _T + "usedGate")}
+        noise = {field: self.num(plan, _T + term) for field, term in _NOISE_TERMS.items()
+                 if self.opt(plan, _T + term) is not None}
+        return dataclasses.replace(
+            cfg, gate_m={**cfg.gate_m, **gates},
+            position_weights=self.opt(plan, _T + "positionWeighting") or "confidence",  # type: ignore[arg-type]
+            **noise)
 
     def check_hypotheses(
         self, scene_id: str, support: list[list[str]], xy: list[list[float]]

@@ -97,6 +97,11 @@ class GMARK(DefinedNamespace):
     lowConflict: URIRef
     usedGate: URIRef
     gate: URIRef
+    positionWeighting: URIRef
+    detectorSigma: URIRef
+    detectorSigmaPerMetre: URIRef
+    partnerPoseSigma: URIRef
+    partnerYawSigma: URIRef
     hasPerspective: URIRef
     ofHypothesis: URIRef
     forAgent: URIRef

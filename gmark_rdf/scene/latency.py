@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from gmark_rdf.scene.model import Agent, FloatArray, Observation, Pose2D
+from gmark_rdf.scene.model import Agent, FloatArray, Observation, Pose2D, observer_range
 
 
 def compensate_latency(agent: Agent, frame_t_s: float) -> Agent:
@@ -32,7 +32,7 @@ def compensate_latency(agent: Agent, frame_t_s: float) -> Agent:
     if agent.velocity_mps is not None:
         vx, vy = agent.velocity_mps
         moved_pose = Pose2D(x_m=pose.x_m + vx * age, y_m=pose.y_m + vy * age, yaw_rad=pose.yaw_rad)
-    observations = tuple(_move(o, age) for o in agent.observations)
+    observations = tuple(_move(o, age, moved_pose) for o in agent.observations)
     plan = _resample_plan(pose, agent.planned_trajectory, agent.trajectory_dt_s, age)
     return dataclasses.replace(
         agent,
@@ -44,12 +44,12 @@ def compensate_latency(agent: Agent, frame_t_s: float) -> Agent:
     )
 
 
-def _move(o: Observation, age: float) -> Observation:
-    if o.velocity_mps is None:
-        return o
-    return dataclasses.replace(
-        o, x_m=o.x_m + o.velocity_mps[0] * age, y_m=o.y_m + o.velocity_mps[1] * age
-    )
+def _move(o: Observation, age: float, pose: Pose2D) -> Observation:
+    """``o`` brought forward; its range from the agent's brought-forward ``pose``."""
+    x, y = o.x_m, o.y_m
+    if o.velocity_mps is not None:
+        x, y = x + o.velocity_mps[0] * age, y + o.velocity_mps[1] * age
+    return dataclasses.replace(o, x_m=x, y_m=y, range_m=observer_range(x, y, pose))
 
 
 def _resample_plan(pose: Pose2D, plan: FloatArray, dt: float, age: float) -> FloatArray:

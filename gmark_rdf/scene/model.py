@@ -62,6 +62,11 @@ class Pose2D:
         return (c * vec[0] - s * vec[1], s * vec[0] + c * vec[1])
 
 
+def observer_range(x_m: float, y_m: float, pose: Pose2D) -> float:
+    """Distance (m) from ``pose`` to the point (ego frame): ``Observation.range_m``."""
+    return math.dist((x_m, y_m), (pose.x_m, pose.y_m))
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Observation:
     """One detection reported by one agent, in the ego frame."""
@@ -80,6 +85,11 @@ class Observation:
     velocity_mps: tuple[float, float] | None = None
     track_id: str | None = None
     flags: tuple[str, ...] = ()
+    #: distance (m) from the observing agent's position to the box, both as of the frame time
+    #: (after latency compensation): the range the detector measured at, which sets its position
+    #: noise (``kg.associate``). Derived when parsing (``observer_range``), not a JSON field; it
+    #: stays with the observation when a question moves its agent (``scene.edit``).
+    range_m: float = math.nan
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -28,6 +28,7 @@ from gmark_rdf.scene.model import (
     Observation,
     Pose2D,
     Scene,
+    observer_range,
 )
 from gmark_rdf.scene.schema import MAX_OBSERVATIONS, MAX_RANGE_FROM_EGO_M, SCENE_SCHEMA
 
@@ -470,4 +471,5 @@ def _build_observation(
         velocity_mps=vel,
         track_id=raw.get("track_id"),
         flags=tuple(raw.get("flags", ())),
+        range_m=observer_range(x, y, pose),
     )

@@ -56,11 +56,12 @@ def road():
 def test_q1_to_q4_on_a_hand_made_scene(road):
     _sg, store = stored(road)
     ans = {t: answer_from_store(store, "road", t, "ego") for t in TASKS}
+    # the car ahead, 15 m from the ego and 45 m from cav1, fused by precision: at the ego's box
     assert (
-        ans["q4"].sentence == "There is a car at (15.1,0.2). There is a car at (30.0,-0.4). "
+        ans["q4"].sentence == "There is a car at (15.0,0.3). There is a car at (30.0,-0.4). "
         "There is a car at (45.0,3.0). "
     )
-    assert ans["q1"].sentence == "There is a car at (15.1,0.2) visible to you. "
+    assert ans["q1"].sentence == "There is a car at (15.0,0.3) visible to you. "
     assert ans["q3"].sentence == (
         "There is a car at (30.0,-0.4) invisible to you. "
         "There is a car at (45.0,3.0) invisible to you. "
@@ -69,7 +70,7 @@ def test_q1_to_q4_on_a_hand_made_scene(road):
     # one off the path (32 m); the cars at 30 m and 45 m ahead are in the 15 m car's shadow
     assert ans["q2"].sentence == (
         "There is a car at (-8.0,0.0) obstructing your view. "
-        "There is a car at (15.1,0.2) obstructing your view. "
+        "There is a car at (15.0,0.3) obstructing your view. "
         "There is a car at (20.0,25.0) obstructing your view. "
     )
     assert {a.semantics for a in ans.values()} == {"corrected"}

@@ -36,8 +36,11 @@ def test_class_gate_table_is_configurable():
         AssociationConfig(gate_m={"car": 1.0})
 
 
+CONFIDENCE_ONLY = AssociationConfig(position_weights="confidence")
+
+
 def test_noisy_or_and_confidence_weighted_mean():
-    h = hyps_of(two_agents([obs("e", 10.0, 0.0, 0.9)], [obs("p", 11.0, 1.0, 0.6)]))
+    h = hyps_of(two_agents([obs("e", 10.0, 0.0, 0.9)], [obs("p", 11.0, 1.0, 0.6)]), CONFIDENCE_ONLY)
     assert h.confidence[0] == pytest.approx(1 - 0.1 * 0.4)
     assert h.xy[0] == pytest.approx([(0.9 * 10 + 0.6 * 11) / 1.5, 0.6 / 1.5])
     three = scene(
@@ -100,3 +103,90 @@ def test_every_observation_supports_exactly_one_hypothesis():
         flat = sorted(m for s in h.support for m in s)
         assert flat == list(range(len(flat)))
         assert np.all((h.confidence >= 0) & (h.confidence <= 1))
+
+
+def test_precision_weights_trust_the_near_observer_and_the_ego_pose():
+    # the ego 10 m from the car, the partner (at x = 60) 49 m from it: the ego's box weighs more
+    raw = scene([agent("ego", "ego", observations=[obs("e", 10.0, 0.0, 0.9, length_m=4.0)]),
+                 agent("p", x=60.0, observations=[obs("p", 11.0, 1.0, 0.6, length_m=5.0)])])
+    h = hyps_of(raw)
+    cfg = AssociationConfig()
+    var_e = (cfg.detector_sigma_m + cfg.detector_sigma_per_m * 10.0) ** 2
+    r_p = float(np.hypot(49.0, 1.0))
+    var_p = ((cfg.detector_sigma_m + cfg.detector_sigma_per_m * r_p) ** 2
+             + cfg.partner_pose_sigma_m**2 + (cfg.partner_yaw_sigma_rad * r_p) ** 2)
+    w_e, w_p = 0.9 / var_e, 0.6 / var_p
+    assert h.xy[0] == pytest.approx([(w_e * 10 + w_p * 11) / (w_e + w_p), w_p / (w_e + w_p)])
+    assert h.xy[0][0] < 10.1  # confidence weights alone put it at 10.4
+    assert h.confidence[0] == pytest.approx(1 - 0.1 * 0.4)  # confidence is not weighted
+    assert h.size_m[0][0] == pytest.approx((0.9 * 4.0 + 0.6 * 5.0) / 1.5)  # size: by confidence
+    # spread: the confidence-weighted RMS distance of the two boxes to the fused position
+    d2 = [np.sum((np.array(p) - h.xy[0]) ** 2) for p in ((10.0, 0.0), (11.0, 1.0))]
+    assert h.spread_m[0] == pytest.approx(np.sqrt((0.9 * d2[0] + 0.6 * d2[1]) / 1.5))
+
+
+def test_precision_weights_between_partners_follow_the_range():
+    # no ego box: of two partners the nearer one dominates, whatever the confidence order
+    raw = scene([agent("ego", "ego"),
+                 agent("p", x=12.0, observations=[obs("p", 10.0, 0.0, 0.5)]),
+                 agent("q", x=50.0, observations=[obs("q", 11.0, 0.0, 0.9)])])
+    h = hyps_of(raw)
+    assert len(h) == 1 and h.xy[0][0] < 10.3
+    assert hyps_of(raw, CONFIDENCE_ONLY).xy[0][0] > 10.6
+
+
+def test_the_merge_test_uses_the_fused_positions_it_reports():
+    # p merges with e first (closest); q is 1.9 m from the fused box under confidence weights
+    # but 2.0 m or more under precision weights (the fused box stays at the ego's): q stays out
+    raw = scene([agent("ego", "ego", observations=[obs("e", 10.0, 0.0, 0.9)]),
+                 agent("p", x=60.0, observations=[obs("p", 10.9, 0.0, 0.9)]),
+                 agent("q", x=60.0, observations=[obs("q", 12.35, 0.0, 0.9)])])
+    assert sorted(map(len, hyps_of(raw, CONFIDENCE_ONLY).support)) == [3]
+    assert sorted(map(len, hyps_of(raw).support)) == [1, 2]
+
+
+def test_the_position_noise_model_is_the_realistic_profile():
+    from gmark_rdf.perception.detection import REALISTIC
+
+    cfg = AssociationConfig()
+    assert cfg.position_weights == "precision"
+    assert cfg.detector_sigma_m == REALISTIC.pos_sigma_m
+    assert cfg.detector_sigma_per_m == REALISTIC.pos_sigma_per_m
+    assert cfg.partner_pose_sigma_m == REALISTIC.partner_pose_sigma_m
+    assert cfg.partner_yaw_sigma_rad == REALISTIC.partner_yaw_sigma_rad
+
+
+@pytest.mark.parametrize(
+    ("change", "says"),
+    [({"position_weights": "range"}, "position_weights"),
+     ({"detector_sigma_m": 0.0}, "detector_sigma_m"),
+     ({"partner_yaw_sigma_rad": -0.01}, "partner_yaw_sigma_rad")],
+)
+def test_a_bad_position_noise_setting_is_refused(change, says):
+    with pytest.raises(ValueError, match=says):
+        AssociationConfig(**change)
+
+
+def test_the_range_is_the_observation_s_own_and_moving_its_agent_later_keeps_it():
+    from gmark_rdf.scene.edit import with_agent_state
+
+    raw = scene([agent("ego", "ego", observations=[obs("e", 10.0, 0.0, 0.9)]),
+                 agent("p", x=60.0, observations=[obs("p", 11.0, 1.0, 0.6)])])
+    parsed = parse_scene(raw)
+    assert [o.range_m for o in parsed.observations] == pytest.approx([10.0, np.hypot(49.0, 1.0)])
+    moved = with_agent_state(parsed, "p", xy=(12.0, 0.0))  # a question puts its asker elsewhere
+    assert moved.observations == parsed.observations
+    a = associate(build_local_evidence(parsed))
+    b = associate(build_local_evidence(moved))
+    assert np.array_equal(a.xy, b.xy)
+
+
+def test_a_late_message_s_ranges_are_from_the_brought_forward_pose():
+    raw = scene([agent("ego", "ego"),
+                 agent("p", x=60.0, observations=[obs("p", 11.0, 1.0, velocity_mps=[2.0, 0.0]),
+                                                  obs("q", 30.0, 0.0)])])
+    raw["agents"][1]["velocity_mps"] = [10.0, 0.0]
+    raw["agents"][1]["timestamp_s"] = raw["timestamp_s"] - 0.1
+    p = parse_scene(raw).agents[1]
+    assert p.latency_s == pytest.approx(0.1) and p.pose.x_m == pytest.approx(61.0)
+    assert [o.range_m for o in p.observations] == pytest.approx([np.hypot(49.8, 1.0), 31.0])

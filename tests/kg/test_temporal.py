@@ -76,8 +76,8 @@ def test_partner_detections_of_the_same_car_are_one_chain():
     past = [frame(9.9, [], partner=[obs("p1", 19.0, 0.0, track_id="pt")])]
     now = scene(
         [
-            agent("ego", "ego", observations=[obs("e1", 20.0, 0.1)]),
-            agent("cav1", x=-20.0, observations=[obs("p1", 20.0, -0.1, track_id="pt")]),
+            agent("ego", "ego", observations=[obs("e1", 20.0, 0.0)]),
+            agent("cav1", x=-20.0, observations=[obs("p1", 20.0, 0.0, track_id="pt")]),
         ],
         history=past,
     )

@@ -16,6 +16,7 @@ from gmark_rdf.heads.retrieval import (
     answer_all_from_store,
 )
 from gmark_rdf.kg import build_kg
+from gmark_rdf.kg.config import AssociationConfig, KGConfig
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.journal import JournaledStore
 from gmark_rdf.rdf.materialize import to_text
@@ -186,3 +187,54 @@ def test_reload_reads_the_graph_not_a_cache() -> None:
     kg = stored(store, moved)  # replaces the scene
     assert load_kg(store, raw["scene_id"]).agents[0].pose.y_m == 1.5
     assert differences(load_kg(store, raw["scene_id"]), kg) == []
+
+
+CONFIDENCE_WEIGHTS = AssociationConfig(position_weights="confidence")
+
+
+def _merged_scene() -> dict[str, Any]:
+    raw = random_scene(3, 2, 15)
+    precision = build_kg(parse_scene(raw)).hypotheses.xy
+    confidence = build_kg(parse_scene(raw), KGConfig(association=CONFIDENCE_WEIGHTS)).hypotheses.xy
+    assert precision.shape == confidence.shape and not (precision == confidence).all()
+    return raw
+
+
+def test_the_position_weighting_reloads_from_the_association_plan() -> None:
+    raw = _merged_scene()
+    kg = build_kg(parse_scene(raw), KGConfig(association=CONFIDENCE_WEIGHTS))
+    store = OxigraphStore()
+    store.put_scene(kg.scene.scene_id, to_text(kg, CONFIDENCE_WEIGHTS))
+    assert differences(load_kg(store, kg.scene.scene_id), stored_form(kg)) == []
+    # the plan says what was used: claiming precision weights for these positions is an edit
+    store.update_raw(
+        f'DELETE {{ GRAPH ?g {{ ?p <{NS}positionWeighting> ?w }} }} '
+        f'INSERT {{ GRAPH ?g {{ ?p <{NS}positionWeighting> "precision" }} }} '
+        f'WHERE {{ GRAPH ?g {{ ?p <{NS}positionWeighting> ?w }} }}')
+    with pytest.raises(StoredGraphError, match="changed after it was written"):
+        load_kg(store, kg.scene.scene_id)
+
+
+def test_a_plan_without_a_position_weighting_is_read_as_confidence_weights() -> None:
+    # graphs stored before the plan named its weighting were fused by confidence
+    raw = _merged_scene()
+    kg = build_kg(parse_scene(raw), KGConfig(association=CONFIDENCE_WEIGHTS))
+    store = OxigraphStore()
+    store.put_scene(kg.scene.scene_id, to_text(kg, CONFIDENCE_WEIGHTS))
+    terms = ("positionWeighting", "detectorSigma", "detectorSigmaPerMetre", "partnerPoseSigma",
+             "partnerYawSigma")
+    for term in terms:
+        store.update_raw(f"DELETE WHERE {{ GRAPH ?g {{ ?p <{NS}{term}> ?v }} }}")
+    assert differences(load_kg(store, kg.scene.scene_id), stored_form(kg)) == []
+
+
+def test_a_bad_position_weighting_in_the_plan_is_a_stored_graph_error() -> None:
+    raw = _merged_scene()
+    store = OxigraphStore()
+    stored(store, raw)
+    store.update_raw(
+        f'DELETE {{ GRAPH ?g {{ ?p <{NS}positionWeighting> ?w }} }} '
+        f'INSERT {{ GRAPH ?g {{ ?p <{NS}positionWeighting> "loudest" }} }} '
+        f'WHERE {{ GRAPH ?g {{ ?p <{NS}positionWeighting> ?w }} }}')
+    with pytest.raises(StoredGraphError, match="position_weights"):
+        load_kg(store, raw["scene_id"])
