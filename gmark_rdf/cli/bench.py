@@ -250,15 +250,18 @@ def _heads(args: argparse.Namespace, methods: list[str]) -> str:
 
 def _comm(args: argparse.Namespace) -> int:
     from gmark_rdf.bench.comm import format_comm_summary, run_comm_bench
-    from gmark_rdf.bench.run import bench_config
+    from gmark_rdf.bench.run import bench_config, describe_model_files
     from gmark_rdf.heads.retrieval import RetrievalConfig
 
     out = _out_file(Path(args.out))
     heads = _heads(args, ["gmark"])
     models = _learned_models(args, heads, ["gmark"]).get("gmark")
+    model_files = describe_model_files(
+        {("gmark", args.semantics): _model_path(args, "gmark")} if models else {}
+    )  # as read, before the runs
     cfg = bench_config(retrieval=RetrievalConfig(semantics=args.semantics), heads=heads,
                        models=models, trust=args.trust)
-    result = run_comm_bench(args.bench, cfg)
+    result = run_comm_bench(args.bench, cfg) | {"model_files": model_files}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2), encoding="utf-8")
     print(format_comm_summary(result))
@@ -267,7 +270,7 @@ def _comm(args: argparse.Namespace) -> int:
 
 def _trust(args: argparse.Namespace) -> int:
     from gmark_rdf.bench.attacks import AttackConfig
-    from gmark_rdf.bench.run import bench_config
+    from gmark_rdf.bench.run import bench_config, describe_model_files
     from gmark_rdf.bench.trust import run_trust_bench
     from gmark_rdf.errors import ConfigError, InputError, Problem
     from gmark_rdf.heads.learned.model_file import load_models
@@ -291,6 +294,7 @@ def _trust(args: argparse.Namespace) -> int:
         n=args.n, ghost_range_m=args.ghost_range_m if args.ghost_range_m > 0 else None
     )
     models = None
+    files: dict[tuple[str, str], Path] = {}
     if args.models:
         path = args.models / f"gmark-{args.semantics}.json"
         try:
@@ -298,12 +302,15 @@ def _trust(args: argparse.Namespace) -> int:
         except ConfigError as exc:
             raise refuse("--models", args.models,
                          f"a folder holding a gmark model file {path.name} ({exc})") from exc
+        files[("gmark", args.semantics)] = path
+    model_files = describe_model_files(files)  # as read, before the runs
     cfg = bench_config(
         retrieval=RetrievalConfig(semantics=args.semantics),
         heads="learned" if models else "rules",
         models=models,
     )
     report = run_trust_bench(args.bench, args.attack, cfg, seed=args.seed, attack_cfg=attack_cfg)
+    report["model_files"] = model_files
     if report["n_scenes_short"]:
         room = {"ghost": "free space for a ghost (see --ghost-range-m)",
                 "remove": "real boxes of the liar to remove", "shift": "real boxes to shift"}

@@ -269,3 +269,32 @@ def test_a_models_folder_without_the_files_is_an_input_error(command, bench, tmp
     err = capsys.readouterr().err
     assert "gmark-official.json" in err and "--heads rules" in err
     assert not (tmp_path / "r").exists() and not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.parametrize("command", sorted(READERS))
+def test_every_bench_command_names_the_model_files_that_answered(command, bench, tmp_path,
+                                                                 capsys):
+    """results.json (run), comm.json and trust.json say which model files answered, with their
+    sha256 — and that none did for the rule heads (comm and trust did not say)."""
+    import hashlib
+
+    from gmark_rdf.heads.learned.model_file import default_model_path
+
+    shipped = default_model_path("gmark", "official")
+
+    def written(*extra: str) -> list[dict[str, str]]:
+        out = tmp_path / f"{command}-{len(extra)}" / ("" if command == "run" else "out.json")
+        assert main(["bench", command, "--bench", str(bench), *extra, "--out", str(out)]) == 0
+        capsys.readouterr()
+        return json.loads((out / "results.json" if command == "run" else out).read_text())[
+            "model_files"]
+
+    base = ["--method", "gmark"] if command == "run" else []
+    if command == "trust":
+        base = ["--attack", "ghost"]
+    learned = ["--models", str(shipped.parent)]
+    assert written(*base, *learned) == [{
+        "method": "gmark", "semantics": "official", "path": str(shipped),
+        "sha256": hashlib.sha256(shipped.read_bytes()).hexdigest()}]
+    rules = [] if command == "trust" else ["--heads", "rules"]
+    assert written(*base, *rules) == []
