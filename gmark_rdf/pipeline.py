@@ -58,7 +58,7 @@ def build_scene_graph(raw: Any, cfg: KGConfig | None = None) -> SceneGraph:
     t1 = time.perf_counter()
     kg, stages = build_kg_timed(scene, cfg)
     t2 = time.perf_counter()
-    text = to_text(kg, cfg.association)
+    text = to_text(kg)
     t3 = time.perf_counter()
     timings = {"parse_ms": (t1 - t0) * 1e3, **stages.to_dict(), "materialize_ms": (t3 - t2) * 1e3}
     return SceneGraph(scene=scene, kg=kg, text=text, timings_ms=timings)

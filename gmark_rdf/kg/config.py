@@ -71,16 +71,42 @@ class AssociationConfig:
                 "position_weights must be 'precision' or 'confidence'; "
                 f"got {self.position_weights!r}"
             )
-        if not self.detector_sigma_m > 0:
-            raise ValueError(f"detector_sigma_m must be > 0 metres; got {self.detector_sigma_m}")
-        noise = {
-            "detector_sigma_per_m": self.detector_sigma_per_m,
-            "partner_pose_sigma_m": self.partner_pose_sigma_m,
-            "partner_yaw_sigma_rad": self.partner_yaw_sigma_rad,
+        out = {
+            name: value
+            for name, value in (
+                ("detector_sigma_m", self.detector_sigma_m),
+                ("detector_sigma_per_m", self.detector_sigma_per_m),
+                ("partner_pose_sigma_m", self.partner_pose_sigma_m),
+                ("partner_yaw_sigma_rad", self.partner_yaw_sigma_rad),
+            )
+            if not _in_noise_range(name, value)
         }
-        negative = {k: v for k, v in noise.items() if not v >= 0}
-        if negative:
-            raise ValueError(f"position noise terms must be >= 0; got {negative}")
+        if out:
+            raise ValueError(
+                f"position noise terms out of range: {out}; accepted: {_NOISE_RANGES_TEXT}"
+            )
+
+
+#: accepted (low, high) of each position noise term: a variance of a finite, positive, weighable
+#: size for every range a scene may hold (SCENE_FORMAT: boxes within 1 km of the ego)
+_NOISE_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {
+        "detector_sigma_m": (1e-3, 100.0),
+        "detector_sigma_per_m": (0.0, 1.0),
+        "partner_pose_sigma_m": (0.0, 100.0),
+        "partner_yaw_sigma_rad": (0.0, 3.2),
+    }
+)
+_NOISE_RANGES_TEXT = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in _NOISE_RANGES.items())
+
+
+def _in_noise_range(name: str, value: object) -> bool:
+    lo, hi = _NOISE_RANGES[name]
+    return (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and lo <= value <= hi  # NaN fails both
+    )
 
 
 #: p_max and r50 (m) per class of ``perception.detection.REALISTIC``; ``unknown`` as a pedestrian

@@ -155,6 +155,7 @@ def enrich(
     relevance = np.maximum(0.0, 1.0 - path_d[:, ego] / cfg.relevance_radius_m)
 
     return EnrichedKG(
+        association=assoc,
         evidence=ev,
         hypotheses=hyps,
         supported_by=supported,

@@ -13,6 +13,7 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
+from gmark_rdf.kg.config import AssociationConfig
 from gmark_rdf.scene.model import Agent, FloatArray, Observation, Scene
 
 IntArray = npt.NDArray[np.int64]
@@ -159,6 +160,7 @@ class EnrichedKG:
     velocity_mps: FloatArray  # (H, 2) reported, else from the temporal chain; NaN if neither
     history_xy: tuple[FloatArray, ...]  # per hypothesis (M, 3) chain (t_s, x_m, y_m), oldest first
     temporal: TemporalLinks  # predecessors in the history and the chains' motion (kg.temporal)
+    association: AssociationConfig  # what the hypotheses were made with (the graph's plan)
 
     @property
     def scene(self) -> Scene:

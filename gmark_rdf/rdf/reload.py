@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from types import MappingProxyType
 from typing import Final
 
 import numpy as np
@@ -91,7 +92,7 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
         trust = np.array([graph.num(h, _T + "trust") for h in hyp_iris], dtype=np.float64)
         conflicts = np.array([bool(graph.all(h, _T + "conflictsWithEgoFreeSpace"))
                               for h in hyp_iris], dtype=bool)
-    except (KeyError, ValueError, TypeError) as exc:  # a missing or malformed value
+    except (KeyError, ValueError, TypeError, ArithmeticError) as exc:  # a missing or bad value
         raise StoredGraphError(
             f"the stored graph of scene {scene_id!r} cannot be read back into its KG "
             f"({type(exc).__name__}: {exc}); GET /kg/{scene_id}/validation says what is wrong"
@@ -183,9 +184,10 @@ _READ: Final = frozenset(
                         "agentId", "index", "x", "y", "z", "yaw", "vx", "vy", "sensorRange",
                         "latency", "hasPlannedTrajectory", "timeStep", "waypoint", "obsId",
                         "objectClass", "length", "width", "height", "confidence", "trackId",
-                        "flag", "usedGate", "gate", "positionWeighting", "detectorSigma",
-                        "detectorSigmaPerMetre", "partnerPoseSigma", "partnerYawSigma", "hypId",
-                        "hasPredecessor", "trust", "conflictsWithEgoFreeSpace")]
+                        "flag", "usedGate", "gate", "measuredRange", "positionWeighting",
+                        "detectorSigma", "detectorSigmaPerMetre", "partnerPoseSigma",
+                        "partnerYawSigma", "hypId", "hasPredecessor", "trust",
+                        "conflictsWithEgoFreeSpace")]
 )
 
 
@@ -302,6 +304,7 @@ class _Graph:
     def _observation(self, node: str, agent_id: str, pose: Pose2D) -> Observation:
         n = self.num
         x, y = n(node, _T + "x"), n(node, _T + "y")
+        measured = self.opt(node, _T + "measuredRange")
         return Observation(
             obs_id=self.one(node, _T + "obsId"),
             agent_id=agent_id,
@@ -317,7 +320,9 @@ class _Graph:
             velocity_mps=self.opt_pair(node, _T + "vx", _T + "vy"),
             track_id=self.opt(node, _T + "trackId"),
             flags=tuple(sorted(set(self.all(node, _T + "flag")))),
-            range_m=observer_range(x, y, pose),
+            # a graph written before detections carried their range: fused by confidence, which
+            # does not read it (association), so the stored pose's distance stands in
+            range_m=observer_range(x, y, pose) if measured is None else float(measured),
         )
 
     def association(self, cfg: AssociationConfig) -> AssociationConfig:
@@ -326,14 +331,17 @@ class _Graph:
         plans = self.typed.get(_T + "AssociationPlan", [])
         if not plans:
             return cfg
+        if len(plans) > 1:
+            raise ValueError(f"the graph has {len(plans)} association plans, one expected")
         plan = plans[0]
         gates = {_CLASS_OF[self.one(g, _T + "objectClass")]: self.num(g, _T + "gate")
                  for g in self.all(plan, _T + "usedGate")}
         noise = {field: self.num(plan, _T + term) for field, term in _NOISE_TERMS.items()
                  if self.opt(plan, _T + term) is not None}
+        weighting = self.opt(plan, _T + "positionWeighting")
         return dataclasses.replace(
-            cfg, gate_m={**cfg.gate_m, **gates},
-            position_weights=self.opt(plan, _T + "positionWeighting") or "confidence",  # type: ignore[arg-type]
+            cfg, gate_m=MappingProxyType({**cfg.gate_m, **gates}),
+            position_weights="confidence" if weighting is None else weighting,  # type: ignore[arg-type]
             **noise)
 
     def check_hypotheses(

@@ -98,6 +98,7 @@ class GMARK(DefinedNamespace):
     usedGate: URIRef
     gate: URIRef
     positionWeighting: URIRef
+    measuredRange: URIRef
     detectorSigma: URIRef
     detectorSigmaPerMetre: URIRef
     partnerPoseSigma: URIRef

@@ -88,8 +88,9 @@ class Observation:
     #: distance (m) from the observing agent's position to the box, both as of the frame time
     #: (after latency compensation): the range the detector measured at, which sets its position
     #: noise (``kg.associate``). Derived when parsing (``observer_range``), not a JSON field; it
-    #: stays with the observation when a question moves its agent (``scene.edit``).
-    range_m: float = math.nan
+    #: stays with the observation when a question moves its agent (``scene.edit``), and the
+    #: scene graph records it (``gmark:measuredRange``).
+    range_m: float
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

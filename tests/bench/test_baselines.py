@@ -50,3 +50,16 @@ def test_the_views_of_a_parsed_scene_share_one_tracking_per_evidence():
     assert ego_only[0] is not None and ego_only[1] is not None
     assert ego_only[0].temporal is not ego_only[1].temporal  # each asker's own evidence
     assert len(ego_only[0].hypotheses) < len(views[0].kg.hypotheses)  # type: ignore[union-attr]
+
+
+def test_late_fusion_fuses_by_confidence_and_gmark_by_precision():
+    """A car 10 m from the ego and 49 m from the partner: late fusion's list (boxes and scores,
+    no provenance) puts it at the confidence-weighted mean, the KG leans to the ego's box."""
+    from tests.conftest import agent, obs, scene
+
+    raw = scene([agent("ego", "ego", observations=[obs("e", 10.0, 0.0, 0.6)]),
+                 agent("p", x=60.0, observations=[obs("p", 11.0, 1.0, 0.9)])])
+    lf = build_method_view(raw, "late-fusion", asker_id="ego").table
+    kg = build_method_view(raw, "gmark", asker_id="ego").table
+    assert lf.xy[0] == pytest.approx([(0.6 * 10 + 0.9 * 11) / 1.5, 0.9 / 1.5])
+    assert kg.xy[0][0] < 10.3 < lf.xy[0][0]

@@ -160,11 +160,30 @@ def test_the_position_noise_model_is_the_realistic_profile():
     ("change", "says"),
     [({"position_weights": "range"}, "position_weights"),
      ({"detector_sigma_m": 0.0}, "detector_sigma_m"),
-     ({"partner_yaw_sigma_rad": -0.01}, "partner_yaw_sigma_rad")],
+     ({"partner_yaw_sigma_rad": -0.01}, "partner_yaw_sigma_rad"),
+     # an infinite sigma made every weight 0 (ZeroDivisionError), a tiny one underflowed the
+     # variance to 0 (NaN positions): a variance must be finite, positive and weighable
+     ({"detector_sigma_m": float("inf")}, "detector_sigma_m"),
+     ({"detector_sigma_m": 1e-300}, "detector_sigma_m"),
+     ({"detector_sigma_per_m": float("nan")}, "detector_sigma_per_m"),
+     ({"partner_pose_sigma_m": 1e200}, "partner_pose_sigma_m"),
+     ({"detector_sigma_m": "0.1"}, "detector_sigma_m"),
+     ({"partner_pose_sigma_m": True}, "partner_pose_sigma_m")],
 )
 def test_a_bad_position_noise_setting_is_refused(change, says):
     with pytest.raises(ValueError, match=says):
         AssociationConfig(**change)
+
+
+def test_the_extreme_accepted_noise_settings_give_finite_positions():
+    far = scene([agent("ego", "ego", observations=[obs("e", 990.0, 0.0, 0.01)]),
+                 agent("p", x=-990.0, yaw=3.0, observations=[obs("p", 990.5, 0.0, 1.0)])])
+    for cfg in (AssociationConfig(detector_sigma_m=1e-3, detector_sigma_per_m=0.0,
+                                  partner_pose_sigma_m=0.0, partner_yaw_sigma_rad=0.0),
+                AssociationConfig(detector_sigma_m=100.0, detector_sigma_per_m=1.0,
+                                  partner_pose_sigma_m=100.0, partner_yaw_sigma_rad=3.2)):
+        h = hyps_of(far, cfg)
+        assert len(h) == 1 and np.isfinite(h.xy).all() and 990.0 <= h.xy[0][0] <= 990.5
 
 
 def test_the_range_is_the_observation_s_own_and_moving_its_agent_later_keeps_it():

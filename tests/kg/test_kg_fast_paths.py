@@ -148,7 +148,8 @@ def _varied_scene(seed: int):
 
 # the stage inputs (evidence, hypotheses, temporal links) are made before the shadow test
 KG_FIELDS = [
-    f for f in EnrichedKG.__dataclass_fields__ if f not in ("evidence", "hypotheses", "temporal")
+    f for f in EnrichedKG.__dataclass_fields__
+    if f not in ("evidence", "hypotheses", "temporal", "association")
 ]
 
 

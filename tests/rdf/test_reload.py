@@ -204,7 +204,7 @@ def test_the_position_weighting_reloads_from_the_association_plan() -> None:
     raw = _merged_scene()
     kg = build_kg(parse_scene(raw), KGConfig(association=CONFIDENCE_WEIGHTS))
     store = OxigraphStore()
-    store.put_scene(kg.scene.scene_id, to_text(kg, CONFIDENCE_WEIGHTS))
+    store.put_scene(kg.scene.scene_id, to_text(kg))
     assert differences(load_kg(store, kg.scene.scene_id), stored_form(kg)) == []
     # the plan says what was used: claiming precision weights for these positions is an edit
     store.update_raw(
@@ -220,7 +220,7 @@ def test_a_plan_without_a_position_weighting_is_read_as_confidence_weights() -> 
     raw = _merged_scene()
     kg = build_kg(parse_scene(raw), KGConfig(association=CONFIDENCE_WEIGHTS))
     store = OxigraphStore()
-    store.put_scene(kg.scene.scene_id, to_text(kg, CONFIDENCE_WEIGHTS))
+    store.put_scene(kg.scene.scene_id, to_text(kg))
     terms = ("positionWeighting", "detectorSigma", "detectorSigmaPerMetre", "partnerPoseSigma",
              "partnerYawSigma")
     for term in terms:
@@ -228,13 +228,68 @@ def test_a_plan_without_a_position_weighting_is_read_as_confidence_weights() -> 
     assert differences(load_kg(store, kg.scene.scene_id), stored_form(kg)) == []
 
 
-def test_a_bad_position_weighting_in_the_plan_is_a_stored_graph_error() -> None:
+def _set_plan(store: Any, term: str, value: str) -> None:
+    store.update_raw(
+        f"DELETE {{ GRAPH ?g {{ ?p <{NS}{term}> ?w }} }} "
+        f"INSERT {{ GRAPH ?g {{ ?p <{NS}{term}> {value} }} }} "
+        f"WHERE {{ GRAPH ?g {{ ?p <{NS}{term}> ?w }} }}")
+
+
+@pytest.mark.parametrize(("term", "value", "says"), [
+    ("positionWeighting", '"loudest"', "position_weights"),
+    ("positionWeighting", '""', "position_weights"),  # not read as "none given"
+    ("detectorSigma", '"INF"^^<http://www.w3.org/2001/XMLSchema#double>', "detector_sigma_m"),
+    ("detectorSigma", '"1e-300"^^<http://www.w3.org/2001/XMLSchema#double>', "detector_sigma_m"),
+    ("partnerYawSigma", '"-0.1"^^<http://www.w3.org/2001/XMLSchema#double>', "partner_yaw"),
+])
+def test_a_bad_plan_value_is_a_stored_graph_error(term: str, value: str, says: str) -> None:
+    """Not a ZeroDivisionError (an infinite sigma made every weight 0) nor NaN positions (one
+    that underflows): the service's 409, not a 500."""
     raw = _merged_scene()
     store = OxigraphStore()
     stored(store, raw)
-    store.update_raw(
-        f'DELETE {{ GRAPH ?g {{ ?p <{NS}positionWeighting> ?w }} }} '
-        f'INSERT {{ GRAPH ?g {{ ?p <{NS}positionWeighting> "loudest" }} }} '
-        f'WHERE {{ GRAPH ?g {{ ?p <{NS}positionWeighting> ?w }} }}')
-    with pytest.raises(StoredGraphError, match="position_weights"):
+    _set_plan(store, term, value)
+    with pytest.raises(StoredGraphError, match=says):
         load_kg(store, raw["scene_id"])
+
+
+def test_a_second_association_plan_is_a_stored_graph_error() -> None:
+    raw = random_scene(3, 2, 15)
+    store = OxigraphStore()
+    stored(store, raw)
+    g = iri.scene_graph_iri(raw["scene_id"])
+    store.update_raw(f'INSERT DATA {{ GRAPH <{g}> {{ <urn:plan> a <{NS}AssociationPlan> ; '
+                     f'<{NS}positionWeighting> "confidence" }} }}')
+    with pytest.raises(StoredGraphError, match="2 association plans"):
+        load_kg(store, raw["scene_id"])
+
+
+def test_non_default_noise_terms_reload_from_the_plan() -> None:
+    """The sigmas are read back, not assumed to be the defaults: a KG built with others (which
+    move the fused boxes) reloads equal, and reloading it as if with the defaults would not."""
+    raw = _merged_scene()
+    cfg = AssociationConfig(detector_sigma_m=0.4, detector_sigma_per_m=0.02,
+                            partner_pose_sigma_m=0.5, partner_yaw_sigma_rad=0.05)
+    kg = build_kg(parse_scene(raw), KGConfig(association=cfg))
+    assert not (kg.hypotheses.xy == build_kg(parse_scene(raw)).hypotheses.xy).all()
+    store = OxigraphStore()
+    store.put_scene(kg.scene.scene_id, to_text(kg))
+    back = load_kg(store, kg.scene.scene_id)
+    assert back.association == cfg
+    assert differences(back, stored_form(kg)) == []
+
+
+@pytest.mark.parametrize("moved", [("ego", (3.0, 0.0)), ("cav1", (10.0, 0.0))])
+def test_a_kg_of_an_edited_scene_reloads(moved: tuple[str, tuple[float, float]]) -> None:
+    """An edit moves an agent but not what it measured (``Observation.range_m``): the graph
+    records each detection's range, so the stored pose is not what reload derives it from."""
+    from gmark_rdf.scene.edit import with_agent_state
+
+    raw = _merged_scene()
+    parsed = parse_scene(raw)
+    agent_id = moved[0] if moved[0] == "ego" else parsed.agents[1].agent_id
+    edited = with_agent_state(parsed, agent_id, xy=moved[1])
+    kg = build_kg(edited)
+    store = OxigraphStore()
+    store.put_scene(kg.scene.scene_id, to_text(kg))
+    assert differences(load_kg(store, kg.scene.scene_id), stored_form(kg)) == []

@@ -53,6 +53,7 @@ GRAPH = G("https://w3id.org/gmark/scene/shapes")
 H0, H1 = node("hyp", "h0"), node("hyp", "h1")
 E1 = node("obs", "e1")
 EGO, P = node("agent", "ego"), node("agent", "p")
+PLAN = G("https://w3id.org/gmark/scene/shapes/association/plan")
 
 
 def drop(quads, s=None, p=None, o=None):
@@ -128,6 +129,19 @@ VIOLATIONS = {
     "free-space conflict with a partner's space": lambda q: add(
         q, H0, G(NS + "conflictsWithEgoFreeSpace"), P
     ),
+    # the association plan reload.py reads the fused positions' weighting from
+    "unknown position weighting": lambda q: add(
+        drop(q, PLAN, G(NS + "positionWeighting")), PLAN, G(NS + "positionWeighting"),
+        ox.Literal("loudest")),
+    "two position weightings": lambda q: add(
+        q, PLAN, G(NS + "positionWeighting"), ox.Literal("confidence")),
+    "detector sigma zero": lambda q: add(
+        drop(q, PLAN, G(NS + "detectorSigma")), PLAN, G(NS + "detectorSigma"), dbl(0.0)),
+    "partner yaw sigma infinite": lambda q: add(
+        drop(q, PLAN, G(NS + "partnerYawSigma")), PLAN, G(NS + "partnerYawSigma"),
+        dbl(float("inf"))),
+    "negative measured range": lambda q: add(
+        drop(q, E1, G(NS + "measuredRange")), E1, G(NS + "measuredRange"), dbl(-1.0)),
 }
 TS = G(f"{H0.value}/track/1")
 HISTORY_VIOLATIONS = {

@@ -245,6 +245,34 @@ def test_thresholds_maximise_the_score_smoothed_over_the_grid() -> None:
     assert grid[max(range(7), key=lambda i: (smooth[i], -grid[i]))] == 0.3
 
 
+def test_choose_thresholds_takes_the_plateau_not_the_spike() -> None:
+    """Q1's F1 over the grid: a plateau over 0.10–0.40 and, at 0.50 alone, a spike above it (a
+    wrong object just below 0.50 between right ones just below 0.45 and 0.55). The raw maximum
+    — what choose_thresholds took before — is 0.50; the smoothed choice lies on the plateau."""
+    from gmark_rdf.bench.train import _PrefixTable, choose_thresholds
+    from gmark_rdf.bench.train_data import RetrievalData
+
+    data = RetrievalData()
+    p: list[float] = []
+
+    def item(prob: float, right: bool, times: int) -> None:
+        for _ in range(times):
+            data.items.append(("q1", np.array([[0.0, 0.0]]), len(p), [(0.0, 0.0)] if right else []))
+            p.append(prob)
+
+    item(0.9, True, 20)  # answered at every threshold, right
+    item(0.08, False, 1)  # wrong below 0.10: the plateau starts there
+    item(0.42, True, 1)
+    item(0.47, False, 2)
+    item(0.52, True, 2)
+    grid = [0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50, 0.55, 0.60]
+    table = _PrefixTable(np.asarray(p), data.items, any_match=False)
+    raw = [table.grounding_score(thr) for thr in grid]
+    assert max(range(len(grid)), key=lambda i: (round(raw[i], 12), -grid[i])) == grid.index(0.50)
+    thr = choose_thresholds(np.asarray(p), data, grid)["q1"]
+    assert 0.10 <= thr <= 0.40 and raw[grid.index(thr)] == raw[1]
+
+
 def test_a_bench_without_a_nodes_questions_is_an_input_error(
     bench: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
