@@ -25,7 +25,7 @@ from gmark_rdf.qa.geometry import (
     LOOP_OCCLUDER_BOXES,
     MAX_ANSWER_OBJECTS,
     NOTABLE_RADIUS_M,
-    box_corners_loop,
+    box_corners_one,
     compute_box_corners_bev,
     compute_notable_ranking,
     compute_occluders,
@@ -123,10 +123,13 @@ def compute_candidates(
     xy = table.xy[rows]
     if len(rows) <= LOOP_OCCLUDER_BOXES:  # on Python floats: the same values, fewer calls
         xy_list = xy.tolist()
-        corners = box_corners_loop(
-            xy_list, table.size_m[rows].tolist(), table.yaw_rad[rows].tolist()
-        )
-        occ = occluders_loop(viewpoint.tolist(), xy_list, corners, rules, cfg.max_candidates)
+        size, yaw = table.size_m[rows].tolist(), table.yaw_rad[rows].tolist()
+
+        def corners_of(i: int) -> list[list[float]]:  # only the boxes the sweep reaches
+            (x, y), (length, w) = xy_list[i], size[i]
+            return box_corners_one(x, y, length, w, yaw[i])
+
+        occ = occluders_loop(viewpoint.tolist(), xy_list, corners_of, rules, cfg.max_candidates)
     else:
         boxes = np.column_stack([xy, table.size_m[rows], table.yaw_rad[rows]])
         occ = compute_occluders(

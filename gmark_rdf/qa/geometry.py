@@ -12,6 +12,7 @@ y > 0 to the right). ``rules`` (``gmark_rdf.qa.rules``) switches every official 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,19 +42,14 @@ def compute_box_corners_bev(boxes: np.ndarray) -> np.ndarray:
 _LOCAL_CORNERS = ((0.5, 0.5), (0.5, -0.5), (-0.5, -0.5), (-0.5, 0.5))
 
 
-def box_corners_loop(
-    xy: list[list[float]], size: list[list[float]], yaw: list[float]
-) -> list[list[list[float]]]:
-    """:func:`compute_box_corners_bev` on Python floats (centres, [length, width], yaw per box):
+def box_corners_one(x: float, y: float, length: float, w: float, t: float) -> list[list[float]]:
+    """One box's :func:`compute_box_corners_bev` on Python floats (centre, length, width, yaw):
     the same expressions in the same order, for the small-table path of the occluder sweep."""
-    out = []
-    for (x, y), (length, w), t in zip(xy, size, yaw, strict=True):
-        c, s = math.cos(t), math.sin(t)
-        out.append([
-            [x + c * (lx * length) - s * (ly * w), y + s * (lx * length) + c * (ly * w)]
-            for lx, ly in _LOCAL_CORNERS
-        ])
-    return out
+    c, s = math.cos(t), math.sin(t)
+    return [
+        [x + c * (lx * length) - s * (ly * w), y + s * (lx * length) + c * (ly * w)]
+        for lx, ly in _LOCAL_CORNERS
+    ]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -109,10 +105,16 @@ def compute_notable_ranking(
     if len(cen) == 0 or len(te) == 0:
         return []
     ax, ay = float(asker_xy[0]), float(asker_xy[1])
-    diff = cen[:, None, :] - te[None, :, :]
-    d = np.sqrt(np.add.reduce(diff * diff, axis=2))  # (N, S): np.linalg.norm's expression
+    # (N, S): np.linalg.norm's expression sqrt(dx² + dy²), on contiguous (N, S) operands (a
+    # reduction over a trailing axis of two runs numpy's inner loop once per pair)
+    dx = cen[:, 0:1] - te[:, 0]
+    dy = cen[:, 1:2] - te[:, 1]
+    dx *= dx
+    dy *= dy
+    dx += dy
+    d = np.sqrt(dx, out=dx)
     step = d.argmin(axis=1)
-    dmin = d[np.arange(len(cen)), step]
+    dmin = np.minimum.reduce(d, axis=1)  # the value at ``step``
     gx, gy = cen[:, 0], cen[:, 1]
     if rules.asker_exclusion_quirk:
         near = np.hypot(gx - ax - ay, gy - ay) < ASKER_EXCLUSION_M
@@ -193,9 +195,8 @@ def compute_occluders(
     vp = np.asarray(viewpoint, dtype=np.float64)
     cen = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
     if len(cen) <= LOOP_OCCLUDER_BOXES:
-        return occluders_loop(
-            vp.tolist(), cen.tolist(), np.asarray(corners, np.float64).tolist(), rules, limit
-        )
+        corner_list = np.asarray(corners, np.float64).tolist()
+        return occluders_loop(vp.tolist(), cen.tolist(), corner_list.__getitem__, rules, limit)
     return _occluders_array(vp, cen, np.asarray(corners, np.float64), rules, limit)
 
 
@@ -227,14 +228,16 @@ def _occluders_array(
 def occluders_loop(
     vp: list[float],
     centers: list[list[float]],
-    corners: list[list[list[float]]],
+    corners_of: Callable[[int], list[list[float]]],
     rules: Rules,
     limit: int,
 ) -> list[int]:
-    """:func:`compute_occluders` on Python floats (viewpoint, N centres, N x 4 corners): the
-    same expressions, a box's sector computed when the sweep reaches it."""
+    """:func:`compute_occluders` on Python floats (viewpoint, N centres, box i's 4 corners as
+    ``corners_of(i)``, asked only for the boxes the sweep reaches): the same expressions, a
+    box's sector computed when the sweep reaches it, and only boxes not yet shadowed tested."""
     vx, vy = vp
     pi, two_pi, quarter = math.pi, 2 * math.pi, math.pi / 2
+    neg_pi = -pi
     normalize = not rules.view_angle_not_normalized
     wrap_rot = 0.0 if rules.wrap_case_without_rotation else quarter
     dist = [math.sqrt((x - vx) * (x - vx) + (y - vy) * (y - vy)) for x, y in centers]
@@ -244,7 +247,8 @@ def occluders_loop(
     for i in sorted(range(len(centers)), key=dist.__getitem__):
         if dist[i] < OCCLUDER_MIN_DIST_M or shadowed[i]:
             continue
-        ang = [math.atan2(y - vy, x - vx) for x, y in corners[i]]
+        corners = corners_of(i)
+        ang = [math.atan2(y - vy, x - vx) for x, y in corners]
         quad = {int((a + two_pi if a < 0 else a) / quarter) for a in ang}
         rot = 0.0
         if 1 in quad and 2 in quad:
@@ -253,15 +257,20 @@ def occluders_loop(
             rot = pi if 0 in quad else wrap_rot if 3 in quad else quarter
         rotated = [_wrap_once(a + rot) for a in ang]
         lo, hi = min(rotated), max(rotated)
-        far = max(math.sqrt((x - vx) * (x - vx) + (y - vy) * (y - vy)) for x, y in corners[i])
+        far = max(math.sqrt((x - vx) * (x - vx) + (y - vy) * (y - vy)) for x, y in corners)
         occluders.append(i)
         if len(occluders) == limit:
             break
-        for j, (b, d) in enumerate(zip(view, dist, strict=True)):
-            a = b + rot
-            if normalize:
-                a = _wrap_once(a)
-            if lo <= a <= hi and d > far:
+        for j, d in enumerate(dist):
+            if shadowed[j] or not d > far:  # shadowed stays shadowed; too near to be
+                continue
+            a = view[j] + rot
+            if normalize:  # _wrap_once, inline
+                if a < neg_pi:
+                    a = a + two_pi
+                elif a > pi:
+                    a = a - two_pi
+            if lo <= a <= hi:
                 shadowed[j] = True
     return occluders
 

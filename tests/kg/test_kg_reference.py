@@ -278,8 +278,7 @@ def test_occluders_equal_the_per_box_sweep(monkeypatch, loop):
 def test_python_corners_equal_the_array_corners():
     for seed in range(50):
         boxes = _random_boxes(seed, 1 + seed % 30)
-        loop = qa_geometry.box_corners_loop(boxes[:, :2].tolist(), boxes[:, 2:4].tolist(),
-                                            boxes[:, 4].tolist())
+        loop = [qa_geometry.box_corners_one(*b) for b in boxes.tolist()]
         np.testing.assert_array_equal(np.array(loop), compute_box_corners_bev(boxes))
 
 
