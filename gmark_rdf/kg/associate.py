@@ -28,6 +28,7 @@ the members to the fused position; confidence: noisy-or c_h = 1 − Π(1 − c_o
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from itertools import accumulate, chain
 
@@ -183,7 +184,8 @@ def _fuse(
     cluster_of: list[int],
     position_weight: np.ndarray | None,
 ) -> Hypotheses:
-    """Fused state of each cluster, vectorized over clusters (segment sums in member order)."""
+    """Fused state of each cluster (segment sums in member order): on Python floats when no
+    cluster has more than two members, else on arrays."""
     h = len(support)
     if h == 0:
         return Hypotheses(
@@ -197,6 +199,19 @@ def _fuse(
             is_candidate=np.empty(0, bool),
             cluster_of=np.empty(0, np.int64),
         )
+    if max(map(len, support)) <= 2:
+        return _fuse_pairs(ev, support, cluster_of, position_weight)
+    return _fuse_arrays(ev, support, cluster_of, position_weight)
+
+
+def _fuse_arrays(
+    ev: LocalEvidence,
+    support: tuple[tuple[int, ...], ...],
+    cluster_of: list[int],
+    position_weight: np.ndarray | None,
+) -> Hypotheses:
+    """:func:`_fuse` of a non-empty ``support`` on arrays, vectorized over clusters."""
+    h = len(support)
     size_list = list(map(len, support))
     n = len(cluster_of)
     members = np.fromiter(chain.from_iterable(support), np.int64, n)
@@ -232,4 +247,74 @@ def _fuse(
         spread_m=spread,
         is_candidate=single,
         cluster_of=np.fromiter(cluster_of, np.int64, n),
+    )
+
+
+def _fuse_pairs(
+    ev: LocalEvidence,
+    support: tuple[tuple[int, ...], ...],
+    cluster_of: list[int],
+    position_weight: np.ndarray | None,
+) -> Hypotheses:
+    """:func:`_fuse` on Python floats when no cluster has more than two members (every 2-CAV
+    scene): each segment sum is then one addition (or none), which numpy's ``reduceat`` and
+    this loop compute alike, and every other expression is the array path's, in its order."""
+    conf = ev.confidence.tolist()
+    x, y = ev.xy.T.tolist()
+    length, width = ev.size_m.T.tolist()
+    pw = None if position_weight is None else position_weight.tolist()
+    cls = ev.class_index.tolist()
+    yaw = ev.yaw_rad.tolist()
+    out_xy, out_size, out_conf, out_yaw, out_spread, out_cls = [], [], [], [], [], []
+    for m in support:
+        i = m[0]
+        ci = conf[i]
+        wi = max(ci, _WEIGHT_FLOOR)
+        if len(m) == 1:
+            mx, my = wi * x[i] / wi, wi * y[i] / wi
+            mean_l, mean_w = wi * length[i] / wi, wi * width[i] / wi
+            if pw is None:
+                fx, fy = mx, my
+            else:
+                fx, fy = pw[i] * x[i] / pw[i], pw[i] * y[i] / pw[i]
+            dx, dy = x[i] - fx, y[i] - fy
+            spread = math.sqrt(wi * (dx * dx + dy * dy) / wi)
+            c_h, best = ci, i
+        else:
+            j = m[1]
+            cj = conf[j]
+            wj = max(cj, _WEIGHT_FLOOR)
+            wsum = wi + wj
+            mx = (wi * x[i] + wj * x[j]) / wsum
+            my = (wi * y[i] + wj * y[j]) / wsum
+            mean_l = (wi * length[i] + wj * length[j]) / wsum
+            mean_w = (wi * width[i] + wj * width[j]) / wsum
+            if pw is None:
+                fx, fy = mx, my
+            else:
+                pwi, pwj = pw[i], pw[j]
+                psum = pwi + pwj
+                fx, fy = (pwi * x[i] + pwj * x[j]) / psum, (pwi * y[i] + pwj * y[j]) / psum
+            dxi, dyi, dxj, dyj = x[i] - fx, y[i] - fy, x[j] - fx, y[j] - fy
+            spread = math.sqrt((wi * (dxi * dxi + dyi * dyi) + wj * (dxj * dxj + dyj * dyj))
+                               / wsum)
+            c_h = 1.0 - (1.0 - ci) * (1.0 - cj)
+            best = j if cj > ci else i  # the most confident, the first on ties
+        out_xy.append((fx, fy))
+        out_size.append((mean_l, mean_w))
+        out_conf.append(c_h)
+        out_yaw.append(yaw[best])
+        out_spread.append(spread)
+        out_cls.append(cls[i])
+    h = len(support)
+    return Hypotheses(
+        support=support,
+        class_index=np.array(out_cls, dtype=np.int64),
+        xy=np.array(out_xy, dtype=np.float64),
+        confidence=np.array(out_conf, dtype=np.float64),
+        size_m=np.array(out_size, dtype=np.float64),
+        yaw_rad=np.array(out_yaw, dtype=np.float64),
+        spread_m=np.array(out_spread, dtype=np.float64),
+        is_candidate=np.array([len(m) == 1 for m in support], dtype=bool).reshape(h),
+        cluster_of=np.array(cluster_of, dtype=np.int64).reshape(len(cluster_of)),
     )

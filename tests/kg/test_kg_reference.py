@@ -36,6 +36,7 @@ trust_module = importlib.import_module("gmark_rdf.kg.trust")
 retrieval_module = importlib.import_module("gmark_rdf.heads.retrieval")
 candidates_module = importlib.import_module("gmark_rdf.heads.candidates")
 enrich_module = importlib.import_module("gmark_rdf.kg.enrich")
+associate_module = importlib.import_module("gmark_rdf.kg.associate")
 qa_geometry = importlib.import_module("gmark_rdf.qa.geometry")
 
 DEV = Path(__file__).resolve().parents[3] / "shared" / "data" / "v2vgot_real_dev"
@@ -300,6 +301,30 @@ def test_clear_share_equals_one_shadow_test_per_target():
     assert tested > 50  # partly shadowed targets occur
 
 
+@pytest.mark.parametrize("weights", ["precision", "confidence"])
+def test_fused_pairs_on_floats_equal_the_arrays(monkeypatch, weights):
+    """Association's fusion on Python floats (no cluster above two members) against the array
+    path, on 1- and 2-CAV random scenes (merged pairs, candidates, scenes without any merge)."""
+    from gmark_rdf.kg.associate import associate
+    from gmark_rdf.kg.config import AssociationConfig
+    from gmark_rdf.kg.evidence import build_local_evidence
+
+    cfg = AssociationConfig(position_weights=weights)
+    evidence = [build_local_evidence(parse_scene(random_scene(
+        seed, 1 + seed % 3 // 2, 1 + seed % 45, p_detect=0.8, span_m=(-40, 80))))
+        for seed in range(120)]
+    fused = [associate(ev, cfg) for ev in evidence]
+    monkeypatch.setattr(associate_module, "_fuse_pairs", associate_module._fuse_arrays)
+    pairs = 0
+    for ev, got in zip(evidence, fused, strict=True):
+        want = associate(ev, cfg)
+        assert _same(got, want)
+        assert all(getattr(got, f).shape == getattr(want, f).shape for f in
+                   ("xy", "size_m", "confidence", "yaw_rad", "spread_m", "cluster_of"))
+        pairs += sum(len(m) == 2 for m in got.support)
+    assert pairs > 300  # merges occur
+
+
 def _random_raws() -> list[dict]:
     return [random_scene(seed, 1 + seed % 6, 4 + (11 * seed) % 60, p_detect=0.8,
                          span_m=(-40, 80)) for seed in range(24)]
@@ -380,6 +405,7 @@ def _check_equal_to_reference(monkeypatch, raws: list[dict]) -> None:
     monkeypatch.setattr(retrieval_module, "with_cav_bodies", with_cav_bodies_reference)
     monkeypatch.setattr(enrich_module, "LOOP_SHADOW_TESTS", -1)  # visibility's array blockers
     monkeypatch.setattr(retrieval_module, "answer_points", answer_points_reference)
+    monkeypatch.setattr(associate_module, "_fuse_pairs", associate_module._fuse_arrays)
     reference = [_outputs(raw) for raw in raws]
     for (kg, answers, features), (kg_ref, answers_ref, features_ref) in zip(
         current, reference, strict=True
