@@ -25,6 +25,7 @@ from gmark_rdf.kg.model import EnrichedKG, Visibility
 from gmark_rdf.scene.model import AGENT_BODY_SIZE_M, Agent, FloatArray
 
 ASKER_BODY_M = 2.0  # an object this close to the asker is its own body
+_VISIBLE = int(Visibility.VISIBLE)  # a plain int: numpy compares an IntEnum member slowly
 TOP_K = 3
 
 
@@ -182,7 +183,7 @@ def table_from_kg(kg: EnrichedKG, asker_id: str) -> ObjectTable:
         size_m=h.size_m,
         yaw_rad=h.yaw_rad,
         confidence=h.confidence,
-        visible=kg.visibility[:, a] == Visibility.VISIBLE,
+        visible=kg.visibility[:, a] == _VISIBLE,
         history=kg.history_xy,
         t_s=kg.scene.timestamp_s,
         labels=tuple(f"h{k}" for k in range(len(h))),
