@@ -123,7 +123,7 @@ def enrich(
         np.where(abs_theta >= 180.0 - front, _BEHIND, np.where(lat > 0, _RIGHT, _LEFT)),
     )
 
-    visibility, occluder, polar = _visibility(hyps, supported, agent_t, distance)
+    visibility, occluder, polar, sectors = _visibility(hyps, supported, agent_t, distance)
     path_d, path_t = _paths(ev, hyps, agent_t)
 
     eps = gate_array(assoc)[hyps.class_index]
@@ -151,6 +151,7 @@ def enrich(
         assoc=assoc,
         cfg=cfg.trust,
         outline_polar=None if polar is None else polar[:, ego],
+        outline_sectors=None if sectors is None else sectors.take(ego),
     )
     relevance = np.maximum(0.0, 1.0 - path_d[:, ego] / cfg.relevance_radius_m)
 
@@ -216,10 +217,10 @@ def _paths(
 
 def _visibility(
     hyps: Hypotheses, supported: BoolArray, agent_t: FloatArray, distance: FloatArray
-) -> tuple[IntArray, IntArray, FloatArray | None]:
-    """vis(h, a) codes, the nearest occluder (hypothesis index, or -2-k for agent k's body) and
-    the (2, A, 5, H + A) polar coordinates of the boxes' outlines seen from each agent (None
-    when nothing is tested), which trust reuses.
+) -> tuple[IntArray, IntArray, FloatArray | None, OccluderSectors | None]:
+    """vis(h, a) codes, the nearest occluder (hypothesis index, or -2-k for agent k's body),
+    the (2, A, 5, H + A) polar coordinates of the boxes' outlines seen from each agent and
+    their sectors (both None when nothing is tested), which trust reuses.
 
     ``agent_t`` (4, A) holds each agent's x, y, yaw and sensor range. Only the (h, a) pairs an
     agent did not observe but could have (inside its sensor range) are tested for shadows.
@@ -230,7 +231,7 @@ def _visibility(
     tested = ~supported & (distance <= agent_t[3])
     ta, th = tested.T.nonzero()  # tested (agent, hypothesis) pairs
     if len(ta) == 0:
-        return visibility, occluder, None
+        return visibility, occluder, None, None
     pos = agent_t[0:2].T
     # the boxes: hypotheses, then the agents' own bodies; rows x, y, half length, half width, yaw
     boxes = np.empty((5, n_h + n_a))
@@ -259,7 +260,7 @@ def _visibility(
         h, a, o = _nearest_shadows_array(sectors, ta, th)
     visibility[h, a] = _OCCLUDED
     occluder[h, a] = np.where(o < n_h, o, n_h - 2 - o)  # box n_h + j is agent j's body: -2-j
-    return visibility, occluder, polar
+    return visibility, occluder, polar, sectors
 
 
 def _blockers_loop(

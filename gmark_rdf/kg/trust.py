@@ -40,6 +40,7 @@ import numpy as np
 from gmark_rdf.kg.associate import gate_array
 from gmark_rdf.kg.config import DEFAULT_MAX_SPEED_MPS, AssociationConfig, TrustConfig
 from gmark_rdf.kg.geometry import (
+    OccluderSectors,
     compute_box_axes,
     compute_box_outline,
     compute_polar,
@@ -74,12 +75,17 @@ def compute_trust(
     assoc: AssociationConfig,
     cfg: TrustConfig | None = None,
     outline_polar: FloatArray | None = None,
+    outline_sectors: OccluderSectors | None = None,
 ) -> Trust:
     """Trust of every hypothesis. ``free_space`` (H,): partner-only, inside the ego's range and
     not occluded from it (``kg.enrich``); ``distance_m`` (H,) from the ego; ``velocity_mps``
     (H, 2) the hypotheses' velocities (NaN unknown); ``outline_polar`` (2, 5, H + A), when given,
     the bearings and distances from the ego of the :func:`kg_boxes` outlines
-    (``kg.geometry.compute_box_outline``), which ``kg.enrich`` has computed for visibility."""
+    (``kg.geometry.compute_box_outline``), which ``kg.enrich`` has computed for visibility, and
+    ``outline_sectors`` the ego's row of visibility's sectors from them (``(2, O)`` centre, ``(3,
+    O)`` sector of ``kg.geometry.sectors_from_polar``), whose bearings, bounds and farthest
+    corners the small-scene clear share reuses (lower bounds only where visibility had a
+    blocker: the others are computed here)."""
     cfg = cfg or _DEFAULT
     n_h = len(hyps)
     trust = np.ones(n_h)
@@ -90,7 +96,9 @@ def compute_trust(
             boxes = kg_boxes(ev, hyps)
             clear = compute_clear_share(boxes[len(hyps) + ego, 0:2], boxes, boxes[tested], tested)
         else:
-            clear = clear_share_from_polar(outline_polar, outline_polar[:, :, tested], tested)
+            clear = clear_share_from_polar(
+                outline_polar, outline_polar[:, :, tested], tested, outline_sectors
+            )
         cls = [CLASSES[c] for c in hyps.class_index[tested]]
         pm = np.array([cfg.p_max[c] for c in cls])
         r50 = np.array([cfg.range50_m[c] for c in cls])
@@ -146,13 +154,17 @@ LOOP_CLEAR_TESTS = 1024
 
 
 def clear_share_from_polar(
-    box_polar: FloatArray, target_polar: FloatArray, skip: np.ndarray
+    box_polar: FloatArray,
+    target_polar: FloatArray,
+    skip: np.ndarray,
+    box_sectors: OccluderSectors | None = None,
 ) -> FloatArray:
     """:func:`compute_clear_share` from the outlines' polar coordinates, (2, 5, O) of the boxes
-    and (2, 5, T) of the targets (:func:`compute_outline_polar`)."""
+    and (2, 5, T) of the targets (:func:`compute_outline_polar`); ``box_sectors``: see
+    :func:`compute_trust` (``outline_sectors``)."""
     n_box, n_target = box_polar.shape[2], target_polar.shape[2]
     if 5 * n_target * n_box <= LOOP_CLEAR_TESTS:
-        return _clear_share_loop(box_polar, target_polar, skip.tolist())
+        return _clear_share_loop(box_polar, target_polar, skip.tolist(), box_sectors)
     open_ = box_polar[1, 4] >= COINCIDE_M  # the centres' distances
     sectors = sectors_from_polar(box_polar[:, None], open_[None])
     hit = compute_shadow_hits(sectors.take(0), target_polar.transpose(0, 2, 1))  # (T, 5, O)
@@ -163,17 +175,18 @@ def clear_share_from_polar(
 
 
 def _clear_share_loop(
-    box_polar: FloatArray, target_polar: FloatArray, skip: list[int]
+    box_polar: FloatArray,
+    target_polar: FloatArray,
+    skip: list[int],
+    box_sectors: OccluderSectors | None = None,
 ) -> FloatArray:
     """:func:`clear_share_from_polar` on Python floats: the same hit test and count."""
-    (angle, dist), (t_angle, t_dist) = box_polar.tolist(), target_polar.tolist()
+    t_angle, t_dist = target_polar.tolist()
     pi, two_pi = math.pi, 2.0 * math.pi
-    sectors = []  # (box, centre bearing, lo, hi, farthest corner) of the boxes that may shadow
-    for o, (centre, centre_d) in enumerate(zip(angle[4], dist[4], strict=True)):
-        if centre_d >= COINCIDE_M:
-            delta = [(angle[r][o] - centre + pi) % two_pi - pi for r in range(4)]
-            far = max(dist[0][o], dist[1][o], dist[2][o], dist[3][o])
-            sectors.append((o, centre, min(delta), max(delta), far))
+    if box_sectors is None:
+        sectors = _box_sectors_loop(box_polar)
+    else:
+        sectors = _reused_sectors(box_polar, box_sectors)
     out = np.empty(len(skip))
     for j, own in enumerate(skip):
         blocked = 0
@@ -185,6 +198,40 @@ def _clear_share_loop(
                     break
         out[j] = 1.0 - blocked / 5
     return out
+
+
+def _box_sectors_loop(box_polar: FloatArray) -> list[tuple[int, float, float, float, float]]:
+    """(box, centre bearing, lo, hi, farthest corner) of the boxes that may shadow: those whose
+    centre lies 2 m or more from the viewpoint (``sectors_from_polar``'s expressions)."""
+    angle, dist = box_polar.tolist()
+    pi, two_pi = math.pi, 2.0 * math.pi
+    sectors = []
+    for o, (centre, centre_d) in enumerate(zip(angle[4], dist[4], strict=True)):
+        if centre_d >= COINCIDE_M:
+            delta = [(angle[r][o] - centre + pi) % two_pi - pi for r in range(4)]
+            far = max(dist[0][o], dist[1][o], dist[2][o], dist[3][o])
+            sectors.append((o, centre, min(delta), max(delta), far))
+    return sectors
+
+
+def _reused_sectors(
+    box_polar: FloatArray, box_sectors: OccluderSectors
+) -> list[tuple[int, float, float, float, float]]:
+    """:func:`_box_sectors_loop` from visibility's sectors of the same outlines: the bearing,
+    upper bound and farthest corner of every box, the lower bound where visibility had a
+    blocker (elsewhere it is inf and computed here, as ``_box_sectors_loop`` does)."""
+    pi, two_pi = math.pi, 2.0 * math.pi
+    bearings, centre_d = box_sectors.centre.tolist()
+    lows, highs, fars = box_sectors.sector.tolist()
+    sectors = []
+    for o, d in enumerate(centre_d):
+        if d >= COINCIDE_M:
+            lo = lows[o]
+            if lo == math.inf:  # not a blocker of visibility's (it holds the viewpoint)
+                corners = box_polar[0, 0:4, o].tolist()
+                lo = min((a - bearings[o] + pi) % two_pi - pi for a in corners)
+            sectors.append((o, bearings[o], lo, highs[o], fars[o]))
+    return sectors
 
 
 def _seen_by_ego_before(

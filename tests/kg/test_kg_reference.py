@@ -325,6 +325,32 @@ def test_fused_pairs_on_floats_equal_the_arrays(monkeypatch, weights):
     assert pairs > 300  # merges occur
 
 
+def test_clear_share_reusing_visibility_sectors_equals_its_own():
+    """Trust's clear share from visibility's sectors (blockers: outside the box by 0.5 m, 2 m
+    away) equals the one that computes every sector itself, boxes holding the viewpoint too."""
+    from gmark_rdf.kg.geometry import compute_points_outside_boxes, sectors_from_polar
+
+    reused = 0
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        n, m = 1 + seed % 40, 1 + seed % 7
+        boxes = _random_boxes(seed, n)
+        vp = boxes[rng.integers(n), :2] + rng.uniform(-1, 1, 2) if seed % 2 else np.zeros(2)
+        polar = trust_module.compute_outline_polar(vp, boxes)
+        axes = compute_box_axes(boxes[:, 4])
+        blockers = compute_points_outside_boxes(vp[None], boxes[:, :2], boxes[:, 2] / 2,
+                                                boxes[:, 3] / 2, axes, 0.5)
+        blockers &= polar[1, 4] >= trust_module.COINCIDE_M
+        sectors = sectors_from_polar(polar[:, None], blockers).take(0)
+        targets = rng.integers(0, n, m)
+        skip = np.where(rng.random(m) < 0.7, targets, -1)
+        got = trust_module.clear_share_from_polar(polar, polar[:, :, targets], skip, sectors)
+        want = trust_module.clear_share_from_polar(polar, polar[:, :, targets], skip)
+        np.testing.assert_array_equal(got, want)
+        reused += int((~blockers[0] & (polar[1, 4] >= trust_module.COINCIDE_M)).sum())
+    assert reused > 20  # boxes that hold the viewpoint but are no blockers occur
+
+
 def _random_raws() -> list[dict]:
     return [random_scene(seed, 1 + seed % 6, 4 + (11 * seed) % 60, p_detect=0.8,
                          span_m=(-40, 80)) for seed in range(24)]
@@ -392,7 +418,7 @@ def _check_equal_to_reference(monkeypatch, raws: list[dict]) -> None:
     monkeypatch.setattr(trust_module, "compute_clear_share", compute_clear_share_reference)
     compute_trust = trust_module.compute_trust  # without enrichment's polar outlines
 
-    def compute_trust_from_scratch(*args, outline_polar=None, **kwargs):
+    def compute_trust_from_scratch(*args, outline_polar=None, outline_sectors=None, **kwargs):
         return compute_trust(*args, **kwargs)
 
     monkeypatch.setattr(enrich_module, "compute_trust", compute_trust_from_scratch)
