@@ -255,12 +255,12 @@ def occluders_loop(
             if 0 in quad and 3 in quad:
                 continue  # the box surrounds the viewpoint
             rot = pi if 0 in quad else wrap_rot if 3 in quad else quarter
-        rotated = [_wrap_once(a + rot) for a in ang]
-        lo, hi = min(rotated), max(rotated)
-        far = max(math.sqrt((x - vx) * (x - vx) + (y - vy) * (y - vy)) for x, y in corners)
         occluders.append(i)
         if len(occluders) == limit:
-            break
+            break  # the last occluder's shadow is never needed
+        rotated = [_wrap_once(a + rot) for a in ang]
+        lo, hi = min(rotated), max(rotated)
+        far = max([math.sqrt((x - vx) * (x - vx) + (y - vy) * (y - vy)) for x, y in corners])
         for j, d in enumerate(dist):
             if shadowed[j] or not d > far:  # shadowed stays shadowed; too near to be
                 continue
