@@ -110,9 +110,10 @@ def compute_candidates(
     cfg = cfg or CandidateConfig()
     rows = np.flatnonzero(table.confidence >= cfg.min_confidence)
     heading = (np.cos(table.asker.yaw_rad), np.sin(table.asker.yaw_rad))
+    xy = table.xy[rows]
     ranked = compute_notable_ranking(
         compute_future_samples(table.asker),
-        table.xy[rows],
+        xy,
         rows,
         table.asker.xy,
         rules=rules,
@@ -120,7 +121,6 @@ def compute_candidates(
         radius_m=cfg.candidate_radius_m,
     )[: cfg.max_candidates]
     viewpoint = sweep_viewpoint(table, rules)
-    xy = table.xy[rows]
     if len(rows) <= LOOP_OCCLUDER_BOXES:  # on Python floats: the same values, fewer calls
         xy_list = xy.tolist()
         size, yaw = table.size_m[rows].tolist(), table.yaw_rad[rows].tolist()

@@ -1,4 +1,4 @@
-"""The cheaper small-array steps of issue 11 (three passes) give the KG and the Q1–Q4 answers
+"""The cheaper small-array steps of issue 11 (four passes) give the KG and the Q1–Q4 answers
 the code before them gave: their former forms are kept here as reference implementations,
 swapped in for the current ones, and every KG field, ψ column and answer must be equal bit for
 bit, on random, simulated and (when ../shared is present) real development frames."""
