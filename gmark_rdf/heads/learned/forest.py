@@ -4,7 +4,12 @@ The heads are scikit-learn ``HistGradientBoostingClassifier`` / ``...Regressor``
 file must not be a pickle (it could run code when loaded), and answering a scene has a budget of
 milliseconds, so a fitted ensemble is exported to this JSON-able structure and evaluated here
 without scikit-learn: every tree is a table of nodes (feature, threshold, children, leaf value),
-all trees are padded to one node count and traversed together, level by level, as arrays. The
+all trees padded to one node count. Rows are evaluated QuickScorer-style (Lucchese et al.,
+SIGIR 2015): every split of every tree is tested on every row at once, each split a row goes
+right at rules out the leaves of its left subtree (a bit mask per split), and the exit leaf of a
+tree is the leftmost leaf left — a fixed handful of array calls per ensemble whatever its depth,
+where walking all trees level by level took several per level (on the ~1–30 rows a scene asks
+about, the calls, not the arithmetic, are the cost). The
 export is checked against scikit-learn's own ``predict`` / ``predict_proba`` on the training rows
 the moment it is made (``from_sklearn`` raises if they differ), so a change of scikit-learn's
 internals cannot slip through silently.
@@ -57,43 +62,38 @@ class TreeEnsemble:
         out = np.tile(np.asarray(self.baseline, dtype=np.float64), (n, 1))
         if n == 0 or self.n_trees == 0:
             return out
-        feature, threshold, missing_right, child, value, roots = self._flat
-        # flat node ids t * M + node: one take per array and level, on all rows and trees at once;
-        # a leaf is its own child, so a row that reached one stays there
-        node = np.tile(roots, n)  # (N * T,)
-        base = np.repeat(np.arange(n) * x.shape[1], self.n_trees)
-        flat_x = x.ravel()
-        nan_x = np.isnan(flat_x)
-        has_nan = bool(nan_x.any())
-        for _ in range(self.depth):
-            at = base + feature.take(node)
-            go_right = flat_x.take(at) > threshold.take(node)  # NaN: False, then as trained
-            if has_nan:
-                nan = nan_x.take(at)
-                if nan.any():
-                    go_right = np.where(nan, missing_right.take(node), go_right)
-            node = child.take(2 * node + go_right)
-        out += value.take(node).reshape(n, -1, self.n_outputs).sum(axis=1)
+        b = self._bits
+        value = b.leaf_value.take(b.leaf_offset + self._exit_ordinals(x))
+        out += value.reshape(n, -1, self.n_outputs).sum(axis=1)
         return out
 
+    def leaves(self, x: FloatArray) -> np.ndarray:
+        """(N, T) the node (of its tree) where each row ends in each tree."""
+        x = np.asarray(x, dtype=np.float64)
+        if len(x) == 0 or self.n_trees == 0:
+            return np.zeros((len(x), self.n_trees), np.int64)
+        b = self._bits
+        out: np.ndarray = b.leaf_node.take(b.leaf_offset + self._exit_ordinals(x))
+        return out
+
+    def _exit_ordinals(self, x: FloatArray) -> np.ndarray:
+        """(N, T) the rank, left to right, of each row's exit leaf in each tree (QuickScorer:
+        every split a row goes right at rules out the leaves of its left subtree; the exit leaf
+        is the leftmost one left)."""
+        b = self._bits
+        xv = x.take(b.feature, axis=1)  # (N, S · T): every split slot of every tree
+        go_right = xv > b.threshold  # NaN: False, then as trained
+        if np.isnan(x).any():
+            go_right |= np.isnan(xv) & b.missing_right
+        ruled_out = (go_right * b.drop).reshape(len(x), -1, self.n_trees)
+        alive = ~np.bitwise_or.reduce(ruled_out, axis=1)  # never 0: the exit leaf is left
+        lowest = alive & (~alive + b.drop.dtype.type(1))
+        ordinal: np.ndarray = np.frexp(lowest.astype(np.float64))[1] - 1  # exact: a power of 2
+        return ordinal
+
     @cached_property
-    def _flat(self) -> tuple[np.ndarray, ...]:
-        """The node arrays flattened, with flat ids t * M + node (computed once per ensemble):
-        feature, threshold, missing values go right, children (2 t M + 2 node + went right; a
-        leaf's both are itself), value, roots."""
-        m = self.feature.shape[1]
-        offset = np.arange(self.n_trees)[:, None] * m
-        own = np.arange(self.n_trees * m).reshape(self.n_trees, m)
-        left = np.where(self.is_leaf, own, self.left + offset)
-        right = np.where(self.is_leaf, own, self.right + offset)
-        return (
-            self.feature.ravel(),
-            self.threshold.ravel(),
-            ~self.missing_left.ravel(),
-            np.stack([left.ravel(), right.ravel()], axis=1).ravel(),
-            self.value.ravel(),
-            np.arange(self.n_trees) * m,
-        )
+    def _bits(self) -> _LeafBits:
+        return _leaf_bits(self)
 
     def predict_proba(self, x: FloatArray) -> FloatArray:
         """(N, n_classes) class probabilities (binary: columns for classes 0 and 1)."""
@@ -173,6 +173,73 @@ class TreeEnsemble:
                 for t in trees
             ],
         )
+
+
+#: leaves a tree may have: they are the bits of one unsigned integer (``_LeafBits.drop``)
+MAX_LEAVES = 64
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class _LeafBits:
+    """The splits of all T trees in S slots each, slot-major (index s · T + t; a tree with fewer
+    than S splits is padded with splits that rule out nothing), and each tree's leaves left to
+    right (index t · L + rank)."""
+
+    feature: np.ndarray  # (S · T,) int
+    threshold: np.ndarray  # (S · T,) float
+    missing_right: np.ndarray  # (S · T,) bool: NaN goes right
+    drop: np.ndarray  # (S · T,) unsigned: bits of the leaves ruled out if the row goes right
+    leaf_offset: np.ndarray  # (T,) int: t · L
+    leaf_node: np.ndarray  # (T · L,) int: the node of the tree's leaf of each rank
+    leaf_value: np.ndarray  # (T · L,) float: its value
+
+
+def _tree_leaves(e: TreeEnsemble, t: int) -> tuple[list[int], dict[int, int]]:
+    """Tree ``t``'s leaves left to right, and per reachable node the bits (leaf ranks) of the
+    leaves under it."""
+    order: list[int] = []
+    below: dict[int, int] = {}
+    stack = [(0, False)]
+    while stack:  # depth first, left before right; a split is done when both children are
+        k, done = stack.pop()
+        if e.is_leaf[t, k]:
+            below[k] = 1 << len(order)
+            order.append(k)
+        elif done:
+            below[k] = below[int(e.left[t, k])] | below[int(e.right[t, k])]
+        else:
+            stack += [(k, True), (int(e.right[t, k]), False), (int(e.left[t, k]), False)]
+    return order, below
+
+
+def _leaf_bits(e: TreeEnsemble) -> _LeafBits:
+    trees = [_tree_leaves(e, t) for t in range(e.n_trees)]
+    n_leaves = max(len(order) for order, _ in trees)
+    if n_leaves > MAX_LEAVES:
+        raise ValueError(f"a tree has {n_leaves} leaves; at most {MAX_LEAVES} are supported")
+    splits = [[k for k in below if not e.is_leaf[t, k]] for t, (_, below) in enumerate(trees)]
+    shape = (max(map(len, splits)), e.n_trees)
+    feature = np.zeros(shape, np.int64)
+    threshold = np.zeros(shape)
+    missing_right = np.zeros(shape, bool)
+    drop = np.zeros(shape, np.uint64)
+    leaf_node = np.zeros((e.n_trees, n_leaves), np.int64)
+    for t, ((order, below), ks) in enumerate(zip(trees, splits, strict=True)):
+        leaf_node[t, : len(order)] = order
+        for s, k in enumerate(ks):
+            feature[s, t], threshold[s, t] = e.feature[t, k], e.threshold[t, k]
+            missing_right[s, t] = not e.missing_left[t, k]
+            drop[s, t] = below[int(e.left[t, k])]
+    bits = next(d for d in (np.uint16, np.uint32, np.uint64) if np.iinfo(d).bits >= n_leaves)
+    return _LeafBits(
+        feature=feature.ravel(),
+        threshold=threshold.ravel(),
+        missing_right=missing_right.ravel(),
+        drop=drop.astype(bits).ravel(),
+        leaf_offset=np.arange(e.n_trees) * n_leaves,
+        leaf_node=leaf_node.ravel(),
+        leaf_value=np.take_along_axis(e.value, leaf_node, axis=1).ravel(),
+    )
 
 
 def _padded(

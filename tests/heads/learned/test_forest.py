@@ -9,7 +9,9 @@ import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier, HistGradientBoostingRegressor
 
 from gmark_rdf.heads.learned.forest import (
+    MAX_LEAVES,
     TreeEnsemble,
+    _padded,
     constant_classifier,
     fit_classifier,
     from_sklearn,
@@ -75,18 +77,24 @@ def test_empty_input_and_fixed_json() -> None:
     assert a == b
 
 
-def _walk(e: TreeEnsemble, row: np.ndarray) -> np.ndarray:
-    """Raw scores of one row, tree by tree and node by node (the rule the arrays implement)."""
-    out = np.asarray(e.baseline, dtype=np.float64).copy()
-    leaves = np.empty((e.n_trees,))
+def _walk_leaves(e: TreeEnsemble, row: np.ndarray) -> list[int]:
+    """The leaf of one row in each tree, node by node (the rule the arrays implement)."""
+    leaves = []
     for t in range(e.n_trees):
         k = 0
         while not e.is_leaf[t, k]:
             v = row[e.feature[t, k]]
             left = bool(e.missing_left[t, k]) if np.isnan(v) else v <= e.threshold[t, k]
             k = int(e.left[t, k] if left else e.right[t, k])
-        leaves[t] = e.value[t, k]
-    out += leaves.reshape(-1, e.n_outputs).sum(axis=0)
+        leaves.append(k)
+    return leaves
+
+
+def _walk(e: TreeEnsemble, row: np.ndarray) -> np.ndarray:
+    """Raw scores of one row, tree by tree and node by node."""
+    out = np.asarray(e.baseline, dtype=np.float64).copy()
+    values = e.value[np.arange(e.n_trees), _walk_leaves(e, row)]
+    out += values.reshape(-1, e.n_outputs).sum(axis=0)
     return out
 
 
@@ -104,7 +112,58 @@ def test_the_array_traversal_reaches_the_leaves_a_node_walk_reaches(kind: str) -
     rows[rng.random(rows.shape) < 0.15] = np.nan
     rows[:20] = np.nextafter(rows[:20], np.inf)  # just above: goes right
     batch = e.raw(rows)
+    leaves = e.leaves(rows)
     for k, row in enumerate(rows):
+        assert leaves[k].tolist() == _walk_leaves(e, row)
         want = _walk(e, row)
         np.testing.assert_allclose(batch[k], want, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(e.raw(row[None])[0], batch[k])
+
+
+def _tree(shape: str) -> tuple[np.ndarray, ...]:
+    """A hand-made tree: "leaf" (a single leaf), or "chain" (splits on features 0, 1, 2, each
+    sending values above 0.5 right into the next split: 4 leaves, the deepest two right)."""
+    if shape == "leaf":
+        return tuple(np.asarray(v) for v in ([0], [0.0], [False], [0], [0], [True], [7.0]))
+    feature = [0, 0, 1, 0, 2, 0, 0]
+    threshold = [0.5, 0, 0.5, 0, 0.5, 0, 0]
+    missing_left = [True, False, False, False, True, False, False]
+    left = [1, 0, 3, 0, 5, 0, 0]
+    right = [2, 0, 4, 0, 6, 0, 0]
+    leaf = [False, True, False, True, False, True, True]
+    value = [0, 1.0, 0, 2.0, 0, 3.0, 4.0]
+    return tuple(np.asarray(v) for v in (feature, threshold, missing_left, left, right, leaf, value))
+
+
+def test_trees_of_one_leaf_and_of_uneven_depth_are_evaluated_together() -> None:
+    """Trees padded to one split count: a single leaf, and a chain whose leaves sit at depths
+    1 to 3; NaN follows each split's missing-value side."""
+    e = _padded(
+        kind="regression", n_outputs=1, baseline=(0.5,), classes=(), depth=3,
+        trees=[_tree("leaf"), _tree("chain"), _tree("leaf")],
+    )
+    nan = np.nan
+    rows = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 1, 1], [nan, 1, 1], [1, nan, nan]])
+    assert e.leaves(rows)[:, 1].tolist() == [1, 3, 5, 6, 1, 5]
+    assert e.leaves(rows)[:, [0, 2]].tolist() == [[0, 0]] * len(rows)
+    assert e.raw(rows)[:, 0].tolist() == [15.5, 16.5, 17.5, 18.5, 15.5, 17.5]
+    for k, row in enumerate(rows):
+        assert e.leaves(row[None])[0].tolist() == _walk_leaves(e, row)
+
+
+def test_a_tree_with_more_leaves_than_the_bit_masks_hold_is_refused() -> None:
+    """Leaves are bits of one integer: a tree of more than MAX_LEAVES leaves says so."""
+    n = MAX_LEAVES + 1  # a chain of n - 1 splits, each one's left child a leaf
+    feature = np.zeros(2 * n - 1, np.int64)
+    is_leaf = np.ones(2 * n - 1, bool)
+    left = np.zeros(2 * n - 1, np.int64)
+    right = np.zeros(2 * n - 1, np.int64)
+    for k in range(n - 1):
+        is_leaf[2 * k] = False
+        left[2 * k], right[2 * k] = 2 * k + 1, 2 * k + 2
+    tree = (feature, np.zeros(2 * n - 1), np.zeros(2 * n - 1, bool), left, right, is_leaf,
+            np.ones(2 * n - 1))
+    e = _padded(kind="regression", n_outputs=1, baseline=(0.0,), classes=(), depth=n - 1,
+                trees=[tree])
+    with pytest.raises(ValueError, match=f"{n} leaves; at most {MAX_LEAVES}"):
+        e.raw(np.zeros((1, 1)))
