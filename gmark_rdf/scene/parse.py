@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
@@ -18,6 +18,7 @@ import jsonschema_rs
 import numpy as np
 
 from gmark_rdf.errors import Problem, SceneError
+from gmark_rdf.scene.conform import compile_conformance
 from gmark_rdf.scene.latency import compensate_latency
 from gmark_rdf.scene.model import (
     DEFAULT_SENSOR_RANGE_M,
@@ -37,6 +38,12 @@ if TYPE_CHECKING:
     from jsonschema.exceptions import ValidationError
 
 _MAX_FOUND_CHARS = 80
+
+
+@lru_cache(maxsize=1)
+def _conforms() -> Callable[[Any], bool]:
+    """The fastest yes (``scene.conform``); its no is only "look closer"."""
+    return compile_conformance(SCENE_SCHEMA)
 
 
 @lru_cache(maxsize=1)
@@ -150,8 +157,10 @@ def _encodable(text: str) -> bool:
 
 
 def check_scene_json(raw: Any) -> list[Problem]:
-    """Every problem of ``raw`` against the contract; an empty list means it is valid."""
-    if _plain_json(raw) and _fast_validator().is_valid(raw):
+    """Every problem of ``raw`` against the contract; an empty list means it is valid. Three
+    schema checks, fastest first: ``scene.conform`` says yes only where the reference validator
+    would, jsonschema-rs is the next yes, and the reference validator explains a no."""
+    if _conforms()(raw) or (_plain_json(raw) and _fast_validator().is_valid(raw)):
         return _semantic_problems(raw)
     problems = list(_unplain_values(raw, []))
     problems += [p for e in _validator().iter_errors(raw) for p in _schema_problems(e)]
