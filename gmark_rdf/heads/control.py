@@ -20,6 +20,7 @@ import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -47,11 +48,16 @@ def find_plan_text(question: str) -> str | None:
 
 
 def parse_asker_plan(question: str) -> FloatArray | None:
-    """(6, 2) the asker's planned waypoints the question states, if it states them."""
+    """(6, 2) the asker's planned waypoints the question states, if it states them (read-only:
+    the nine questions of a (frame, asker) state the same plan, which is parsed once)."""
     text = find_plan_text(question)
-    if text is None:
-        return None
+    return None if text is None else _parse_plan(text)
+
+
+@lru_cache(maxsize=64)
+def _parse_plan(text: str) -> FloatArray | None:
     plan, ok = T.parse_trajectory(text, 6)
+    plan.setflags(write=False)
     return plan if ok else None
 
 

@@ -161,22 +161,57 @@ def matching_cav(table: ObjectTable, xy: FloatArray, radius_m: float) -> CavStat
 
 def compute_row_future(table: ObjectTable, k: int, cfg: MotionConfig) -> FloatArray:
     """(30, 2) predicted future of row ``k`` (a CAV's plan when the row is that CAV)."""
-    cav = matching_cav(table, table.xy[k], cfg.cav_match_m)
-    if cav is not None:
-        return compute_plan_future(cav)
-    xy = table.xy[k]
-    v = compute_velocity(xy, table.velocity_mps[k], table.history[k], table.t_s)
-    w = compute_yaw_rate(table.history[k], xy, table.t_s, cfg.min_turn_points)
-    return compute_future_xy(xy, v, w, cfg)
+    out: FloatArray = compute_row_futures(table, [k], cfg)[0]
+    return out
+
+
+def compute_row_futures(table: ObjectTable, rows: list[int], cfg: MotionConfig) -> FloatArray:
+    """(len(rows), 30, 2) predicted futures of ``rows``, each row's its own: another CAV's plan
+    when the row is that CAV, else its velocity (``compute_velocity``) and, with ``ctrv``, its
+    turn rate (``compute_future_xy``). The constant-velocity rows are moved all at once (the
+    same float operations, element by element, as ``compute_future_xy``)."""
+    n = len(rows)
+    xy = table.xy[rows].reshape(n, 2)
+    out = np.empty((n, HORIZON_STEPS, 2))
+    cavs = _matching_cavs(table, xy, cfg.cav_match_m)
+    for i, cav in cavs.items():
+        out[i] = compute_plan_future(cav)
+    own = [i for i in range(n) if i not in cavs]
+    if cfg.model != "cv":
+        for i in own:
+            k = rows[i]
+            v = compute_velocity(xy[i], table.velocity_mps[k], table.history[k], table.t_s)
+            w = compute_yaw_rate(table.history[k], xy[i], table.t_s, cfg.min_turn_points)
+            out[i] = compute_future_xy(xy[i], v, w, cfg)
+        return out
+    vel = table.velocity_mps[[rows[i] for i in own]].reshape(-1, 2)
+    for j in np.flatnonzero(~np.isfinite(vel).all(axis=1)):
+        i = own[j]
+        vel[j] = compute_velocity(xy[i], vel[j], table.history[rows[i]], table.t_s)
+    t = STEP_S * np.arange(1, HORIZON_STEPS + 1)
+    at = xy[own]
+    moved = at[:, None, :] + t[None, :, None] * vel[:, None, :]
+    still = np.hypot(vel[:, 0], vel[:, 1]) < cfg.stationary_speed_mps
+    moved[still] = at[still, None, :]
+    out[own] = moved
+    return out
+
+
+def _matching_cavs(table: ObjectTable, xy: FloatArray, radius_m: float) -> dict[int, CavState]:
+    """{i: the other CAV at point ``xy[i]``} (``matching_cav`` of each point)."""
+    best = np.full(len(xy), -1)
+    best_d = np.full(len(xy), radius_m)
+    for j, cav in enumerate(table.others):
+        d = np.hypot(cav.xy[0] - xy[:, 0], cav.xy[1] - xy[:, 1])
+        closer = d < best_d
+        best[closer] = j
+        best_d[closer] = d[closer]
+    return {int(i): table.others[best[i]] for i in np.flatnonzero(best >= 0)}
 
 
 def compute_table_futures(table: ObjectTable, cfg: MotionConfig | None = None) -> FloatArray:
     """(N, 30, 2) predicted futures of every row."""
-    cfg = cfg or MotionConfig()
-    out = np.zeros((len(table), HORIZON_STEPS, 2))
-    for k in range(len(table)):
-        out[k] = compute_row_future(table, k, cfg)
-    return out
+    return compute_row_futures(table, list(range(len(table))), cfg or MotionConfig())
 
 
 #: Predicts (3 s position, action) of table rows: the kinematic rule below, or a learned model
@@ -189,11 +224,11 @@ def rule_predictor(cfg: MotionConfig) -> RowPredictor:
     classifier on that predicted future."""
 
     def predict(table: ObjectTable, rows: list[int]) -> list[tuple[tuple[float, float], int]]:
-        out = []
-        for k in rows:
-            fut = compute_row_future(table, k, cfg)
-            out.append((_p(fut[-1]), compute_action(table.xy[k], fut)))
-        return out
+        futures = compute_row_futures(table, rows, cfg)
+        return [
+            (_p(fut[-1]), compute_action(table.xy[k], fut))
+            for k, fut in zip(rows, futures, strict=True)
+        ]
 
     return predict
 

@@ -35,7 +35,7 @@ from gmark_rdf.heads.motion import (
     MotionConfig,
     RowPredictor,
     compute_plan_waypoints,
-    compute_table_futures,
+    compute_row_futures,
 )
 from gmark_rdf.heads.objects import ASKER_BODY_M, ObjectTable
 from gmark_rdf.kg.geometry import compute_polyline_distance
@@ -125,10 +125,10 @@ def compute_table_obstacles(
     keep = (table.confidence >= min_confidence) & (
         np.linalg.norm(table.xy - table.asker.xy, axis=1) >= ASKER_BODY_M
     )
-    if predictor is None:
-        futures = compute_table_futures(table, motion)[keep]
-        return table.xy[keep], futures[:, list(WAYPOINT_STEPS)]
     rows = np.flatnonzero(keep).tolist()
+    if predictor is None:
+        futures = compute_row_futures(table, rows, motion)
+        return table.xy[keep], futures[:, list(WAYPOINT_STEPS)]
     now = table.xy[rows].reshape(-1, 2)
     end = np.array([f for f, _ in predictor(table, rows)], dtype=np.float64).reshape(-1, 2)
     frac = (np.arange(1, 7) / 6.0)[None, :, None]

@@ -10,7 +10,10 @@ from gmark_rdf.heads.motion import (
     answer_nq5,
     answer_nq7,
     compute_future_xy,
+    compute_plan_future,
     compute_row_future,
+    compute_row_futures,
+    compute_velocity,
     compute_yaw_rate,
 )
 from tests.heads.tables import cav, make_table
@@ -101,3 +104,28 @@ def test_nq7_takes_cav_plan_only_when_nq6_says_notable():
     assert "[(70.0,0.0)]" in notable and "(10.0,0.0)" in notable
     not_notable = answer_nq7(t, base + "CAV_EGO is a not notable object.  ")
     assert "[(40.0,0.0)]" in not_notable
+
+
+@pytest.mark.parametrize("model", ["cv", "ctrv"])
+def test_rows_predicted_together_get_each_their_own_future(model):
+    """A batch of every kind of row — reported velocity, track only, standing still, no cue,
+    another CAV's body — gives each row, bit for bit, the future of its own cues."""
+    hist = np.array([[9.5, 2.0, 1.0], [9.7, 4.0, 1.5], [9.9, 6.0, 2.5]])  # a track turning
+    other = cav("1", (30.0, -3.5), plan=[(30 + 4 * k, -3.5) for k in range(1, 7)])
+    rows = [(10.0, 2.0, 5.0, -1.0), (8.0, 3.0, np.nan, np.nan), (20.0, 3.0, 0.4, 0.3),
+            (40.0, 0.0, np.nan, np.nan), (30.5, -3.0, 9.0, 0.0), (5.0, 5.0, 0.0, np.nan)]
+    history = [np.empty((0, 3)), hist, np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)), hist]
+    t = table(rows, others=(other,), history=history)
+    cfg = MotionConfig(model=model)
+    order = [5, 0, 4, 1, 3, 2]
+    got = compute_row_futures(t, order, cfg)
+    for fut, k in zip(got, order, strict=True):
+        if k == 4:  # within cav_match_m of CAV_1: its plan
+            want = compute_plan_future(other)
+        else:
+            v = compute_velocity(t.xy[k], t.velocity_mps[k], t.history[k], t.t_s)
+            w = compute_yaw_rate(t.history[k], t.xy[k], t.t_s, cfg.min_turn_points)
+            want = compute_future_xy(t.xy[k], v, w, cfg)
+        assert fut.tobytes() == want.tobytes(), k
+        assert compute_row_future(t, k, cfg).tobytes() == want.tobytes()
+    assert compute_row_futures(t, [], cfg).shape == (0, 30, 2)

@@ -119,6 +119,9 @@ def predict_control(model: ControlModel, row: FloatArray, held: tuple[int, int])
         (model.speed, model.speed_threshold, held[0]),
         (model.steering, model.steering_threshold, held[1]),
     ):
+        if thr > 1.0:  # no probability reaches it (NEVER): the rule's class, trees unasked
+            out.append(rule)
+            continue
         pick, conf = compute_picks(ens, row[None])
         out.append(int(override(np.array([rule]), pick, conf, thr)[0]))
     return out[0], out[1]

@@ -25,7 +25,7 @@ import numpy as np
 
 from gmark_rdf.heads.learned.features import compute_psi
 from gmark_rdf.heads.learned.forest import TreeEnsemble
-from gmark_rdf.heads.motion import MotionConfig, RowPredictor, compute_row_future
+from gmark_rdf.heads.motion import MotionConfig, RowPredictor, compute_row_futures
 from gmark_rdf.heads.objects import ObjectTable
 from gmark_rdf.kg.features import COLUMNS as PSI
 from gmark_rdf.kg.model import EnrichedKG
@@ -82,8 +82,8 @@ def compute_motion_rows(table: ObjectTable, kg: EnrichedKG | None, rows: list[in
 
     cv = rotate(HORIZON_S * psi[:, _COL["vx_mps"]], HORIZON_S * psi[:, _COL["vy_mps"]])
     tr = rotate(HORIZON_S * psi[:, _COL["track_vx_mps"]], HORIZON_S * psi[:, _COL["track_vy_mps"]])
-    futures = [compute_row_future(table, k, _RULE) for k in rows]
-    rule_future = np.array([f[-1] for f in futures], dtype=np.float64).reshape(n, 2)
+    futures = compute_row_futures(table, rows, _RULE)
+    rule_future = futures[:, -1]
     rule_action = np.array(
         [compute_action(table.xy[k], f) for k, f in zip(rows, futures, strict=True)],
         dtype=np.int64,
