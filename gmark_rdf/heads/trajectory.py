@@ -102,12 +102,11 @@ def compute_gap_plan(
     if not ahead.any():
         return plan, False
     s_plan = arc[1:]
-    cap = s_plan.copy()
-    for j in np.flatnonzero(ahead):
-        d, s = _project(np.asarray(obstacles_at_waypoints[j], np.float64), ext, ext_arc)
-        inside = d < cfg.corridor_half_width_m
-        cap = np.where(inside, np.minimum(cap, np.maximum(0.0, s - cfg.gap_m)), cap)
-    s_new = np.minimum.accumulate(np.minimum(s_plan, cap)[::-1])[::-1]
+    # every ahead obstacle's waypoint positions projected at once (each point's own projection)
+    at = np.asarray(obstacles_at_waypoints, np.float64)[ahead]
+    d, s = (v.reshape(len(at), -1) for v in _project(at.reshape(-1, 2), ext, ext_arc))
+    cap = np.where(d < cfg.corridor_half_width_m, np.maximum(0.0, s - cfg.gap_m), np.inf)
+    s_new = np.minimum.accumulate(np.minimum(s_plan, cap.min(axis=0))[::-1])[::-1]
     if np.allclose(s_new, s_plan):
         return plan, False
     xy = np.stack([np.interp(s_new, arc, poly[:, 0]), np.interp(s_new, arc, poly[:, 1])], axis=1)
