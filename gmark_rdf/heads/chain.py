@@ -92,6 +92,8 @@ def mask_features(
     x: np.ndarray, head: str, names: Sequence[str], models: HeadModels, masked: frozenset[str]
 ) -> np.ndarray:
     """``x`` with the ``masked`` columns set to their training medians (an ablation)."""
+    if not masked or not len(x):
+        return x
     cols = [i for i, n in enumerate(names) if n in masked]
     med = models.median_row(head)
     if not cols or not len(x):

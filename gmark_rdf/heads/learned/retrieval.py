@@ -106,21 +106,22 @@ def _matrix(
     if n == 0:
         return x
     x[:, : len(PSI)] = psi[rows]
-    extra = x[:, len(PSI) :]
-    extra[:, :4] = [[float(task == t) for t in TASKS]] * n
-    confident = table.confidence[rows] >= RULE_MIN_CONFIDENCE
-    rank_conf = np.cumsum(confident) - 1
-    extra[:, 4] = np.arange(n)
-    extra[:, 5] = np.where(confident, rank_conf, -1)
-    extra[:, 6] = dist
-    extra[:, 7] = [float(k in picks) for k in rows]
-    extra[:, 8] = n
-    extra[:, 9] = int(confident.sum())
-    extra[:, 10] = float(table.asker.role == "ego")
-    extra[:, 11] = [float(bool(table.body_of and table.body_of[k])) for k in rows]
-    rel = table.xy[rows] - table.asker.xy
-    extra[:, 12] = rel[:, 0]
-    extra[:, 13] = rel[:, 1]
+    # the extra columns of ~10 rows as Python floats (the same values: one subtraction each)
+    task_of = [float(task == t) for t in TASKS]
+    confidence = np.asarray(table.confidence, np.float64)[rows].tolist()
+    conf = [c >= RULE_MIN_CONFIDENCE for c in confidence]
+    n_conf, ego, body = float(sum(conf)), float(table.asker.role == "ego"), table.body_of
+    ax, ay = np.asarray(table.asker.xy, np.float64).tolist()
+    rank_conf = -1  # the row's rank among the confident rows
+    extra = []
+    at = table.xy[rows].tolist()
+    for i, (k, ok, d, (px, py)) in enumerate(zip(rows, conf, dist, at, strict=True)):
+        rank_conf += ok
+        extra.append(
+            [*task_of, i, rank_conf if ok else -1, d, float(k in picks), n, n_conf, ego,
+             float(bool(body and body[k])), px - ax, py - ay]
+        )
+    x[:, len(PSI) :] = extra
     return x
 
 
