@@ -194,51 +194,52 @@ class _LeafBits:
     leaf_value: np.ndarray  # (T · L,) float: its value
 
 
-def _tree_leaves(e: TreeEnsemble, t: int) -> tuple[list[int], dict[int, int]]:
-    """Tree ``t``'s leaves left to right, and per reachable node the bits (leaf ranks) of the
-    leaves under it."""
+def _tree_leaves(
+    is_leaf: list[bool], left: list[int], right: list[int]
+) -> tuple[list[int], list[int], list[int]]:
+    """A tree's leaves left to right, its splits, and per split the bits (leaf ranks) of the
+    leaves of its left subtree."""
     order: list[int] = []
     below: dict[int, int] = {}
+    splits: list[int] = []
     stack = [(0, False)]
     while stack:  # depth first, left before right; a split is done when both children are
         k, done = stack.pop()
-        if e.is_leaf[t, k]:
+        if is_leaf[k]:
             below[k] = 1 << len(order)
             order.append(k)
         elif done:
-            below[k] = below[int(e.left[t, k])] | below[int(e.right[t, k])]
+            below[k] = below[left[k]] | below[right[k]]
         else:
-            stack += [(k, True), (int(e.right[t, k]), False), (int(e.left[t, k]), False)]
-    return order, below
+            splits.append(k)
+            stack += [(k, True), (right[k], False), (left[k], False)]
+    return order, splits, [below[left[k]] for k in splits]
 
 
 def _leaf_bits(e: TreeEnsemble) -> _LeafBits:
-    trees = [_tree_leaves(e, t) for t in range(e.n_trees)]
-    n_leaves = max(len(order) for order, _ in trees)
+    trees = [
+        _tree_leaves(*rows)
+        for rows in zip(e.is_leaf.tolist(), e.left.tolist(), e.right.tolist(), strict=True)
+    ]
+    n_leaves = max(len(order) for order, _, _ in trees)
     if n_leaves > MAX_LEAVES:
         raise ValueError(f"a tree has {n_leaves} leaves; at most {MAX_LEAVES} are supported")
-    splits = [[k for k in below if not e.is_leaf[t, k]] for t, (_, below) in enumerate(trees)]
-    shape = (max(map(len, splits)), e.n_trees)
-    feature = np.zeros(shape, np.int64)
-    threshold = np.zeros(shape)
-    missing_right = np.zeros(shape, bool)
-    drop = np.zeros(shape, np.uint64)
-    leaf_node = np.zeros((e.n_trees, n_leaves), np.int64)
-    for t, ((order, below), ks) in enumerate(zip(trees, splits, strict=True)):
-        leaf_node[t, : len(order)] = order
-        for s, k in enumerate(ks):
-            feature[s, t], threshold[s, t] = e.feature[t, k], e.threshold[t, k]
-            missing_right[s, t] = not e.missing_left[t, k]
-            drop[s, t] = below[int(e.left[t, k])]
+    n_splits = max(len(splits) for _, splits, _ in trees)
+    # (T, S) split nodes and their masks, padded with node 0 and a mask that rules out nothing
+    node = np.array([s + [0] * (n_splits - len(s)) for _, s, _ in trees], np.int64)
+    drop = np.array([d + [0] * (n_splits - len(d)) for _, _, d in trees], np.uint64)
+    real = np.arange(n_splits) < np.array([len(splits) for _, splits, _ in trees])[:, None]
+    leaf_node = np.array([o + [0] * (n_leaves - len(o)) for o, _, _ in trees], np.int64)
     bits = next(d for d in (np.uint16, np.uint32, np.uint64) if np.iinfo(d).bits >= n_leaves)
+    at = (np.arange(e.n_trees)[:, None], node.reshape(e.n_trees, n_splits))
     return _LeafBits(
-        feature=feature.ravel(),
-        threshold=threshold.ravel(),
-        missing_right=missing_right.ravel(),
-        drop=drop.astype(bits).ravel(),
+        feature=np.where(real, e.feature[at], 0).T.ravel(),
+        threshold=np.where(real, e.threshold[at], 0.0).T.ravel(),
+        missing_right=(real & ~e.missing_left[at]).T.ravel(),
+        drop=drop.reshape(e.n_trees, n_splits).astype(bits).T.ravel(),
         leaf_offset=np.arange(e.n_trees) * n_leaves,
         leaf_node=leaf_node.ravel(),
-        leaf_value=np.take_along_axis(e.value, leaf_node, axis=1).ravel(),
+        leaf_value=np.take_along_axis(e.value, leaf_node.reshape(e.n_trees, -1), axis=1).ravel(),
     )
 
 

@@ -149,6 +149,11 @@ def test_trees_of_one_leaf_and_of_uneven_depth_are_evaluated_together() -> None:
     assert e.raw(rows)[:, 0].tolist() == [15.5, 16.5, 17.5, 18.5, 15.5, 17.5]
     for k, row in enumerate(rows):
         assert e.leaves(row[None])[0].tolist() == _walk_leaves(e, row)
+    stumps = _padded(
+        kind="regression", n_outputs=1, baseline=(0.5,), classes=(), depth=0,
+        trees=[_tree("leaf"), _tree("leaf")],
+    )
+    assert stumps.raw(rows)[:, 0].tolist() == [14.5] * len(rows)
 
 
 def test_a_tree_with_more_leaves_than_the_bit_masks_hold_is_refused() -> None:
