@@ -58,13 +58,22 @@ class TreeEnsemble:
     def raw(self, x: FloatArray) -> FloatArray:
         """(N, n_outputs) raw scores of the rows of ``x`` (N, F)."""
         x = np.asarray(x, dtype=np.float64)
-        n = len(x)
+        if len(x) == 0 or self.n_trees == 0:
+            return self.raw_from_leaves(np.zeros((len(x), self.n_trees)))
+        return self.raw_from_leaves(self._leaf_values(x))
+
+    def raw_from_leaves(self, values: FloatArray) -> FloatArray:
+        """(N, n_outputs) raw scores from the (N, T) leaf values the rows reached in each tree:
+        the baseline plus their sum per output."""
+        n = len(values)
         out = np.tile(np.asarray(self.baseline, dtype=np.float64), (n, 1))
-        if n == 0 or self.n_trees == 0:
-            return out
+        if n and self.n_trees:
+            out += values.reshape(n, -1, self.n_outputs).sum(axis=1)
+        return out
+
+    def _leaf_values(self, x: FloatArray) -> FloatArray:
         b = self._bits
-        value = b.leaf_value.take(b.leaf_offset + self._exit_ordinals(x))
-        out += value.reshape(n, -1, self.n_outputs).sum(axis=1)
+        out: FloatArray = b.leaf_value.take(b.leaf_offset + self._exit_ordinals(x))
         return out
 
     def leaves(self, x: FloatArray) -> np.ndarray:
@@ -97,7 +106,10 @@ class TreeEnsemble:
 
     def predict_proba(self, x: FloatArray) -> FloatArray:
         """(N, n_classes) class probabilities (binary: columns for classes 0 and 1)."""
-        r = self.raw(x)
+        return self.proba_from_raw(self.raw(x))
+
+    def proba_from_raw(self, r: FloatArray) -> FloatArray:
+        """``predict_proba`` from this classifier's raw scores (``raw``)."""
         if self.kind == "binary":
             p = 1.0 / (1.0 + np.exp(-r[:, 0]))
             out: FloatArray = np.stack([1.0 - p, p], axis=1)
@@ -110,11 +122,15 @@ class TreeEnsemble:
 
     def predict(self, x: FloatArray) -> FloatArray:
         """Regression values (N,), or the most probable class label (N,) of a classifier."""
+        return self.predict_from_raw(self.raw(x))
+
+    def predict_from_raw(self, r: FloatArray) -> FloatArray:
+        """``predict`` from this ensemble's raw scores (``raw``)."""
         if self.kind == "regression":
-            values: FloatArray = self.raw(x)[:, 0]
+            values: FloatArray = r[:, 0]
             return values
         labels = np.asarray(self.classes if self.classes else range(2), dtype=np.float64)
-        picked: FloatArray = labels[self.predict_proba(x).argmax(axis=1)]
+        picked: FloatArray = labels[self.proba_from_raw(r).argmax(axis=1)]
         return picked
 
     def to_dict(self) -> dict[str, Any]:
@@ -173,6 +189,41 @@ class TreeEnsemble:
                 for t in trees
             ],
         )
+
+
+@dataclass(frozen=True)
+class TreeStack:
+    """Ensembles that read the same feature rows, evaluated as one: their trees side by side,
+    so one set of array calls scores them all (``raw`` gives each ensemble's ``raw``, bit for
+    bit: the same leaves, summed the same way)."""
+
+    parts: tuple[TreeEnsemble, ...]
+
+    def raw(self, x: FloatArray) -> list[FloatArray]:
+        """Each part's (N, n_outputs) raw scores of the rows of ``x`` (N, F)."""
+        x = np.asarray(x, dtype=np.float64)
+        joined, bounds = self._joined
+        if len(x) == 0 or joined.n_trees == 0:
+            return [e.raw(x) for e in self.parts]
+        values = joined._leaf_values(x)
+        return [
+            e.raw_from_leaves(np.ascontiguousarray(values[:, a:b]))
+            for e, a, b in zip(self.parts, bounds, bounds[1:], strict=False)
+        ]
+
+    @cached_property
+    def _joined(self) -> tuple[TreeEnsemble, list[int]]:
+        nodes = ("feature", "threshold", "missing_left", "left", "right", "is_leaf", "value")
+        trees = [
+            tuple(getattr(e, a)[k, : e.size[k]] for a in nodes)
+            for e in self.parts
+            for k in range(e.n_trees)
+        ]
+        joined = _padded(
+            kind="regression", n_outputs=1, baseline=(0.0,), classes=(),
+            depth=max((e.depth for e in self.parts), default=0), trees=trees,
+        )
+        return joined, np.cumsum([0, *(e.n_trees for e in self.parts)]).tolist()
 
 
 #: leaves a tree may have: they are the bits of one unsigned integer (``_LeafBits.drop``)

@@ -19,12 +19,12 @@ CAVs left out); targets: its reference 3 s position minus the rule's, rotated by
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from gmark_rdf.heads.learned.features import compute_psi
-from gmark_rdf.heads.learned.forest import TreeEnsemble
+from gmark_rdf.heads.learned.forest import TreeEnsemble, TreeStack
 from gmark_rdf.heads.motion import MotionConfig, RowPredictor, compute_row_futures
 from gmark_rdf.heads.objects import ObjectTable
 from gmark_rdf.kg.features import COLUMNS as PSI
@@ -57,6 +57,11 @@ class MotionModel:
     across: TreeEnsemble  # residual across θ
     action: TreeEnsemble
     action_threshold: float = NEVER
+    #: the three ensembles scored together (they read the same rows)
+    trees: TreeStack = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "trees", TreeStack((self.along, self.across, self.action)))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -118,11 +123,12 @@ def predict_futures(model: MotionModel, m: MotionRows) -> tuple[FloatArray, np.n
     """(N, 2) 3 s positions and (N,) action classes."""
     if not len(m.x):
         return np.empty((0, 2)), np.empty(0, dtype=np.int64)
-    along, across = model.along.predict(m.x), model.across.predict(m.x)
+    along_r, across_r, action_r = model.trees.raw(m.x)
+    along, across = model.along.predict_from_raw(along_r), model.across.predict_from_raw(across_r)
     c, s = np.cos(m.theta), np.sin(m.theta)
     residual = np.column_stack([along * c - across * s, along * s + across * c])
     future = m.rule_future + np.where(m.has_cue[:, None], residual, 0.0)
-    p = model.action.predict_proba(m.x)
+    p = model.action.proba_from_raw(action_r)
     labels = np.asarray(model.action.classes if model.action.classes else range(p.shape[1]))
     k = p.argmax(axis=1)
     sure = p[np.arange(len(k)), k] >= model.action_threshold

@@ -11,6 +11,7 @@ from sklearn.ensemble import HistGradientBoostingClassifier, HistGradientBoostin
 from gmark_rdf.heads.learned.forest import (
     MAX_LEAVES,
     TreeEnsemble,
+    TreeStack,
     _padded,
     constant_classifier,
     fit_classifier,
@@ -132,7 +133,8 @@ def _tree(shape: str) -> tuple[np.ndarray, ...]:
     right = [2, 0, 4, 0, 6, 0, 0]
     leaf = [False, True, False, True, False, True, True]
     value = [0, 1.0, 0, 2.0, 0, 3.0, 4.0]
-    return tuple(np.asarray(v) for v in (feature, threshold, missing_left, left, right, leaf, value))
+    columns = (feature, threshold, missing_left, left, right, leaf, value)
+    return tuple(np.asarray(v) for v in columns)
 
 
 def test_trees_of_one_leaf_and_of_uneven_depth_are_evaluated_together() -> None:
@@ -147,7 +149,7 @@ def test_trees_of_one_leaf_and_of_uneven_depth_are_evaluated_together() -> None:
     assert e.leaves(rows)[:, 1].tolist() == [1, 3, 5, 6, 1, 5]
     assert e.leaves(rows)[:, [0, 2]].tolist() == [[0, 0]] * len(rows)
     assert e.raw(rows)[:, 0].tolist() == [15.5, 16.5, 17.5, 18.5, 15.5, 17.5]
-    for k, row in enumerate(rows):
+    for row in rows:
         assert e.leaves(row[None])[0].tolist() == _walk_leaves(e, row)
     stumps = _padded(
         kind="regression", n_outputs=1, baseline=(0.5,), classes=(), depth=0,
@@ -172,3 +174,24 @@ def test_a_tree_with_more_leaves_than_the_bit_masks_hold_is_refused() -> None:
                 trees=[tree])
     with pytest.raises(ValueError, match=f"{n} leaves; at most {MAX_LEAVES}"):
         e.raw(np.zeros((1, 1)))
+
+
+def test_a_stack_scores_each_ensemble_exactly_as_it_does_alone() -> None:
+    """Ensembles of different kinds, depths and tree counts evaluated side by side (one of them
+    without trees) give each its own raw scores, bit for bit."""
+    x, t = data(3)
+    parts = (
+        from_sklearn(HistGradientBoostingRegressor(max_iter=12, random_state=0).fit(x, t), x),
+        from_sklearn(
+            HistGradientBoostingClassifier(max_iter=7, max_leaf_nodes=5, random_state=0).fit(
+                x, np.digitize(t, [-0.5, 1.0, 2.5])
+            ),
+            x,
+        ),
+        constant_classifier(2),
+        from_sklearn(HistGradientBoostingClassifier(max_iter=9, random_state=0).fit(x, t > 1), x),
+    )
+    stack = TreeStack(parts)
+    for rows in (x[:1], x[:37], x[:0]):
+        for got, e in zip(stack.raw(rows), parts, strict=True):
+            assert got.tobytes() == e.raw(rows).tobytes()
