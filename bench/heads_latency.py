@@ -9,7 +9,9 @@ asker) and per scene (both askers), for the rule heads and the learned heads sid
 the load average (the machine may be shared: compare the two columns, measured in turn), in wall
 time and in this thread's CPU time (``time.thread_time``: what waiting for a shared core does
 not inflate). The views of one scene share its parse and its asker-independent KG work
-(``build_method_view(parsed=...)``), as ``gmark bench run`` builds them.
+(``build_method_view(parsed=...)``), as ``gmark bench run`` builds them. ``parse_scene`` alone
+(validation and the canonical scene) is printed too: it is part of the first asker's ``kg_ms``
+and of the scene's time.
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     names = ("kg_ms", "heads_ms", "scene_ms")
     times: dict[str, dict[str, list[float]]] = {k: {m: [] for m in names} for k in configs}
     cpu: dict[str, dict[str, list[float]]] = {k: {m: [] for m in names} for k in configs}
+    parse_ms: list[list[float]] = [[], []]  # wall, thread CPU: parse_scene alone, per scene
     for key in keys:
         raw = json.loads((args.bench / files[key]).read_text(encoding="utf-8"))
         for kind, cfg in configs.items():  # in turn, so load affects both alike
@@ -100,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
             parsed = parse_scene(raw)
             # parsing counts as evidence (of the first asker's views)
             kg_ms = [(time.perf_counter() - t_scene) * 1e3, (time.thread_time() - c_scene) * 1e3]
+            parse_ms[0].append(kg_ms[0])
+            parse_ms[1].append(kg_ms[1])
             for asker, questions in sorted(groups[key].items()):
                 views: dict[tuple[object, ...], MethodView] = {}
                 t0, c0 = time.perf_counter(), time.thread_time()
@@ -135,6 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         "thread_cpu_median_ms (per asker: kg, heads; per scene)": {
             k: {m: round(statistics.median(v), 3) for m, v in t.items()} for k, t in cpu.items()
         },
+        # part of kg_ms (the first asker's) and of scene_ms: parse_scene of the scene JSON
+        "parse_scene_median_ms (per scene; wall, thread cpu)": [
+            round(statistics.median(v), 3) for v in parse_ms
+        ],
     }
     print(json.dumps(out, indent=2))
     return 0
