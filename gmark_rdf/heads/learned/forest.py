@@ -72,9 +72,7 @@ class TreeEnsemble:
         return out
 
     def _leaf_values(self, x: FloatArray) -> FloatArray:
-        b = self._bits
-        out: FloatArray = b.leaf_value.take(b.leaf_offset + self._exit_ordinals(x))
-        return out
+        return _leaf_values(self._bits, x)
 
     def leaves(self, x: FloatArray) -> np.ndarray:
         """(N, T) the node (of its tree) where each row ends in each tree."""
@@ -82,23 +80,8 @@ class TreeEnsemble:
         if len(x) == 0 or self.n_trees == 0:
             return np.zeros((len(x), self.n_trees), np.int64)
         b = self._bits
-        out: np.ndarray = b.leaf_node.take(b.leaf_offset + self._exit_ordinals(x))
+        out: np.ndarray = b.leaf_node.take(b.leaf_offset + _exit_ordinals(b, x))
         return out
-
-    def _exit_ordinals(self, x: FloatArray) -> np.ndarray:
-        """(N, T) the rank, left to right, of each row's exit leaf in each tree (QuickScorer:
-        every split a row goes right at rules out the leaves of its left subtree; the exit leaf
-        is the leftmost one left)."""
-        b = self._bits
-        xv = x.take(b.feature, axis=1)  # (N, S · T): every split slot of every tree
-        go_right = xv > b.threshold  # NaN: False, then as trained
-        if np.isnan(x).any():
-            go_right |= np.isnan(xv) & b.missing_right
-        ruled_out = (go_right * b.drop).reshape(len(x), -1, self.n_trees)
-        alive = ~np.bitwise_or.reduce(ruled_out, axis=1)  # never 0: the exit leaf is left
-        lowest = alive & (~alive + b.drop.dtype.type(1))
-        ordinal: np.ndarray = np.frexp(lowest.astype(np.float64))[1] - 1  # exact: a power of 2
-        return ordinal
 
     @cached_property
     def _bits(self) -> _LeafBits:
@@ -203,27 +186,42 @@ class TreeStack:
         """Each part's (N, n_outputs) raw scores of the rows of ``x`` (N, F)."""
         x = np.asarray(x, dtype=np.float64)
         joined, bounds = self._joined
-        if len(x) == 0 or joined.n_trees == 0:
+        if len(x) == 0 or bounds[-1] == 0:
             return [e.raw(x) for e in self.parts]
-        values = joined._leaf_values(x)
+        values = _leaf_values(joined, x)
         return [
             e.raw_from_leaves(np.ascontiguousarray(values[:, a:b]))
             for e, a, b in zip(self.parts, bounds, bounds[1:], strict=False)
         ]
 
     @cached_property
-    def _joined(self) -> tuple[TreeEnsemble, list[int]]:
-        nodes = ("feature", "threshold", "missing_left", "left", "right", "is_leaf", "value")
-        trees = [
-            tuple(getattr(e, a)[k, : e.size[k]] for a in nodes)
-            for e in self.parts
-            for k in range(e.n_trees)
-        ]
-        joined = _padded(
-            kind="regression", n_outputs=1, baseline=(0.0,), classes=(),
-            depth=max((e.depth for e in self.parts), default=0), trees=trees,
+    def _joined(self) -> tuple[_LeafBits, list[int]]:
+        bits = [e._bits for e in self.parts if e.n_trees]
+        bounds = np.cumsum([0, *(e.n_trees for e in self.parts)]).tolist()
+        if not bits:
+            return _leaf_bits(self.parts[0]), bounds  # unused: no trees to score
+        width = max(len(b.leaf_node) // len(b.leaf_offset) for b in bits)
+        dtype = max((b.drop.dtype for b in bits), key=lambda d: d.itemsize)
+
+        def leaf_table(b: _LeafBits, table: np.ndarray) -> np.ndarray:
+            t = table.reshape(len(b.leaf_offset), -1)
+            return np.pad(t, ((0, 0), (0, width - t.shape[1]))).ravel()
+
+        blocks, start = [], 0
+        for b in bits:
+            blocks += [(start + offset, s, t) for offset, s, t in b.blocks]
+            start += len(b.feature)
+        joined = _LeafBits(
+            feature=np.concatenate([b.feature for b in bits]),
+            threshold=np.concatenate([b.threshold for b in bits]),
+            missing_right=np.concatenate([b.missing_right for b in bits]),
+            drop=np.concatenate([b.drop.astype(dtype) for b in bits]),
+            blocks=tuple(blocks),
+            leaf_offset=np.arange(bounds[-1]) * width,
+            leaf_node=np.concatenate([leaf_table(b, b.leaf_node) for b in bits]),
+            leaf_value=np.concatenate([leaf_table(b, b.leaf_value) for b in bits]),
         )
-        return joined, np.cumsum([0, *(e.n_trees for e in self.parts)]).tolist()
+        return joined, bounds
 
 
 #: leaves a tree may have: they are the bits of one unsigned integer (``_LeafBits.drop``)
@@ -232,17 +230,45 @@ MAX_LEAVES = 64
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class _LeafBits:
-    """The splits of all T trees in S slots each, slot-major (index s · T + t; a tree with fewer
-    than S splits is padded with splits that rule out nothing), and each tree's leaves left to
-    right (index t · L + rank)."""
+    """The splits of T trees in blocks of trees, a block of T_b trees with S_b slots each,
+    slot-major (index offset + s · T_b + t; a tree with fewer than S_b splits is padded with
+    splits that rule out nothing): one block per ensemble, one per part of a ``TreeStack``; and
+    each tree's leaves left to right (index t · L + rank)."""
 
-    feature: np.ndarray  # (S · T,) int
-    threshold: np.ndarray  # (S · T,) float
-    missing_right: np.ndarray  # (S · T,) bool: NaN goes right
-    drop: np.ndarray  # (S · T,) unsigned: bits of the leaves ruled out if the row goes right
+    feature: np.ndarray  # (K,) int
+    threshold: np.ndarray  # (K,) float
+    missing_right: np.ndarray  # (K,) bool: NaN goes right
+    drop: np.ndarray  # (K,) unsigned: bits of the leaves ruled out if the row goes right
+    blocks: tuple[tuple[int, int, int], ...]  # (offset, S_b, T_b), trees in order
     leaf_offset: np.ndarray  # (T,) int: t · L
     leaf_node: np.ndarray  # (T · L,) int: the node of the tree's leaf of each rank
     leaf_value: np.ndarray  # (T · L,) float: its value
+
+
+def _leaf_values(b: _LeafBits, x: FloatArray) -> FloatArray:
+    """(N, T) the value of the leaf each row of ``x`` reaches in each tree."""
+    out: FloatArray = b.leaf_value.take(b.leaf_offset + _exit_ordinals(b, x))
+    return out
+
+
+def _exit_ordinals(b: _LeafBits, x: FloatArray) -> np.ndarray:
+    """(N, T) the rank, left to right, of each row's exit leaf in each tree (QuickScorer: every
+    split a row goes right at rules out the leaves of its left subtree; the exit leaf is the
+    leftmost one left)."""
+    xv = x.take(b.feature, axis=1)  # (N, K): every split slot of every tree
+    go_right = xv > b.threshold  # NaN: False, then as trained
+    if np.isnan(x).any():
+        go_right |= np.isnan(xv) & b.missing_right
+    ruled_out = go_right * b.drop
+    n = len(x)
+    alive = [  # never 0: the exit leaf is left
+        ~np.bitwise_or.reduce(ruled_out[:, o : o + s * t].reshape(n, s, t), axis=1)
+        for o, s, t in b.blocks
+    ]
+    alive_all = alive[0] if len(alive) == 1 else np.concatenate(alive, axis=1)
+    lowest = alive_all & (~alive_all + b.drop.dtype.type(1))
+    ordinal: np.ndarray = np.frexp(lowest.astype(np.float64))[1] - 1  # exact: a power of 2
+    return ordinal
 
 
 def _tree_leaves(
@@ -288,6 +314,7 @@ def _leaf_bits(e: TreeEnsemble) -> _LeafBits:
         threshold=np.where(real, e.threshold[at], 0.0).T.ravel(),
         missing_right=(real & ~e.missing_left[at]).T.ravel(),
         drop=drop.reshape(e.n_trees, n_splits).astype(bits).T.ravel(),
+        blocks=((0, n_splits, e.n_trees),),
         leaf_offset=np.arange(e.n_trees) * n_leaves,
         leaf_node=leaf_node.ravel(),
         leaf_value=np.take_along_axis(e.value, leaf_node.reshape(e.n_trees, -1), axis=1).ravel(),
