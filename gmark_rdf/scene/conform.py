@@ -85,13 +85,14 @@ def _typed(kind: str, schema: Mapping[str, Any]) -> Check:
         return lambda v: (
             type(v) is str
             and lo_n <= len(v) <= hi_n
-            and (v.isascii() or _encodable(v))
+            and (v.isascii() or encodable(v))
             and search(v) is not None
         )
     raise ValueError(f"the fast scene check does not know the type {kind!r}")
 
 
-def _encodable(text: str) -> bool:
+def encodable(text: str) -> bool:
+    """Valid Unicode text: no lone surrogates (UTF-8 can encode it)."""
     try:
         text.encode("utf-8")
     except UnicodeEncodeError:

@@ -18,7 +18,7 @@ import jsonschema_rs
 import numpy as np
 
 from gmark_rdf.errors import Problem, SceneError
-from gmark_rdf.scene.conform import compile_conformance
+from gmark_rdf.scene.conform import compile_conformance, encodable
 from gmark_rdf.scene.latency import compensate_latency
 from gmark_rdf.scene.model import (
     DEFAULT_SENSOR_RANGE_M,
@@ -127,7 +127,7 @@ def _unplain_values(value: Any, path: list[Any]) -> Iterator[Problem]:
     """Non-finite numbers and text that is not valid Unicode (lone surrogates), anywhere."""
     if isinstance(value, float) and not math.isfinite(value):
         yield Problem(pointer=_pointer(path), found=repr(value), expected="a finite number")
-    elif isinstance(value, str) and not _encodable(value):
+    elif isinstance(value, str) and not encodable(value):
         yield Problem(
             pointer=_pointer(path),
             found=ascii(value)[:_MAX_FOUND_CHARS],
@@ -135,7 +135,7 @@ def _unplain_values(value: Any, path: list[Any]) -> Iterator[Problem]:
         )
     elif isinstance(value, dict):
         for k, v in value.items():
-            if isinstance(k, str) and not _encodable(k):
+            if isinstance(k, str) and not encodable(k):
                 yield Problem(
                     pointer=_pointer(path),
                     found=ascii(k)[:_MAX_FOUND_CHARS],
@@ -146,14 +146,6 @@ def _unplain_values(value: Any, path: list[Any]) -> Iterator[Problem]:
     elif isinstance(value, list):
         for i, v in enumerate(value):
             yield from _unplain_values(v, [*path, i])
-
-
-def _encodable(text: str) -> bool:
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
-        return False
-    return True
 
 
 def check_scene_json(raw: Any) -> list[Problem]:
