@@ -15,12 +15,13 @@ not inflate). The views of one scene share its parse and its asker-independent K
 and of the scene's time.
 
 ``--compare-with REV`` measures the working tree against git revision REV (``git archive`` into
-a temporary directory, answering with REV's shipped models; the working tree with ``--models``
-or its own): two worker processes, pinned to the same CPU, answer each (frame, heads) in turn,
-which one goes first alternating, after one warm-up pass; each times its own thread CPU. Prints
-per heads kind the median over scenes of the median of the rounds — a scene (parse, views, the
-nine answers of both askers), its nine answers of both askers, its parse — and their ratio: on a
-shared machine the ratio is what to trust. REV must have ``build_method_view(parsed=...)``.
+a temporary directory, answering with ``--rev-models`` or REV's shipped models; the working
+tree with ``--models`` or its own): two worker processes, pinned to the same CPU, answer each
+(frame, heads) in turn, which one goes first alternating, after one warm-up pass; each times
+its own thread CPU. Prints per heads kind the median over scenes of the median of the rounds —
+a scene (parse, views, the nine answers of both askers), its nine answers of both askers, its
+parse — and their ratio: on a shared machine the ratio is what to trust. REV must have
+``build_method_view(parsed=...)``.
 """
 
 from __future__ import annotations
@@ -136,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=100, help="frames to time (default 100)")
     ap.add_argument("--compare-with", metavar="REV", help="A/B against git revision REV")
     ap.add_argument("--rounds", type=int, default=5, help="rounds per side of --compare-with")
+    ap.add_argument("--rev-models", type=Path, help="REV's model folder (default: REV's shipped)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
@@ -222,8 +224,13 @@ def _compare_with(args: argparse.Namespace) -> int:
             ["git", "-C", str(root), "archive", args.compare_with], check=True, capture_output=True
         ).stdout
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        models = [] if args.models is None else ["--models", str(args.models.resolve())]
-        sides = {args.compare_with: (tmp, []), "working tree": (str(root), models)}
+        def models(path: Path | None) -> list[str]:
+            return [] if path is None else ["--models", str(path.resolve())]
+
+        sides = {
+            args.compare_with: (tmp, models(args.rev_models)),
+            "working tree": (str(root), models(args.models)),
+        }
         workers = {
             name: subprocess.Popen(
                 [sys.executable, str(Path(__file__).resolve()), "--worker", *common, *extra],
