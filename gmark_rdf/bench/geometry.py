@@ -26,7 +26,8 @@ def compute_transform_points(transform: np.ndarray, points: np.ndarray) -> np.nd
     homo = np.concatenate(
         [pts, np.zeros((len(pts), 1), np.float32), np.ones((len(pts), 1), np.float32)], axis=1
     )
-    return (homo @ np.asarray(transform, dtype=np.float32).T)[:, :2]
+    mapped: np.ndarray = homo @ np.asarray(transform, dtype=np.float32).T
+    return mapped[:, :2]
 
 
 def compute_boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:

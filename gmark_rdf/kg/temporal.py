@@ -210,10 +210,10 @@ class ChainMotion:
 
 
 def compute_chain_motion(
-    track: FloatArray, now: tuple[float, float, float], cfg: TemporalConfig | None = None
+    track: FloatArray, now: tuple[float, ...], cfg: TemporalConfig | None = None
 ) -> ChainMotion:
     """Age, velocity, heading and turn rate of a chain ``track`` (M, 3) ending at ``now``
-    (t_s, x_m, y_m); see the module docstring."""
+    (t_s, x_m, y_m: three numbers); see the module docstring."""
     cfg = cfg or _DEFAULT
     full = np.empty((len(track) + 1, 3))
     full[:-1], full[-1] = track, now
