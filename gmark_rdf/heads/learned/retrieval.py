@@ -14,8 +14,10 @@ first, in sentence order. Every answer object is still a hypothesis row (IRI, su
 NQ5 (where the notable objects will be) lists the objects its context, the predicted NQ4, names;
 each is one-to-one matched to a reference object there, however far, so an object NQ4 only
 just accepted costs NQ5 a false pair *and* metres of L2. The NQ5 threshold ``thresholds["q5"]``
-(at least Q4's, chosen on the same out-of-fold probabilities against the NQ5 references) marks
-the Q4 candidates below it as doubtful, and the NQ5 head leaves them out (``doubtful_rows``).
+(at least Q4's, chosen on the same out-of-fold probabilities against the NQ5 references: of the
+thresholds within ``bench.train.NQ5_F1_SLACK`` of the best one-to-one F1, the one whose official
+greedy pairs lie nearest on average) marks the Q4 candidates below it as doubtful, and the NQ5
+head leaves them out (``doubtful_rows``).
 
 Training labels: a candidate is positive for a task when it is matched (greedy nearest, < 2 m)
 to an object of that task's reference answer.
