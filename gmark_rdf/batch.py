@@ -196,7 +196,7 @@ def _build_scene_or_message_set(data: bytes) -> SceneGraph:
 
         try:
             doc = json.loads(data)
-        except ValueError:
+        except (ValueError, RecursionError):
             doc = None
         if body_kind(doc) != "messages":
             raise

@@ -32,7 +32,8 @@ def read_json(path: str) -> Any:
         ) from exc
     try:
         return json.loads(data)
-    except ValueError as exc:  # bad JSON or text encoding, ints past Python's 4300 digits
+    # bad JSON or text encoding, ints past Python's 4300 digits; nested past the decoder's depth
+    except (ValueError, RecursionError) as exc:
         raise InputError(
             f"{path} is not valid JSON",
             [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON document")],

@@ -272,7 +272,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
 def _parse_trajectory(text: str) -> list[list[float]]:
     try:
         value = json.loads(text)
-    except ValueError as exc:  # bad JSON, or an int past Python's 4300 digits
+    except (ValueError, RecursionError) as exc:  # bad JSON, an int past 4300 digits, too deep
         raise InputError(
             "--trajectory is not JSON",
             [

@@ -341,7 +341,7 @@ def message_set_bytes_to_scene(data: bytes) -> dict[str, Any]:
 
     try:
         raw = json.loads(data)
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # RecursionError: nested too deeply
         raise MessageError("the message set is not valid JSON", [Problem(
             pointer="/", found=f"invalid JSON: {exc}",
             expected="a message set JSON object (gmark msg encode)")]) from exc

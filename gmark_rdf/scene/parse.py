@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 from collections.abc import Callable, Iterator
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -31,13 +32,20 @@ from gmark_rdf.scene.model import (
     Scene,
     observer_range,
 )
-from gmark_rdf.scene.schema import MAX_OBSERVATIONS, MAX_RANGE_FROM_EGO_M, SCENE_SCHEMA
+from gmark_rdf.scene.schema import (
+    MAX_OBSERVATIONS,
+    MAX_RANGE_FROM_EGO_M,
+    MAX_SPEED_MPS,
+    SCENE_ID_PATTERN,
+    SCENE_SCHEMA,
+)
 
 if TYPE_CHECKING:
     from jsonschema import Draft202012Validator
     from jsonschema.exceptions import ValidationError
 
 _MAX_FOUND_CHARS = 80
+_SCENE_ID = re.compile(SCENE_ID_PATTERN.removeprefix("^").removesuffix("$"))
 
 
 @lru_cache(maxsize=1)
@@ -173,6 +181,16 @@ def _dedupe(problems: list[Problem]) -> list[Problem]:
 
 def _semantic_problems(raw: dict[str, Any]) -> list[Problem]:
     problems: list[Problem] = []
+    if not _SCENE_ID.fullmatch(raw["scene_id"]):
+        # the schema's pattern read as Python's re.search (what the reference validator does)
+        # lets its `$` match before a final line break; JSON Schema's `$` does not
+        problems.append(
+            Problem(
+                pointer="/scene_id",
+                found=_show(raw["scene_id"]),
+                expected=f"a string matching {SCENE_ID_PATTERN} (no line break)",
+            )
+        )
     frames: list[tuple[str, dict[str, Any]]] = [("", raw)]
     frames += [(f"/history/{i}", f) for i, f in enumerate(raw.get("history", []))]
     for base, frame in frames:
@@ -304,8 +322,24 @@ def _frame_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
 
 
 def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[Problem]:
-    """Positions (poses, observations, plans) more than 1 km from the frame's ego vehicle."""
+    """Positions (poses, observations, plans) more than 1 km from the frame's ego vehicle, and
+    velocities (agents', observations') above ``MAX_SPEED_MPS``."""
     problems: list[Problem] = []
+    for i, agent in enumerate(frame["agents"]):
+        velocities = [(f"{base}/agents/{i}/velocity_mps", agent.get("velocity_mps"))]
+        velocities += [
+            (f"{base}/agents/{i}/observations/{j}/velocity_mps", o.get("velocity_mps"))
+            for j, o in enumerate(agent["observations"])
+        ]
+        for ptr, v in velocities:
+            if v is not None and not _distance((v[0], v[1]), (0.0, 0.0)) <= MAX_SPEED_MPS:
+                problems.append(
+                    Problem(
+                        pointer=ptr,
+                        found=f"a speed of {_distance((v[0], v[1]), (0.0, 0.0)):.6g} m/s",
+                        expected=f"a velocity of at most {MAX_SPEED_MPS:.0f} m/s",
+                    )
+                )
     ego = next(a for a in frame["agents"] if a["role"] == "ego")["pose"]
     origin = (ego["x_m"], ego["y_m"])  # poses are in the ego frame in both coordinate modes
     for i, agent in enumerate(frame["agents"]):
@@ -404,6 +438,12 @@ def parse_scene_text(text: str | bytes) -> Scene:
         raise SceneError(
             "the scene is not valid JSON",
             [Problem(pointer="/", found=f"invalid JSON: {exc}", expected="a JSON object (UTF-8)")],
+        ) from exc
+    except RecursionError as exc:  # arrays or objects nested past the decoder's depth
+        raise SceneError(
+            "the scene is not valid JSON",
+            [Problem(pointer="/", found="JSON nested too deeply to decode",
+                     expected="a JSON object (UTF-8) as SCENE_FORMAT.md nests it")],
         ) from exc
     return parse_scene(raw)
 

@@ -23,6 +23,9 @@ CLASSES: Final[tuple[str, ...]] = (
 SCHEMA_ID: Final = "https://w3id.org/gmark/schema/scene-v1.json"
 MAX_OBSERVATIONS: Final = 10_000
 MAX_RANGE_FROM_EGO_M: Final = 1000.0
+# no vehicle is near it: a larger speed is a unit or encoding error (and 1e308 m/s overflows
+# the 3 s futures the heads print)
+MAX_SPEED_MPS: Final = 1000.0
 SCENE_ID_PATTERN: Final = r"^[A-Za-z0-9._:/-]{1,128}$"
 
 # JSON allows integers of any size; beyond a double's range they cannot be used as numbers here

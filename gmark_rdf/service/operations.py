@@ -109,7 +109,7 @@ def content_type_mix_up(body: Any, messages: bool) -> MediaTypeError | None:
 
     try:
         doc = json.loads(body) if isinstance(body, bytes | str) else body
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nested past the decoder's depth
         return None
     kind = body_kind(doc)
     if kind == ("scene" if messages else "messages"):

@@ -130,6 +130,36 @@ def test_latency_compensation_that_leaves_the_range_blames_the_message_time():
     assert "older than its frame" in problem.found and "1000 m" in problem.expected
 
 
+def test_speeds_above_1000_mps_are_errors_of_their_field():
+    # 1e308 m/s passed the schema and overflowed the heads' 3 s futures (a 500 on Q5-Q9)
+    partner = agent("p", velocity_mps=[1200.0, 0.0],
+                    observations=[obs("p/1", 20.0, 0.0, velocity_mps=[1e308, -1e308])])
+    problems = check_scene_json(scene([agent("e", "ego"), partner]))
+    assert [p.pointer for p in problems] == [
+        "/agents/1/velocity_mps", "/agents/1/observations/0/velocity_mps"]
+    assert "1000 m/s" in problems[0].expected and "1200" in problems[0].found
+    partner["velocity_mps"] = [999.0, 0.0]
+    partner["observations"][0]["velocity_mps"] = [0.0, -1000.0]
+    parse_scene(scene([agent("e", "ego"), partner]))
+
+
+def test_a_scene_id_with_a_final_line_break_is_refused(example):
+    # Python's re.search lets the schema pattern's `$` match before a final "\n": the scene
+    # was stored under an id no URL could name again
+    example["scene_id"] = "demo-0001\n"
+    (problem,) = check_scene_json(example)
+    assert problem.pointer == "/scene_id" and "line break" in problem.expected
+
+
+def test_json_nested_too_deeply_is_invalid_json_not_a_crash():
+    from gmark_rdf.scene.parse import parse_scene_text
+
+    with pytest.raises(SceneError) as err:
+        parse_scene_text("[" * 100_000 + "]" * 100_000)
+    assert "not valid JSON" in str(err.value)
+    assert "nested too deeply" in err.value.problems[0].found
+
+
 def test_too_many_observations():
     many = [obs(f"o{k}", 1.0, 1.0) for k in range(10_001)]
     problems = check_scene_json(scene([agent("e", "ego", observations=many)]))

@@ -103,6 +103,21 @@ def test_not_json_is_422_problem(client: TestClient) -> None:
     assert client.get("/kg").json()["total"] == 0
 
 
+def test_json_nested_too_deeply_and_an_id_with_a_line_break_are_422(client: TestClient) -> None:
+    from gmark_rdf.comm.envelope import MEDIA_TYPE
+
+    deep = "[" * 100_000 + "]" * 100_000  # a RecursionError in the decoder was a 500
+    for content_type in ("application/json", MEDIA_TYPE):
+        r = client.post("/kg", content=deep, headers={"Content-Type": content_type})
+        assert r.status_code == 422 and r.headers["content-type"].startswith(PROBLEM)
+        assert r.json()["problems"][0]["pointer"] == "/"
+    raw = make_scene("ok-id")
+    raw["scene_id"] = "ok-id\n"  # was stored, then no URL could reach or delete it
+    r = client.post("/kg", content=json.dumps(raw), headers={"Content-Type": "application/json"})
+    assert r.status_code == 422 and r.json()["problems"][0]["pointer"] == "/scene_id"
+    assert client.get("/kg").json()["total"] == 0
+
+
 def test_the_body_must_be_sent_as_json_and_may_start_with_a_bom(client: TestClient) -> None:
     body = json.dumps(make_scene("bom")).encode()
     r = client.post("/kg", content=body, headers={"Content-Type": "text/plain"})

@@ -152,7 +152,12 @@ class TreeEnsemble:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TreeEnsemble:
+        """The ensemble of ``to_dict``; ValueError for a tree of more than ``MAX_LEAVES`` leaves
+        (refused when loaded, not at its first answer)."""
         trees = d["trees"]
+        n_leaves = max((sum(map(bool, t["leaf"])) for t in trees), default=0)
+        if n_leaves > MAX_LEAVES:
+            raise ValueError(f"a tree has {n_leaves} leaves; at most {MAX_LEAVES} are supported")
         return _padded(
             kind=d["kind"],
             n_outputs=int(d["n_outputs"]),
@@ -185,9 +190,9 @@ class TreeStack:
     def raw(self, x: FloatArray) -> list[FloatArray]:
         """Each part's (N, n_outputs) raw scores of the rows of ``x`` (N, F)."""
         x = np.asarray(x, dtype=np.float64)
-        joined, bounds = self._joined
-        if len(x) == 0 or bounds[-1] == 0:
+        if len(x) == 0 or not any(e.n_trees for e in self.parts):
             return [e.raw(x) for e in self.parts]
+        joined, bounds = self._joined
         values = _leaf_values(joined, x)
         return [
             e.raw_from_leaves(np.ascontiguousarray(values[:, a:b]))
@@ -196,10 +201,9 @@ class TreeStack:
 
     @cached_property
     def _joined(self) -> tuple[_LeafBits, list[int]]:
+        """The parts' splits as one ``_LeafBits`` (some part has trees: ``raw`` checks)."""
         bits = [e._bits for e in self.parts if e.n_trees]
         bounds = np.cumsum([0, *(e.n_trees for e in self.parts)]).tolist()
-        if not bits:
-            return _leaf_bits(self.parts[0]), bounds  # unused: no trees to score
         width = max(len(b.leaf_node) // len(b.leaf_offset) for b in bits)
         dtype = max((b.drop.dtype for b in bits), key=lambda d: d.itemsize)
 
@@ -226,6 +230,9 @@ class TreeStack:
 
 #: leaves a tree may have: they are the bits of one unsigned integer (``_LeafBits.drop``)
 MAX_LEAVES = 64
+#: rows scored per block: the (rows, split slots) arrays of a 300-tree ensemble on 20,000 rows
+#: took ~580 MB at once (training scores every row of a bench); each row is scored alone anyway
+ROW_BLOCK = 2048
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -255,6 +262,10 @@ def _exit_ordinals(b: _LeafBits, x: FloatArray) -> np.ndarray:
     """(N, T) the rank, left to right, of each row's exit leaf in each tree (QuickScorer: every
     split a row goes right at rules out the leaves of its left subtree; the exit leaf is the
     leftmost one left)."""
+    if len(x) > ROW_BLOCK:
+        return np.concatenate(
+            [_exit_ordinals(b, x[i : i + ROW_BLOCK]) for i in range(0, len(x), ROW_BLOCK)]
+        )
     xv = x.take(b.feature, axis=1)  # (N, K): every split slot of every tree
     go_right = xv > b.threshold  # NaN: False, then as trained
     if np.isnan(x).any():

@@ -201,6 +201,13 @@ def load_models(path: str | Path) -> HeadModels:
             raise ConfigError(
                 f"{p}: the {name} head's feature names differ from this code; {rebuild}"
             )
+    try:
+        return _models_of(d, heads)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:  # a file edited by hand
+        raise ConfigError(f"{p} is not a valid gmark model file ({exc!r}); {rebuild}") from exc
+
+
+def _models_of(d: dict[str, Any], heads: dict[str, Any]) -> HeadModels:
     ret, mot = heads.get("retrieval"), heads.get("motion")
     nota, ctl, traj = heads.get("notability"), heads.get("control"), heads.get("trajectory")
     ens = TreeEnsemble.from_dict

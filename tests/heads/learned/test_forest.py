@@ -10,6 +10,7 @@ from sklearn.ensemble import HistGradientBoostingClassifier, HistGradientBoostin
 
 from gmark_rdf.heads.learned.forest import (
     MAX_LEAVES,
+    ROW_BLOCK,
     TreeEnsemble,
     TreeStack,
     _padded,
@@ -195,3 +196,23 @@ def test_a_stack_scores_each_ensemble_exactly_as_it_does_alone() -> None:
     for rows in (x[:1], x[:37], x[:0]):
         for got, e in zip(stack.raw(rows), parts, strict=True):
             assert got.tobytes() == e.raw(rows).tobytes()
+
+
+def test_a_stack_without_trees_gives_each_part_its_baseline() -> None:
+    stack = TreeStack((constant_classifier(1), constant_classifier(2)))
+    raw = stack.raw(np.zeros((3, 2)))
+    assert [r.tolist() for r in raw] == [[[0.0]] * 3, [[0.0]] * 3]
+    assert TreeStack(()).raw(np.zeros((3, 2))) == []
+
+
+def test_rows_past_a_block_score_as_they_do_alone() -> None:
+    """Rows are scored ROW_BLOCK at a time (memory): every row's score is its own, bit for bit."""
+    x, t = data()
+    est = HistGradientBoostingRegressor(max_iter=20, random_state=0).fit(x, t)
+    e = from_sklearn(est, x[:50])
+    rows = np.concatenate([x] * (2 * ROW_BLOCK // len(x) + 1))  # > 2 blocks, a partial last
+    assert len(rows) > 2 * ROW_BLOCK and len(rows) % ROW_BLOCK
+    whole = e.raw(rows)
+    alone = np.concatenate([e.raw(rows[i : i + 1]) for i in range(0, len(rows), 97)])
+    assert np.array_equal(whole[::97], alone)
+    assert np.array_equal(e.leaves(rows)[: len(x)], e.leaves(x))

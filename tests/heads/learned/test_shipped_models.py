@@ -27,3 +27,32 @@ def test_every_method_and_semantics_has_a_usable_shipped_model(method: str, sema
 def test_the_service_and_cli_answer_with_the_shipped_models_by_default(semantics: str) -> None:
     cfg = heads_config(semantics)
     assert cfg.heads == "learned" and cfg.models is not None
+
+
+def test_a_model_file_that_does_not_fit_is_a_config_error_at_load(tmp_path) -> None:
+    """Edited by hand (its code hash still this code's): a missing head field, a tree of more
+    leaves than the evaluation holds — named at load, not a traceback at the first answer."""
+    import json
+
+    from gmark_rdf.errors import ConfigError
+    from gmark_rdf.heads.learned.forest import MAX_LEAVES
+
+    d = json.loads(default_model_path("gmark", "official").read_text(encoding="utf-8"))
+    broken = json.loads(json.dumps(d))
+    del broken["heads"]["control"]["speed_threshold"]
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(broken), encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"not a valid gmark model file.*speed_threshold"):
+        load_models(path)
+    wide = json.loads(json.dumps(d))
+    tree = wide["heads"]["retrieval"]["accept"]["trees"][0]
+    n = MAX_LEAVES + 1
+    tree.update(feature=[0] * n, threshold=[0] * n, missing_left=[0] * n, left=[0] * n,
+                right=[0] * n, leaf=[1] * n, value=[0] * n)
+    path.write_text(json.dumps(wide), encoding="utf-8")
+    with pytest.raises(ConfigError, match=f"{n} leaves; at most {MAX_LEAVES}"):
+        load_models(path)
+    d["code_hash"] = "0" * 64
+    path.write_text(json.dumps(d), encoding="utf-8")
+    with pytest.raises(ConfigError, match="gmark train"):
+        load_models(path)
