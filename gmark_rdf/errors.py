@@ -5,6 +5,8 @@ The CLI maps these to exit codes and the service to HTTP statuses, each in exact
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +71,19 @@ class StoreUnavailableError(GmarkError):
 class StoredGraphError(GmarkError):
     """A stored scene graph does not follow the gmark model (e.g. a SPARQL update changed it),
     so it cannot be answered from; its validation report says what is wrong."""
+
+
+@contextmanager
+def reading_stored_graph(scene_id: str) -> Iterator[None]:
+    """Values read from a stored scene graph: one the gmark model does not allow (a literal that
+    is no number, a missing property) is a :class:`StoredGraphError` naming the scene."""
+    try:
+        yield
+    except (KeyError, ValueError, TypeError, AttributeError, ArithmeticError) as exc:
+        raise StoredGraphError(
+            f"the stored graph of scene {scene_id!r} does not follow the gmark model "
+            f"({type(exc).__name__}: {exc}); GET /kg/{scene_id}/validation says what is wrong"
+        ) from exc
 
 
 class ConfigError(GmarkError):

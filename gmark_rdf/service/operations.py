@@ -18,7 +18,14 @@ from typing import Any, Final
 import pyoxigraph as ox
 from starlette.concurrency import run_in_threadpool
 
-from gmark_rdf.errors import InputError, MediaTypeError, NotFoundError, Problem
+from gmark_rdf.errors import (
+    InputError,
+    MediaTypeError,
+    NotFoundError,
+    Problem,
+    StoredGraphError,
+    reading_stored_graph,
+)
 from gmark_rdf.heads.answers import TASKS as ANSWER_TASKS
 from gmark_rdf.heads.answers import answer_stored, heads_config
 from gmark_rdf.heads.chain import HeadsConfig
@@ -345,7 +352,12 @@ class SceneService:
     def ego_id(self, scene_id: str) -> str:
         rows = self.store.select(_EGO_QUERY, {"scene": ox.NamedNode(iri.scene_graph_iri(scene_id))})
         if not rows:
-            raise NotFoundError(f"no scene {scene_id!r} in the store")
+            self.require(scene_id)
+            raise StoredGraphError(
+                f"the stored graph of scene {scene_id!r} names no ego vehicle (a "
+                f"gmark:EgoVehicle with its gmark:agentId); GET /kg/{scene_id}/validation says "
+                "what is wrong"
+            )
         return str(rows[0]["id"].value)
 
     def heads_config(self, semantics: str = "corrected", heads: str | None = None,
@@ -376,6 +388,12 @@ class SceneService:
         if not props:
             self.require(scene_id)
             raise NotFoundError(f"no hypothesis {hyp_id!r} in scene {scene_id!r}")
+        with reading_stored_graph(scene_id):
+            return self._trace(scene_id, hyp_id, graph, h, props)
+
+    def _trace(
+        self, scene_id: str, hyp_id: str, graph: ox.NamedNode, h: ox.NamedNode, props: list[Any]
+    ) -> dict[str, Any]:
         types: list[str] = []
         values: dict[str, Any] = {}
         relations: list[dict[str, str]] = []

@@ -25,6 +25,15 @@ from gmark_rdf.service.schemas import (
 )
 
 router = APIRouter(tags=["kg"], responses=PROBLEM_RESPONSES)
+_BROKEN_GRAPH = ("the stored graph breaks the model (a SPARQL update changed it): "
+                 "GET /kg/{scene_id}/validation")
+
+
+def _conflict(description: str) -> dict[int | str, dict[str, Any]]:
+    """A 409 problem response of ``description`` (OpenAPI)."""
+    problem = PROBLEM_RESPONSES[400]["content"]["application/problem+json"]["schema"]
+    return {409: {"description": description,
+                  "content": {"application/problem+json": {"schema": problem}}}}
 MESSAGE_SET_MEDIA = "application/vnd.gmark.v2x+json"  # = gmark_rdf.comm.envelope.MEDIA_TYPE
 _GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
 Semantics = Literal["corrected", "official"]  # the answers' query parameters, GET and POST
@@ -106,11 +115,8 @@ def get_validation(scene_id: str, service: ServiceDep, settings: SettingsDep,
 
 @router.get("/kg/{scene_id:path}/answers/{task}", response_model=AnswerOut,
             response_model_exclude_unset=True,
-            responses={409: {"description": "the stored graph breaks the model, or heads=learned "
-                                            "has no usable model file",
-                             "content": {"application/problem+json": {
-                                 "schema": PROBLEM_RESPONSES[400]["content"][
-                                     "application/problem+json"]["schema"]}}}})
+            responses=_conflict("the stored graph breaks the model, or heads=learned has no "
+                                "usable model file"))
 def get_answer(scene_id: str, task: str, service: ServiceDep, accept: AcceptHeader = None,
                asker: str | None = None, semantics: Semantics = "corrected",
                heads: Heads = None, trust: bool = True) -> Any:
@@ -126,7 +132,8 @@ def get_answer(scene_id: str, task: str, service: ServiceDep, accept: AcceptHead
     return service.answer(scene_id, task, asker, semantics, heads, trust)
 
 
-@router.get("/kg/{scene_id:path}/overview", response_model=OverviewOut)
+@router.get("/kg/{scene_id:path}/overview", response_model=OverviewOut,
+            responses=_conflict(_BROKEN_GRAPH))
 def get_overview(scene_id: str, service: ServiceDep, accept: AcceptHeader = None) -> Any:
     """The scene as the viewer draws it: CAVs (pose, range, plan) and hypotheses (box,
     scores, provenance, visibility per CAV, relations per CAV)."""
@@ -135,7 +142,8 @@ def get_overview(scene_id: str, service: ServiceDep, accept: AcceptHeader = None
     return scene_overview(service.store, scene_id)
 
 
-@router.get("/kg/{scene_id:path}/hypotheses/{hyp_id}", response_model=TraceOut)
+@router.get("/kg/{scene_id:path}/hypotheses/{hyp_id}", response_model=TraceOut,
+            responses=_conflict(_BROKEN_GRAPH))
 def get_hypothesis(scene_id: str, hyp_id: str, service: ServiceDep,
                    accept: AcceptHeader = None) -> Any:
     """Provenance trace: supporting observations and agents, visibility per agent, scores."""

@@ -222,6 +222,33 @@ def test_answers_from_a_graph_an_update_broke_are_409_not_500(client: TestClient
     assert r.status_code == 404 and "not a gmark scene graph" in r.json()["detail"]
 
 
+def test_the_viewer_and_trace_of_a_graph_an_update_broke_are_409_not_500(
+    client: TestClient,
+) -> None:
+    post(client, make_scene("v", objects=4))
+    g = iri.scene_graph_iri("v")
+
+    def update(text: str) -> None:
+        r = client.post("/sparql", content=text, headers={
+            "Content-Type": "application/sparql-update", "Authorization": "Bearer s3cret"})
+        assert r.status_code == 204, r.text
+
+    update(f"DELETE {{ GRAPH <{g}> {{ ?h <{GMARK}confidence> ?c }} }} "
+           f"INSERT {{ GRAPH <{g}> {{ ?h <{GMARK}confidence> \"abc\" }} }} "
+           f"WHERE {{ GRAPH <{g}> {{ ?h <{GMARK}confidence> ?c }} }}")
+    for path in ("/kg/v/overview", "/kg/v/hypotheses/h0"):
+        r = client.get(path)  # float("abc") was a 500
+        assert r.status_code == 409, (path, r.text)
+        assert r.json()["type"].endswith("/stored-graph-invalid")
+        assert "validation" in r.json()["detail"]
+    update(f"DELETE {{ GRAPH <{g}> {{ ?a <{GMARK}agentId> ?id }} }} "
+           f"WHERE {{ GRAPH <{g}> {{ ?a <{GMARK}agentId> ?id }} }}")
+    for path in ("/kg/v/answers/q4", "/kg/v/overview"):  # were 404 "no scene" and 200, ego null
+        r = client.get(path)
+        assert r.status_code == 409, (path, r.text)
+        assert "ego vehicle" in r.json()["detail"] or "gmark model" in r.json()["detail"]
+
+
 def test_ask_has_no_csv_form(client: TestClient) -> None:
     ask = {"query": "ASK { GRAPH ?g { ?s ?p ?o } }"}
     r = client.get("/sparql", params=ask, headers={"Accept": "text/csv"})
