@@ -34,7 +34,7 @@ from gmark_rdf.bench.baselines import ABLATIONS, METHODS, RawScene, build_method
 from gmark_rdf.bench.evaluate import Report, answers_from_outputs, evaluate
 from gmark_rdf.bench.kit import describe_kit_inputs
 from gmark_rdf.bench.records import QARecord, load_questions
-from gmark_rdf.errors import InputError
+from gmark_rdf.errors import InputError, SceneError
 from gmark_rdf.heads import control
 from gmark_rdf.heads.chain import HeadsConfig, answer_chain
 from gmark_rdf.heads.learned.model_file import default_model_path, load_models
@@ -130,6 +130,17 @@ def read_bench_scene(path: Path) -> dict[str, Any]:
     return raw
 
 
+def parse_bench_scene(path: Path, raw: Any) -> Scene:
+    """``parse_scene(raw)`` of the bench scene ``path``; its SceneError names the file."""
+    try:
+        return parse_scene(raw)
+    except SceneError as exc:
+        raise SceneError(
+            f"the bench scene {path}: {exc}; rebuild the folder with `gmark bench make`",
+            exc.problems,
+        ) from exc
+
+
 def run_benchmark(
     bench_dir: str | Path,
     method: str,
@@ -175,7 +186,7 @@ def run_benchmark(
             raise InputError(f"no scene file for scenario {scen} frame {local} in the manifest")
         if scene is None or scene[0] != name:
             raw = read_bench_scene(bench / name)
-            scene = (name, raw, parse_scene(raw))
+            scene = (name, raw, parse_bench_scene(bench / name, raw))
         for node, (q, out) in answer_frame(scene[1], by_node, view_method, cfg, scene[2]).items():
             done[(node, by_node[node].id)] = (q, out)
     wall = time.perf_counter() - start

@@ -23,7 +23,7 @@ from gmark_rdf.bench.metrics import (
     compute_first_collision,
 )
 from gmark_rdf.bench.records import QARecord, load_questions
-from gmark_rdf.bench.run import ASKER_AGENT, load_manifest, read_bench_scene
+from gmark_rdf.bench.run import ASKER_AGENT, load_manifest, parse_bench_scene, read_bench_scene
 from gmark_rdf.heads.control import compute_control_inputs, parse_asker_location, parse_asker_plan
 from gmark_rdf.heads.learned.control import FEATURES as CONTROL_FEATURES
 from gmark_rdf.heads.learned.control import (
@@ -53,7 +53,6 @@ from gmark_rdf.heads.retrieval import RetrievalConfig
 from gmark_rdf.heads.trajectory import compute_trajectory_inputs
 from gmark_rdf.qa import text as T
 from gmark_rdf.qa.rules import get_rules
-from gmark_rdf.scene import parse_scene
 from gmark_rdf.scene.model import Scene
 
 RawScene = dict[str, Any]
@@ -81,7 +80,7 @@ class Group:
     def scene(self) -> Scene:
         """``parse_scene(raw)``, parsed once for both askers."""
         if not self.parsed:
-            self.parsed.append(parse_scene(self.raw))
+            self.parsed.append(parse_bench_scene(self.path, self.raw))
         return self.parsed[0]
 
     def view(self, method: str, node: int) -> MethodView:

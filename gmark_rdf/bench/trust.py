@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from gmark_rdf.bench.attacks import ATTACKS, AttackConfig, attack_scene
-from gmark_rdf.bench.run import load_manifest, read_bench_scene, run_benchmark
+from gmark_rdf.bench.run import load_manifest, parse_bench_scene, read_bench_scene, run_benchmark
 from gmark_rdf.errors import InputError
 from gmark_rdf.heads.chain import HeadsConfig
 from gmark_rdf.kg.model import EnrichedKG, Status, Visibility
@@ -104,7 +104,7 @@ def run_trust_bench(
             shutil.copy(bench / name, copy / name)
         for s in manifest["scenes"]:
             raw = read_bench_scene(bench / s["file"])
-            clean = build_kg(parse_scene(raw))
+            clean = build_kg(parse_bench_scene(bench / s["file"], raw))
             honest = honest_partner_only(clean)
             honest_flags += clean.conflicts_ego_free_space[honest].tolist()
             hidden = honest & (clean.visibility[:, _ego(clean)] == Visibility.OCCLUDED)

@@ -141,3 +141,21 @@ def test_answers_do_not_depend_on_reference_fields(bench_dir: Path) -> None:
     assert clean.outputs == scrambled.outputs
     # and a scrambled reference does change the score (the test can fail)
     assert clean.report.to_dict()["nq9"]["l2_avg"] != scrambled.report.to_dict()["nq9"]["l2_avg"]
+
+
+def test_a_bench_scene_that_breaks_the_contract_is_named_by_its_file(
+    bench_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    b = tmp_path / "b"
+    shutil.copytree(bench_dir, b)
+    manifest = json.loads((b / "manifest.json").read_text())
+    first = b / manifest["scenes"][0]["file"]
+    raw = json.loads(first.read_text())
+    raw["agents"][0]["observations"][0]["length_m"] = -4.0  # a kit box of negative size
+    first.write_text(json.dumps(raw))
+    assert main(["bench", "run", "--bench", str(b), "--method", "gmark", "--heads", "rules"]) == 2
+    err = json.loads(capsys.readouterr().err)
+    assert str(first) in err["error"] and "gmark bench make" in err["error"]
+    assert err["problems"][0]["pointer"] == "/agents/0/observations/0/length_m"
