@@ -84,6 +84,7 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 def build_one(args: argparse.Namespace) -> int:
     from gmark_rdf.pipeline import build_scene_graph, validate_scene_graph
+    from gmark_rdf.rdf.iri import scene_graph_iri
     from gmark_rdf.rdf.journal import open_scene_writer
     from gmark_rdf.rdf.shacl import resolve_engine
     from gmark_rdf.rdf.store import serialize_quads
@@ -93,6 +94,7 @@ def build_one(args: argparse.Namespace) -> int:
     sg = build_scene_graph(read_scene(args.scenes[0]))
     summary: dict[str, Any] = {
         "scene_id": sg.scene.scene_id,
+        "graph": scene_graph_iri(sg.scene.scene_id),  # what a SPARQL query binds
         "counts": sg.counts(),
         "timings_ms": sg.timings_ms,
     }

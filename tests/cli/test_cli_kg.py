@@ -38,6 +38,20 @@ def test_build_validate_and_round_trip(tmp_path, capsys):
         assert code == 0 and json.loads(stdout)["conforms"] is True
 
 
+def test_build_prints_the_graph_iri_a_query_binds(tmp_path, capsys):
+    """An id with a ':' (as bench make writes them) is percent-encoded in the graph IRI: the
+    summary gives the IRI to bind, and binding it finds the scene's hypotheses."""
+    raw = random_scene(1)
+    raw["scene_id"] = "run_0:50"
+    scene, db = write(tmp_path, "s.json", raw), tmp_path / "db"
+    code, stdout, _ = run(capsys, "build", str(scene), "--store", str(db))
+    graph = json.loads(stdout)["graph"]
+    assert code == 0 and graph == "https://w3id.org/gmark/scene/run_0%3A50"
+    code, stdout, _ = run(capsys, "query", "queries/support.rq", "--store", str(db),
+                          "--bind", f"scene=<{graph}>")
+    assert code == 0 and json.loads(stdout)["results"]["bindings"]
+
+
 @pytest.mark.parametrize("breakage", ["type", "nan", "dup", "no_ego", "class"])
 def test_invalid_scene_exits_nonzero_and_writes_nothing(tmp_path, capsys, breakage):
     raw = random_scene(2)
