@@ -173,8 +173,10 @@ def parse_binding(text: str) -> tuple[str, Any]:
                 )
             ],
         )
-    if value.startswith("<") and value.endswith(">"):
+    if value.startswith("<"):
         try:
+            if not value.endswith(">"):
+                raise ValueError("no closing '>'")
             return name, ox.NamedNode(value[1:-1])
         except ValueError as exc:
             raise InputError(

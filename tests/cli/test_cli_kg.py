@@ -139,6 +139,7 @@ def test_query_a_store_with_typed_bindings(tmp_path, capsys):
     assert code == 2 and "SERVICE" in stderr
     q.write_text("SELECT ?g WHERE { GRAPH ?g { ?s ?p ?o } } LIMIT 1")
     for bad, says in [(["--bind", "g=<not an iri>"], "bad binding"),
+                      (["--bind", "g=<urn:open"], "no closing"),
                       (["--bind", "nosuchvar=3"], "cannot run"),
                       ([], "update")]:
         if not bad:
