@@ -6,7 +6,9 @@
 ``frames`` are kit frame dicts (as ``load_kit_frames`` returns them) or ``KitFrame`` objects.
 A frame is used when it and its 30 successors (3 s at 10 Hz) exist in the same scene with both
 CAVs' poses; other frames are skipped and counted per reason (``SKIP_NO_POSE``: the frame has no
-poses; ``SKIP_NO_FUTURE``: a successor is missing or has none), never guessed. Records come node
+poses; ``SKIP_NO_FUTURE``: a successor is missing or has none; ``SKIP_NO_VISIBILITY``: the
+frame has its window but cannot say what each CAV perceives, ``bench.kit.has_known_visibility``),
+never guessed. Records come node
 by node (NQ1 … NQ9); inside a node frame by frame, CAV_EGO's record before CAV_1's; ``id``
 restarts at 0 per node as in the official per-node files, and ``qa_type_id`` (11..19) names the
 node. ``local_timestamp_index`` is the kit's ``frame`` (the index in the scene from its frame 0),
@@ -43,6 +45,7 @@ from gmark_rdf.bench.frame_state import (
 )
 from gmark_rdf.bench.kit import JsonDict, KitFrame, parse_kit_frame
 from gmark_rdf.bench.records import ASKERS, FutureGroundTruth, QARecord
+from gmark_rdf.errors import InputError
 from gmark_rdf.qa import text as T
 from gmark_rdf.qa.chain import chain_context as qa_chain_context
 from gmark_rdf.qa.classes import compute_action, compute_speed_steering
@@ -51,11 +54,13 @@ from gmark_rdf.qa.rules import Rules, get_rules
 NEARBY_CAV_RADII_M: tuple[int, ...] = (10, 20, 30, 40, 50)
 SKIP_NO_POSE = "no_pose"
 SKIP_NO_FUTURE = "no_future_window"
+SKIP_NO_VISIBILITY = "no_visibility"
+SKIP_REASONS: tuple[str, ...] = (SKIP_NO_POSE, SKIP_NO_FUTURE, SKIP_NO_VISIBILITY)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SkippedFrame:
-    """A kit frame without questions and why (``SKIP_NO_POSE`` or ``SKIP_NO_FUTURE``)."""
+    """A kit frame without questions and why (one of ``SKIP_REASONS``)."""
 
     scenario_index: int
     frame: int
@@ -75,7 +80,7 @@ class QuestionSet:
 
     def skipped_by_reason(self) -> dict[str, int]:
         """Skipped frames per reason, every reason listed (0 when none)."""
-        counts = dict.fromkeys((SKIP_NO_POSE, SKIP_NO_FUTURE), 0)
+        counts = dict.fromkeys(SKIP_REASONS, 0)
         for s in self.skipped:
             counts[s.reason] += 1
         return counts
@@ -263,8 +268,12 @@ def _windows(frames: list[KitFrame]) -> tuple[list[list[KitFrame]], list[Skipped
         table = by_scene[scene]
         for t in sorted(table):
             window = frame_window(table, t)
-            if window is not None:
+            if window is not None and table[t].visibility_known:
                 usable.append(window)
+            elif window is not None:
+                skipped.append(
+                    SkippedFrame(scenario_index=scene, frame=t, reason=SKIP_NO_VISIBILITY)
+                )
             else:
                 reason = SKIP_NO_FUTURE if table[t].has_poses else SKIP_NO_POSE
                 skipped.append(SkippedFrame(scenario_index=scene, frame=t, reason=reason))
@@ -291,6 +300,25 @@ def generate_question_set(
     return QuestionSet(
         records=records, n_frames=len(parsed), n_frames_used=len(windows), skipped=tuple(skipped)
     )
+
+
+def no_usable_frame_error(kit: object, n_frames: int, skipped: dict[str, int]) -> InputError:
+    """The error of a kit none of whose frames gives questions (``bench questions`` and
+    ``bench make`` alike), with the skip counts."""
+    return InputError(
+        f"{kit}: no frame of its {n_frames} can become a benchmark frame ("
+        + ", ".join(f"{n} {r}" for r, n in skipped.items())
+        + "); questions need frames with CAV_EGO and CAV_1 poses and visibility lists and the "
+        "30 frames after them with poses (the real train split has no poses: make a kit with "
+        "gmark sim)"
+    )
+
+
+def check_usable(qs: QuestionSet, kit: object) -> QuestionSet:
+    """``qs`` if at least one frame gave questions, else ``no_usable_frame_error``."""
+    if not qs.n_frames_used:
+        raise no_usable_frame_error(kit, qs.n_frames, qs.skipped_by_reason())
+    return qs
 
 
 def generate_questions(

@@ -23,6 +23,9 @@ Every frame that can be built is built; every other kit frame is skipped with on
   outside the released records);
 * ``no_future_window``: it has poses but one of the 30 frames after it (3 s) is missing or has
   none, so there is no question to ask;
+* ``no_visibility``: it has its 3 s window but cannot say what CAV_EGO and CAV_1 perceive
+  (``visibility_method`` ``unavailable``, or no ``visible_to`` list for one of them), so neither
+  the answers nor the detections would mean anything;
 * ``no_history``: it has questions but fewer than ``min_history`` consecutive earlier frames
   with poses (its questions are left out too, and the ids renumbered per node).
 
@@ -45,7 +48,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from gmark_rdf.bench.generate import QuestionSet, generate_question_set
+from gmark_rdf.bench.generate import QuestionSet, generate_question_set, no_usable_frame_error
 from gmark_rdf.bench.kit import JsonDict, compute_kit_source, load_kit_frames
 from gmark_rdf.bench.records import QARecord, save_questions
 from gmark_rdf.errors import InputError
@@ -129,6 +132,8 @@ def make_benchmark(
             f"{kit} is a folder; pass one split file (e.g. {kit / 'val.jsonl.gz'}): scene "
             "indices restart in every split"
         )
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed must be an integer >= 0 (it seeds the detections), got {seed!r}")
     if history < 0:
         raise InputError(f"history must be >= 0 frames, got {history}")
     if not 0 <= min_history <= history:
@@ -140,12 +145,7 @@ def make_benchmark(
     reasons = (*qs.skipped_by_reason(), SKIP_NO_HISTORY)
     counts_skipped = _skip_counts(skipped, reasons)
     if not build:
-        raise InputError(
-            f"{kit}: no frame of its {len(frames)} can become a benchmark frame ("
-            + ", ".join(f"{n} {r}" for r, n in counts_skipped.items())
-            + "); bench make needs frames with CAV_EGO and CAV_1 poses and the 30 frames after "
-            "them (the real train split has no poses: make a kit with gmark sim)"
-        )
+        raise no_usable_frame_error(kit, len(frames), counts_skipped)
     kept = {(records[t]["scene_index"], records[t]["frame"]) for records, t, _ in build}
     questions = _renumber(
         [r for r in qs.records if (r.scenario_index, r.local_timestamp_index) in kept]

@@ -44,11 +44,11 @@ COMMANDS = {"bench": "V2V-GoT-QA questions, evaluation and assets"}
 
 
 def _questions(args: argparse.Namespace) -> int:
-    from gmark_rdf.bench.generate import generate_question_set
+    from gmark_rdf.bench.generate import check_usable, generate_question_set
     from gmark_rdf.bench.kit import load_kit_frames
     from gmark_rdf.bench.records import save_questions
 
-    qs = generate_question_set(load_kit_frames(args.kit), rules=args.rules)
+    qs = check_usable(generate_question_set(load_kit_frames(args.kit), rules=args.rules), args.kit)
     save_questions(qs.records, args.out)
     summary = {
         "out": str(args.out),

@@ -44,31 +44,40 @@ COORDINATES = ("ego", "agent")
 OWN_BOX_RADIUS_M = 2.0  # a box centred this close to a CAV's LiDAR is its own body (official)
 
 
-def has_poses(record: dict[str, Any]) -> bool:
-    """The record carries a LiDAR pose for CAV_EGO, CAV_1 and every further CAV it names."""
+def count_pose_cavs(record: dict[str, Any]) -> int:
+    """How many CAVs of the record carry a LiDAR pose: CAV_EGO, CAV_1, CAV_2, ... counted
+    until the first one without (0 when CAV_EGO has none)."""
     poses = record.get("poses")
     if not isinstance(poses, dict):
-        return False
-    keys = [k for k in poses if k.endswith("_lidar_to_world")]
-    return {"ego_lidar_to_world", "cav1_lidar_to_world"} <= set(keys) and all(
-        poses[k] is not None for k in keys
-    )
+        return 0
+    k = 0
+    while poses.get(f"{cav_key(k)}_lidar_to_world") is not None:
+        k += 1
+    return k
+
+
+def has_poses(record: dict[str, Any]) -> bool:
+    """The record carries a LiDAR pose for CAV_EGO and CAV_1 (further CAVs with a pose join
+    its scene, ``count_pose_cavs``)."""
+    return count_pose_cavs(record) >= 2
 
 
 def compute_pose_run(records: Sequence[dict[str, Any]], t: int) -> tuple[int, int]:
     """(first, last) indices of the pose run around index ``t``: consecutive frame numbers, every
-    one with poses. ``records[t]`` must have poses."""
+    one with a pose for each CAV that ``records[t]`` has one for (a third CAV without a pose on
+    a neighbour ends the run there). ``records[t]`` must have poses."""
+    n = count_pose_cavs(records[t])
     lo = t
     while (
         lo > 0
-        and has_poses(records[lo - 1])
+        and count_pose_cavs(records[lo - 1]) >= n
         and int(records[lo - 1]["frame"]) == int(records[lo]["frame"]) - 1
     ):
         lo -= 1
     hi = t
     while (
         hi + 1 < len(records)
-        and has_poses(records[hi + 1])
+        and count_pose_cavs(records[hi + 1]) >= n
         and int(records[hi + 1]["frame"]) == int(records[hi]["frame"]) + 1
     ):
         hi += 1
@@ -146,7 +155,7 @@ def _own_box(
     """Index of the CAV's own body: ``cav_object_ids`` (simulated kits), else the box centred
     within ``OWN_BOX_RADIUS_M`` of its LiDAR (real kits list a CAV's body when the other CAV
     annotated it), else None."""
-    own = rec.get("cav_object_ids", {}).get(agent_id)
+    own = (rec.get("cav_object_ids") or {}).get(agent_id)
     if own is not None:
         return next((j for j, i in enumerate(ids) if int(i) == own), None)
     if not len(world):
@@ -195,7 +204,8 @@ def _agent(
         height_aware=sensor.height_aware,
         min_visible_height_m=sensor.min_visible_height_m,
     )
-    reachable = np.isin(ids, np.asarray(rec["visible_to"].get(agent_id, []), dtype=np.int64))
+    listed = (rec.get("visible_to") or {}).get(agent_id) or []  # unknown: nothing reachable
+    reachable = np.isin(ids, np.asarray(listed, dtype=np.int64))
     local = to_local_boxes(world, pose_w)
     rot_w2l = pose_w[:2, :2].T
     unknown = np.full(2, np.nan)  # a velocity the frame's neighbours cannot tell: not reported
@@ -282,7 +292,7 @@ def frame_to_scene(
             "real frames without poses"
         )
     sensor = sensor or SensorConfig()
-    n_cavs = sum(1 for key in records[t]["poses"] if key.endswith("_lidar_to_world"))
+    n_cavs = count_pose_cavs(records[t])
     ref = _pose(records[t], 0)
     run = compute_pose_run(records, t)
 

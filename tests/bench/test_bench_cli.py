@@ -158,3 +158,14 @@ def test_assets_export_import(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert (
         cli.main(["bench", "questions", "--kit", str(out), "--out", str(tmp_path / "q.json")]) == 0
     )
+
+
+def test_questions_without_a_usable_frame_exit_2_like_make(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    frames = [dict(f, poses=None) for f in moving_kit(40)]
+    kit = write_kit(frames, tmp_path / "k.jsonl.gz")
+    out = tmp_path / "q.json"
+    assert cli.main(["bench", "questions", "--kit", str(kit), "--out", str(out)]) == cli.EXIT_INPUT
+    assert "no frame of its 40 can become a benchmark frame (40 no_pose" in capsys.readouterr().err
+    assert not out.exists()

@@ -35,7 +35,12 @@ def test_partial_poses_build_every_buildable_frame_and_count_the_rest(
     m = make_benchmark(partial_kit, tmp_path / "b", profile="realistic", history=5)
     c = m["counts"]
     # 14 frames without poses; of the 46 with poses, 10..25 have a 3 s future with poses
-    assert c["skipped"] == {"no_pose": 14, "no_future_window": 30, "no_history": 0}
+    assert c["skipped"] == {
+        "no_pose": 14,
+        "no_future_window": 30,
+        "no_visibility": 0,
+        "no_history": 0,
+    }
     assert (c["frames_used"], c["frames_skipped"], c["kit_frames"]) == (16, 44, 60)
     assert c["history_truncated"] == 5  # frames 10..14 have fewer than 5 earlier pose frames
     assert [s["frame"] for s in m["scenes"]] == list(range(10, 26))
@@ -64,7 +69,12 @@ def test_cli_prints_the_skip_counts_per_reason(
     args = ["bench", "make", "--kit", str(partial_kit), "--profile", "oracle"]
     assert main([*args, "--out", str(tmp_path / "b")]) == 0
     printed = json.loads(capsys.readouterr().out)
-    assert printed["skipped"] == {"no_pose": 14, "no_future_window": 30, "no_history": 0}
+    assert printed["skipped"] == {
+        "no_pose": 14,
+        "no_future_window": 30,
+        "no_visibility": 0,
+        "no_history": 0,
+    }
     assert printed["kit_source"] == "real"
 
 
@@ -75,7 +85,7 @@ def test_a_kit_without_any_pose_is_an_input_error_and_writes_nothing(
     out = tmp_path / "b"
     assert main(["bench", "make", "--kit", str(kit), "--out", str(out)]) == 2
     err = capsys.readouterr()
-    assert "40 no_pose, 0 no_future_window, 0 no_history" in err.out + err.err
+    assert "40 no_pose, 0 no_future_window, 0 no_visibility, 0 no_history" in err.out + err.err
     assert not out.exists()
 
 
@@ -107,3 +117,45 @@ def test_kit_source_comes_from_the_frames_not_the_file_name(tmp_path: Path) -> N
     )
     assert plain["kit"]["source"]["kind"] == "unknown"
     assert "unrecorded origin" in describe_kit_inputs(plain)
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        {"visibility_method": "unavailable"},
+        {"visible_to": None},
+        {"visible_to": {"ego": [10, 11]}},  # no cav1 list
+    ],
+)
+def test_a_frame_without_usable_visibility_is_skipped_and_counted(
+    tmp_path: Path, edit: dict
+) -> None:
+    frames = _real_like(moving_kit(40))
+    frames[3] = {**frames[3], **edit}
+    m = make_benchmark(write_kit(frames, tmp_path / "k.jsonl.gz"), tmp_path / "b")
+    assert m["counts"]["skipped"]["no_visibility"] == 1
+    assert {"scenario_index": 0, "frame": 3, "reason": "no_visibility"} in m["skipped_frames"]
+    assert 3 not in [s["frame"] for s in m["scenes"]]
+    assert m["counts"]["frames_used"] == 9  # frames 0..9 have a 3 s future; frame 3 left out
+
+
+def test_a_negative_seed_is_an_input_error(tmp_path: Path, capsys) -> None:
+    kit = write_kit(moving_kit(40), tmp_path / "k.jsonl.gz")
+    assert main(["bench", "make", "--kit", str(kit), "--seed", "-1", "--out", str(tmp_path)]) == 2
+    assert "seed must be an integer >= 0" in capsys.readouterr().err
+
+
+def test_a_third_cav_with_a_pose_on_some_frames_only(tmp_path: Path) -> None:
+    """CAV_2 carries a pose on frames 2..5 only: those frames' scenes have three agents and a
+    pose run of those frames; the others keep two (no KeyError for its missing pose)."""
+    frames = _real_like(moving_kit(40))
+    for f in frames[2:6]:
+        f["poses"] = {**f["poses"], "cav2_lidar_to_world": f["poses"]["cav1_lidar_to_world"]}
+        f["visible_to"] = {**f["visible_to"], "cav2": [12]}
+    m = make_benchmark(write_kit(frames, tmp_path / "k.jsonl.gz"), tmp_path / "b", history=5)
+    agents = {}
+    for s in m["scenes"]:
+        scene = json.loads((tmp_path / "b" / s["file"]).read_text())
+        agents[s["frame"]] = (len(scene["agents"]), len(scene["history"]))
+    assert agents[2] == (3, 0) and agents[5] == (3, 3) and agents[6] == (2, 5)
+    assert agents[1] == (2, 1)
