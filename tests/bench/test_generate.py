@@ -43,7 +43,7 @@ def test_frames_without_a_3s_future_with_poses_are_skipped_and_counted() -> None
     assert (qs.n_frames, qs.n_frames_used, qs.n_frames_skipped) == (37, 1, 36)
     assert len(qs.records) == 18
     # frame 31 of scene 0 has no CAV_1 pose; frames 1..30 and all of scene 1 lack a 3 s future
-    assert qs.skipped_by_reason() == {SKIP_NO_POSE: 1, SKIP_NO_FUTURE: 35}
+    assert qs.skipped_by_reason() == {SKIP_NO_POSE: 1, SKIP_NO_FUTURE: 35, "no_visibility": 0}
     assert [(s.scenario_index, s.frame) for s in qs.skipped if s.reason == SKIP_NO_POSE] == [
         (0, 31)
     ]

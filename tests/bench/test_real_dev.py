@@ -52,7 +52,12 @@ def test_bench_make_builds_every_frame_with_questions(
 ) -> None:
     m = make_benchmark(KIT, tmp_path, profile="oracle", history=5)
     c = m["counts"]
-    assert c["skipped"] == {"no_pose": 336, "no_future_window": 60, "no_history": 0}
+    assert c["skipped"] == {
+        "no_pose": 336,
+        "no_future_window": 60,
+        "no_visibility": 0,
+        "no_history": 0,
+    }
     assert c["frames_used"] == 23 and c["questions"] == 23 * 2 * 9
     frames = {(s["scenario_index"], s["frame"]) for s in m["scenes"]}
     assert frames == {(3, f) for f in range(43, 55)} | {(7, f) for f in range(54, 65)}
