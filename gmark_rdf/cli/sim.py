@@ -126,12 +126,16 @@ def _frame_index(records: list[dict[str, Any]], frame: int) -> int:
 def run_frame(args: argparse.Namespace) -> int:
     from gmark_rdf.perception.detection import get_profile
     from gmark_rdf.scene.adapters.real_kit import real_frame_to_scene
-    from gmark_rdf.sim.to_scene import frame_to_scene
+    from gmark_rdf.sim.to_scene import frame_to_scene, has_poses
 
     records, real = _scene_records(args)
     t = _frame_index(records, args.frame)
     profile = get_profile(args.profile)
-    if real:
+    if not real and not has_poses(records[t]):
+        print(f"frame {args.frame} of scene {args.scene} has no CAV poses: CAV_1's pose is "
+              "estimated from the boxes both CAVs annotated, as for the real train split",
+              file=sys.stderr)
+    if real or not has_poses(records[t]):
         scene = real_frame_to_scene(
             records[t],
             profile=profile,

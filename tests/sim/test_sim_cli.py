@@ -158,3 +158,26 @@ def test_calibration_bench_prints_seeds_and_their_mean(tmp_path):
     ).stdout
     assert "| figure | real | seed 1 | seed 2 | mean | mean diff | worst diff | |" in out
     assert "| objects_per_frame_mean | 12.98 |" in out and (tmp_path / "seed-2").is_dir()
+
+
+def test_frame_without_poses_estimates_cav1_pose_and_says_so(kit, tmp_path, capsys,
+                                                              assert_valid_scene):
+    """A kit frame without poses (most of the real dev sample's) becomes a scene as the real
+    train split's frames do (was an error pointing at a Python module)."""
+    import gzip
+
+    src = next(p for p in sorted(kit.glob("*.jsonl.gz")) if p.stat().st_size > 100)
+    records = [json.loads(line) for line in gzip.open(src, "rt")]
+    first = records[0]
+    first["poses"] = None
+    bare = tmp_path / "bare.jsonl.gz"
+    with gzip.open(bare, "wt") as fh:
+        fh.writelines(json.dumps(r) + "\n" for r in records)
+    out = tmp_path / "f.json"
+    argv = ["sim", "frame", str(bare), "--scene", str(first["scene_index"]),
+            "--frame", str(first["frame"]), "-o", str(out)]
+    assert main(argv) == 0
+    assert "has no CAV poses" in capsys.readouterr().err
+    scene = json.loads(out.read_text())
+    assert_valid_scene(scene)
+    assert [a["agent_id"] for a in scene["agents"]] == ["ego", "cav1"]
