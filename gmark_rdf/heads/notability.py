@@ -107,7 +107,7 @@ def answer_nq6(
     other = parse_other_cav(question)
     if other is None:
         if not table.others:
-            return ""
+            return T.NQ6_NO_OTHER_CAV
         cav = table.others[0]
         other = OtherCav(
             name="1" if table.asker.agent_id == "ego" else "ego", xy=cav.xy, plan_xy=cav.plan_xy

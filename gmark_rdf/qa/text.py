@@ -183,6 +183,10 @@ def answer_nq6(
     return text
 
 
+#: NQ6 where the asker is the only CAV (not a benchmark case: V2V-GoT-QA samples have two)
+NQ6_NO_OTHER_CAV = "There is no other CAV."
+
+
 def answer_nq8(speed_idx: int, steering_idx: int) -> str:
     return (
         f"The suggested speed setting is: {SPEED_CLASSES[speed_idx]}. "

@@ -111,7 +111,7 @@ def test_the_ego_alone_has_no_other_cav():
     kg = kg_of(scene([agent("ego", "ego", planned_trajectory=[[5, 0], [10, 0]],
                             observations=[obs("e1", 8.0, 0.0)])]))
     q6, q7 = answer_tasks(kg, "ego", ("q6", "q7"))
-    assert q6.sentence == "" and q6.objects == ()
+    assert q6.sentence == T.NQ6_NO_OTHER_CAV and q6.objects == ()  # was "" (a 200 with no text)
     assert q6.extra == {"other_cav": None, "notable": None, "future": None, "action": None}
     assert len(q7.objects) == 1 and q7.objects[0].iri.endswith("/hyp/h0")
 
