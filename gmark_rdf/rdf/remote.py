@@ -176,7 +176,9 @@ class RemoteStore:
     def has_scene(self, scene_id: str) -> bool:
         g = ox.NamedNode(iri.scene_graph_iri(scene_id))
         result = self._parse_results(
-            self._post_query(f"ASK {{ GRAPH {g} {{ ?s ?p ?o }} }}", _JSON).content
+            # the graph exists, even empty (a CLEAR GRAPH): what scene_ids lists and the
+            # embedded store's contains_named_graph say
+            self._post_query(f"ASK {{ GRAPH {g} {{ }} }}", _JSON).content
         )
         return bool(result)
 

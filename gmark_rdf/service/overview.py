@@ -124,6 +124,11 @@ def scene_overview(store: SceneStore, scene_id: str) -> dict[str, Any]:
     bind = {"scene": ox.NamedNode(iri.scene_graph_iri(scene_id))}
     scene = store.select(load_query("view_scenes"), bind)
     if not scene:
+        if store.has_scene(scene_id):  # a named graph without its gmark:Scene (an update)
+            raise StoredGraphError(
+                f"the stored graph of scene {scene_id!r} holds no gmark:Scene with a time; "
+                f"GET /kg/{scene_id}/validation says what is wrong"
+            )
         raise NotFoundError(f"no scene {scene_id!r} in the store (POST it to /kg first)")
     with reading_stored_graph(scene_id):
         agents = _agents(store.select(load_query("agents"), bind))
