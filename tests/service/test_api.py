@@ -251,7 +251,8 @@ def test_the_viewer_and_trace_of_a_graph_an_update_broke_are_409_not_500(
     assert "v" in client.get("/kg").json()["scenes"]
     for path in ("/kg/v/answers/q1", "/kg/v/overview"):
         assert client.get(path).status_code == 409, path
-    assert client.delete("/kg/v").status_code == 204 and client.get("/kg/v/overview").status_code == 404
+    assert client.delete("/kg/v").status_code == 204
+    assert client.get("/kg/v/overview").status_code == 404
 
 
 def test_ask_has_no_csv_form(client: TestClient) -> None:

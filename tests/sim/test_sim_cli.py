@@ -167,7 +167,8 @@ def test_frame_without_poses_estimates_cav1_pose_and_says_so(kit, tmp_path, caps
     import gzip
 
     src = next(p for p in sorted(kit.glob("*.jsonl.gz")) if p.stat().st_size > 100)
-    records = [json.loads(line) for line in gzip.open(src, "rt")]
+    with gzip.open(src, "rt") as fh:
+        records = [json.loads(line) for line in fh]
     first = records[0]
     first["poses"] = None
     bare = tmp_path / "bare.jsonl.gz"
