@@ -182,3 +182,23 @@ def test_frame_without_poses_estimates_cav1_pose_and_says_so(kit, tmp_path, caps
     scene = json.loads(out.read_text())
     assert_valid_scene(scene)
     assert [a["agent_id"] for a in scene["agents"]] == ["ego", "cav1"]
+
+
+def test_sim_commands_refuse_a_wrong_kit_record_naming_file_and_line(kit, tmp_path, capsys):
+    """`gmark sim frame|plot|stats` read kits with the same record check as `gmark bench`."""
+    import gzip
+
+    src = next(p for p in sorted(kit.glob("*.jsonl.gz")) if p.stat().st_size > 100)
+    with gzip.open(src, "rt") as fh:
+        records = [json.loads(line) for line in fh]
+    records[2]["objects"][0]["l"] = -4.0  # was read as is
+    bad = tmp_path / "bad.jsonl.gz"
+    with gzip.open(bad, "wt") as fh:
+        fh.writelines(json.dumps(r) + "\n" for r in records)
+    r = records[2]
+    for argv in (["sim", "frame", str(bad), "--scene", str(r["scene_index"]), "--frame", "0"],
+                 ["sim", "stats", str(bad)]):
+        assert main(argv) == 2
+        err = json.loads(capsys.readouterr().err)
+        assert f"{bad}:3 (scene {r['scene_index']}, frame {r['frame']})" in err["error"]
+        assert err["problems"][0]["pointer"] == "/objects/0/l"

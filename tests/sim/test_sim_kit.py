@@ -94,7 +94,14 @@ def test_reading_something_that_is_not_a_kit_is_an_input_error(tmp_path):
     (tmp_path / "plain.jsonl.gz").write_text('{"v": 1}\n')
     with pytest.raises(InputError, match="not a gzip JSON Lines kit"):
         list(iter_kit_records(tmp_path / "plain.jsonl.gz"))
+    generate_kit(out_dir=tmp_path / "kit", n_scenes=1, n_frames=2, seed=1, val_fraction=0.0)
+    with gzip.open(tmp_path / "kit" / "train.jsonl.gz", "rt") as fh:
+        good = fh.readline()
     with gzip.open(tmp_path / "broken.jsonl.gz", "wt") as fh:
-        fh.write('{"v": 1}\n{"v": \n')
+        fh.write(good + '{"v": \n')
     with pytest.raises(InputError, match="line 2 is not JSON"):
+        list(iter_kit_records(tmp_path / "broken.jsonl.gz"))
+    with gzip.open(tmp_path / "broken.jsonl.gz", "wt") as fh:
+        fh.write(good + '{"v": 1}\n')  # JSON, but no kit record: the record check names it
+    with pytest.raises(InputError, match=r"broken.jsonl.gz:2 .*/scene_index"):
         list(iter_kit_records(tmp_path / "broken.jsonl.gz"))
