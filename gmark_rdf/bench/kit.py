@@ -19,14 +19,14 @@ import numpy as np
 
 from gmark_rdf.bench.jsonl import iter_json_lines
 from gmark_rdf.errors import InputError, Problem
-from gmark_rdf.sim.kit_check import (
+from gmark_rdf.scene.adapters.kit_check import (
     OBJECT_KEYS,
     checked_record,
     has_known_visibility,
     kit_record_problems,
     record_error,
 )
-from gmark_rdf.sim.kit_check import (
+from gmark_rdf.scene.adapters.kit_check import (
     JsonDict as JsonDict,  # re-exported: the bench modules type kit frames with it
 )
 

@@ -131,11 +131,8 @@ def run_frame(args: argparse.Namespace) -> int:
     records, real = _scene_records(args)
     t = _frame_index(records, args.frame)
     profile = get_profile(args.profile)
-    if not real and not has_poses(records[t]):
-        print(f"frame {args.frame} of scene {args.scene} has no CAV poses: CAV_1's pose is "
-              "estimated from the boxes both CAVs annotated, as for the real train split",
-              file=sys.stderr)
-    if real or not has_poses(records[t]):
+    estimated = not real and not has_poses(records[t])
+    if real or estimated:
         scene = real_frame_to_scene(
             records[t],
             profile=profile,
@@ -152,6 +149,10 @@ def run_frame(args: argparse.Namespace) -> int:
             history=args.history,
             seed=args.seed,
         )
+    if estimated:
+        print(f"frame {args.frame} of scene {args.scene} has no CAV poses: CAV_1's pose is "
+              "estimated from the boxes both CAVs annotated, as for the real train split",
+              file=sys.stderr)
     _write(json.dumps(scene, indent=1) + "\n", args.output)
     return 0
 

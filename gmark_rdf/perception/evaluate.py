@@ -41,7 +41,8 @@ from gmark_rdf.perception.ap import (
     compute_rotated_nms,
 )
 from gmark_rdf.perception.detection import DetectionProfile
-from gmark_rdf.scene.adapters.real_kit import UNAVAILABLE, compute_real_detections
+from gmark_rdf.scene.adapters.kit_check import has_known_visibility
+from gmark_rdf.scene.adapters.real_kit import compute_real_detections
 
 MODES: tuple[str, ...] = ("ego_only", "late_fusion")
 #: V2V4Real test split, PointPillars, sync (Xu et al., CVPR 2023), percent.
@@ -151,7 +152,7 @@ def evaluate_profile_ap(
     frames = gt_total = 0
     for n, record in enumerate(records, 1):
         _check_record(record, n)
-        if record.get("visibility_method") == UNAVAILABLE:
+        if not has_known_visibility(record):
             skipped["no per-CAV visibility"] = skipped.get("no per-CAV visibility", 0) + 1
             continue
         try:

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from gmark_rdf.errors import InputError
+from gmark_rdf.scene.adapters.kit_check import checked_record
 from gmark_rdf.sim.agents import CLASSES
 from gmark_rdf.sim.config import KIT_VERSION, SimConfig
 from gmark_rdf.sim.geometry import FloatArray, compute_relative_pose, pose_matrix, to_local_boxes
-from gmark_rdf.sim.kit_check import checked_record
 from gmark_rdf.sim.plan import ScenePlan, plan_scenes
 from gmark_rdf.sim.sensor import compute_sensor_reading
 from gmark_rdf.sim.world import FrameTruth, SceneTruth, simulate_scene
@@ -282,8 +282,8 @@ def generate_kit(
 
 def iter_kit_records(path: Path) -> Iterator[dict[str, Any]]:
     """Frames of a kit: ``path`` is a .jsonl.gz file or a directory of them (sorted); each
-    record checked as it is read (``sim.kit_check``: a wrong one is an InputError naming
-    ``file:line (scene S, frame F)`` and the field)."""
+    record checked as it is read (``scene.adapters.kit_check``: a wrong one is an InputError
+    naming ``file:line (scene S, frame F)`` and the field)."""
     files = sorted(path.glob("*.jsonl.gz")) if path.is_dir() else [path]
     if not files or not all(f.is_file() for f in files):
         raise InputError(f"no kit found at {path}", [])

@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-UNAVAILABLE = "unavailable"
+from gmark_rdf.scene.adapters.kit_check import has_known_visibility
+
 FIGURES: tuple[str, ...] = (
     "objects_per_frame_mean",
     "objects_per_frame_median",
@@ -54,8 +55,8 @@ def compute_kit_stats(records: Iterable[dict[str, Any]]) -> KitStats:
         objs = r["objects"]
         counts.append(len(objs))
         dist.extend(float(np.hypot(o["x"], o["y"])) for o in objs)
-        car_len.extend(float(o["l"]) for o in objs if o.get("class", "car") == "car")
-        if r.get("visibility_method") == UNAVAILABLE:
+        car_len.extend(float(o["l"]) for o in objs if (o.get("class") or "car") == "car")
+        if not has_known_visibility(r):
             continue
         ego, cav1 = set(r["visible_to"].get("ego", [])), set(r["visible_to"].get("cav1", []))
         for o in objs:

@@ -98,7 +98,7 @@ def _world_boxes(record: dict[str, Any]) -> tuple[FloatArray, np.ndarray, list[s
     ).reshape(-1, 7)
     world = transform_boxes(local, _pose(record, 0))
     ids = np.array([o["id"] for o in objs], dtype=np.int64)
-    return world, ids, [o.get("class", "car") for o in objs]
+    return world, ids, [o.get("class") or "car" for o in objs]
 
 
 #: frames (t - 5 … t, 0.5 s) a velocity is fitted on, as a tracker smooths over its history;

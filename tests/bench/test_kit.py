@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from bench_kits import scenario_kit, write_kit
 
-from gmark_rdf.bench.kit import load_kit_frames, parse_kit_frame
+from gmark_rdf.bench.kit import load_kit_frames, parse_kit_frame, parse_kit_frames
 from gmark_rdf.errors import InputError
 
 
@@ -80,15 +80,16 @@ def _pose_gap(f: dict) -> None:
     ("edit", "pointer", "expected"),
     [
         (lambda f: f["objects"][0].update(x=float("nan")), "/objects/0/x", "finite"),
-        (lambda f: f["objects"][0].update(y=1e300), "/objects/0/y", "within 1000 m"),
-        (lambda f: f["objects"][0].update(l=-4), "/objects/0/l", "more than 0"),
+        (lambda f: f["objects"][0].update(y=1e300), "/objects/0", "within 1000 m"),
+        (lambda f: f["objects"][0].update(x=800.0, y=800.0), "/objects/0", "within 1000 m"),
+        (lambda f: f["objects"][0].update(l=-4), "/objects/0/l", "from 0 to 100"),
         (lambda f: f["objects"][0].update({"class": "tank"}), "/objects/0/class", "one of car"),
         (lambda f: f.update(frame="50"), "/frame", "integer >= 0"),
         (lambda f: f.update(scene_index=-1), "/scene_index", "integer >= 0"),
         (lambda f: f.update(visible_to=[1]), "/visible_to", "{ego: [ids]"),
         (lambda f: f["visible_to"].update(ego=["a"]), "/visible_to/ego", "integers"),
         (_zero_pose, "/poses/ego_lidar_to_world", "rigid"),
-        (_far_pose, "/poses/cav1_lidar_to_world", "1e+06 m"),
+        (_far_pose, "/poses/cav1_lidar_to_world", "1e+07 m"),
         (_pose_gap, "/poses", "without a gap"),
         (lambda f: f.update(cav_object_ids=[1]), "/cav_object_ids", "{cav: object id}"),
     ],
@@ -102,6 +103,22 @@ def test_a_bad_record_is_named_by_file_line_scene_frame_and_field(
     msg = str(err.value)
     assert msg.startswith(f"{path}:5 (scene ") and "frame " in msg and pointer in msg
     assert err.value.problems[0].pointer == pointer and expected in err.value.problems[0].expected
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda f: f["objects"][0].update(l=0.0, h=0.0),  # the scene contract allows size 0
+        lambda f: f["objects"][0].update({"class": None}),  # null: car, as when absent
+        lambda f: f["visible_to"].update(ego=[float(i) for i in f["visible_to"]["ego"]]),
+        lambda f: [f["poses"][k].__setitem__(3, f["poses"][k][3] + 6.4e6)  # ECEF-sized
+                   for k in ("ego_lidar_to_world", "cav1_lidar_to_world")],
+    ],
+)
+def test_records_the_contract_allows_are_read(tmp_path: Path, edit) -> None:
+    frames = load_kit_frames(_edited_kit(tmp_path, edit))
+    assert len(frames) == len(scenario_kit())
+    parse_kit_frames(frames)
 
 
 def test_the_error_names_the_scene_and_frame_of_the_line(tmp_path: Path) -> None:

@@ -105,7 +105,7 @@ def test_partner_pose_error_moves_the_partners_boxes_with_its_reported_pose():
 def test_refusals():
     with pytest.raises(InputError, match="unavailable"):
         v2v4real.real_frame_to_scene(_record(visibility_method="unavailable"), profile=ORACLE)
-    with pytest.raises(InputError, match="no poses"):
+    with pytest.raises(InputError, match="no CAV poses"):
         v2v4real.real_frame_to_scene(_record(), profile=ORACLE, coordinates="agent")
     with pytest.raises(InputError):
         v2v4real.real_frame_to_scene(_record(), profile=ORACLE, history=2)

@@ -182,6 +182,12 @@ def test_frame_without_poses_estimates_cav1_pose_and_says_so(kit, tmp_path, caps
     scene = json.loads(out.read_text())
     assert_valid_scene(scene)
     assert [a["agent_id"] for a in scene["agents"]] == ["ego", "cav1"]
+    for vis in (None, {"ego": None, "cav1": [1]}):  # nothing to estimate CAV_1's pose from
+        first["visible_to"] = vis
+        with gzip.open(bare, "wt") as fh:
+            fh.writelines(json.dumps(r) + "\n" for r in records)
+        assert main(argv) == 2  # was an AttributeError / TypeError traceback
+        assert "no per-CAV visibility" in json.loads(capsys.readouterr().err)["error"]
 
 
 def test_sim_commands_refuse_a_wrong_kit_record_naming_file_and_line(kit, tmp_path, capsys):

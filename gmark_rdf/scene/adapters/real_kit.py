@@ -37,10 +37,10 @@ import numpy as np
 
 from gmark_rdf.errors import InputError
 from gmark_rdf.perception.detection import DetectionProfile, detect_objects, to_observations
+from gmark_rdf.scene.adapters.kit_check import has_known_visibility
 from gmark_rdf.scene.model import FloatArray
 
 ENV_VAR = "GMARK_V2V4REAL_DIR"
-UNAVAILABLE = "unavailable"
 EGO_SELF_RADIUS_M = 3.0
 CAV_KEYS = ("ego", "cav1")
 
@@ -134,10 +134,11 @@ def compute_real_detections(
     Range is measured from each CAV; the partner's detections are mapped into the ego frame
     with its pose plus ``partner_pose_sigma_m`` / ``partner_yaw_sigma_rad`` Gaussian error.
     """
-    if record.get("visibility_method") == UNAVAILABLE:
+    if not has_known_visibility(record):
         raise InputError(
             f"scene {record['scene_index']} frame {record['frame']} has no per-CAV "
-            "visibility (visibility_method 'unavailable'); pick another scene"
+            "visibility (visibility_method 'unavailable', or no visible_to list for CAV_EGO "
+            "and CAV_1); pick another frame"
         )
     px, py, pyaw, estimated = estimate_partner_pose(record)
     origins = {"ego": (0.0, 0.0, 0.0), "cav1": (px, py, pyaw)}
@@ -147,7 +148,7 @@ def compute_real_detections(
         dtype=np.float64,
     ).reshape(-1, 7)
     ids = np.array([o["id"] for o in objs], dtype=np.int64)
-    classes = [str(o.get("class", "car")) for o in objs]
+    classes = [str(o.get("class") or "car") for o in objs]
     out = []
     for k, key in enumerate(CAV_KEYS):
         ox, oy, oyaw = origins[key]
@@ -206,15 +207,17 @@ def real_frame_to_scene(
     history: int = 0,
 ) -> dict[str, Any]:
     """Scene JSON (version 1, coordinates "ego") of one real kit frame."""
-    if record.get("visibility_method") == UNAVAILABLE:
+    where = f"scene {record['scene_index']} frame {record['frame']}"
+    if not has_known_visibility(record):
         raise InputError(
-            f"scene {record['scene_index']} frame {record['frame']} has no per-CAV "
-            "visibility (visibility_method 'unavailable'); pick another scene"
+            f"{where} has no per-CAV visibility (visibility_method 'unavailable', or no "
+            "visible_to list for CAV_EGO and CAV_1): its CAVs' detections cannot be made; "
+            "pick another frame"
         )
     if not record.get("poses") and (coordinates != "ego" or history > 0):
         raise InputError(
-            "the real train split has no poses: only coordinates 'ego' without "
-            "history can be produced"
+            f"{where} has no CAV poses: only coordinates 'ego' without history can be "
+            "produced from it (CAV_1's pose is estimated)"
         )
     if history > 0:
         raise InputError("history for real frames is not supported (ego motion unknown)")

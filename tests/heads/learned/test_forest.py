@@ -199,9 +199,12 @@ def test_a_stack_scores_each_ensemble_exactly_as_it_does_alone() -> None:
 
 
 def test_a_stack_without_trees_gives_each_part_its_baseline() -> None:
-    stack = TreeStack((constant_classifier(1), constant_classifier(2)))
-    raw = stack.raw(np.zeros((3, 2)))
-    assert [r.tolist() for r in raw] == [[[0.0]] * 3, [[0.0]] * 3]
+    def bare(b: float) -> TreeEnsemble:
+        return _padded(kind="regression", n_outputs=1, baseline=(b,), classes=(), depth=0,
+                       trees=[])
+
+    raw = TreeStack((bare(0.5), bare(-2.0))).raw(np.zeros((3, 2)))
+    assert [r.tolist() for r in raw] == [[[0.5]] * 3, [[-2.0]] * 3]
     assert TreeStack(()).raw(np.zeros((3, 2))) == []
 
 

@@ -51,8 +51,9 @@ def record_error(where: str, d: JsonDict, problems: list[Problem]) -> InputError
 MAX_FROM_EGO_M = MAX_RANGE_FROM_EGO_M
 #: no road user is larger: a larger box size is a unit or encoding error
 MAX_BOX_SIZE_M = 100.0
-#: a LiDAR->world translation beyond this is no Earth-fixed frame (1e12 m was read as one)
-MAX_WORLD_M = 1.0e6
+#: a LiDAR->world translation beyond this is no Earth-fixed frame (1e12 m was read as one);
+#: UTM northings and ECEF coordinates stay below it
+MAX_WORLD_M = 1.0e7
 #: a pose's 3x3 block must be a rotation to this tolerance (kits round poses to 6 decimals)
 ROTATION_TOLERANCE = 1.0e-3
 UNAVAILABLE_VISIBILITY = "unavailable"
@@ -68,6 +69,11 @@ def _is_int(x: object) -> TypeGuard[int]:
     return isinstance(x, int) and not isinstance(x, bool)
 
 
+def _is_id(x: object) -> bool:
+    """An object id: an integer, or a float with an integral value (read as that integer)."""
+    return _is_int(x) or (_is_number(x) and float(x).is_integer())
+
+
 def _found(v: object) -> str:
     return repr(v)[:60]
 
@@ -81,24 +87,31 @@ def _object_problems(o: object, p: str) -> list[Problem]:
     for k in OBJECT_KEYS:
         v = o.get(k, 0.0 if k == "z" else None)
         if k in ("x", "y", "z"):
-            ok, want = _is_number(v) and abs(v) <= MAX_FROM_EGO_M, (
-                f"a finite number of metres within {MAX_FROM_EGO_M:.0f} m of CAV_EGO"
-            )
+            ok, want = _is_number(v), "a finite number of metres"
         elif k == "yaw_rad":
             ok, want = _is_number(v), "a finite number of radians"
-        else:
-            ok, want = _is_number(v) and 0 < v <= MAX_BOX_SIZE_M, (
-                f"a size of more than 0 and at most {MAX_BOX_SIZE_M:.0f} m"
+        else:  # 0 is a size the scene contract allows (length_m >= 0)
+            ok, want = _is_number(v) and 0 <= v <= MAX_BOX_SIZE_M, (
+                f"a size from 0 to {MAX_BOX_SIZE_M:.0f} m"
             )
         if not ok:
             out.append(Problem(pointer=f"{p}/{k}", found=_found(v), expected=want))
+    x, y = o.get("x"), o.get("y")
+    if _is_number(x) and _is_number(y) and not math.hypot(x, y) <= MAX_FROM_EGO_M:
+        out.append(
+            Problem(
+                pointer=f"{p}",
+                found=f"a box {math.hypot(x, y):.6g} m from CAV_EGO",
+                expected=f"a box within {MAX_FROM_EGO_M:.0f} m of CAV_EGO (SCENE_FORMAT.md)",
+            )
+        )
     cls = o.get("class")
     if cls is not None and cls not in DETECTION_CLASSES:
         out.append(
             Problem(
                 pointer=f"{p}/class",
                 found=_found(cls),
-                expected=f"one of {', '.join(DETECTION_CLASSES)} (or no class: car)",
+                expected=f"one of {', '.join(DETECTION_CLASSES)} (absent or null: car)",
             )
         )
     return out
@@ -113,15 +126,21 @@ def _pose_problems(v: object, p: str) -> list[Problem]:
         return [Problem(pointer=p, found=_found(v), expected="null or 16 finite numbers")]
     m = np.asarray(v, dtype=np.float64).reshape(4, 4)
     r = m[:3, :3]
-    if not (
-        np.abs(r.T @ r - np.eye(3)).max() <= ROTATION_TOLERANCE
-        and np.linalg.det(r) > 0
-        and np.abs(m[3] - (0.0, 0.0, 0.0, 1.0)).max() <= 1e-6
-    ):
+    off = float(np.abs(r.T @ r - np.eye(3)).max())
+    wrong = (
+        f"its 3x3 block is {off:.3g} from a rotation (R^T R - I; tolerance {ROTATION_TOLERANCE:g})"
+        if not off <= ROTATION_TOLERANCE
+        else "its 3x3 block is a reflection (determinant < 0)"
+        if not np.linalg.det(r) > 0
+        else f"its last row is {m[3].tolist()}"
+        if not np.abs(m[3] - (0.0, 0.0, 0.0, 1.0)).max() <= 1e-6
+        else None
+    )
+    if wrong is not None:
         return [
             Problem(
                 pointer=p,
-                found=_found(v),
+                found=wrong,
                 expected="a rigid LiDAR->world transform (a rotation block, last row 0 0 0 1)",
             )
         ]
@@ -202,7 +221,7 @@ def _visible_to_problems(vis: object) -> list[Problem]:
             out.append(
                 Problem(pointer=f"/visible_to/{cav}", found=_found(cav), expected="ego, cav1, ...")
             )
-        elif ids is not None and not (isinstance(ids, list) and all(_is_int(i) for i in ids)):
+        elif ids is not None and not (isinstance(ids, list) and all(_is_id(i) for i in ids)):
             out.append(
                 Problem(
                     pointer=f"/visible_to/{cav}",
@@ -216,8 +235,8 @@ def _visible_to_problems(vis: object) -> list[Problem]:
 def kit_record_problems(d: JsonDict) -> list[Problem]:
     """Every wrong field of one kit record, pointers relative to the record (KIT_FORMAT.md):
     integer ``scene_index``/``frame`` >= 0; objects with an integer id, finite coordinates
-    within 1 km of CAV_EGO, sizes in (0, 100] m, a detection class or none; ``visible_to``
-    null or lists of integer ids; poses null or rigid transforms within 1e6 m, the CAVs
+    within 1 km of CAV_EGO, sizes in [0, 100] m, a detection class or none; ``visible_to``
+    null or lists of integer ids; poses null or rigid transforms within 1e7 m, the CAVs
     numbered without a gap and within 1 km of CAV_EGO."""
     out: list[Problem] = []
     for key in ("scene_index", "frame"):
