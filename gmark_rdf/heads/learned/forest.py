@@ -151,14 +151,12 @@ class TreeEnsemble:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TreeEnsemble:
-        """The ensemble of ``to_dict``; ValueError for a tree of more than ``MAX_LEAVES`` leaves
-        (refused when loaded, not at its first answer)."""
+    def from_dict(cls, d: dict[str, Any], n_features: int | None = None) -> TreeEnsemble:
+        """The ensemble of ``to_dict``; ValueError for one this evaluation cannot score (checked
+        when loaded, not at its first answer: ``_check_ensemble``, ``_check_trees``)."""
         trees = d["trees"]
-        n_leaves = max((sum(map(bool, t["leaf"])) for t in trees), default=0)
-        if n_leaves > MAX_LEAVES:
-            raise ValueError(f"a tree has {n_leaves} leaves; at most {MAX_LEAVES} are supported")
-        return _padded(
+        _check_ensemble(d)
+        e = _padded(
             kind=d["kind"],
             n_outputs=int(d["n_outputs"]),
             baseline=tuple(float(b) for b in d["baseline"]),
@@ -177,6 +175,8 @@ class TreeEnsemble:
                 for t in trees
             ],
         )
+        _check_trees(e, n_features)
+        return e
 
 
 @dataclass(frozen=True)
@@ -230,6 +230,51 @@ class TreeStack:
 
 #: leaves a tree may have: they are the bits of one unsigned integer (``_LeafBits.drop``)
 MAX_LEAVES = 64
+_KINDS = ("binary", "multiclass", "regression")
+_TREE_KEYS = ("feature", "threshold", "missing_left", "left", "right", "leaf", "value")
+
+
+def _check_ensemble(d: dict[str, Any]) -> None:
+    """What ``from_dict`` needs of a (hand-edited) model dict before building: a known kind,
+    one baseline per output, trees with one entry per node in each array."""
+    kind, n_out, base = d["kind"], int(d["n_outputs"]), list(d["baseline"])
+    if kind not in _KINDS:
+        raise ValueError(f"kind {kind!r} is not one of {', '.join(_KINDS)}")
+    if n_out < 1 or len(base) != n_out or (kind != "multiclass" and n_out != 1):
+        raise ValueError(f"{len(base)} baseline(s) for {n_out} output(s) of a {kind} ensemble")
+    for k, t in enumerate(d["trees"]):
+        m = len(t["leaf"])
+        if m == 0 or any(len(t[key]) != m for key in _TREE_KEYS):
+            raise ValueError(f"tree {k}: its node arrays differ in length (or it has no node)")
+
+
+def _check_trees(e: TreeEnsemble, n_features: int | None) -> None:
+    """The built trees' structure, all at once: splits of features ``0 ≤ f < n_features``
+    whose children come after them (as scikit-learn numbers nodes: no cycle, every walk ends at
+    a leaf), at most ``MAX_LEAVES`` leaves a tree, finite leaf values."""
+    if not e.n_trees:
+        return
+    node = np.arange(e.feature.shape[1])
+    real = node < e.size[:, None]
+    split = real & ~e.is_leaf
+    after = (e.left > node) & (e.left < e.size[:, None]) & (e.right > node) & (
+        e.right < e.size[:, None]
+    )
+    bad = split & ~after
+    if bad.any():
+        k, j = (int(v) for v in np.argwhere(bad)[0])
+        children = f"{e.left[k, j]}, {e.right[k, j]}"
+        raise ValueError(f"tree {k} node {j}: children {children} not after it")
+    top = np.inf if n_features is None else n_features
+    bad = split & ((e.feature < 0) | (e.feature >= top))
+    if bad.any():
+        k, j = (int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(f"tree {k} node {j}: feature {e.feature[k, j]} of {n_features}")
+    if not np.isfinite(e.value[real & e.is_leaf]).all():
+        raise ValueError("a leaf value is not finite")
+    n_leaves = int((real & e.is_leaf).sum(axis=1).max())
+    if n_leaves > MAX_LEAVES:
+        raise ValueError(f"a tree has {n_leaves} leaves; at most {MAX_LEAVES} are supported")
 #: rows scored per block: the (rows, split slots) arrays of a 300-tree ensemble on 20,000 rows
 #: took ~580 MB at once (training scores every row of a bench); each row is scored alone anyway
 ROW_BLOCK = 2048

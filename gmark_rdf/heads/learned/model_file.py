@@ -182,7 +182,7 @@ def load_models(path: str | Path) -> HeadModels:
         d = json.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ConfigError(f"cannot read the model file {p}: {exc.strerror}") from exc
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # RecursionError: nested too deeply
         raise ConfigError(f"{p} is not a gmark model file (not JSON: {exc})") from exc
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ConfigError(f"{p} is not a gmark model file (format {FORMAT!r} expected)")
@@ -193,6 +193,8 @@ def load_models(path: str | Path) -> HeadModels:
             f"{str(d.get('code_hash'))[:12]}…, this installation {code_hash()[:12]}…); {rebuild}"
         )
     heads = d.get("heads", {})
+    if not isinstance(heads, dict) or not all(isinstance(h, dict) for h in heads.values()):
+        raise ConfigError(f"{p} is not a valid gmark model file (heads: {{name: head}}); {rebuild}")
     for name, head in heads.items():
         want = FEATURE_NAMES.get(name)
         if want is None:
@@ -203,45 +205,52 @@ def load_models(path: str | Path) -> HeadModels:
             )
     try:
         return _models_of(d, heads)
-    except (KeyError, TypeError, ValueError, IndexError) as exc:  # a file edited by hand
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:  # hand-edited
         raise ConfigError(f"{p} is not a valid gmark model file ({exc!r}); {rebuild}") from exc
 
 
 def _models_of(d: dict[str, Any], heads: dict[str, Any]) -> HeadModels:
     ret, mot = heads.get("retrieval"), heads.get("motion")
     nota, ctl, traj = heads.get("notability"), heads.get("control"), heads.get("trajectory")
-    ens = TreeEnsemble.from_dict
+
+    def ens(name: str, e: dict[str, Any]) -> TreeEnsemble:
+        return TreeEnsemble.from_dict(e, n_features=len(FEATURE_NAMES[name]))
+
     return HeadModels(
         method=str(d["method"]),
         semantics=str(d["semantics"]),
         retrieval=None
         if ret is None
         else RetrievalModel(
-            ensemble=TreeEnsemble.from_dict(ret["accept"]),
+            ensemble=ens("retrieval", ret["accept"]),
             thresholds={k: float(v) for k, v in ret["thresholds"].items()},
         ),
         motion=None
         if mot is None
         else MotionModel(
-            along=TreeEnsemble.from_dict(mot["along"]),
-            across=TreeEnsemble.from_dict(mot["across"]),
-            action=TreeEnsemble.from_dict(mot["action"]),
+            along=ens("motion", mot["along"]),
+            across=ens("motion", mot["across"]),
+            action=ens("motion", mot["action"]),
             action_threshold=float(mot["action_threshold"]),
         ),
         notability=None
         if nota is None
-        else NotabilityModel(ensemble=ens(nota["notable"]), threshold=float(nota["threshold"])),
+        else NotabilityModel(
+            ensemble=ens("notability", nota["notable"]), threshold=float(nota["threshold"])
+        ),
         control=None
         if ctl is None
         else ControlModel(
-            speed=ens(ctl["speed"]),
-            steering=ens(ctl["steering"]),
+            speed=ens("control", ctl["speed"]),
+            steering=ens("control", ctl["steering"]),
             speed_threshold=float(ctl["speed_threshold"]),
             steering_threshold=float(ctl["steering_threshold"]),
         ),
         trajectory=None
         if traj is None
-        else TrajectoryModel(collision=ens(traj["collision"]), threshold=float(traj["threshold"])),
+        else TrajectoryModel(
+            collision=ens("trajectory", traj["collision"]), threshold=float(traj["threshold"])
+        ),
         training=d.get("training", {}),
         medians={
             name: tuple(float(v) for v in head["medians"])

@@ -52,6 +52,27 @@ def test_a_model_file_that_does_not_fit_is_a_config_error_at_load(tmp_path) -> N
     path.write_text(json.dumps(wide), encoding="utf-8")
     with pytest.raises(ConfigError, match=f"{n} leaves; at most {MAX_LEAVES}"):
         load_models(path)
+    # a cycle (was an endless walk growing its stack until the machine ran out of memory), a
+    # feature past the head's columns, an unknown kind, heads not an object, deep nesting
+    def split_of(e: dict) -> tuple[dict, int]:
+        t = e["trees"][0]
+        return t, next(j for j, lf in enumerate(t["leaf"]) if not lf)
+
+    edits = {
+        "not after it": lambda e: split_of(e)[0]["left"].__setitem__(split_of(e)[1], 0),
+        "feature 9999": lambda e: split_of(e)[0]["feature"].__setitem__(split_of(e)[1], 9999),
+        "kind 'foo'": lambda e: e.update(kind="foo"),
+    }
+    for says, edit in edits.items():
+        bad = json.loads(json.dumps(d))
+        edit(bad["heads"]["retrieval"]["accept"])
+        path.write_text(json.dumps(bad), encoding="utf-8")
+        with pytest.raises(ConfigError, match=says):
+            load_models(path)
+    for text in (json.dumps(dict(d, heads=[])), "[" * 100_000 + "]" * 100_000):
+        path.write_text(text, encoding="utf-8")
+        with pytest.raises(ConfigError, match=r"not a (valid )?gmark model file"):
+            load_models(path)
     d["code_hash"] = "0" * 64
     path.write_text(json.dumps(d), encoding="utf-8")
     with pytest.raises(ConfigError, match="gmark train"):
