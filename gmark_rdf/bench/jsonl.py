@@ -36,12 +36,14 @@ def json_lines(lines: Iterable[str], path: Path, *, what: str) -> Iterator[tuple
         if not line.strip():
             continue
         try:
-            yield i, json.loads(line)
-        except json.JSONDecodeError as exc:
+            value = json.loads(line)
+        # ValueError: also an integer past 4,300 digits; RecursionError: nested too deeply
+        except (ValueError, RecursionError) as exc:
             raise InputError(
                 f"{path}: line {i + 1} is not JSON",
                 [Problem(pointer=f"/{i}", found=line[:80], expected=what)],
             ) from exc
+        yield i, value
 
 
 def iter_json_lines(path: Path, *, what: str) -> Iterator[tuple[int, Any]]:

@@ -381,11 +381,11 @@ def _read_json(path: Path) -> object:
     text = read_text(path, what="questions file (UTF-8 JSON)")
     try:
         return json.loads(text)
-    except json.JSONDecodeError as exc:
-        if exc.msg == "Extra data":
+    except (ValueError, RecursionError) as exc:  # an int past 4,300 digits; nested too deeply
+        if isinstance(exc, json.JSONDecodeError) and exc.msg == "Extra data":
             try:
                 return [json.loads(line) for line in text.splitlines() if line.strip()]
-            except json.JSONDecodeError:
+            except (ValueError, RecursionError):
                 pass
         raise InputError(
             f"{path} is not valid JSON",
@@ -469,8 +469,8 @@ def load_answers(path: str | Path) -> list[AnswerRecord]:
     if text.lstrip().startswith("["):
         try:
             data = json.loads(text)
-        except json.JSONDecodeError:
-            data = None  # not one array: lines
+        except (ValueError, RecursionError):
+            data = None  # not one array: lines (a bad one is named there)
     if isinstance(data, list) and all(isinstance(d, dict) for d in data):
         rows: Iterable[tuple[int, Any]] = enumerate(data)
     else:

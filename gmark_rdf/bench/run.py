@@ -124,7 +124,7 @@ def read_bench_scene(path: Path) -> dict[str, Any]:
     except OSError as exc:
         raise InputError(f"cannot read the bench scene {path}: {exc.strerror}; "
                          "rebuild the folder with `gmark bench make`") from exc
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # RecursionError: nested too deeply
         raise InputError(f"the bench scene {path} is not JSON ({exc}); "
                          "rebuild the folder with `gmark bench make`") from exc
     return raw

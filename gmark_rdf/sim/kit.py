@@ -297,9 +297,10 @@ def iter_kit_records(path: Path) -> Iterator[dict[str, Any]]:
                         yield checked_record(json.loads(line), f"{f}:{n}")
         except (OSError, EOFError, UnicodeDecodeError) as exc:
             raise InputError(f"{f} is not a gzip JSON Lines kit ({exc})") from None
-        except json.JSONDecodeError as exc:
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+            why = exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc)
             raise InputError(
-                f"{f} line {n} is not JSON ({exc.msg}); kits hold one frame a line"
+                f"{f} line {n} is not JSON ({why}); kits hold one frame a line"
             ) from None
 
 

@@ -141,3 +141,14 @@ def test_unknown_visibility_is_read_but_flagged() -> None:
     for edit in ({"visible_to": None}, {"visibility_method": "unavailable"},
                  {"visible_to": {"ego": [1]}}):
         assert not parse_kit_frame({**frames[0], **edit}).visibility_known
+
+
+def test_lines_nested_too_deeply_or_with_huge_integers_are_not_json(tmp_path: Path) -> None:
+    import gzip
+
+    for bad in ("[" * 100_000 + "]" * 100_000, '{"frame": 1' + "0" * 5000 + "}"):
+        path = tmp_path / "k.jsonl.gz"
+        with gzip.open(path, "wt") as fh:  # was a RecursionError / ValueError traceback
+            fh.write(bad + "\n")
+        with pytest.raises(InputError, match="line 1 is not JSON"):
+            load_kit_frames(path)

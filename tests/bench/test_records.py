@@ -63,9 +63,10 @@ def test_bad_question_files_name_record_and_field(tmp_path: Path) -> None:
     (tmp_path / "q.json").write_text(json.dumps([good, good]))
     with pytest.raises(InputError, match="duplicate id 0 in NQ1"):
         load_questions(tmp_path / "q.json")
-    (tmp_path / "q.json").write_text("{not json")
-    with pytest.raises(InputError, match="not valid JSON"):
-        load_questions(tmp_path / "q.json")
+    for text in ("{not json", "[" * 100_000 + "]" * 100_000):  # the second was a traceback
+        (tmp_path / "q.json").write_text(text)
+        with pytest.raises(InputError, match="not valid JSON"):
+            load_questions(tmp_path / "q.json")
     (tmp_path / "q.json").write_text(json.dumps({"id": 0}))
     with pytest.raises(InputError, match="JSON array"):
         load_questions(tmp_path / "q.json")
