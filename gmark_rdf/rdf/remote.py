@@ -176,14 +176,15 @@ class RemoteStore:
     def has_scene(self, scene_id: str) -> bool:
         g = ox.NamedNode(iri.scene_graph_iri(scene_id))
         result = self._parse_results(
-            # the graph exists, even empty (a CLEAR GRAPH): what scene_ids lists and the
-            # embedded store's contains_named_graph say
-            self._post_query(f"ASK {{ GRAPH {g} {{ }} }}", _JSON).content
+            # a scene is a named graph holding triples: one a CLEAR GRAPH emptied is none
+            self._post_query(f"ASK {{ GRAPH {g} {{ ?s ?p ?o }} }}", _JSON).content
         )
         return bool(result)
 
     def scene_ids(self) -> list[str]:
-        rows = self._select_json("SELECT DISTINCT ?g WHERE { GRAPH ?g { } }")
+        rows = self._select_json(
+            "SELECT ?g WHERE { GRAPH ?g { } FILTER EXISTS { GRAPH ?g { ?s ?p ?o } } }"
+        )
         ids = (
             iri.scene_id_from_graph_iri(r["g"].value)
             for r in rows

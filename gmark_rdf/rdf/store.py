@@ -155,13 +155,17 @@ class OxigraphStore:
 
     # -- reads
     def has_scene(self, scene_id: str) -> bool:
-        return self.store.contains_named_graph(ox.NamedNode(iri.scene_graph_iri(scene_id)))
+        """The scene's named graph holds triples (one a CLEAR GRAPH emptied is no scene)."""
+        return self._holds_triples(ox.NamedNode(iri.scene_graph_iri(scene_id)))
+
+    def _holds_triples(self, graph: ox.NamedNode) -> bool:
+        return next(iter(self.store.quads_for_pattern(None, None, None, graph)), None) is not None
 
     def scene_ids(self) -> list[str]:
         ids = (
             iri.scene_id_from_graph_iri(g.value)
             for g in self.store.named_graphs()
-            if isinstance(g, ox.NamedNode)
+            if isinstance(g, ox.NamedNode) and self._holds_triples(g)
         )
         return sorted(i for i in ids if i is not None)
 

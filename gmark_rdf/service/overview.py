@@ -124,7 +124,7 @@ def scene_overview(store: SceneStore, scene_id: str) -> dict[str, Any]:
     bind = {"scene": ox.NamedNode(iri.scene_graph_iri(scene_id))}
     scene = store.select(load_query("view_scenes"), bind)
     if not scene:
-        if store.has_scene(scene_id):  # a named graph without its gmark:Scene (an update)
+        if store.has_scene(scene_id):  # triples, but no gmark:Scene (an update removed it)
             raise StoredGraphError(
                 f"the stored graph of scene {scene_id!r} holds no gmark:Scene with a time; "
                 f"GET /kg/{scene_id}/validation says what is wrong"

@@ -247,12 +247,12 @@ def test_the_viewer_and_trace_of_a_graph_an_update_broke_are_409_not_500(
         r = client.get(path)
         assert r.status_code == 409, (path, r.text)
         assert "ego vehicle" in r.json()["detail"] or "gmark model" in r.json()["detail"]
-    update(f"CLEAR GRAPH <{g}>")  # listed by GET /kg, its overview said "no scene"
-    assert "v" in client.get("/kg").json()["scenes"]
-    for path in ("/kg/v/answers/q1", "/kg/v/overview"):
-        assert client.get(path).status_code == 409, path
-    assert client.delete("/kg/v").status_code == 204
-    assert client.get("/kg/v/overview").status_code == 404
+    update(f"CLEAR GRAPH <{g}>")  # was listed by GET /kg while its pages said "no scene"
+    assert "v" not in client.get("/kg").json()["scenes"]  # an emptied graph is no scene
+    for path in ("/kg/v", "/kg/v/answers/q1", "/kg/v/overview", "/kg/v/validation"):
+        assert client.get(path).status_code == 404, path
+    assert post(client, make_scene("v", objects=2))  # the id can be posted again
+    assert client.get("/kg/v/overview").status_code == 200
 
 
 def test_ask_has_no_csv_form(client: TestClient) -> None:
