@@ -336,7 +336,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     sub = bench.add_subparsers(dest="bench_command", metavar="SUBCOMMAND", required=True)
 
     q = sub.add_parser("questions", help="generate NQ1-NQ9 questions from a kit with poses")
-    q.add_argument("--kit", required=True, type=Path, help="kit .jsonl.gz or folder")
+    q.add_argument("--kit", required=True, type=Path,
+                   help="kit .jsonl.gz, or a folder of its parts (not of several splits: "
+                   "their scene indices collide)")
     q.add_argument("--rules", choices=sorted(RULE_SETS), default="official")
     q.add_argument("--out", required=True, type=Path, help="questions JSON to write")
     q.set_defaults(handler=_questions)

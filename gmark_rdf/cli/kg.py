@@ -43,7 +43,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="typed binding: <iri>, a number, true/false, or a string",
+        help="typed binding: <iri>, a number, true/false, or a string (in double quotes, \"...\", "
+        "for one that starts with < or reads as a number)",
     )
     p.add_argument("--results", choices=("json", "csv", "tsv", "xml"), default="json")
     p.set_defaults(handler=cmd_query)
@@ -173,6 +174,8 @@ def parse_binding(text: str) -> tuple[str, Any]:
                 )
             ],
         )
+    if len(value) >= 2 and value[0] == value[-1] == '"':  # a string as written: "<3", "12"
+        return name, ox.Literal(value[1:-1])
     if value.startswith("<"):
         try:
             if not value.endswith(">"):

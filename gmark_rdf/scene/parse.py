@@ -336,7 +336,7 @@ def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
                 problems.append(
                     Problem(
                         pointer=ptr,
-                        found=f"a speed of {_distance((v[0], v[1]), (0.0, 0.0)):.6g} m/s",
+                        found=f"a speed of {_distance((v[0], v[1]), (0.0, 0.0))!r} m/s",
                         expected=f"a velocity of at most {MAX_SPEED_MPS:.0f} m/s",
                     )
                 )

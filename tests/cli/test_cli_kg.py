@@ -38,6 +38,16 @@ def test_build_validate_and_round_trip(tmp_path, capsys):
         assert code == 0 and json.loads(stdout)["conforms"] is True
 
 
+def test_a_binding_in_double_quotes_is_a_string():
+    import pyoxigraph as ox
+
+    from gmark_rdf.cli.kg import parse_binding
+
+    assert parse_binding('v="<3"') == ("v", ox.Literal("<3"))
+    assert parse_binding('v="12"') == ("v", ox.Literal("12"))
+    assert parse_binding("v=12") == ("v", ox.Literal(12))
+
+
 def test_build_prints_the_graph_iri_a_query_binds(tmp_path, capsys):
     """An id with a ':' (as bench make writes them) is percent-encoded in the graph IRI: the
     summary gives the IRI to bind, and binding it finds the scene's hypotheses."""
