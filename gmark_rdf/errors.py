@@ -73,6 +73,19 @@ class StoredGraphError(GmarkError):
     so it cannot be answered from; its validation report says what is wrong."""
 
 
+#: what a stored graph lacks when no CAV of it is the ego with an id (an update removed it)
+NO_EGO = "names no ego vehicle (a gmark:EgoVehicle with its gmark:agentId)"
+
+
+def stored_graph_error(scene_id: str, what: str) -> StoredGraphError:
+    """The error of scene ``scene_id``'s stored graph, which ``what`` (e.g. "does not follow the
+    gmark model (...)"), pointing at its validation report."""
+    return StoredGraphError(
+        f"the stored graph of scene {scene_id!r} {what}; "
+        f"GET /kg/{scene_id}/validation says what is wrong"
+    )
+
+
 @contextmanager
 def reading_stored_graph(scene_id: str) -> Iterator[None]:
     """Values read from a stored scene graph: one the gmark model does not allow (a literal that
@@ -80,9 +93,8 @@ def reading_stored_graph(scene_id: str) -> Iterator[None]:
     try:
         yield
     except (KeyError, ValueError, TypeError, AttributeError, ArithmeticError) as exc:
-        raise StoredGraphError(
-            f"the stored graph of scene {scene_id!r} does not follow the gmark model "
-            f"({type(exc).__name__}: {exc}); GET /kg/{scene_id}/validation says what is wrong"
+        raise stored_graph_error(
+            scene_id, f"does not follow the gmark model ({type(exc).__name__}: {exc})"
         ) from exc
 
 

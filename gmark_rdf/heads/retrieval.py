@@ -28,7 +28,12 @@ from typing import Any, Final
 import numpy as np
 import pyoxigraph as ox
 
-from gmark_rdf.errors import InputError, NotFoundError, Problem, StoredGraphError
+from gmark_rdf.errors import (
+    InputError,
+    NotFoundError,
+    Problem,
+    stored_graph_error,
+)
 from gmark_rdf.heads.candidates import (
     CandidateConfig,
     Candidates,
@@ -350,9 +355,8 @@ def answer_all_from_store(
                 )
             )
     except (ValueError, KeyError, TypeError) as exc:  # a literal the model does not allow
-        raise StoredGraphError(
-            f"the stored graph of scene {scene_id!r} does not follow the gmark model "
-            f"({type(exc).__name__}: {exc}); GET /kg/{scene_id}/validation says what is wrong"
+        raise stored_graph_error(
+            scene_id, f"does not follow the gmark model ({type(exc).__name__}: {exc})"
         ) from exc
     return answers
 

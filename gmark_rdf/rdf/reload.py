@@ -42,7 +42,7 @@ from typing import Final
 import numpy as np
 import pyoxigraph as ox
 
-from gmark_rdf.errors import NotFoundError, StoredGraphError
+from gmark_rdf.errors import NotFoundError, stored_graph_error
 from gmark_rdf.kg.associate import associate
 from gmark_rdf.kg.config import AssociationConfig, KGConfig
 from gmark_rdf.kg.enrich import enrich
@@ -93,9 +93,8 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
         conflicts = np.array([bool(graph.all(h, _T + "conflictsWithEgoFreeSpace"))
                               for h in hyp_iris], dtype=bool)
     except (KeyError, ValueError, TypeError, ArithmeticError) as exc:  # a missing or bad value
-        raise StoredGraphError(
-            f"the stored graph of scene {scene_id!r} cannot be read back into its KG "
-            f"({type(exc).__name__}: {exc}); GET /kg/{scene_id}/validation says what is wrong"
+        raise stored_graph_error(
+            scene_id, f"cannot be read back into its KG ({type(exc).__name__}: {exc})"
         ) from exc
     tracks = [np.array(c[::-1], dtype=np.float64).reshape(-1, 3) if c else _EMPTY_TRACK
               for c in chains]

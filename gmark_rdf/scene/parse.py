@@ -332,11 +332,12 @@ def _range_problems(base: str, frame: dict[str, Any], coordinates: str) -> list[
             for j, o in enumerate(agent["observations"])
         ]
         for ptr, v in velocities:
-            if v is not None and not _distance((v[0], v[1]), (0.0, 0.0)) <= MAX_SPEED_MPS:
+            speed = None if v is None else _distance((v[0], v[1]), (0.0, 0.0))
+            if speed is not None and not speed <= MAX_SPEED_MPS:
                 problems.append(
                     Problem(
                         pointer=ptr,
-                        found=f"a speed of {_distance((v[0], v[1]), (0.0, 0.0))!r} m/s",
+                        found=f"a speed of {speed!r} m/s",
                         expected=f"a velocity of at most {MAX_SPEED_MPS:.0f} m/s",
                     )
                 )

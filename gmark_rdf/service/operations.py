@@ -19,12 +19,13 @@ import pyoxigraph as ox
 from starlette.concurrency import run_in_threadpool
 
 from gmark_rdf.errors import (
+    NO_EGO,
     InputError,
     MediaTypeError,
     NotFoundError,
     Problem,
-    StoredGraphError,
     reading_stored_graph,
+    stored_graph_error,
 )
 from gmark_rdf.heads.answers import TASKS as ANSWER_TASKS
 from gmark_rdf.heads.answers import answer_stored, heads_config
@@ -353,11 +354,7 @@ class SceneService:
         rows = self.store.select(_EGO_QUERY, {"scene": ox.NamedNode(iri.scene_graph_iri(scene_id))})
         if not rows:
             self.require(scene_id)
-            raise StoredGraphError(
-                f"the stored graph of scene {scene_id!r} names no ego vehicle (a "
-                f"gmark:EgoVehicle with its gmark:agentId); GET /kg/{scene_id}/validation says "
-                "what is wrong"
-            )
+            raise stored_graph_error(scene_id, NO_EGO)
         return str(rows[0]["id"].value)
 
     def heads_config(self, semantics: str = "corrected", heads: str | None = None,

@@ -20,7 +20,7 @@ from typing import Any, Final
 
 import pyoxigraph as ox
 
-from gmark_rdf.errors import NotFoundError, StoredGraphError, reading_stored_graph
+from gmark_rdf.errors import NO_EGO, NotFoundError, reading_stored_graph, stored_graph_error
 from gmark_rdf.rdf import iri
 from gmark_rdf.rdf.sparql import load_query
 from gmark_rdf.rdf.store import Row, SceneStore
@@ -125,10 +125,7 @@ def scene_overview(store: SceneStore, scene_id: str) -> dict[str, Any]:
     scene = store.select(load_query("view_scenes"), bind)
     if not scene:
         if store.has_scene(scene_id):  # triples, but no gmark:Scene (an update removed it)
-            raise StoredGraphError(
-                f"the stored graph of scene {scene_id!r} holds no gmark:Scene with a time; "
-                f"GET /kg/{scene_id}/validation says what is wrong"
-            )
+            raise stored_graph_error(scene_id, "holds no gmark:Scene with a time")
         raise NotFoundError(f"no scene {scene_id!r} in the store (POST it to /kg first)")
     with reading_stored_graph(scene_id):
         agents = _agents(store.select(load_query("agents"), bind))
@@ -137,10 +134,7 @@ def scene_overview(store: SceneStore, scene_id: str) -> dict[str, Any]:
         t = float(scene[0]["t"].value)
     ego = next((a["id"] for a in agents if a["role"] == "ego"), None)
     if ego is None:
-        raise StoredGraphError(
-            f"the stored graph of scene {scene_id!r} names no ego vehicle (a gmark:EgoVehicle "
-            f"with its gmark:agentId); GET /kg/{scene_id}/validation says what is wrong"
-        )
+        raise stored_graph_error(scene_id, NO_EGO)
     return {"scene_id": scene_id, "graph": bind["scene"].value,
             "timestamp_s": t, "ego": ego,
             "relation_kinds": {"spatial": list(SPATIAL), "planning": list(PLANNING)},

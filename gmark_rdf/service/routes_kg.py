@@ -25,6 +25,10 @@ from gmark_rdf.service.schemas import (
 )
 
 router = APIRouter(tags=["kg"], responses=PROBLEM_RESPONSES)
+MESSAGE_SET_MEDIA = "application/vnd.gmark.v2x+json"  # = gmark_rdf.comm.envelope.MEDIA_TYPE
+_GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
+Semantics = Literal["corrected", "official"]  # the answers' query parameters, GET and POST
+Heads = Literal["learned", "rules"] | None
 _BROKEN_GRAPH = ("the stored graph breaks the model (a SPARQL update changed it): "
                  "GET /kg/{scene_id}/validation")
 
@@ -34,10 +38,6 @@ def _conflict(description: str) -> dict[int | str, dict[str, Any]]:
     problem = PROBLEM_RESPONSES[400]["content"]["application/problem+json"]["schema"]
     return {409: {"description": description,
                   "content": {"application/problem+json": {"schema": problem}}}}
-MESSAGE_SET_MEDIA = "application/vnd.gmark.v2x+json"  # = gmark_rdf.comm.envelope.MEDIA_TYPE
-_GRAPH_CONTENT = {m: {"schema": {"type": "string"}} for m in GRAPH_MEDIA}
-Semantics = Literal["corrected", "official"]  # the answers' query parameters, GET and POST
-Heads = Literal["learned", "rules"] | None
 
 
 @router.post("/kg", status_code=201, response_model=IngestOut,

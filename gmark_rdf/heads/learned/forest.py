@@ -275,6 +275,8 @@ def _check_trees(e: TreeEnsemble, n_features: int | None) -> None:
     n_leaves = int((real & e.is_leaf).sum(axis=1).max())
     if n_leaves > MAX_LEAVES:
         raise ValueError(f"a tree has {n_leaves} leaves; at most {MAX_LEAVES} are supported")
+
+
 #: rows scored per block: the (rows, split slots) arrays of a 300-tree ensemble on 20,000 rows
 #: took ~580 MB at once (training scores every row of a bench); each row is scored alone anyway
 ROW_BLOCK = 2048
