@@ -181,6 +181,9 @@ DEFAULT_MAX_SPEED_MPS: dict[str, float] = {
 class TemporalConfig:
     max_speed_mps: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_MAX_SPEED_MPS))
     fit_points: int = 5  # chain positions (besides the current one) the velocity is fitted on
+    #: a chain bridges frames that missed its object: a predecessor may be up to this many
+    #: seconds older than the previous frame (0: the previous frame only)
+    max_gap_s: float = 0.5
     min_heading_speed_mps: float = 0.5  # below this the heading is the box yaw
     min_turn_displacement_m: float = 1.0
 
@@ -192,6 +195,8 @@ class TemporalConfig:
             raise ValueError("fit_points must be >= 1")
         if self.min_heading_speed_mps < 0 or self.min_turn_displacement_m < 0:
             raise ValueError("min_heading_speed_mps and min_turn_displacement_m must be >= 0")
+        if not 0 <= self.max_gap_s < float("inf"):
+            raise ValueError("max_gap_s must be a finite number >= 0")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -85,12 +85,14 @@ class Hypotheses:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class FrameHypotheses:
-    """The hypotheses of one history frame: where they were, and their predecessors."""
+    """The hypotheses of one history frame: where they were, and their predecessors (in the
+    newest older frame that saw the object: a chain bridges frames that missed it)."""
 
     t_s: float
     xy: FloatArray  # (Hf, 2) ego frame of the current frame
     class_index: IntArray  # (Hf,)
-    predecessor: IntArray  # (Hf,) index into the previous history frame, -1 if none
+    predecessor_frame: IntArray  # (Hf,) index of the predecessor's history frame, -1 if none
+    predecessor: IntArray  # (Hf,) index into that frame, -1 if none
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -98,7 +100,8 @@ class TemporalLinks:
     """Predecessors of the current hypotheses and the motion of their chains (H rows)."""
 
     frames: tuple[FrameHypotheses, ...]  # history frames, oldest first
-    predecessor: IntArray  # (H,) index into frames[-1], -1 if none
+    predecessor_frame: IntArray  # (H,) index into frames of the predecessor's frame, -1 if none
+    predecessor: IntArray  # (H,) index into that frame, -1 if none
     track_xy: tuple[
         FloatArray, ...
     ]  # per hypothesis (M, 3) chain rows (t_s, x_m, y_m), oldest first
@@ -109,20 +112,19 @@ class TemporalLinks:
 
     def chain(self, k: int) -> list[tuple[int, int]]:
         """(frame index, hypothesis index) of hypothesis k's predecessors, newest first."""
-        return chain_back(self.frames, int(self.predecessor[k]))
+        return chain_back(self.frames, int(self.predecessor_frame[k]), int(self.predecessor[k]))
 
 
 def chain_back(
-    frames: tuple[FrameHypotheses, ...] | list[FrameHypotheses], j: int
+    frames: tuple[FrameHypotheses, ...] | list[FrameHypotheses], f: int, j: int
 ) -> list[tuple[int, int]]:
-    """(frame, index) of the chain that ends at hypothesis ``j`` of the newest history frame,
-    newest first (empty for j = -1)."""
+    """(frame, index) of the chain that ends at hypothesis ``j`` of history frame ``f``, newest
+    first (empty for f or j = -1)."""
     out: list[tuple[int, int]] = []
-    f = len(frames) - 1
     while j >= 0 and f >= 0:
         out.append((f, j))
-        j = int(frames[f].predecessor[j])
-        f -= 1
+        frame = frames[f]
+        f, j = int(frame.predecessor_frame[j]), int(frame.predecessor[j])
     return out
 
 

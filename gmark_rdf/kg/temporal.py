@@ -12,6 +12,14 @@ of frame f − 1, one-to-one:
    greedy by distance (v_p: p's own chain velocity when it has one, else zero, so the
    allowance s_max Δt covers what p may have moved; s_max = ``max_speed_mps``).
 
+A hypothesis still unlinked then looks further back, frame f − 2, f − 3, … while that frame is
+at most ``max_gap_s`` older than f − 1, by track id only, among the hypotheses there that no
+newer one has taken: a chain bridges the frames in which every CAV missed its object (one missed
+detection would otherwise restart the chain, and its velocity would come from 0.1 s of position
+noise). Not by the gate: over a gap its allowance s_max Δt grows to metres in which clutter and
+new objects would be taken for the missed one (measured with gated bridges, simulated val split
+NQ3 F1 0.282 -> 0.269, NQ5 L2 3.23 -> 3.47 m).
+
 A chain is followed back from each current hypothesis through its predecessors. Its motion, all
 in the ego frame of the current frame (the history is expressed in it, SCENE_FORMAT.md):
 
@@ -65,6 +73,7 @@ def link_history(
     if not scene.history:
         return TemporalLinks(
             frames=(),
+            predecessor_frame=np.full(n_h, -1, dtype=np.int64),
             predecessor=np.full(n_h, -1, dtype=np.int64),
             track_xy=(_EMPTY,) * n_h,
             age_s=np.zeros(n_h),
@@ -75,27 +84,35 @@ def link_history(
     gates = gate_array(assoc)
     slack = np.array([cfg.max_speed_mps[c] for c in CLASSES])
     frames: list[FrameHypotheses] = []
-    prev: _Frame | None = None
+    seen: list[_Frame] = []
     for hist in scene.history:
         past_ev = build_local_evidence(
             Scene(scene_id=scene.scene_id, coordinates=scene.coordinates, current=hist)
         )
         cur = _Frame.of(past_ev, associate(past_ev, assoc), hist.timestamp_s)
-        pred = _link(prev, cur, gates, slack)
+        pred_f, pred = _link_back(seen, cur, gates, slack, cfg.max_gap_s)
         frames.append(
-            FrameHypotheses(t_s=cur.t_s, xy=cur.xy, class_index=cur.cls, predecessor=pred)
+            FrameHypotheses(
+                t_s=cur.t_s,
+                xy=cur.xy,
+                class_index=cur.cls,
+                predecessor_frame=pred_f,
+                predecessor=pred,
+            )
         )
-        cur.velocity = _chain_velocity(frames, pred, cur)
-        prev = cur
+        cur.velocity = _chain_velocity(seen, pred_f, pred, cur)
+        seen.append(cur)
     now = _Frame.of(ev, hyps, scene.timestamp_s)
-    predecessor = _link(prev, now, gates, slack)
+    predecessor_frame, predecessor = _link_back(seen, now, gates, slack, cfg.max_gap_s)
     tracks = []
     age, heading, turn = np.zeros(n_h), hyps.yaw_rad.copy(), np.zeros(n_h)
     velocity = np.full((n_h, 2), np.nan)
     for k in range(n_h):
         rows = [
             (frames[f].t_s, *frames[f].xy[j])
-            for f, j in reversed(chain_back(frames, int(predecessor[k])))
+            for f, j in reversed(
+                chain_back(frames, int(predecessor_frame[k]), int(predecessor[k]))
+            )
         ]
         track = np.array(rows, dtype=np.float64).reshape(-1, 3)
         tracks.append(track)
@@ -106,6 +123,7 @@ def link_history(
                 heading[k] = m.heading_rad
     return TemporalLinks(
         frames=tuple(frames),
+        predecessor_frame=predecessor_frame,
         predecessor=predecessor,
         track_xy=tuple(tracks),
         age_s=age,
@@ -127,6 +145,7 @@ class _Frame:
     cls: IntArray
     tracks: list[set[tuple[str, str]]]  # (agent id, track id) of each hypothesis' support
     velocity: FloatArray  # (Hf, 2) chain velocity known at this frame, zero if none
+    taken: np.ndarray  # (Hf,) bool: the predecessor of a hypothesis of a newer frame
 
     @classmethod
     def of(cls, ev: LocalEvidence, hyps: Hypotheses, t_s: float) -> _Frame:
@@ -141,11 +160,62 @@ class _Frame:
             cls=hyps.class_index,
             tracks=tracks,
             velocity=np.zeros((len(hyps), 2)),
+            taken=np.zeros(len(hyps), dtype=bool),
+        )
+
+    def rows(self, idx: IntArray) -> _Frame:
+        """The frame reduced to the hypotheses ``idx`` (in that order)."""
+        return _Frame(
+            t_s=self.t_s,
+            xy=self.xy[idx],
+            cls=self.cls[idx],
+            tracks=[self.tracks[i] for i in idx.tolist()],
+            velocity=self.velocity[idx],
+            taken=self.taken[idx],
         )
 
 
-def _link(prev: _Frame | None, cur: _Frame, gates: FloatArray, slack: FloatArray) -> IntArray:
-    """Predecessor in ``prev`` of every hypothesis of ``cur`` (-1 if none), one-to-one."""
+def _link_back(
+    seen: list[_Frame], cur: _Frame, gates: FloatArray, slack: FloatArray, max_gap_s: float
+) -> tuple[IntArray, IntArray]:
+    """(frame index into ``seen``, hypothesis index) of the predecessor of every hypothesis of
+    ``cur``, -1 if none: the previous frame first, then older ones for what is still unlinked
+    (see the module docstring). Marks the predecessors taken."""
+    n = len(cur.xy)
+    pred_f = np.full(n, -1, dtype=np.int64)
+    pred = np.full(n, -1, dtype=np.int64)
+    if not seen:
+        return pred_f, pred
+    newest = seen[-1].t_s
+    for f in range(len(seen) - 1, -1, -1):
+        prev = seen[f]
+        if newest - prev.t_s > max_gap_s + 1e-9:
+            break
+        open_i = np.flatnonzero(pred < 0)
+        free_j = np.flatnonzero(~prev.taken)
+        if not len(open_i):
+            break
+        if not len(free_j):
+            continue
+        whole = len(open_i) == n and len(free_j) == len(prev.xy)
+        gated = f == len(seen) - 1  # bridges by track id only
+        link = (
+            _link(prev, cur, gates, slack, gated=gated)
+            if whole
+            else _link(prev.rows(free_j), cur.rows(open_i), gates, slack, gated=gated)
+        )
+        hit = link >= 0
+        i, j = open_i[hit], free_j[link[hit]]
+        pred_f[i], pred[i] = f, j
+        prev.taken[j] = True
+    return pred_f, pred
+
+
+def _link(
+    prev: _Frame | None, cur: _Frame, gates: FloatArray, slack: FloatArray, *, gated: bool = True
+) -> IntArray:
+    """Predecessor in ``prev`` of every hypothesis of ``cur`` (-1 if none), one-to-one: by shared
+    track ids, then (``gated``) by the gate."""
     out = np.full(len(cur.xy), -1, dtype=np.int64)
     if prev is None or len(prev.xy) == 0 or len(cur.xy) == 0:
         return out
@@ -172,6 +242,9 @@ def _link(prev: _Frame | None, cur: _Frame, gates: FloatArray, slack: FloatArray
             if link[i] < 0 and j not in taken:
                 link[i] = j
                 taken.add(j)
+    if not gated:
+        out[:] = link
+        return out
     # 2. gated by position, the predecessor brought forward by its chain velocity
     dt = cur.t_s - prev.t_s
     predicted = prev.xy + prev.velocity * dt
@@ -188,16 +261,17 @@ def _link(prev: _Frame | None, cur: _Frame, gates: FloatArray, slack: FloatArray
     return out
 
 
-def _chain_velocity(frames: list[FrameHypotheses], pred: IntArray, cur: _Frame) -> FloatArray:
-    """Velocity of each hypothesis of the newest history frame from its predecessor (zero if
-    none): what the next frame's gate brings it forward by."""
+def _chain_velocity(
+    seen: list[_Frame], pred_f: IntArray, pred: IntArray, cur: _Frame
+) -> FloatArray:
+    """Velocity of each hypothesis of the frame ``cur`` from its predecessor (zero if none):
+    what the next frames' gates bring it forward by."""
     v = np.zeros((len(cur.xy), 2))
-    if len(frames) < 2:
-        return v
-    dt = frames[-1].t_s - frames[-2].t_s
-    has = pred >= 0
-    if dt > 0 and has.any():
-        v[has] = (cur.xy[has] - frames[-2].xy[pred[has]]) / dt
+    for f in np.unique(pred_f[pred_f >= 0]).tolist():
+        dt = cur.t_s - seen[f].t_s
+        has = pred_f == f
+        if dt > 0:
+            v[has] = (cur.xy[has] - seen[f].xy[pred[has]]) / dt
     return v
 
 

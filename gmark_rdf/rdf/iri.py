@@ -66,9 +66,9 @@ def perspective_iri(scene_id: str, hyp_id: str, agent_id: str) -> str:
 
 
 def track_state_iri(scene_id: str, hyp_id: str, back: int) -> str:
-    """The member of hypothesis ``hyp_id``'s temporal chain ``back`` frames before the scene
-    (1 = the newest history frame): named by what the graph holds, so a reloaded KG writes the
-    same IRIs."""
+    """The ``back``-th member of hypothesis ``hyp_id``'s temporal chain counted from the scene
+    (1 = its predecessor): named by what the graph holds, so a reloaded KG writes the same
+    IRIs."""
     return f"{hypothesis_iri(scene_id, hyp_id)}/track/{back}"
 
 

@@ -20,8 +20,9 @@ What is written, per scene graph ``g``:
   relations, and one gmark:Perspective per CAV: vis(h, a), occluder, range, offsets and the
   distance to a's planned path;
 * per hypothesis with a predecessor in the history: its temporal chain as gmark:TrackState
-  nodes ``<hypothesis>/track/<d>`` (d frames back, 1 = the newest history frame), each with the
-  frame's timestamp and the position then, linked by gmark:hasPredecessor.
+  nodes ``<hypothesis>/track/<d>`` (the d-th member back, 1 = its predecessor; a chain skips
+  the frames that missed its object), each with the member frame's timestamp and the position
+  then, linked by gmark:hasPredecessor.
 
 Types implied by the ontology's axioms (prov:Entity of detections and hypotheses, sosa:Platform
 and prov:Agent of CAVs; gmark:Perspective, gmark:Waypoint and gmark:ClassGate as the ranges of

@@ -35,6 +35,7 @@ gates and position weighting are read from the graph's association plan. Reading
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Sequence
 from types import MappingProxyType
 from typing import Final
@@ -88,7 +89,7 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
                                           for s in hyps.support], hyps.xy.tolist())
         hyp_iris = [iri.hypothesis_iri(scene_id, iri.hyp_id(k)) for k in range(len(hyps))]
         chains = [graph.chain(h) for h in hyp_iris]
-        frames, predecessor = chain_frames(chains, hyps.class_index)
+        frames, predecessor_frame, predecessor = chain_frames(chains, hyps.class_index)
         trust = np.array([graph.num(h, _T + "trust") for h in hyp_iris], dtype=np.float64)
         conflicts = np.array([bool(graph.all(h, _T + "conflictsWithEgoFreeSpace"))
                               for h in hyp_iris], dtype=bool)
@@ -107,7 +108,8 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
             age[k], velocity[k], turn[k] = m.age_s, m.velocity_mps, m.turn_rate_rad_s
             if m.heading_rad is not None:
                 heading[k] = m.heading_rad
-    links = TemporalLinks(frames=frames, predecessor=predecessor, track_xy=tuple(tracks),
+    links = TemporalLinks(frames=frames, predecessor_frame=predecessor_frame,
+                          predecessor=predecessor, track_xy=tuple(tracks),
                           age_s=age, track_velocity_mps=velocity, heading_rad=heading,
                           turn_rate_rad_s=turn)
     kg = enrich(ev, hyps, cfg.enrichment, assoc, links)
@@ -134,8 +136,9 @@ def stored_form(kg: EnrichedKG) -> EnrichedKG:
                              observations=scene.observations)
     tl = kg.temporal
     chains = [[_row(tl.frames[f], j) for f, j in tl.chain(k)] for k in range(len(kg))]
-    frames, predecessor = chain_frames(chains, kg.hypotheses.class_index)
-    temporal = dataclasses.replace(tl, frames=frames, predecessor=predecessor)
+    frames, predecessor_frame, predecessor = chain_frames(chains, kg.hypotheses.class_index)
+    temporal = dataclasses.replace(tl, frames=frames, predecessor_frame=predecessor_frame,
+                                   predecessor=predecessor)
     return dataclasses.replace(kg, evidence=ev, temporal=temporal)
 
 
@@ -146,28 +149,50 @@ def _row(frame: FrameHypotheses, j: int) -> ChainRow:
 
 def chain_frames(
     chains: Sequence[Sequence[ChainRow]], class_index: IntArray
-) -> tuple[tuple[FrameHypotheses, ...], IntArray]:
+) -> tuple[tuple[FrameHypotheses, ...], IntArray, IntArray]:
     """The history frames the chains pass through, oldest first, and the current hypotheses'
-    predecessors in the newest one: frame ``d`` back holds the d-th member of every chain that
-    long, in hypothesis order, with the hypothesis's class (links join equal classes only)."""
-    depth = max((len(c) for c in chains), default=0)
-    members = [[k for k, c in enumerate(chains) if len(c) >= d] for d in range(depth + 2)]
-    position = [{k: i for i, k in enumerate(m)} for m in members]
-    frames = []
-    for d in range(depth, 0, -1):
-        ks = members[d]
-        times = {chains[k][d - 1][0] for k in ks}
-        if len(times) != 1:
-            raise ValueError(f"the track states {d} frame(s) back have {len(times)} timestamps")
-        frames.append(FrameHypotheses(
-            t_s=times.pop(),
-            xy=np.array([chains[k][d - 1][1:] for k in ks], dtype=np.float64).reshape(-1, 2),
-            class_index=np.asarray(class_index, dtype=np.int64)[ks],
-            predecessor=np.array([position[d + 1].get(k, -1) for k in ks], dtype=np.int64),
-        ))
-    predecessor = np.array([position[1].get(k, -1) for k in range(len(chains))],
-                           dtype=np.int64)
-    return tuple(frames), predecessor
+    predecessors (frame index, index in it): a frame per timestamp of a chain member, holding
+    the members at that time in hypothesis order, with the hypothesis's class (links join equal
+    classes only). A chain's members are newest first, each strictly older than the one before
+    (a chain may skip frames: ``kg.temporal``)."""
+    times = sorted({row[0] for chain in chains for row in chain})
+    frame_of = {t: f for f, t in enumerate(times)}
+    members: list[list[int]] = [[] for _ in times]  # per frame: the chains through it
+    rows: list[list[ChainRow]] = [[] for _ in times]
+    where: list[list[tuple[int, int]]] = []  # per chain: (frame, index) of each member
+    for k, chain in enumerate(chains):
+        if any(older[0] >= newer[0] for newer, older in itertools.pairwise(chain)):
+            raise ValueError(f"the track states of hypothesis {k} do not go strictly back in "
+                             "time")
+        at = []
+        for row in chain:
+            f = frame_of[row[0]]
+            at.append((f, len(members[f])))
+            members[f].append(k)
+            rows[f].append(row)
+        where.append(at)
+    pred_f: list[list[int]] = [[-1] * len(m) for m in members]
+    pred_j: list[list[int]] = [[-1] * len(m) for m in members]
+    for at in where:
+        for (f, j), (pf, pj) in itertools.pairwise(at):
+            pred_f[f][j], pred_j[f][j] = pf, pj
+    classes = np.asarray(class_index, dtype=np.int64)
+    frames = tuple(
+        FrameHypotheses(
+            t_s=t,
+            xy=np.array([r[1:] for r in rows[f]], dtype=np.float64).reshape(-1, 2),
+            class_index=classes[members[f]],
+            predecessor_frame=np.array(pred_f[f], dtype=np.int64),
+            predecessor=np.array(pred_j[f], dtype=np.int64),
+        )
+        for f, t in enumerate(times)
+    )
+    first = [at[0] if at else (-1, -1) for at in where]
+    return (
+        frames,
+        np.array([f for f, _ in first], dtype=np.int64),
+        np.array([j for _, j in first], dtype=np.int64),
+    )
 
 
 # ---------------------------------------------------------------- reading the graph

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gmark_rdf.kg import build_kg
+from gmark_rdf.kg.config import KGConfig, TemporalConfig
 from gmark_rdf.kg.temporal import compute_chain_motion
 from gmark_rdf.scene import parse_scene
 from tests.conftest import agent, moving_scene, obs, scene
@@ -86,6 +87,58 @@ def test_partner_detections_of_the_same_car_are_one_chain():
     assert kg.temporal.track_velocity_mps[0] == pytest.approx([10.0, 0.0])
 
 
+def _car_missed_at(missed: set[float], track_id: str | None = None) -> dict:
+    """A car at 10 m/s along +x seen by the ego at 9.6 … 10.0 s, except at the times
+    ``missed``; a parked car beside it is seen every frame."""
+    def seen(t: float) -> list[dict]:
+        ids = {} if track_id is None else {"track_id": track_id}
+        car = [] if t in missed else [obs("a", 4.0 + 10 * (t - 9.6), 0.0, **ids)]
+        return [*car, obs("b", 30.0, 3.5)]
+
+    past = [frame(round(9.6 + 0.1 * k, 1), seen(round(9.6 + 0.1 * k, 1))) for k in range(4)]
+    return scene([agent("ego", "ego", observations=seen(10.0))], history=past)
+
+
+def test_a_chain_bridges_the_frames_that_missed_its_object():
+    # missed at 9.8 and 9.9 s: by its track id the car now continues its 9.7 s state, 0.2 s
+    # older than the previous frame
+    now = parse_scene(_car_missed_at({9.8, 9.9}, "t1"))
+    tl = build_kg(now).temporal
+    assert [tl.frames[f].t_s for f, _ in tl.chain(0)] == pytest.approx([9.7, 9.6])
+    assert tl.age_s[0] == pytest.approx(0.4)
+    assert tl.track_velocity_mps[0] == pytest.approx([10.0, 0.0])
+    assert len(tl.chain(1)) == 4  # the parked car, seen every frame
+    # with no gap allowed the chain restarts: no predecessor, no velocity
+    tight = build_kg(now, KGConfig(temporal=TemporalConfig(max_gap_s=0.0))).temporal
+    assert tight.chain(0) == [] and np.isnan(tight.track_velocity_mps[0]).all()
+    # a gap longer than max_gap_s is not bridged
+    short = build_kg(now, KGConfig(temporal=TemporalConfig(max_gap_s=0.15))).temporal
+    assert short.chain(0) == []
+    # without a track id the gate links only consecutive frames: no bridge
+    untracked = build_kg(parse_scene(_car_missed_at({9.8, 9.9}))).temporal
+    assert untracked.chain(0) == [] and len(untracked.chain(1)) == 4
+
+
+def test_a_bridge_takes_only_a_chain_end_no_newer_frame_continued():
+    # track t1 seen at 9.8 s; at 9.9 s the partner's track p1 continues it (shared position, no
+    # shared id: the gate links it); now the ego sees t1 again and p1 goes on: t1 may not take
+    # the 9.8 s state, which p1's chain continued, and is linked to nothing
+    past = [
+        frame(9.8, [obs("a", 10.0, 0.0, track_id="t1")]),
+        frame(9.9, [], partner=[obs("c", 11.0, 0.0, track_id="p1")]),
+    ]
+    now = parse_scene(scene([agent("ego", "ego", observations=[obs("m", 30.0, 0.0,
+                                                                   track_id="t1")]),
+                             agent("cav1", x=-20.0, observations=[obs("n", 12.0, 0.0,
+                                                                      track_id="p1")])],
+                            history=past))
+    tl = build_kg(now).temporal
+    chains = [[(tl.frames[f].t_s) for f, _ in tl.chain(k)] for k in range(2)]
+    assert sorted(map(len, chains)) == [0, 2]  # one continues c (and a), the other nothing
+    members = [fj for k in range(2) for fj in tl.chain(k)]
+    assert len(members) == len(set(members))  # links stay one-to-one
+
+
 def test_turn_rate_of_a_circle():
     # 10 m/s on a circle of radius 50 m: 0.2 rad/s, positive turning from +x toward +y
     w, r = 0.2, 50.0
@@ -103,7 +156,7 @@ def test_a_scene_without_history_has_no_links():
     assert np.isnan(kg.velocity_mps).all() and kg.temporal.age_s.tolist() == [0.0]
 
 
-def _reference_link(prev, cur, gates, slack):
+def _reference_link(prev, cur, gates, slack, *, gated=True):
     """The linker's rule written pair by pair (every (i, j) compared, sorted by the rule's keys):
     what ``temporal._link``'s indexed version must give exactly."""
     out = np.full(len(cur.xy), -1, dtype=np.int64)
@@ -120,6 +173,8 @@ def _reference_link(prev, cur, gates, slack):
         if out[i] < 0 and j not in taken:
             out[i] = j
             taken.add(j)
+    if not gated:
+        return out
     dt = cur.t_s - prev.t_s
     predicted = prev.xy + prev.velocity * dt
     d = np.hypot(cur.xy[:, None, 0] - predicted[:, 0], cur.xy[:, None, 1] - predicted[:, 1])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ from gmark_rdf.rdf.reload import load_kg, stored_form
 from gmark_rdf.rdf.store import OxigraphStore
 from gmark_rdf.scene import parse_scene
 from gmark_rdf.sim.synth import synth_scene
-from tests.conftest import agent, obs, random_scene, scene
+from tests.conftest import agent, moving_scene, obs, random_scene, scene
 from tests.rdf.kg_compare import differences
 
 NS = "https://w3id.org/gmark/ns#"
@@ -71,6 +72,22 @@ def test_simulated_scenes_with_history_reload_their_chains(seed: int, agents: in
     # the history frames keep only chain members: those of the original on some chain
     on_chain = {fj for k in range(len(kg)) for fj in kg.temporal.chain(k)}
     assert sum(len(f.xy) for f in back.temporal.frames) == len(on_chain)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 7])
+def test_chains_that_skip_frames_reload_their_gaps(seed: int) -> None:
+    # the moving scenes drop detections now and then: chains bridge those frames (kg.temporal)
+    raw = moving_scene(seed)
+    store = OxigraphStore()
+    kg = stored(store, raw)
+    times = [[kg.temporal.frames[f].t_s for f, _ in kg.temporal.chain(k)] for k in range(len(kg))]
+    gapped = [t for t in times if any(a - b > 0.15 for a, b in itertools.pairwise(t))
+              or (t and kg.scene.timestamp_s - t[0] > 0.15)]
+    assert gapped, "the scene should have a chain that skips a frame"
+    back = assert_reloads(store, kg)
+    assert [[back.temporal.frames[f].t_s for f, _ in back.temporal.chain(k)]
+            for k in range(len(back))] == times
+    assert differences(back.temporal.track_velocity_mps, kg.temporal.track_velocity_mps) == []
 
 
 def test_a_partner_message_older_than_its_frame_reloads_its_compensation() -> None:
@@ -176,6 +193,22 @@ def test_a_graph_edited_after_it_was_written_is_a_stored_graph_error(edit: str) 
     store.update_raw(update(iri.scene_graph_iri(raw["scene_id"]), raw["scene_id"]))
     with pytest.raises(StoredGraphError, match=says):
         load_kg(store, raw["scene_id"])
+
+
+def test_a_chain_whose_track_states_do_not_go_back_in_time_is_a_stored_graph_error() -> None:
+    raw = synth_scene(agents=2, seed=0, history=5)
+    store = OxigraphStore()
+    kg = stored(store, raw)
+    k = next(k for k in range(len(kg)) if len(kg.temporal.chain(k)) >= 2)
+    sid, g = raw["scene_id"], iri.scene_graph_iri(raw["scene_id"])
+    second = iri.track_state_iri(sid, iri.hyp_id(k), 2)  # made newer than its successor
+    store.update_raw(
+        f"DELETE {{ GRAPH <{g}> {{ <{second}> <{NS}timestamp> ?t }} }} "
+        f'INSERT {{ GRAPH <{g}> {{ <{second}> <{NS}timestamp> "{kg.scene.timestamp_s - 0.01}"'
+        f"^^<http://www.w3.org/2001/XMLSchema#double> }} }} "
+        f"WHERE {{ GRAPH <{g}> {{ <{second}> <{NS}timestamp> ?t }} }}")
+    with pytest.raises(StoredGraphError, match="do not go strictly back in time"):
+        load_kg(store, sid)
 
 
 def test_reload_reads_the_graph_not_a_cache() -> None:
