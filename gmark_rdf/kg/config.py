@@ -195,8 +195,10 @@ class TemporalConfig:
             raise ValueError("fit_points must be >= 1")
         if self.min_heading_speed_mps < 0 or self.min_turn_displacement_m < 0:
             raise ValueError("min_heading_speed_mps and min_turn_displacement_m must be >= 0")
-        if not 0 <= self.max_gap_s < float("inf"):
-            raise ValueError("max_gap_s must be a finite number >= 0")
+        if isinstance(self.max_gap_s, bool) or not isinstance(self.max_gap_s, int | float) or not (
+            0 <= self.max_gap_s < float("inf")
+        ):
+            raise ValueError(f"max_gap_s must be a finite number >= 0, got {self.max_gap_s!r}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

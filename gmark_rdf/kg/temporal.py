@@ -2,23 +2,27 @@
 the scene's history, and the motion its chain of predecessors implies.
 
 Each history frame (oldest first) is associated exactly as the current frame is
-(``kg.associate``), giving that frame's hypotheses. The hypotheses of frame f are linked to those
-of frame f − 1, one-to-one:
+(``kg.associate``), giving that frame's hypotheses. The hypotheses of frame f are linked to
+earlier ones, one-to-one, each to a *chain end* (a hypothesis no newer one has taken yet):
 
 1. **by track id** where detections carry one: h and p share an (agent, track id) among their
-   supporting detections (most shared ids first, then the nearer pair) — each agent's own
-   tracker already decided these are one object;
-2. **gated** otherwise: same class and ‖x_h − (x_p + v_p Δt)‖ < ε(class) + s_max(class) Δt,
-   greedy by distance (v_p: p's own chain velocity when it has one, else zero, so the
-   allowance s_max Δt covers what p may have moved; s_max = ``max_speed_mps``).
+   supporting detections — each agent's own tracker already decided these are one object. p
+   may be in frame f − 1 or, bridging the frames in which every CAV missed the object, in an
+   older frame at most ``max_gap_s`` older than f − 1; the newest frame first, then the most
+   shared ids, then the nearer pair. Found through an index of the window's chain ends by
+   track id, so a long, dense history costs each frame its track ids. (Letting a chain carry
+   every id its members had — the ego's track continuing a chain the partner's track held
+   while the ego missed the object — was measured and dropped: with the heads retrained and
+   NQ5's threshold fixed at 0.75, NQ5 L2 2.40 -> 2.42 m real, 3.07 -> 3.31 m simulated);
+2. **gated** otherwise, against frame f − 1 only: same class and
+   ‖x_h − (x_p + v_p Δt)‖ < ε(class) + s_max(class) Δt, greedy by distance (v_p: p's own chain
+   velocity when it has one, else zero, so the allowance s_max Δt covers what p may have moved;
+   s_max = ``max_speed_mps``). Not across a gap: there the allowance grows to metres in which
+   clutter and new objects would be taken for the missed one (measured with gated bridges,
+   simulated val split NQ3 F1 0.282 -> 0.269, NQ5 L2 3.23 -> 3.47 m).
 
-A hypothesis still unlinked then looks further back, frame f − 2, f − 3, … while that frame is
-at most ``max_gap_s`` older than f − 1, by track id only, among the hypotheses there that no
-newer one has taken: a chain bridges the frames in which every CAV missed its object (one missed
-detection would otherwise restart the chain, and its velocity would come from 0.1 s of position
-noise). Not by the gate: over a gap its allowance s_max Δt grows to metres in which clutter and
-new objects would be taken for the missed one (measured with gated bridges, simulated val split
-NQ3 F1 0.282 -> 0.269, NQ5 L2 3.23 -> 3.47 m).
+Without bridges one missed detection restarted a chain, and its velocity came from 0.1 s of
+position noise.
 
 A chain is followed back from each current hypothesis through its predecessors. Its motion, all
 in the ego frame of the current frame (the history is expressed in it, SCENE_FORMAT.md):
@@ -85,12 +89,13 @@ def link_history(
     slack = np.array([cfg.max_speed_mps[c] for c in CLASSES])
     frames: list[FrameHypotheses] = []
     seen: list[_Frame] = []
+    index: _TrackIndex = {}
     for hist in scene.history:
         past_ev = build_local_evidence(
             Scene(scene_id=scene.scene_id, coordinates=scene.coordinates, current=hist)
         )
         cur = _Frame.of(past_ev, associate(past_ev, assoc), hist.timestamp_s)
-        pred_f, pred = _link_back(seen, cur, gates, slack, cfg.max_gap_s)
+        pred_f, pred = _link_back(seen, index, cur, gates, slack, cfg.max_gap_s)
         frames.append(
             FrameHypotheses(
                 t_s=cur.t_s,
@@ -101,9 +106,10 @@ def link_history(
             )
         )
         cur.velocity = _chain_velocity(seen, pred_f, pred, cur)
+        _index_frame(index, len(seen), cur)
         seen.append(cur)
     now = _Frame.of(ev, hyps, scene.timestamp_s)
-    predecessor_frame, predecessor = _link_back(seen, now, gates, slack, cfg.max_gap_s)
+    predecessor_frame, predecessor = _link_back(seen, index, now, gates, slack, cfg.max_gap_s)
     tracks = []
     age, heading, turn = np.zeros(n_h), hyps.yaw_rad.copy(), np.zeros(n_h)
     velocity = np.full((n_h, 2), np.nan)
@@ -175,77 +181,77 @@ class _Frame:
         )
 
 
+#: (agent id, track id) -> the chain ends carrying it, (frame, hypothesis), newest last
+_TrackIndex = dict[tuple[str, str], list[tuple[int, int]]]
+
+
 def _link_back(
-    seen: list[_Frame], cur: _Frame, gates: FloatArray, slack: FloatArray, max_gap_s: float
+    seen: list[_Frame],
+    index: _TrackIndex,
+    cur: _Frame,
+    gates: FloatArray,
+    slack: FloatArray,
+    max_gap_s: float,
 ) -> tuple[IntArray, IntArray]:
     """(frame index into ``seen``, hypothesis index) of the predecessor of every hypothesis of
-    ``cur``, -1 if none: the previous frame first, then older ones for what is still unlinked
-    (see the module docstring). Marks the predecessors taken."""
+    ``cur``, -1 if none (see the module docstring): by track id among the chain ends of the
+    window (``index``, pruned here of ends taken or out of the window), the newest frame
+    first; then the gate against the previous frame. Marks the predecessors taken."""
     n = len(cur.xy)
     pred_f = np.full(n, -1, dtype=np.int64)
     pred = np.full(n, -1, dtype=np.int64)
     if not seen:
         return pred_f, pred
-    newest = seen[-1].t_s
-    for f in range(len(seen) - 1, -1, -1):
-        prev = seen[f]
-        if newest - prev.t_s > max_gap_s + 1e-9:
-            break
-        open_i = np.flatnonzero(pred < 0)
-        free_j = np.flatnonzero(~prev.taken)
-        if not len(open_i):
-            break
-        if not len(free_j):
-            continue
-        whole = len(open_i) == n and len(free_j) == len(prev.xy)
-        gated = f == len(seen) - 1  # bridges by track id only
-        link = (
-            _link(prev, cur, gates, slack, gated=gated)
-            if whole
-            else _link(prev.rows(free_j), cur.rows(open_i), gates, slack, gated=gated)
-        )
+    newest = len(seen) - 1
+    oldest_s = seen[newest].t_s - max_gap_s * (1 + 1e-9)  # 1e-9: 9.8 - 9.7 > 0.1 in floats
+    cur_cls = cur.cls.tolist()
+    # 1. shared track ids: newest frame first, then most shared, then nearest
+    found: list[tuple[int, int, float, int, int]] = []  # (-frame, -shared, gap, i, j)
+    for i, ti in enumerate(cur.tracks):
+        shared: dict[tuple[int, int], int] = {}
+        for t in ti:
+            ends = index.get(t)
+            if not ends:
+                continue
+            ends[:] = [(f, j) for f, j in ends if not seen[f].taken[j] and (
+                f == newest or seen[f].t_s >= oldest_s)]
+            for end in ends:
+                shared[end] = shared.get(end, 0) + 1
+        for (f, j), k in shared.items():
+            if seen[f].cls[j] == cur_cls[i]:
+                gap = math.hypot(*(cur.xy[i] - seen[f].xy[j]).tolist())
+                found.append((-f, -k, gap, i, j))
+    for neg_f, _, _, i, j in sorted(found):
+        f = -neg_f
+        if pred[i] < 0 and not seen[f].taken[j]:
+            pred_f[i], pred[i] = f, j
+            seen[f].taken[j] = True
+    # 2. gated by position against the previous frame, brought forward by the chain velocity
+    prev = seen[newest]
+    open_i, free_j = np.flatnonzero(pred < 0), np.flatnonzero(~prev.taken)
+    if len(open_i) and len(free_j):
+        link = _gate(prev.rows(free_j), cur.rows(open_i), gates, slack)
         hit = link >= 0
-        i, j = open_i[hit], free_j[link[hit]]
-        pred_f[i], pred[i] = f, j
-        prev.taken[j] = True
+        i_hit, j_hit = open_i[hit], free_j[link[hit]]
+        pred_f[i_hit], pred[i_hit] = newest, j_hit
+        prev.taken[j_hit] = True
     return pred_f, pred
 
 
-def _link(
-    prev: _Frame | None, cur: _Frame, gates: FloatArray, slack: FloatArray, *, gated: bool = True
-) -> IntArray:
-    """Predecessor in ``prev`` of every hypothesis of ``cur`` (-1 if none), one-to-one: by shared
-    track ids, then (``gated``) by the gate."""
-    out = np.full(len(cur.xy), -1, dtype=np.int64)
-    if prev is None or len(prev.xy) == 0 or len(cur.xy) == 0:
-        return out
-    link = [-1] * len(cur.xy)
-    taken: set[int] = set()
-    cur_cls, prev_cls = cur.cls.tolist(), prev.cls.tolist()
-    # 1. shared track ids: most shared first, then nearest (prev's hypotheses found by id)
-    owners: dict[tuple[str, str], list[int]] = {}
-    for j, tj in enumerate(prev.tracks):
+def _index_frame(index: _TrackIndex, f: int, frame: _Frame) -> None:
+    """Add frame ``f``'s hypotheses to ``index`` under every track id of their chains."""
+    for j, tj in enumerate(frame.tracks):
         for t in tj:
-            owners.setdefault(t, []).append(j)
-    found: list[tuple[int, int, int]] = []  # (shared, i, j)
-    for i, ti in enumerate(cur.tracks):
-        shared: dict[int, int] = {}
-        for t in ti:
-            for j in owners.get(t, ()):
-                shared[j] = shared.get(j, 0) + 1
-        found += [(n, i, j) for j, n in shared.items() if cur_cls[i] == prev_cls[j]]
-    if found:
-        n_sh, ii, jj = np.array(found, dtype=np.int64).T
-        gap = np.hypot(*(cur.xy[ii] - prev.xy[jj]).T).tolist()
-        pairs = sorted(zip((-n_sh).tolist(), gap, ii.tolist(), jj.tolist(), strict=True))
-        for _, _, i, j in pairs:
-            if link[i] < 0 and j not in taken:
-                link[i] = j
-                taken.add(j)
-    if not gated:
-        out[:] = link
+            index.setdefault(t, []).append((f, j))
+
+
+def _gate(prev: _Frame, cur: _Frame, gates: FloatArray, slack: FloatArray) -> IntArray:
+    """Predecessor in ``prev`` of every hypothesis of ``cur`` (-1 if none), one-to-one: same
+    class and within the gate of the predecessor brought forward by its chain velocity, greedy
+    by distance."""
+    out = np.full(len(cur.xy), -1, dtype=np.int64)
+    if len(prev.xy) == 0 or len(cur.xy) == 0:
         return out
-    # 2. gated by position, the predecessor brought forward by its chain velocity
     dt = cur.t_s - prev.t_s
     predicted = prev.xy + prev.velocity * dt
     d = np.hypot(cur.xy[:, None, 0] - predicted[:, 0], cur.xy[:, None, 1] - predicted[:, 1])
@@ -253,11 +259,11 @@ def _link(
     ok = (cur.cls[:, None] == prev.cls) & (d < limit[:, None])
     gi, gj = ok.nonzero()
     order = np.lexsort((gj, gi, d[gi, gj]))  # by distance, then (i, j)
+    taken: set[int] = set()
     for i, j in zip(gi[order].tolist(), gj[order].tolist(), strict=True):
-        if link[i] < 0 and j not in taken:
-            link[i] = j
+        if out[i] < 0 and j not in taken:
+            out[i] = j
             taken.add(j)
-    out[:] = link
     return out
 
 

@@ -480,7 +480,7 @@ class _Writer:
         ]
 
     def _track_ref(self, k: int, back: int) -> str:
-        """Hypothesis k's chain member ``back`` frames before the scene (see ``iri``)."""
+        """Hypothesis k's ``back``-th chain member counted from the scene (see ``iri``)."""
         return f"<{self.hyp_refs[k][1:-1]}/track/{back}>"
 
     def track_states(self) -> None:

@@ -17,9 +17,9 @@ What the graph does not record, so a reloaded KG equals ``stored_form`` of the o
 field, arrays exactly, hypotheses in the same order) rather than the original itself:
 
 * the history frames: ``scene.history`` is empty and ``temporal.frames`` holds only the track
-  states on some current hypothesis's chain — frame by frame, newest frame last, each frame's
-  states in the order of the current hypotheses whose chains they are on (the history's other
-  hypotheses, and frames older than the longest chain, are gone);
+  states on some current hypothesis's chain — one frame per timestamp of such a state, newest
+  frame last, each frame's states in the order of the current hypotheses whose chains they are
+  on (the history's other hypotheses, and frames no chain passes through, are gone);
 * a detection's flags are a set: sorted, without repeats;
 * trust (``kg.trust``) is read from the graph, not computed again: an ego detection in a
   history frame restores it, and the history frames are not in the graph;
@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 from collections.abc import Sequence
 from types import MappingProxyType
 from typing import Final
@@ -89,7 +90,9 @@ def load_kg(store: SceneStore, scene_id: str, cfg: KGConfig | None = None) -> En
                                           for s in hyps.support], hyps.xy.tolist())
         hyp_iris = [iri.hypothesis_iri(scene_id, iri.hyp_id(k)) for k in range(len(hyps))]
         chains = [graph.chain(h) for h in hyp_iris]
-        frames, predecessor_frame, predecessor = chain_frames(chains, hyps.class_index)
+        frames, predecessor_frame, predecessor = chain_frames(
+            chains, hyps.class_index, scene.timestamp_s
+        )
         trust = np.array([graph.num(h, _T + "trust") for h in hyp_iris], dtype=np.float64)
         conflicts = np.array([bool(graph.all(h, _T + "conflictsWithEgoFreeSpace"))
                               for h in hyp_iris], dtype=bool)
@@ -136,7 +139,9 @@ def stored_form(kg: EnrichedKG) -> EnrichedKG:
                              observations=scene.observations)
     tl = kg.temporal
     chains = [[_row(tl.frames[f], j) for f, j in tl.chain(k)] for k in range(len(kg))]
-    frames, predecessor_frame, predecessor = chain_frames(chains, kg.hypotheses.class_index)
+    frames, predecessor_frame, predecessor = chain_frames(
+        chains, kg.hypotheses.class_index, kg.scene.timestamp_s
+    )
     temporal = dataclasses.replace(tl, frames=frames, predecessor_frame=predecessor_frame,
                                    predecessor=predecessor)
     return dataclasses.replace(kg, evidence=ev, temporal=temporal)
@@ -148,13 +153,18 @@ def _row(frame: FrameHypotheses, j: int) -> ChainRow:
 
 
 def chain_frames(
-    chains: Sequence[Sequence[ChainRow]], class_index: IntArray
+    chains: Sequence[Sequence[ChainRow]], class_index: IntArray, now_s: float
 ) -> tuple[tuple[FrameHypotheses, ...], IntArray, IntArray]:
     """The history frames the chains pass through, oldest first, and the current hypotheses'
     predecessors (frame index, index in it): a frame per timestamp of a chain member, holding
     the members at that time in hypothesis order, with the hypothesis's class (links join equal
     classes only). A chain's members are newest first, each strictly older than the one before
-    (a chain may skip frames: ``kg.temporal``)."""
+    and than the scene (``now_s``), at finite times (a chain may skip frames: ``kg.temporal``);
+    anything else is a ValueError naming the hypothesis."""
+    for k, chain in enumerate(chains):
+        if chain and not (all(math.isfinite(r[0]) for r in chain) and chain[0][0] < now_s):
+            raise ValueError(f"the track states of hypothesis {k} are not all at finite times "
+                             f"before the scene's ({now_s})")
     times = sorted({row[0] for chain in chains for row in chain})
     frame_of = {t: f for f, t in enumerate(times)}
     members: list[list[int]] = [[] for _ in times]  # per frame: the chains through it

@@ -119,6 +119,22 @@ def test_a_chain_bridges_the_frames_that_missed_its_object():
     assert untracked.chain(0) == [] and len(untracked.chain(1)) == 4
 
 
+def test_a_track_id_across_a_gap_wins_over_the_gate_in_the_previous_frame():
+    # the car (t1) at 9.7 s, missed at 9.8 and 9.9 s, where a false positive (its own id) lies
+    # 1 m from where the car now is: the car continues its own track, not the clutter
+    past = [
+        frame(9.7, [obs("a", 10.0, 0.0, track_id="t1")]),
+        frame(9.8, []),
+        frame(9.9, [obs("fp", 12.0, 0.0, track_id="fp1")]),
+    ]
+    now = parse_scene(scene([agent("ego", "ego", observations=[obs("a", 13.0, 0.0,
+                                                                   track_id="t1")])],
+                            history=past))
+    tl = build_kg(now).temporal
+    assert [tl.frames[f].t_s for f, _ in tl.chain(0)] == pytest.approx([9.7])
+    assert tl.track_velocity_mps[0] == pytest.approx([10.0, 0.0])
+
+
 def test_a_bridge_takes_only_a_chain_end_no_newer_frame_continued():
     # track t1 seen at 9.8 s; at 9.9 s the partner's track p1 continues it (shared position, no
     # shared id: the gate links it); now the ego sees t1 again and p1 goes on: t1 may not take
@@ -156,49 +172,60 @@ def test_a_scene_without_history_has_no_links():
     assert np.isnan(kg.velocity_mps).all() and kg.temporal.age_s.tolist() == [0.0]
 
 
-def _reference_link(prev, cur, gates, slack, *, gated=True):
-    """The linker's rule written pair by pair (every (i, j) compared, sorted by the rule's keys):
-    what ``temporal._link``'s indexed version must give exactly."""
-    out = np.full(len(cur.xy), -1, dtype=np.int64)
-    if prev is None or len(prev.xy) == 0 or len(cur.xy) == 0:
-        return out
-    taken: set[int] = set()
+def _reference_link_back(seen, index, cur, gates, slack, max_gap_s):
+    """The linker's rule written pair by pair (every chain end of every frame compared, sorted
+    by the rule's keys, no index): what ``temporal._link_back`` must give exactly."""
+    n = len(cur.xy)
+    pred_f, pred = np.full(n, -1, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+    if not seen:
+        return pred_f, pred
+    newest = len(seen) - 1
     pairs = []
-    for i, ti in enumerate(cur.tracks):
-        for j, tj in enumerate(prev.tracks):
-            shared = len(ti & tj)
-            if shared and cur.cls[i] == prev.cls[j]:
-                pairs.append((-shared, float(np.hypot(*(cur.xy[i] - prev.xy[j]))), i, j))
-    for _, _, i, j in sorted(pairs):
-        if out[i] < 0 and j not in taken:
-            out[i] = j
-            taken.add(j)
-    if not gated:
-        return out
+    for f, frame in enumerate(seen):
+        if f < newest and seen[newest].t_s - frame.t_s > max_gap_s * (1 + 1e-9):
+            continue
+        for i, ti in enumerate(cur.tracks):
+            for j, tj in enumerate(frame.tracks):
+                shared = len(ti & tj)
+                if shared and not frame.taken[j] and cur.cls[i] == frame.cls[j]:
+                    gap = float(np.hypot(*(cur.xy[i] - frame.xy[j])))
+                    pairs.append((-f, -shared, gap, i, j))
+    for neg_f, _, _, i, j in sorted(pairs):
+        if pred[i] < 0 and not seen[-neg_f].taken[j]:
+            pred_f[i], pred[i] = -neg_f, j
+            seen[-neg_f].taken[j] = True
+    prev = seen[newest]
     dt = cur.t_s - prev.t_s
     predicted = prev.xy + prev.velocity * dt
     d = np.hypot(cur.xy[:, None, 0] - predicted[:, 0], cur.xy[:, None, 1] - predicted[:, 1])
     ok = (cur.cls[:, None] == prev.cls) & (d < (gates[cur.cls] + slack[cur.cls] * dt)[:, None])
     for i, j in sorted(zip(*ok.nonzero(), strict=True), key=lambda p: (d[p], p)):
-        if out[i] < 0 and int(j) not in taken:
-            out[i] = j
-            taken.add(int(j))
-    return out
+        if pred[i] < 0 and not prev.taken[j]:
+            pred_f[i], pred[i] = newest, j
+            prev.taken[j] = True
+    return pred_f, pred
 
 
 @pytest.mark.parametrize("seed", range(40))
 def test_the_indexed_linker_links_exactly_as_the_pairwise_rule(monkeypatch, seed):
-    """Track ids found through an index of the older frame's ids, gated pairs ordered by one
+    """Track ids found through the index of the window's chain ends, gated pairs ordered by one
     lexsort: the same predecessors and chain motion, bit for bit, as comparing every pair (on a
-    0.5 m grid every other seed, so equal distances test the tie order)."""
+    0.5 m grid every other seed, so equal distances test the tie order; every other seed with
+    history frames only 0.05 s apart, so bridges reach several frames back)."""
     from gmark_rdf.kg import temporal
 
-    scene_ = parse_scene(moving_scene(seed, grid_m=0.5 if seed % 2 else 0.0))
+    raw = moving_scene(seed, n_frames=8, grid_m=0.5 if seed % 2 else 0.0)
+    if seed % 4 >= 2:
+        for k, h in enumerate(raw["history"]):
+            h["timestamp_s"] = round(10.0 - 0.05 * (len(raw["history"]) - k), 3)
+    scene_ = parse_scene(raw)
     fast = build_kg(scene_).temporal
-    monkeypatch.setattr(temporal, "_link", _reference_link)
+    monkeypatch.setattr(temporal, "_link_back", _reference_link_back)
     ref = build_kg(scene_).temporal
     for a, b in zip(fast.frames, ref.frames, strict=True):
+        assert a.predecessor_frame.tolist() == b.predecessor_frame.tolist()
         assert a.predecessor.tolist() == b.predecessor.tolist()
+    assert fast.predecessor_frame.tolist() == ref.predecessor_frame.tolist()
     assert fast.predecessor.tolist() == ref.predecessor.tolist()
     for name in ("age_s", "track_velocity_mps", "heading_rad", "turn_rate_rad_s"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name))
@@ -209,6 +236,13 @@ def test_the_moving_scenes_link_by_track_id_and_by_gate():
     linked = [build_kg(parse_scene(moving_scene(s))).temporal for s in range(40)]
     assert sum(int((t.predecessor >= 0).sum()) for t in linked) > 300
     assert any(len(c) >= 5 for t in linked for c in t.track_xy)
+    # and bridge missed frames: predecessors more than one frame back
+    n = len(linked[0].frames)
+    bridges = sum(
+        int(((fr.predecessor_frame >= 0) & (fr.predecessor_frame < f - 1)).sum())
+        for t in linked for f, fr in enumerate((*t.frames, t))
+    )
+    assert n == 5 and bridges > 20
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -195,19 +195,34 @@ def test_a_graph_edited_after_it_was_written_is_a_stored_graph_error(edit: str) 
         load_kg(store, raw["scene_id"])
 
 
-def test_a_chain_whose_track_states_do_not_go_back_in_time_is_a_stored_graph_error() -> None:
+#: a chain member's edited timestamp -> what load_kg says (track/2 made newer than track/1;
+#: non-finite; track/1 newer than the scene at 10.0 — each was a 409 by accident of the old depth
+#: grouping, or a NaN frame / a 500 from the motion fit)
+TIMESTAMP_EDITS = {
+    "newer than its successor": (2, None, "do not go strictly back in time"),
+    "NaN": (2, "NaN", "not all at finite times"),
+    "-INF": (2, "-INF", "not all at finite times"),
+    "newer than the scene": (1, "10.5", "before the scene's"),
+}
+
+
+@pytest.mark.parametrize("edit", sorted(TIMESTAMP_EDITS))
+def test_chain_timestamps_that_cannot_be_a_history_are_a_stored_graph_error(edit: str) -> None:
     raw = synth_scene(agents=2, seed=0, history=5)
     store = OxigraphStore()
     kg = stored(store, raw)
     k = next(k for k in range(len(kg)) if len(kg.temporal.chain(k)) >= 2)
+    back, value, says = TIMESTAMP_EDITS[edit]
+    if value is None:
+        value = repr(kg.scene.timestamp_s - 0.01)
     sid, g = raw["scene_id"], iri.scene_graph_iri(raw["scene_id"])
-    second = iri.track_state_iri(sid, iri.hyp_id(k), 2)  # made newer than its successor
+    node = iri.track_state_iri(sid, iri.hyp_id(k), back)
     store.update_raw(
-        f"DELETE {{ GRAPH <{g}> {{ <{second}> <{NS}timestamp> ?t }} }} "
-        f'INSERT {{ GRAPH <{g}> {{ <{second}> <{NS}timestamp> "{kg.scene.timestamp_s - 0.01}"'
+        f"DELETE {{ GRAPH <{g}> {{ <{node}> <{NS}timestamp> ?t }} }} "
+        f'INSERT {{ GRAPH <{g}> {{ <{node}> <{NS}timestamp> "{value}"'
         f"^^<http://www.w3.org/2001/XMLSchema#double> }} }} "
-        f"WHERE {{ GRAPH <{g}> {{ <{second}> <{NS}timestamp> ?t }} }}")
-    with pytest.raises(StoredGraphError, match="do not go strictly back in time"):
+        f"WHERE {{ GRAPH <{g}> {{ <{node}> <{NS}timestamp> ?t }} }}")
+    with pytest.raises(StoredGraphError, match=says):
         load_kg(store, sid)
 
 
