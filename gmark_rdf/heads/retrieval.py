@@ -28,12 +28,7 @@ from typing import Any, Final
 import numpy as np
 import pyoxigraph as ox
 
-from gmark_rdf.errors import (
-    InputError,
-    NotFoundError,
-    Problem,
-    stored_graph_error,
-)
+from gmark_rdf.errors import InputError, NotFoundError, Problem, reading_stored_graph
 from gmark_rdf.heads.candidates import (
     CandidateConfig,
     Candidates,
@@ -328,7 +323,7 @@ def answer_all_from_store(
     if not store.has_scene(scene_id):
         raise NotFoundError(f"no scene {scene_id!r} in the store")
     graph = ox.NamedNode(iri.scene_graph_iri(scene_id))
-    try:  # the rows come from a graph SPARQL updates may have changed
+    with reading_stored_graph(scene_id):  # the rows come from a graph updates may have changed
         table, nodes, vis = store_table(store, graph, scene_id, asker_id, cfg)
         if trust:
             table = without_flagged(table, _untrusted_rows(store, graph, nodes))
@@ -354,10 +349,6 @@ def answer_all_from_store(
                     trust=trust,
                 )
             )
-    except (ValueError, KeyError, TypeError) as exc:  # a literal the model does not allow
-        raise stored_graph_error(
-            scene_id, f"does not follow the gmark model ({type(exc).__name__}: {exc})"
-        ) from exc
     return answers
 
 

@@ -169,17 +169,6 @@ class _Frame:
             taken=np.zeros(len(hyps), dtype=bool),
         )
 
-    def rows(self, idx: IntArray) -> _Frame:
-        """The frame reduced to the hypotheses ``idx`` (in that order)."""
-        return _Frame(
-            t_s=self.t_s,
-            xy=self.xy[idx],
-            cls=self.cls[idx],
-            tracks=[self.tracks[i] for i in idx.tolist()],
-            velocity=self.velocity[idx],
-            taken=self.taken[idx],
-        )
-
 
 #: (agent id, track id) -> the chain ends carrying it, (frame, hypothesis), newest last
 _TrackIndex = dict[tuple[str, str], list[tuple[int, int]]]
@@ -230,7 +219,7 @@ def _link_back(
     prev = seen[newest]
     open_i, free_j = np.flatnonzero(pred < 0), np.flatnonzero(~prev.taken)
     if len(open_i) and len(free_j):
-        link = _gate(prev.rows(free_j), cur.rows(open_i), gates, slack)
+        link = _gate(prev, cur, open_i, free_j, gates, slack)
         hit = link >= 0
         i_hit, j_hit = open_i[hit], free_j[link[hit]]
         pred_f[i_hit], pred[i_hit] = newest, j_hit
@@ -239,24 +228,30 @@ def _link_back(
 
 
 def _index_frame(index: _TrackIndex, f: int, frame: _Frame) -> None:
-    """Add frame ``f``'s hypotheses to ``index`` under every track id of their chains."""
+    """Add frame ``f``'s hypotheses to ``index`` under every track id of their support."""
     for j, tj in enumerate(frame.tracks):
         for t in tj:
             index.setdefault(t, []).append((f, j))
 
 
-def _gate(prev: _Frame, cur: _Frame, gates: FloatArray, slack: FloatArray) -> IntArray:
-    """Predecessor in ``prev`` of every hypothesis of ``cur`` (-1 if none), one-to-one: same
-    class and within the gate of the predecessor brought forward by its chain velocity, greedy
-    by distance."""
-    out = np.full(len(cur.xy), -1, dtype=np.int64)
-    if len(prev.xy) == 0 or len(cur.xy) == 0:
-        return out
+def _gate(
+    prev: _Frame,
+    cur: _Frame,
+    rows: IntArray,
+    cols: IntArray,
+    gates: FloatArray,
+    slack: FloatArray,
+) -> IntArray:
+    """Predecessor among ``prev``'s hypotheses ``cols`` (a position in ``cols``, -1 if none) of
+    each of ``cur``'s hypotheses ``rows``, one-to-one: same class and within the gate of the
+    predecessor brought forward by its chain velocity, greedy by distance."""
+    out = np.full(len(rows), -1, dtype=np.int64)
     dt = cur.t_s - prev.t_s
-    predicted = prev.xy + prev.velocity * dt
-    d = np.hypot(cur.xy[:, None, 0] - predicted[:, 0], cur.xy[:, None, 1] - predicted[:, 1])
-    limit = gates[cur.cls] + slack[cur.cls] * dt
-    ok = (cur.cls[:, None] == prev.cls) & (d < limit[:, None])
+    xy, cls = cur.xy[rows], cur.cls[rows]
+    predicted = prev.xy[cols] + prev.velocity[cols] * dt
+    d = np.hypot(xy[:, None, 0] - predicted[:, 0], xy[:, None, 1] - predicted[:, 1])
+    limit = gates[cls] + slack[cls] * dt
+    ok = (cls[:, None] == prev.cls[cols]) & (d < limit[:, None])
     gi, gj = ok.nonzero()
     order = np.lexsort((gj, gi, d[gi, gj]))  # by distance, then (i, j)
     taken: set[int] = set()

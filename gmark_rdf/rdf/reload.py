@@ -165,15 +165,15 @@ def chain_frames(
         if chain and not (all(math.isfinite(r[0]) for r in chain) and chain[0][0] < now_s):
             raise ValueError(f"the track states of hypothesis {k} are not all at finite times "
                              f"before the scene's ({now_s})")
+        if any(older[0] >= newer[0] for newer, older in itertools.pairwise(chain)):
+            raise ValueError(f"the track states of hypothesis {k} do not go strictly back in "
+                             "time")
     times = sorted({row[0] for chain in chains for row in chain})
     frame_of = {t: f for f, t in enumerate(times)}
     members: list[list[int]] = [[] for _ in times]  # per frame: the chains through it
     rows: list[list[ChainRow]] = [[] for _ in times]
     where: list[list[tuple[int, int]]] = []  # per chain: (frame, index) of each member
     for k, chain in enumerate(chains):
-        if any(older[0] >= newer[0] for newer, older in itertools.pairwise(chain)):
-            raise ValueError(f"the track states of hypothesis {k} do not go strictly back in "
-                             "time")
         at = []
         for row in chain:
             f = frame_of[row[0]]
